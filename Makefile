@@ -1,0 +1,35 @@
+# Every target that runs code first creates or refreshes .venv (idempotent: the stamp
+# is rebuilt only when pyproject.toml changes).
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+QUICK ?=
+
+.PHONY: venv test demo lint bench proofs mutation clean
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet "torch==2.13.0"
+	$(BIN)/python -m pip install --quiet -e ".[rl,proofs,dev]"
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+lint: $(STAMP)
+	$(BIN)/ruff check shield
+	$(BIN)/mypy shield
+
+test: $(STAMP) lint
+	$(BIN)/python -m pytest -n 2 tests
+	@if [ -f proofs/__main__.py ]; then $(BIN)/python -m proofs; fi
+
+demo: $(STAMP)
+	$(BIN)/python -m examples.demo $(if $(QUICK),--quick,)
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/bench_shield.py
+
+clean:
+	rm -rf $(VENV) .pytest_cache .hypothesis .mypy_cache .ruff_cache

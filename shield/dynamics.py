@@ -1,0 +1,236 @@
+"""Ego dynamics of DESIGN.md: the single source of truth for the verifier and the world.
+
+State ``(s, v, a)`` under a piecewise-constant commanded jerk ``j``. Inside a phase
+``a = a0 + j t``, ``v = v0 + a0 t + j t^2/2``, ``s = v0 t + a0 t^2/2 + j t^3/6``. Phases end at
+events, each computed in closed form (no small-step integration):
+
+* ``a`` reaches ``a_max`` or ``a_min`` and is held there;
+* ``v`` reaches 0: the car stands with ``a = 0`` while ``j <= 0``; a positive jerk builds ``a``
+  up from 0 at once (an input ``(v = 0, a < 0)`` reads as ``(0, 0)``);
+* ``v`` reaches ``v_max`` with ``a > 0``: the limiter holds ``v = v_max`` while ``a`` keeps
+  following the jerk; braking starts once the jerk has brought ``a`` below 0.
+
+Every phase order these rules allow is produced by one loop (:func:`run`), which the
+verifier's maneuvers, ``step_ego`` and the simulator all share.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import NamedTuple
+
+from .types import Config, Ego
+
+INF = math.inf
+_MAX_PHASES = 16  # a step has at most ~5 phases; the bound only guards against a logic error
+
+
+class Segment(NamedTuple):
+    """One polynomial piece of an ego trajectory, valid for ``t0 <= t <= t1`` [s].
+
+    Kinematics: ``s = s0 + v0 tau + a0 tau^2/2 + j tau^3/6`` with ``tau = t - t0`` [m],
+    ``v = ds/dt``, ``a_kin = dv/dt``. ``acc0 + acc_rate * tau`` is the acceleration *state*
+    (it differs from ``a_kin`` only while the limiter pins ``v`` at ``v_max``).
+    """
+
+    t0: float
+    t1: float
+    s0: float
+    v0: float
+    a0: float
+    j: float
+    acc0: float
+    acc_rate: float
+
+    def position(self, t: float) -> float:
+        """Front position [m] at time ``t``."""
+        tau = t - self.t0
+        return self.s0 + tau * (self.v0 + tau * (0.5 * self.a0 + tau * self.j / 6.0))
+
+    def speed(self, t: float) -> float:
+        """Speed [m/s] at time ``t``."""
+        tau = t - self.t0
+        return self.v0 + tau * (self.a0 + 0.5 * self.j * tau)
+
+    def acceleration(self, t: float) -> float:
+        """Acceleration state [m/s^2] at time ``t``."""
+        return self.acc0 + self.acc_rate * (t - self.t0)
+
+
+def first_positive_root(p0: float, p1: float, p2: float) -> float:
+    """Smallest ``tau > 0`` with ``p0 + p1 tau + p2 tau^2 = 0`` [s], ``inf`` if none.
+
+    Uses the cancellation-free form of the quadratic formula.
+    """
+    if p2 == 0.0:
+        if p1 == 0.0:
+            return INF
+        r = -p0 / p1
+        return r if r > 0.0 else INF
+    if p0 == 0.0:
+        r = -p1 / p2
+        return r if r > 0.0 else INF
+    disc = p1 * p1 - 4.0 * p2 * p0
+    if disc < 0.0:
+        return INF
+    q = -0.5 * (p1 + math.copysign(math.sqrt(disc), p1))
+    best = INF
+    r1 = q / p2
+    if 0.0 < r1 < best:
+        best = r1
+    if q != 0.0:
+        r2 = p0 / q
+        if 0.0 < r2 < best:
+            best = r2
+    return best
+
+
+def run(
+    v: float,
+    a: float,
+    jerk: float,
+    duration: float,
+    config: Config,
+    segments: list[Segment] | None = None,
+    t_start: float = 0.0,
+    s_start: float = 0.0,
+) -> tuple[float, float, float]:
+    """Apply constant ``jerk`` [m/s^3] for ``duration`` [s] (may be ``inf`` when the motion
+    settles: standing, or pinned at ``v_max``) from speed ``v`` [m/s], acceleration ``a``.
+
+    Returns the final ``(s, v, a)`` (``s`` [m] includes ``s_start``) and appends the
+    trajectory's segments, in time order, to ``segments`` when given.
+    """
+    v_max, a_max, a_min = config.v_max, config.a_max, config.a_min
+    if v <= 0.0:
+        v = 0.0
+        if a < 0.0:
+            a = 0.0
+    if v > v_max:
+        v = v_max
+    t = 0.0
+    s = s_start
+    for _ in range(_MAX_PHASES):
+        rem = duration - t
+        if rem <= 0.0:
+            break
+        # Standing: a = 0 while the jerk does not push forward.
+        if v <= 0.0 and a <= 0.0 and jerk <= 0.0:
+            if segments is not None:
+                segments.append(Segment(t_start + t, t_start + duration, s, 0.0, 0.0, 0.0, 0.0, 0.0))
+            return s, 0.0, 0.0
+        # Pinned at v_max: v held, the acceleration state follows the jerk.
+        if v >= v_max and (a > 0.0 or (a == 0.0 and jerk > 0.0)):
+            if jerk > 0.0:
+                tau, rate, target = ((a_max - a) / jerk, jerk, a_max) if a < a_max else (INF, 0.0, a)
+            elif jerk < 0.0:
+                tau, rate, target = a / -jerk, jerk, 0.0
+            else:
+                tau, rate, target = INF, 0.0, a
+            step = tau if tau < rem else rem
+            if segments is not None:
+                segments.append(Segment(t_start + t, t_start + t + step, s, v_max, 0.0, 0.0, a, rate))
+            s += v_max * step
+            t += step
+            v = v_max
+            a = target if step == tau else min(max(a + rate * step, a_min), a_max)
+            continue
+        # Free motion with the jerk, unless the acceleration is held at a bound it reached.
+        jk = jerk
+        if jk > 0.0 and a >= a_max:
+            jk, a = 0.0, a_max
+        elif jk < 0.0 and a <= a_min:
+            jk, a = 0.0, a_min
+        if jk > 0.0:
+            tau_a = (a_max - a) / jk
+        elif jk < 0.0:
+            tau_a = (a_min - a) / jk
+        else:
+            tau_a = INF
+        tau_0 = first_positive_root(v, a, 0.5 * jk) if v > 0.0 or a < 0.0 else INF
+        tau_m = first_positive_root(v - v_max, a, 0.5 * jk) if v < v_max or a > 0.0 else INF
+        tau = min(tau_a, tau_0, tau_m)
+        step = tau if tau < rem else rem
+        if segments is not None:
+            segments.append(Segment(t_start + t, t_start + t + step, s, v, a, jk, a, jk))
+        s += step * (v + step * (0.5 * a + step * jk / 6.0))
+        v_new = v + step * (a + 0.5 * jk * step)
+        a_new = a + jk * step
+        t += step
+        if step < tau:  # the duration ran out before any event
+            v = min(max(v_new, 0.0), v_max)
+            a = min(max(a_new, a_min), a_max)
+            break
+        if tau == tau_0:  # standstill: the acceleration resets to 0
+            v, a = 0.0, 0.0
+        elif tau == tau_m:  # the limiter engages
+            v = v_max
+            a = a_max if tau == tau_a else max(a_new, 0.0)
+        else:  # the acceleration reached its bound
+            v = min(max(v_new, 0.0), v_max)
+            a = a_max if jk > 0.0 else a_min
+    else:
+        raise AssertionError("ego dynamics: too many phases (a logic error, please report)")
+    return s, v, a
+
+
+def advance_ego(ego: Ego, jerk: float, dt: float, config: Config) -> tuple[float, Ego]:
+    """Apply ``jerk`` [m/s^3] for ``dt`` [s]; return the distance travelled [m] and the new state."""
+    s, v, a = run(ego.v, ego.a, jerk, dt, config)
+    return s, Ego(v, a)
+
+
+def step_ego(ego: Ego, jerk: float, dt: float, config: Config) -> Ego:
+    """The ego state after applying ``jerk`` [m/s^3] for ``dt`` [s]."""
+    return advance_ego(ego, jerk, dt, config)[1]
+
+
+class Trajectory:
+    """Exact piecewise-polynomial ego trajectory (a tuple of :class:`Segment`)."""
+
+    __slots__ = ("segments",)
+
+    def __init__(self, segments: Sequence[Segment]) -> None:
+        self.segments = tuple(segments)
+
+    @property
+    def duration(self) -> float:
+        """End time [s]."""
+        return self.segments[-1].t1 if self.segments else 0.0
+
+    def segment_at(self, t: float) -> Segment:
+        """The segment that holds time ``t`` [s] (clamped to the trajectory's span)."""
+        segs = self.segments
+        for seg in segs:
+            if t <= seg.t1:
+                return seg
+        return segs[-1]
+
+    def position(self, t: float) -> float:
+        """Front position [m] at time ``t`` [s]."""
+        return self.segment_at(t).position(t)
+
+    def speed(self, t: float) -> float:
+        """Speed [m/s] at time ``t`` [s]."""
+        return self.segment_at(t).speed(t)
+
+    def acceleration(self, t: float) -> float:
+        """Acceleration state [m/s^2] at time ``t`` [s]."""
+        return self.segment_at(t).acceleration(t)
+
+    def __repr__(self) -> str:
+        return f"Trajectory({len(self.segments)} segments, {self.duration:.3f} s)"
+
+
+def ego_trajectory(ego: Ego, jerks: Sequence[float], dt: float, config: Config) -> Trajectory:
+    """The exact trajectory of the jerk sequence ``jerks`` [m/s^3], each held ``dt`` [s].
+
+    Steps are chained through the same :func:`run` that ``step_ego`` uses, so the state at
+    ``i * dt`` equals ``step_ego`` applied ``i`` times, bit for bit.
+    """
+    segments: list[Segment] = []
+    s, v, a = 0.0, ego.v, ego.a
+    for i, j in enumerate(jerks):
+        s, v, a = run(v, a, float(j), dt, config, segments, t_start=i * dt, s_start=s)
+    return Trajectory(segments)
