@@ -112,9 +112,9 @@ def run(
     t = 0.0
     s = s_start
     for _ in range(_MAX_PHASES):
-        rem = duration - t
-        if rem <= 0.0:
+        if t >= duration:
             break
+        rem = duration - t
         # Standing: a = 0 while the jerk does not push forward.
         if v <= 0.0 and a <= 0.0 and jerk <= 0.0:
             if segments is not None:
@@ -148,8 +148,8 @@ def run(
             tau_a = (a_min - a) / jk
         else:
             tau_a = INF
-        tau_0 = first_positive_root(v, a, 0.5 * jk) if v > 0.0 or a < 0.0 else INF
-        tau_m = first_positive_root(v - v_max, a, 0.5 * jk) if v < v_max or a > 0.0 else INF
+        tau_0 = first_positive_root(v, a, 0.5 * jk)
+        tau_m = first_positive_root(v - v_max, a, 0.5 * jk)
         tau = min(tau_a, tau_0, tau_m)
         step = tau if tau < rem else rem
         if segments is not None:

@@ -1,0 +1,579 @@
+"""Proactive safety verification (paper IV-B, IV-C; DESIGN.md "Maneuvers, PSS, PSA").
+
+``PSS(s)``: the emergency stop or the emergency leave is feasible against every worst case
+of H, and the front gap stays above ``sg_d`` at every instant of that maneuver.
+``PSA(s, j)``: the step with jerk ``j`` is itself safe (every zone the ego leaves during the
+step is clear of worst-case vehicles until it is out; the front gap holds during the step)
+and the predicted state is PSS.
+
+Soundness notes (the contract's item 4):
+
+* Every comparison that decides "safe" is made on outward-rounded bounds: arrival times of
+  others are lower bounds, stopping distances and clearing times upper bounds, the front
+  vehicle's position a lower bound (:mod:`shield.kinematics`).
+* The ego's state after a step is ``step_ego``'s result: the world runs the same function.
+  Ego positions *along* a maneuver are evaluated on the exact piecewise-polynomial segments
+  of :mod:`shield.dynamics`; their floating-point error is below 1e-12 m for positions under
+  1 km, and the verifier adds ``POSITION_SLACK = 1e-9`` m to them.
+* Roots that decide safety (the time the ego rear leaves a zone) are certified: the returned
+  time ``t`` satisfies ``position(t) - POSITION_SLACK >= target`` when evaluated.
+* The front gap is bounded below over the whole maneuver by branch and bound: on an interval
+  ``[ta, tb]`` the gap ``g = x_front - x_ego`` has ``g'' <= -a_min`` (the front vehicle never
+  accelerates, the ego never brakes harder than ``a_min``), so
+  ``g >= min(g(ta), g(tb)) - (-a_min) (tb - ta)^2 / 8``; intervals are split until that
+  bound exceeds ``sg_d`` or a node violates it. After the ego stands the gap cannot shrink.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from .dynamics import Segment, run
+from .errors import ShieldInputError
+from .kinematics import (
+    dn,
+    earliest_arrival,
+    front_position,
+    ghost_arrival,
+    has_left_zone,
+    perception_box,
+    stopping_distance,
+    up,
+)
+from .types import DEFAULT_CONFIG, Config, Ego, LaneId, Scene, validate_scene
+
+INF = math.inf
+POSITION_SLACK = 1e-9  # [m] allowance for float error of ego positions along a maneuver
+_MAX_FRONT_NODES = 600  # branch-and-bound budget; exhausting it fails closed
+_MIN_FRONT_WIDTH = 1e-7  # [s] narrowest interval the branch and bound splits
+EMERGENCY_GRID = 0.01  # [m/s^3] resolution of the emergency jerk search
+
+
+@dataclass(frozen=True)
+class Witness:
+    """Why a maneuver (or the step) fails: the worst case that defeats it.
+
+    ``maneuver``: ``"step"``, ``"stop"`` or ``"leave"``. ``cause``: ``"zone_ahead"`` (the stop
+    ends too close to a zone), ``"inside_zone"`` (the ego is in a zone, it cannot stop there),
+    ``"headway"`` (a worst-case vehicle reaches a zone too soon after the ego clears it, or
+    before), ``"front"`` (the gap to the worst-case front vehicle falls too low).
+    ``time`` [s from now]: when the conflict happens. ``value`` is what the maneuver achieves
+    (a sound bound), ``required`` what it must exceed; ``margin = value - required``.
+    """
+
+    maneuver: str
+    cause: str
+    time: float
+    value: float
+    required: float
+    zone: int | None = None
+    lane: LaneId | None = None
+    vehicle: str | None = None
+
+    @property
+    def margin(self) -> float:
+        return self.value - self.required
+
+    def reason(self) -> str:
+        """A human-readable sentence built from the witness."""
+        who = f"{self.vehicle} on lane {self.lane!r}" if self.lane is not None else self.vehicle
+        if self.cause == "inside_zone":
+            return f"{self.maneuver}: the ego is inside zone {self.zone} at {self.time:.2f} s and cannot stop there"
+        if self.cause == "zone_ahead":
+            return (
+                f"{self.maneuver}: the emergency stop ends {self.value:.3f} m before zone {self.zone} "
+                f"(needs more than {self.required:.3f} m)"
+            )
+        if self.cause == "headway":
+            return (
+                f"{self.maneuver}: zone {self.zone} is cleared at {self.time:.3f} s but the {who} can "
+                f"arrive {self.value:+.3f} s relative to that (needs more than {self.required:.3f} s)"
+            )
+        if self.cause == "front":
+            return (
+                f"{self.maneuver}: the gap to the worst-case front vehicle falls to {self.value:.3f} m "
+                f"at {self.time:.3f} s (needs more than {self.required:.3f} m)"
+            )
+        return f"{self.maneuver}: {self.cause}"
+
+
+@dataclass(frozen=True)
+class ManeuverCheck:
+    """The outcome of one emergency maneuver from the (predicted) state.
+
+    ``zone_margin``: for the stop, the distance [m] between the stopping point and the next
+    zone (``inf`` without one); for the leave, the smallest headway [s] over the zones not yet
+    cleared (``inf`` without one). ``headways``: ``(zone index, headway [s])`` per zone not yet
+    cleared (leave only). ``front_gap``: lower bound [m] on the smallest gap to the worst-case
+    front vehicle (``None`` without one, or when not computed). Bounds, not estimates.
+    """
+
+    feasible: bool
+    zone_margin: float
+    headways: tuple[tuple[int, float], ...] = ()
+    front_gap: float | None = None
+    witnesses: tuple[Witness, ...] = ()
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """The verdict on one jerk: ``safe`` is PSA (or PSS for ``is_safe_state``).
+
+    ``maneuver``: the maneuver that held after the step (``"stop"`` first), else ``None``.
+    ``step_witnesses``: what makes the step itself unsafe. ``stop`` / ``leave``: both
+    maneuvers' outcomes from the predicted state.
+    """
+
+    safe: bool
+    jerk: float | None
+    maneuver: str | None
+    stop: ManeuverCheck
+    leave: ManeuverCheck
+    step_witnesses: tuple[Witness, ...] = ()
+
+    @property
+    def witnesses(self) -> tuple[Witness, ...]:
+        return self.step_witnesses + self.stop.witnesses + self.leave.witnesses
+
+    @property
+    def reasons(self) -> tuple[str, ...]:
+        """Why the action is blocked (empty when safe)."""
+        return () if self.safe else tuple(w.reason() for w in self.witnesses)
+
+    @property
+    def stop_margin(self) -> float:
+        return self.stop.zone_margin
+
+    @property
+    def headways(self) -> tuple[tuple[int, float], ...]:
+        return self.leave.headways
+
+    @property
+    def front_gap(self) -> float | None:
+        held = self.stop if self.maneuver == "stop" else self.leave
+        return held.front_gap
+
+    def to_dict(self) -> dict[str, object]:
+        def mc(m: ManeuverCheck) -> dict[str, object]:
+            return {
+                "feasible": m.feasible,
+                "zone_margin": _json_num(m.zone_margin),
+                "headways": [[z, _json_num(h)] for z, h in m.headways],
+                "front_gap": None if m.front_gap is None else _json_num(m.front_gap),
+            }
+
+        return {
+            "jerk": self.jerk,
+            "safe": self.safe,
+            "maneuver": self.maneuver,
+            "stop": mc(self.stop),
+            "leave": mc(self.leave),
+            "reasons": list(self.reasons),
+            "witnesses": [
+                {
+                    "maneuver": w.maneuver,
+                    "cause": w.cause,
+                    "time": _json_num(w.time),
+                    "value": _json_num(w.value),
+                    "required": w.required,
+                    "margin": _json_num(w.margin),
+                    "zone": w.zone,
+                    "lane": w.lane,
+                    "vehicle": w.vehicle,
+                }
+                for w in self.witnesses
+            ],
+        }
+
+
+def _json_num(x: float) -> float | str:
+    return x if math.isfinite(x) else ("inf" if x > 0 else "-inf")
+
+
+@dataclass(frozen=True)
+class EmergencyAction:
+    """The emergency jerk [m/s^3]; ``verified`` is whether it is PSA."""
+
+    jerk: float
+    verified: bool
+    reason: str = ""
+
+
+# ----------------------------------------------------------------------------------------
+# Scene preparation: everything that does not depend on the jerk, computed once.
+
+
+@dataclass(frozen=True)
+class _ZoneBound:
+    index: int
+    enter: float
+    exit: float
+    t_arr: float  # lower bound [s] on the earliest worst-case arrival at the zone entry
+    lane: LaneId
+    vehicle: str  # which worst case arrives first: "ghost" or "track i"
+
+
+@dataclass(frozen=True)
+class _Prepared:
+    config: Config
+    ego: Ego
+    zones: tuple[_ZoneBound, ...]  # zones not yet cleared (exit > 0), in scene order
+    front: tuple[float, float] | None  # (gap_lo [m], v_lo [m/s]) of the worst-case front vehicle
+    stop_segments: list[Segment] = field(default_factory=list)
+
+
+def zone_arrival(scene: Scene, zone_index: int, config: Config) -> tuple[float, str]:
+    """Lower bound [s] on the earliest worst-case arrival at a zone's entry, and its source."""
+    zone = scene.zones[zone_index]
+    lane = scene.lane_of(zone_index)
+    best, who = ghost_arrival(lane.visible_until, lane.v_max), "ghost"
+    for m, t in enumerate(lane.tracks):
+        if t.bounds is not None:
+            d_lo, d_hi, _, v_hi = t.bounds
+        else:
+            d_lo, d_hi, _, v_hi = perception_box(t.d, t.v, t.sigma_d, t.sigma_v, config.k)
+        if has_left_zone(d_hi, zone.length_on_lane, t.length):
+            continue
+        v_cap = lane.v_max if lane.v_max > v_hi else v_hi
+        arr = earliest_arrival(d_lo, v_hi, v_cap, config.other_a_max)
+        if arr < best:
+            best, who = arr, f"track {m}"
+    return best, who
+
+
+def _prepare(scene: Scene, config: Config) -> _Prepared:
+    validate_scene(scene, config)
+    zones = []
+    for i, z in enumerate(scene.zones):
+        if z.exit <= 0.0:
+            continue  # behind the ego: no longer counts
+        t_arr, who = zone_arrival(scene, i, config)
+        zones.append(_ZoneBound(i, z.enter, z.exit, t_arr, z.lane, who))
+    front = None
+    f = scene.front
+    if f is not None:
+        gap_lo, _, v_lo, _ = perception_box(f.gap, f.v, f.sigma_d, f.sigma_v, config.k)
+        front = (gap_lo, v_lo)
+    return _Prepared(config, scene.ego, tuple(zones), front)
+
+
+# ----------------------------------------------------------------------------------------
+# Ego maneuvers on exact segments.
+
+
+def _maneuver(
+    v: float, a: float, plan: tuple[tuple[float, float], ...], config: Config, t0: float, s0: float
+) -> list[Segment]:
+    """Segments of the jerk plan ``((jerk, duration), ...)`` from ``(v, a)`` at time ``t0``."""
+    segs: list[Segment] = []
+    t, s = t0, s0
+    for jerk, duration in plan:
+        s, v, a = run(v, a, jerk, duration, config, segs, t_start=t, s_start=s)
+        t += duration
+    return segs
+
+
+def _time_to_reach(segments: list[Segment], target: float) -> float:
+    """Certified upper bound [s] on the first time the ego front reaches ``target`` [m]:
+    the returned ``t`` satisfies ``position(t) - POSITION_SLACK >= target``; ``inf`` if never."""
+    goal = target + POSITION_SLACK
+    for seg in segments:
+        end = seg.position(seg.t1) if seg.t1 < INF else (INF if seg.v0 > 0.0 else seg.s0)
+        if end < goal:
+            continue
+        if seg.t1 == INF:  # cruising at constant speed
+            t = seg.t0 + (goal - seg.s0) / seg.v0
+        else:
+            t = _solve_monotone(seg, goal)
+        step = 1e-12 * (1.0 + abs(t))
+        for _ in range(80):
+            if seg.position(t) >= goal:
+                return t
+            t += step
+            step *= 2.0
+        return seg.t1 if seg.t1 < INF else INF
+    return INF
+
+
+def _solve_monotone(seg: Segment, goal: float) -> float:
+    """Float root of ``seg.position(t) = goal`` in ``[t0, t1]`` (position is nondecreasing):
+    safeguarded Newton on the bracket."""
+    lo, hi = seg.t0, seg.t1
+    t = hi if seg.position(hi) <= goal else lo
+    if seg.position(lo) >= goal:
+        return lo
+    t = 0.5 * (lo + hi)
+    for _ in range(60):
+        f = seg.position(t) - goal
+        if f >= 0.0:
+            hi = t
+        else:
+            lo = t
+        if hi - lo <= 1e-13 * (1.0 + hi):
+            break
+        v = seg.speed(t)
+        nt = t - f / v if v > 0.0 else 0.5 * (lo + hi)
+        t = nt if lo < nt < hi else 0.5 * (lo + hi)
+    return hi
+
+
+def _front_gap(
+    segments: list[Segment], front: tuple[float, float], config: Config, required: float, thorough: bool
+) -> tuple[float, float]:
+    """Lower bound [m] on the smallest gap to the worst-case front vehicle over the whole
+    trajectory ``segments`` (which ends standing), and the time [s] of the smallest node.
+
+    Early exit: when ``thorough`` is False, stop as soon as the bound exceeds ``required``
+    or a node falls to it (the verdict is then decided)."""
+    gap_lo, v_lo = front
+    b = config.front_b_max
+    curvature = -config.a_min / 8.0  # g'' <= -a_min: interpolation error per width^2
+
+    def gap(seg: Segment, t: float) -> float:
+        return dn(front_position(gap_lo, v_lo, b, t) - up(seg.position(t) + POSITION_SLACK))
+
+    moving = [s for s in segments if s.t1 > s.t0 and not (s.v0 == 0.0 and s.a0 == 0.0 and s.j == 0.0)]
+    if not moving:
+        seg0 = segments[0]
+        return gap(seg0, seg0.t0), seg0.t0
+    last = moving[-1]
+    t_end = last.t1
+    # Quick bound: the front vehicle never goes back, the ego never beyond its final position.
+    quick = dn(gap_lo - up(last.position(t_end) + POSITION_SLACK))
+    if not thorough and quick > required:
+        return quick, t_end
+    t_f = v_lo / b
+    best, best_t = INF, 0.0
+    budget = _MAX_FRONT_NODES
+    for seg in moving:
+        cuts = [seg.t0, seg.t1]
+        if seg.t0 < t_f < seg.t1:
+            cuts.insert(1, t_f)
+        for ta, tb in zip(cuts, cuts[1:], strict=False):
+            stack = [(ta, tb, gap(seg, ta), gap(seg, tb))]
+            while stack:
+                ta_, tb_, ga, gb = stack.pop()
+                node = ga if ga < gb else gb
+                if node < best:
+                    best, best_t = node, (ta_ if ga < gb else tb_)
+                if node <= required:
+                    if not thorough:
+                        return best, best_t
+                    continue
+                width = tb_ - ta_
+                bound = dn(node - up(curvature * up(width * width)))
+                budget -= 1
+                if bound > required or width < _MIN_FRONT_WIDTH or budget <= 0:
+                    if bound < best and (bound <= required):
+                        best, best_t = bound, 0.5 * (ta_ + tb_)
+                    continue
+                mid = 0.5 * (ta_ + tb_)
+                gm = gap(seg, mid)
+                stack.append((ta_, mid, ga, gm))
+                stack.append((mid, tb_, gm, gb))
+    return best, best_t
+
+
+# ----------------------------------------------------------------------------------------
+# PSS and PSA.
+
+
+def _stop_check(
+    prep: _Prepared, s1: float, v1: float, a1: float, t1: float, prefix: list[Segment], explain: bool
+) -> ManeuverCheck:
+    cfg = prep.config
+    witnesses: list[Witness] = []
+    margin = INF
+    nearest: _ZoneBound | None = None
+    feasible = True
+    for z in prep.zones:
+        if z.exit <= s1:
+            continue
+        if z.enter <= s1:
+            feasible = False
+            witnesses.append(Witness("stop", "inside_zone", t1, -INF, cfg.sg_d, z.index, z.lane, None))
+            margin = -INF
+        elif nearest is None or z.enter < nearest.enter:
+            nearest = z
+    if feasible and nearest is not None:
+        margin = dn(dn(nearest.enter - s1) - stopping_distance(v1, a1, cfg))
+        if not margin > cfg.sg_d:
+            feasible = False
+            witnesses.append(Witness("stop", "zone_ahead", t1, margin, cfg.sg_d, nearest.index, nearest.lane))
+    if not feasible and not explain:
+        return ManeuverCheck(False, margin, (), None, tuple(witnesses))
+    front_gap = None
+    if prep.front is not None:
+        segs = prefix + _maneuver(v1, a1, ((-cfg.j_emg, INF),), cfg, t1, s1)
+        front_gap, t_min = _front_gap(segs, prep.front, cfg, cfg.sg_d, explain)
+        if not front_gap > cfg.sg_d:
+            feasible = False
+            witnesses.append(Witness("stop", "front", t_min, front_gap, cfg.sg_d, vehicle="front vehicle"))
+    return ManeuverCheck(feasible, margin, (), front_gap, tuple(witnesses))
+
+
+def _leave_check(
+    prep: _Prepared, s1: float, v1: float, a1: float, t1: float, prefix: list[Segment], explain: bool
+) -> ManeuverCheck:
+    cfg = prep.config
+    witnesses: list[Witness] = []
+    headways: list[tuple[int, float]] = []
+    feasible = True
+    margin = INF
+    t_last = t1
+    remaining = [z for z in prep.zones if z.exit > s1]
+    if remaining:
+        leave = _maneuver(v1, a1, ((cfg.j_emg, INF),), cfg, t1, s1)
+        for z in remaining:
+            t_clear = _time_to_reach(leave, z.exit)
+            headway = dn(z.t_arr - t_clear)
+            headways.append((z.index, headway))
+            margin = min(margin, headway)
+            if t_clear > t_last:
+                t_last = t_clear
+            if not headway > cfg.sg_t:
+                feasible = False
+                witnesses.append(Witness("leave", "headway", t_clear, headway, cfg.sg_t, z.index, z.lane, z.vehicle))
+                if not explain:
+                    return ManeuverCheck(False, margin, tuple(headways), None, tuple(witnesses))
+    front_gap = None
+    if prep.front is not None:
+        if t_last == INF:
+            feasible = False
+        else:
+            # One constant jerk per decision step: +j_emg for whole steps until the step in
+            # which the last zone is cleared ends, then -j_emg to standstill (DESIGN.md).
+            n_steps = math.ceil(up(up(t_last - t1) / cfg.dt)) if t_last > t1 else 0
+            plan = ((cfg.j_emg, n_steps * cfg.dt), (-cfg.j_emg, INF)) if n_steps else ((-cfg.j_emg, INF),)
+            segs = prefix + _maneuver(v1, a1, plan, cfg, t1, s1)
+            front_gap, t_min = _front_gap(segs, prep.front, cfg, cfg.sg_d, explain)
+            if not front_gap > cfg.sg_d:
+                feasible = False
+                witnesses.append(Witness("leave", "front", t_min, front_gap, cfg.sg_d, vehicle="front vehicle"))
+    return ManeuverCheck(feasible, margin, tuple(headways), front_gap, tuple(witnesses))
+
+
+def _evaluate(prep: _Prepared, jerk: float | None, explain: bool) -> Verdict:
+    """PSA of ``jerk`` (``None``: PSS of the current state)."""
+    cfg = prep.config
+    ego = prep.ego
+    step_witnesses: list[Witness] = []
+    if jerk is None:
+        s1, v1, a1, t1 = 0.0, ego.v, ego.a, 0.0
+        prefix: list[Segment] = []
+    else:
+        prefix = []
+        s1, v1, a1 = run(ego.v, ego.a, jerk, cfg.dt, cfg, prefix)
+        t1 = cfg.dt
+        # Zones the ego leaves during the step: PSS at dt no longer sees them.
+        for z in prep.zones:
+            if z.exit <= s1:
+                t_out = min(_time_to_reach(prefix, z.exit), cfg.dt)
+                headway = dn(z.t_arr - t_out)
+                if not headway > cfg.sg_t:
+                    step_witnesses.append(Witness("step", "headway", t_out, headway, cfg.sg_t, z.index, z.lane, z.vehicle))
+        if step_witnesses and not explain:
+            empty = ManeuverCheck(False, -INF)
+            return Verdict(False, jerk, None, empty, empty, tuple(step_witnesses))
+    stop = _stop_check(prep, s1, v1, a1, t1, prefix, explain)
+    if stop.feasible and not explain and not step_witnesses:
+        return Verdict(True, jerk, "stop", stop, ManeuverCheck(False, INF), ())
+    leave = _leave_check(prep, s1, v1, a1, t1, prefix, explain)
+    held = "stop" if stop.feasible else ("leave" if leave.feasible else None)
+    safe = held is not None and not step_witnesses
+    return Verdict(safe, jerk, held if safe else None, stop, leave, tuple(step_witnesses))
+
+
+def _jerk(value: object, name: str = "jerk") -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ShieldInputError(name, f"expected a finite real jerk, got {value!r}")
+    return float(value)
+
+
+# ----------------------------------------------------------------------------------------
+# Public API.
+
+
+def check(scene: Scene, jerk: float, config: Config | None = None) -> Verdict:
+    """The full verdict on one jerk [m/s^3]: PSA, the maneuver that held, margins, witnesses."""
+    cfg = DEFAULT_CONFIG if config is None else config
+    j = _jerk(jerk)
+    return _evaluate(_prepare(scene, cfg), j, explain=True)
+
+
+def explain_state(scene: Scene, config: Config | None = None) -> Verdict:
+    """The full PSS verdict of the current state (``jerk`` is ``None``)."""
+    cfg = DEFAULT_CONFIG if config is None else config
+    return _evaluate(_prepare(scene, cfg), None, explain=True)
+
+
+def is_safe_state(scene: Scene, config: Config | None = None) -> bool:
+    """PSS: the emergency stop or leave is feasible (front-safe) from the current state."""
+    cfg = DEFAULT_CONFIG if config is None else config
+    return _evaluate(_prepare(scene, cfg), None, explain=False).safe
+
+
+def safe_actions(scene: Scene, config: Config | None = None) -> tuple[float, ...]:
+    """The proactively safe actions (PSA) among ``config.actions``, in order."""
+    cfg = DEFAULT_CONFIG if config is None else config
+    prep = _prepare(scene, cfg)
+    return tuple(j for j in cfg.actions if _evaluate(prep, j, explain=False).safe)
+
+
+def safe_action_mask(scene: Scene, config: Config | None = None) -> tuple[bool, ...]:
+    """PSA of each of ``config.actions``, in order."""
+    cfg = DEFAULT_CONFIG if config is None else config
+    prep = _prepare(scene, cfg)
+    return tuple(_evaluate(prep, j, explain=False).safe for j in cfg.actions)
+
+
+def emergency_candidates(config: Config) -> tuple[float, ...]:
+    """The emergency jerks in search order: multiples of 0.01 m/s^3 in ``[-j_emg, j_emg]`` by
+    increasing magnitude (the negative first on ties), then ``-j_emg`` and ``+j_emg``."""
+    n = int(math.floor(config.j_emg / EMERGENCY_GRID + 1e-9))
+    out: list[float] = [0.0]
+    for i in range(1, n + 1):
+        x = round(i * EMERGENCY_GRID, 10)
+        if x > config.j_emg:
+            break
+        out.extend((-x, x))
+    if out[-1] != config.j_emg:
+        out.extend((-config.j_emg, config.j_emg))
+    return tuple(out)
+
+
+def emergency_action(scene: Scene, config: Config | None = None) -> EmergencyAction:
+    """The PSA jerk of smallest magnitude on the 0.01 m/s^3 grid of ``[-j_emg, j_emg]``
+    (ties: the negative), ``verified=True``. The PSA set need not be an interval, so every
+    candidate is checked in order of magnitude.
+
+    When none is PSA: brake at ``-j_emg`` (``verified=False``), except when the emergency stop
+    can no longer end short of the next zone not yet cleared (ignoring ``sg_d``), no
+    worst-case vehicle is in that zone now, and the front gap under the leave maneuver stays
+    positive: then commit to leaving at ``+j_emg`` (still ``verified=False``).
+    """
+    cfg = DEFAULT_CONFIG if config is None else config
+    prep = _prepare(scene, cfg)
+    for j in emergency_candidates(cfg):
+        if _evaluate(prep, j, explain=False).safe:
+            return EmergencyAction(j, True, "PSA")
+    return _fallback(prep)
+
+
+def _fallback(prep: _Prepared) -> EmergencyAction:
+    cfg = prep.config
+    ego = prep.ego
+    ahead = [z for z in prep.zones]
+    if ahead:
+        nxt = min(ahead, key=lambda z: z.enter)
+        cannot_stop = nxt.enter <= 0.0 or stopping_distance(ego.v, ego.a, cfg) >= nxt.enter
+        zone_free = nxt.t_arr > 0.0
+        if cannot_stop and zone_free:
+            leave = _leave_check(
+                _Prepared(cfg, ego, prep.zones, prep.front), 0.0, ego.v, ego.a, 0.0, [], True
+            )
+            front_ok = leave.front_gap is None or leave.front_gap > 0.0
+            if front_ok and all(math.isfinite(h) for _, h in leave.headways):
+                return EmergencyAction(cfg.j_emg, False, "no PSA jerk: committed to leaving the zone")
+    return EmergencyAction(-cfg.j_emg, False, "no PSA jerk: braking")
