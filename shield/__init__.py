@@ -39,7 +39,15 @@ try:  # the verifier is imported last: it builds on everything above
         safe_actions,
     )
 
-    __all__ += ["EmergencyAction", "Verdict", "Witness", "check", "emergency_action", "is_safe_state", "safe_actions"]
+    __all__ += [
+        "EmergencyAction",
+        "Verdict",
+        "Witness",
+        "check",
+        "emergency_action",
+        "is_safe_state",
+        "safe_actions",
+    ]
 except ModuleNotFoundError as exc:  # pragma: no cover - only while the verifier is being written
     if exc.name != f"{__name__}.verifier":
         raise

@@ -118,19 +118,25 @@ def run(
         # Standing: a = 0 while the jerk does not push forward.
         if v <= 0.0 and a <= 0.0 and jerk <= 0.0:
             if segments is not None:
-                segments.append(Segment(t_start + t, t_start + duration, s, 0.0, 0.0, 0.0, 0.0, 0.0))
+                segments.append(
+                    Segment(t_start + t, t_start + duration, s, 0.0, 0.0, 0.0, 0.0, 0.0)
+                )
             return s, 0.0, 0.0
         # Pinned at v_max: v held, the acceleration state follows the jerk.
         if v >= v_max and (a > 0.0 or (a == 0.0 and jerk > 0.0)):
             if jerk > 0.0:
-                tau, rate, target = ((a_max - a) / jerk, jerk, a_max) if a < a_max else (INF, 0.0, a)
+                tau, rate, target = (
+                    ((a_max - a) / jerk, jerk, a_max) if a < a_max else (INF, 0.0, a)
+                )
             elif jerk < 0.0:
                 tau, rate, target = a / -jerk, jerk, 0.0
             else:
                 tau, rate, target = INF, 0.0, a
             step = tau if tau < rem else rem
             if segments is not None:
-                segments.append(Segment(t_start + t, t_start + t + step, s, v_max, 0.0, 0.0, a, rate))
+                segments.append(
+                    Segment(t_start + t, t_start + t + step, s, v_max, 0.0, 0.0, a, rate)
+                )
             s += v_max * step
             t += step
             v = v_max

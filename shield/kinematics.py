@@ -14,19 +14,22 @@ import math
 
 from .types import Config
 
-_INF = math.inf
-_next = math.nextafter
+UP = math.inf
+DOWN = -math.inf
+# ``_nx(x, UP)`` is the next float above a rounded result ``x``: an upper bound of the exact
+# value. Called directly (not through a helper) because it sits on the shield's hot path.
+_nx = math.nextafter
 _sqrt = math.sqrt
 
 
 def up(x: float) -> float:
     """The next float above ``x``: an upper bound of any real that rounds to ``x``."""
-    return _next(x, _INF)
+    return _nx(x, UP)
 
 
 def dn(x: float) -> float:
     """The next float below ``x``: a lower bound of any real that rounds to ``x``."""
-    return _next(x, -_INF)
+    return _nx(x, DOWN)
 
 
 def perception_box(
@@ -34,10 +37,10 @@ def perception_box(
 ) -> tuple[float, float, float, float]:
     """The k-sigma box ``(d_lo, d_hi, v_lo, v_hi)`` [m, m, m/s, m/s] of a measurement,
     rounded outward; ``v_lo`` is clipped at 0 (vehicles on a lane do not reverse)."""
-    kd = up(k * sigma_d)
-    kv = up(k * sigma_v)
-    v_lo = dn(v - kv)
-    return dn(d - kd), up(d + kd), (v_lo if v_lo > 0.0 else 0.0), up(v + kv)
+    kd = _nx(k * sigma_d, UP)
+    kv = _nx(k * sigma_v, UP)
+    v_lo = _nx(v - kv, DOWN)
+    return _nx(d - kd, DOWN), _nx(d + kd, UP), (v_lo if v_lo > 0.0 else 0.0), _nx(v + kv, UP)
 
 
 def earliest_arrival(d_lo: float, v_hi: float, v_cap: float, a_other: float) -> float:
@@ -51,13 +54,17 @@ def earliest_arrival(d_lo: float, v_hi: float, v_cap: float, a_other: float) -> 
     if d_lo <= 0.0:
         return 0.0
     if v_hi >= v_cap:
-        return dn(d_lo / v_cap)
+        return _nx(d_lo / v_cap, DOWN)
     dv = v_cap - v_hi
-    d_cap = up(up(up(dv) * up(v_cap + v_hi)) / dn(2.0 * a_other))  # distance to reach the cap
+    d_cap = _nx(_nx(_nx(dv, UP) * _nx(v_cap + v_hi, UP), UP) / (2.0 * a_other), UP)  # distance to the cap
     if d_lo > d_cap:
-        return dn(dn(d_lo / v_cap) + dn(dn(dn(dv) * dn(dv)) / up(up(2.0 * a_other) * v_cap)))
-    root = up(_sqrt(up(up(v_hi * v_hi) + up(up(2.0 * a_other) * d_lo))))
-    return dn(dn(2.0 * d_lo) / up(up(v_hi + root)))
+        return _nx(
+            _nx(d_lo / v_cap, DOWN)
+            + _nx(_nx(_nx(dv, DOWN) * _nx(dv, DOWN), DOWN) / _nx(2.0 * a_other * v_cap, UP), DOWN),
+            DOWN,
+        )
+    root = _nx(_sqrt(_nx(_nx(v_hi * v_hi, UP) + _nx(2.0 * a_other * d_lo, UP), UP)), UP)
+    return _nx(2.0 * d_lo / _nx(_nx(v_hi + root, UP), UP), DOWN)
 
 
 def ghost_arrival(visible_until: float, lane_v_max: float) -> float:
@@ -65,7 +72,7 @@ def ghost_arrival(visible_until: float, lane_v_max: float) -> float:
     the lane's ``v_max`` [m/s] (H1); 0 when the ghost is already at the zone."""
     if visible_until <= 0.0:
         return 0.0
-    return dn(visible_until / lane_v_max)
+    return _nx(visible_until / lane_v_max, DOWN)
 
 
 def has_left_zone(d_hi: float, length_on_lane: float | None, length: float | None) -> bool:
@@ -74,7 +81,7 @@ def has_left_zone(d_hi: float, length_on_lane: float | None, length: float | Non
     length)``. Unknown lengths: never (the caller removes tracks that have left)."""
     if length_on_lane is None or length is None:
         return False
-    return d_hi < -up(length_on_lane + length)
+    return d_hi < -_nx(length_on_lane + length, UP)
 
 
 def front_position(gap_lo: float, v_lo: float, b_max: float, t: float) -> float:
@@ -84,10 +91,10 @@ def front_position(gap_lo: float, v_lo: float, b_max: float, t: float) -> float:
     ``gap + v t - b t^2/2`` is a lower bound at every ``t`` (past the stop it bends back), the
     standstill form ``gap + v^2 / (2 b)`` is used only once the stop is certain.
     """
-    t_stop_hi = up(v_lo / b_max)
+    t_stop_hi = _nx(v_lo / b_max, UP)
     if t >= t_stop_hi:
-        return dn(gap_lo + dn(dn(v_lo * v_lo) / up(2.0 * b_max)))
-    return dn(gap_lo + dn(dn(v_lo * t) - up(up(0.5 * b_max) * up(t * t))))
+        return _nx(gap_lo + _nx(_nx(v_lo * v_lo, DOWN) / (2.0 * b_max), DOWN), DOWN)
+    return _nx(gap_lo + _nx(_nx(v_lo * t, DOWN) - _nx(0.5 * b_max * _nx(t * t, UP), UP), DOWN), DOWN)
 
 
 def _ramp_stop_distance(v: float, a: float, config: Config) -> float:
@@ -104,24 +111,28 @@ def _ramp_stop_distance(v: float, a: float, config: Config) -> float:
     A = config.a_min
     if v <= 0.0:
         return 0.0
-    d_hi = up(a - A)
-    d_lo = dn(a - A)
+    d_hi = _nx(a - A, UP)
+    d_lo = _nx(a - A, DOWN)
     if d_lo < 0.0:
         d_lo = 0.0
-    s_hi = up(-(a + A))  # = |a| + |A| >= 0
-    s_lo = dn(-(a + A))
-    v1_hi = up(v - dn(dn(d_lo * s_lo) / up(2.0 * J)))
-    v1_lo = dn(v - up(up(d_hi * s_hi) / dn(2.0 * J)))
+    s_hi = _nx(-(a + A), UP)  # = |a| + |A| >= 0
+    s_lo = _nx(-(a + A), DOWN)
+    v1_hi = _nx(v - _nx(_nx(d_lo * s_lo, DOWN) / (2.0 * J), DOWN), UP)
+    v1_lo = _nx(v - _nx(_nx(d_hi * s_hi, UP) / (2.0 * J), UP), DOWN)
     best = 0.0
     if v1_hi > 0.0:  # the car may still move when a_min is reached
         vv = v1_hi if v1_hi > 0.0 else 0.0
-        w = up(-a - 2.0 * A)
-        ramp = up(up(d_hi / J) * up(vv + up(up(d_hi * w) / dn(6.0 * J))))
-        hold = up(up(vv * vv) / dn(-2.0 * A))
-        best = up(ramp + hold)
+        w = _nx(-a - 2.0 * A, UP)
+        ramp = _nx(_nx(d_hi / J, UP) * _nx(vv + _nx(_nx(d_hi * w, UP) / _nx(6.0 * J, DOWN), UP), UP), UP)
+        hold = _nx(_nx(vv * vv, UP) / (-2.0 * A), UP)
+        best = _nx(ramp + hold, UP)
     if v1_lo <= 0.0:  # the car may stop during the ramp
-        r = up(_sqrt(up(up(a * a) + up(up(2.0 * J) * v))))
-        stop = up(up(up(up(a + r) * up(a + r)) * up(2.0 * r - a)) / dn(dn(6.0 * J) * J))
+        r = _nx(_sqrt(_nx(_nx(a * a, UP) + _nx((2.0 * J) * v, UP), UP)), UP)
+        stop = _nx(
+            _nx(_nx(_nx(a + r, UP) * _nx(a + r, UP), UP) * _nx(2.0 * r - a, UP), UP)
+            / _nx(_nx(6.0 * J, DOWN) * J, DOWN),
+            UP,
+        )
         if stop > best:
             best = stop
     return best
@@ -143,18 +154,31 @@ def stopping_distance(v: float, a: float, config: Config) -> float:
     if a <= 0.0:
         return _ramp_stop_distance(v, a, config)
     v_max = config.v_max
-    peak_lo = dn(v + dn(dn(a * a) / up(2.0 * J)))
+    peak_lo = _nx(v + _nx(_nx(a * a, DOWN) / (2.0 * J), DOWN), DOWN)
     if peak_lo > v_max:  # certainly pinned by the limiter
-        disc_lo = dn(dn(a * a) - up(up(2.0 * J) * up(v_max - v)))
-        disc_hi = up(up(a * a) - dn(dn(2.0 * J) * dn(v_max - v)))
-        a1_lo = dn(_sqrt(disc_lo)) if disc_lo > 0.0 else 0.0
-        a1_hi = up(_sqrt(disc_hi)) if disc_hi > 0.0 else 0.0
+        disc_lo = _nx(_nx(a * a, DOWN) - _nx((2.0 * J) * _nx(v_max - v, UP), UP), DOWN)
+        disc_hi = _nx(_nx(a * a, UP) - _nx((2.0 * J) * _nx(v_max - v, DOWN), DOWN), UP)
+        a1_lo = _nx(_sqrt(disc_lo), DOWN) if disc_lo > 0.0 else 0.0
+        a1_hi = _nx(_sqrt(disc_hi), UP) if disc_hi > 0.0 else 0.0
         if a1_hi > a:
             a1_hi = a
-        da = up(a - a1_lo)
-        rise = up(up(up(v * da) + up(up(up(da * da) * up(2.0 * a + a1_hi)) / dn(6.0 * J))) / J)
-        pinned = up(up(v_max * a1_hi) / J)
-        return up(up(rise + pinned) + _ramp_stop_distance(v_max, 0.0, config))
-    peak_hi = up(v + up(up(a * a) / dn(2.0 * J)))  # uncapped: bounds the capped motion too
-    rise = up(up(up(v * a) / J) + up(up(up(a * a) * a) / dn(dn(3.0 * J) * J)))
-    return up(rise + _ramp_stop_distance(peak_hi, 0.0, config))
+        da = _nx(a - a1_lo, UP)
+        rise = _nx(
+            _nx(
+                _nx(v * da, UP)
+                + _nx(_nx(_nx(da * da, UP) * _nx(2.0 * a + a1_hi, UP), UP) / _nx(6.0 * J, DOWN), UP),
+                UP,
+            )
+            / J,
+            UP,
+        )
+        pinned = _nx(_nx(v_max * a1_hi, UP) / J, UP)
+        return _nx(_nx(rise + pinned, UP) + _ramp_stop_distance(v_max, 0.0, config), UP)
+    # Uncapped: a bound of the capped motion too.
+    peak_hi = _nx(v + _nx(_nx(a * a, UP) / (2.0 * J), UP), UP)
+    rise = _nx(
+        _nx(_nx(v * a, UP) / J, UP)
+        + _nx(_nx(_nx(a * a, UP) * a, UP) / _nx(_nx(3.0 * J, DOWN) * J, DOWN), UP),
+        UP,
+    )
+    return _nx(rise + _ramp_stop_distance(peak_hi, 0.0, config), UP)

@@ -165,7 +165,9 @@ class Lane:
         tracks = tuple(self.tracks)
         for i, t in enumerate(tracks):
             if not isinstance(t, Track):
-                raise ShieldInputError(f"lane.tracks[{i}]", f"expected Track, got {type(t).__name__}")
+                raise ShieldInputError(
+                    f"lane.tracks[{i}]", f"expected Track, got {type(t).__name__}"
+                )
         _set(self, "tracks", tracks)
 
 
@@ -192,7 +194,9 @@ def _tuple_of(value: Any, kind: type, name: str) -> tuple[Any, ...]:
     items = tuple(value)
     for i, x in enumerate(items):
         if not isinstance(x, kind):
-            raise ShieldInputError(f"{name}[{i}]", f"expected {kind.__name__}, got {type(x).__name__}")
+            raise ShieldInputError(
+                f"{name}[{i}]", f"expected {kind.__name__}, got {type(x).__name__}"
+            )
     return items
 
 
@@ -212,7 +216,9 @@ class Scene:
         zones = _tuple_of(self.zones, Zone, "zones")
         lanes = _tuple_of(self.lanes, Lane, "lanes")
         if self.front is not None and not isinstance(self.front, FrontVehicle):
-            raise ShieldInputError("front", f"expected FrontVehicle or None, got {type(self.front).__name__}")
+            raise ShieldInputError(
+                "front", f"expected FrontVehicle or None, got {type(self.front).__name__}"
+            )
         ids: dict[LaneId, int] = {}
         for i, lane in enumerate(lanes):
             if lane.id in ids:
@@ -254,7 +260,12 @@ class Scene:
         return {
             "ego": {"v": self.ego.v, "a": self.ego.a},
             "zones": [
-                {"enter": z.enter, "exit": z.exit, "lane": z.lane, "length_on_lane": z.length_on_lane}
+                {
+                    "enter": z.enter,
+                    "exit": z.exit,
+                    "lane": z.lane,
+                    "length_on_lane": z.length_on_lane,
+                }
                 for z in self.zones
             ],
             "lanes": [
@@ -298,7 +309,12 @@ class Scene:
         for i, z in enumerate(seq(data.get("zones", []), "zones")):
             w = f"zones[{i}]"
             zones.append(
-                Zone(need(z, "enter", w), need(z, "exit", w), need(z, "lane", w), z.get("length_on_lane"))
+                Zone(
+                    need(z, "enter", w),
+                    need(z, "exit", w),
+                    need(z, "lane", w),
+                    z.get("length_on_lane"),
+                )
             )
         lanes = []
         for i, ln in enumerate(seq(data.get("lanes", []), "lanes")):
@@ -315,18 +331,26 @@ class Scene:
                         t.get("sigma_d", 0.0),
                         t.get("sigma_v", 0.0),
                         t.get("length"),
-                        None if b is None else tuple(seq(b, f"{tw}.bounds")),  # type: ignore[arg-type]
+                        None if b is None else tuple(seq(b, f"{tw}.bounds")),
                     )
                 )
             lanes.append(
-                Lane(need(ln, "id", w), need(ln, "v_max", w), math.inf if vis is None else vis, tuple(tracks))
+                Lane(
+                    need(ln, "id", w),
+                    need(ln, "v_max", w),
+                    math.inf if vis is None else vis,
+                    tuple(tracks),
+                )
             )
         f = data.get("front")
         front = (
             None
             if f is None
             else FrontVehicle(
-                need(f, "gap", "front"), need(f, "v", "front"), f.get("sigma_d", 0.0), f.get("sigma_v", 0.0)
+                need(f, "gap", "front"),
+                need(f, "v", "front"),
+                f.get("sigma_d", 0.0),
+                f.get("sigma_v", 0.0),
             )
         )
         return cls(ego, tuple(zones), tuple(lanes), front)
@@ -406,7 +430,9 @@ def validate_scene(scene: Any, config: Config) -> None:
     if ego.v > config.v_max:
         raise ShieldInputError("ego.v", f"{ego.v} exceeds config.v_max = {config.v_max}")
     if not config.a_min <= ego.a <= config.a_max:
-        raise ShieldInputError("ego.a", f"{ego.a} outside [a_min, a_max] = [{config.a_min}, {config.a_max}]")
+        raise ShieldInputError(
+            "ego.a", f"{ego.a} outside [a_min, a_max] = [{config.a_min}, {config.a_max}]"
+        )
     k = config.k
     for i, lane in enumerate(scene.lanes):
         for m, t in enumerate(lane.tracks):

@@ -79,7 +79,10 @@ class Witness:
         """A human-readable sentence built from the witness."""
         who = f"{self.vehicle} on lane {self.lane!r}" if self.lane is not None else self.vehicle
         if self.cause == "inside_zone":
-            return f"{self.maneuver}: the ego is inside zone {self.zone} at {self.time:.2f} s and cannot stop there"
+            return (
+                f"{self.maneuver}: the ego is inside zone {self.zone} at {self.time:.2f} s "
+                "and cannot stop there"
+            )
         if self.cause == "zone_ahead":
             return (
                 f"{self.maneuver}: the emergency stop ends {self.value:.3f} m before zone {self.zone} "
@@ -314,12 +317,18 @@ def _solve_monotone(seg: Segment, goal: float) -> float:
             break
         v = seg.speed(t)
         nt = t - f / v if v > 0.0 else 0.5 * (lo + hi)
+        if abs(nt - t) <= 1e-14 * (1.0 + t):
+            return hi if f >= 0.0 else nt  # converged; the caller certifies the bound
         t = nt if lo < nt < hi else 0.5 * (lo + hi)
     return hi
 
 
 def _front_gap(
-    segments: list[Segment], front: tuple[float, float], config: Config, required: float, thorough: bool
+    segments: list[Segment],
+    front: tuple[float, float],
+    config: Config,
+    required: float,
+    thorough: bool,
 ) -> tuple[float, float]:
     """Lower bound [m] on the smallest gap to the worst-case front vehicle over the whole
     trajectory ``segments`` (which ends standing), and the time [s] of the smallest node.
@@ -333,7 +342,9 @@ def _front_gap(
     def gap(seg: Segment, t: float) -> float:
         return dn(front_position(gap_lo, v_lo, b, t) - up(seg.position(t) + POSITION_SLACK))
 
-    moving = [s for s in segments if s.t1 > s.t0 and not (s.v0 == 0.0 and s.a0 == 0.0 and s.j == 0.0)]
+    moving = [
+        s for s in segments if s.t1 > s.t0 and not (s.v0 == 0.0 and s.a0 == 0.0 and s.j == 0.0)
+    ]
     if not moving:
         seg0 = segments[0]
         return gap(seg0, seg0.t0), seg0.t0
@@ -380,7 +391,13 @@ def _front_gap(
 
 
 def _stop_check(
-    prep: _Prepared, s1: float, v1: float, a1: float, t1: float, prefix: list[Segment], explain: bool
+    prep: _Prepared,
+    s1: float,
+    v1: float,
+    a1: float,
+    t1: float,
+    prefix: list[Segment],
+    explain: bool,
 ) -> ManeuverCheck:
     cfg = prep.config
     witnesses: list[Witness] = []
@@ -392,29 +409,47 @@ def _stop_check(
             continue
         if z.enter <= s1:
             feasible = False
-            witnesses.append(Witness("stop", "inside_zone", t1, -INF, cfg.sg_d, z.index, z.lane, None))
+            witnesses.append(
+                Witness("stop", "inside_zone", t1, -INF, cfg.sg_d, z.index, z.lane, None)
+            )
             margin = -INF
         elif nearest is None or z.enter < nearest.enter:
             nearest = z
+    d_stop = stopping_distance(v1, a1, cfg)
     if feasible and nearest is not None:
-        margin = dn(dn(nearest.enter - s1) - stopping_distance(v1, a1, cfg))
+        margin = dn(dn(nearest.enter - s1) - d_stop)
         if not margin > cfg.sg_d:
             feasible = False
-            witnesses.append(Witness("stop", "zone_ahead", t1, margin, cfg.sg_d, nearest.index, nearest.lane))
+            witnesses.append(
+                Witness("stop", "zone_ahead", t1, margin, cfg.sg_d, nearest.index, nearest.lane)
+            )
     if not feasible and not explain:
         return ManeuverCheck(False, margin, (), None, tuple(witnesses))
     front_gap = None
     if prep.front is not None:
+        # The front vehicle never goes back and the ego never passes its stopping point: when
+        # that bound already holds, the gap holds at every instant.
+        quick = dn(prep.front[0] - up(up(s1 + d_stop) + POSITION_SLACK))
+        if not explain and quick > cfg.sg_d:
+            return ManeuverCheck(feasible, margin, (), quick, tuple(witnesses))
         segs = prefix + _maneuver(v1, a1, ((-cfg.j_emg, INF),), cfg, t1, s1)
         front_gap, t_min = _front_gap(segs, prep.front, cfg, cfg.sg_d, explain)
         if not front_gap > cfg.sg_d:
             feasible = False
-            witnesses.append(Witness("stop", "front", t_min, front_gap, cfg.sg_d, vehicle="front vehicle"))
+            witnesses.append(
+                Witness("stop", "front", t_min, front_gap, cfg.sg_d, vehicle="front vehicle")
+            )
     return ManeuverCheck(feasible, margin, (), front_gap, tuple(witnesses))
 
 
 def _leave_check(
-    prep: _Prepared, s1: float, v1: float, a1: float, t1: float, prefix: list[Segment], explain: bool
+    prep: _Prepared,
+    s1: float,
+    v1: float,
+    a1: float,
+    t1: float,
+    prefix: list[Segment],
+    explain: bool,
 ) -> ManeuverCheck:
     cfg = prep.config
     witnesses: list[Witness] = []
@@ -434,7 +469,11 @@ def _leave_check(
                 t_last = t_clear
             if not headway > cfg.sg_t:
                 feasible = False
-                witnesses.append(Witness("leave", "headway", t_clear, headway, cfg.sg_t, z.index, z.lane, z.vehicle))
+                witnesses.append(
+                    Witness(
+                        "leave", "headway", t_clear, headway, cfg.sg_t, z.index, z.lane, z.vehicle
+                    )
+                )
                 if not explain:
                     return ManeuverCheck(False, margin, tuple(headways), None, tuple(witnesses))
     front_gap = None
@@ -445,12 +484,18 @@ def _leave_check(
             # One constant jerk per decision step: +j_emg for whole steps until the step in
             # which the last zone is cleared ends, then -j_emg to standstill (DESIGN.md).
             n_steps = math.ceil(up(up(t_last - t1) / cfg.dt)) if t_last > t1 else 0
-            plan = ((cfg.j_emg, n_steps * cfg.dt), (-cfg.j_emg, INF)) if n_steps else ((-cfg.j_emg, INF),)
+            plan = (
+                ((cfg.j_emg, n_steps * cfg.dt), (-cfg.j_emg, INF))
+                if n_steps
+                else ((-cfg.j_emg, INF),)
+            )
             segs = prefix + _maneuver(v1, a1, plan, cfg, t1, s1)
             front_gap, t_min = _front_gap(segs, prep.front, cfg, cfg.sg_d, explain)
             if not front_gap > cfg.sg_d:
                 feasible = False
-                witnesses.append(Witness("leave", "front", t_min, front_gap, cfg.sg_d, vehicle="front vehicle"))
+                witnesses.append(
+                    Witness("leave", "front", t_min, front_gap, cfg.sg_d, vehicle="front vehicle")
+                )
     return ManeuverCheck(feasible, margin, tuple(headways), front_gap, tuple(witnesses))
 
 
@@ -472,7 +517,11 @@ def _evaluate(prep: _Prepared, jerk: float | None, explain: bool) -> Verdict:
                 t_out = min(_time_to_reach(prefix, z.exit), cfg.dt)
                 headway = dn(z.t_arr - t_out)
                 if not headway > cfg.sg_t:
-                    step_witnesses.append(Witness("step", "headway", t_out, headway, cfg.sg_t, z.index, z.lane, z.vehicle))
+                    step_witnesses.append(
+                        Witness(
+                            "step", "headway", t_out, headway, cfg.sg_t, z.index, z.lane, z.vehicle
+                        )
+                    )
         if step_witnesses and not explain:
             empty = ManeuverCheck(False, -INF)
             return Verdict(False, jerk, None, empty, empty, tuple(step_witnesses))
@@ -575,5 +624,7 @@ def _fallback(prep: _Prepared) -> EmergencyAction:
             )
             front_ok = leave.front_gap is None or leave.front_gap > 0.0
             if front_ok and all(math.isfinite(h) for _, h in leave.headways):
-                return EmergencyAction(cfg.j_emg, False, "no PSA jerk: committed to leaving the zone")
+                return EmergencyAction(
+                    cfg.j_emg, False, "no PSA jerk: committed to leaving the zone"
+                )
     return EmergencyAction(-cfg.j_emg, False, "no PSA jerk: braking")
