@@ -84,14 +84,18 @@ class Witness:
                 "and cannot stop there"
             )
         if self.cause == "zone_ahead":
-            return (
-                f"{self.maneuver}: the emergency stop ends {self.value:.3f} m before zone {self.zone} "
-                f"(needs more than {self.required:.3f} m)"
+            where = (
+                f"{self.value:.3f} m before the entry of zone {self.zone}"
+                if self.value >= 0
+                else f"{-self.value:.3f} m past the entry of zone {self.zone}"
             )
+            needs = f"needs more than {self.required:.3f} m before"
+            return f"{self.maneuver}: the emergency stop ends {where} ({needs})"
         if self.cause == "headway":
+            when = f"only {self.value:.3f} s after" if self.value >= 0 else f"{-self.value:.3f} s before"
             return (
-                f"{self.maneuver}: zone {self.zone} is cleared at {self.time:.3f} s but the {who} can "
-                f"arrive {self.value:+.3f} s relative to that (needs more than {self.required:.3f} s)"
+                f"{self.maneuver}: the {who} can reach zone {self.zone} {when} the ego rear leaves it "
+                f"at {self.time:.3f} s (needs more than {self.required:.3f} s after)"
             )
         if self.cause == "front":
             return (
@@ -342,9 +346,7 @@ def _front_gap(
     def gap(seg: Segment, t: float) -> float:
         return dn(front_position(gap_lo, v_lo, b, t) - up(seg.position(t) + POSITION_SLACK))
 
-    moving = [
-        s for s in segments if s.t1 > s.t0 and not (s.v0 == 0.0 and s.a0 == 0.0 and s.j == 0.0)
-    ]
+    moving = [s for s in segments if s.t1 > s.t0 and not (s.v0 == 0.0 and s.a0 == 0.0 and s.j == 0.0)]
     if not moving:
         seg0 = segments[0]
         return gap(seg0, seg0.t0), seg0.t0
@@ -409,9 +411,7 @@ def _stop_check(
             continue
         if z.enter <= s1:
             feasible = False
-            witnesses.append(
-                Witness("stop", "inside_zone", t1, -INF, cfg.sg_d, z.index, z.lane, None)
-            )
+            witnesses.append(Witness("stop", "inside_zone", t1, -INF, cfg.sg_d, z.index, z.lane, None))
             margin = -INF
         elif nearest is None or z.enter < nearest.enter:
             nearest = z
@@ -420,9 +420,7 @@ def _stop_check(
         margin = dn(dn(nearest.enter - s1) - d_stop)
         if not margin > cfg.sg_d:
             feasible = False
-            witnesses.append(
-                Witness("stop", "zone_ahead", t1, margin, cfg.sg_d, nearest.index, nearest.lane)
-            )
+            witnesses.append(Witness("stop", "zone_ahead", t1, margin, cfg.sg_d, nearest.index, nearest.lane))
     if not feasible and not explain:
         return ManeuverCheck(False, margin, (), None, tuple(witnesses))
     front_gap = None
@@ -436,9 +434,7 @@ def _stop_check(
         front_gap, t_min = _front_gap(segs, prep.front, cfg, cfg.sg_d, explain)
         if not front_gap > cfg.sg_d:
             feasible = False
-            witnesses.append(
-                Witness("stop", "front", t_min, front_gap, cfg.sg_d, vehicle="front vehicle")
-            )
+            witnesses.append(Witness("stop", "front", t_min, front_gap, cfg.sg_d, vehicle="front vehicle"))
     return ManeuverCheck(feasible, margin, (), front_gap, tuple(witnesses))
 
 
@@ -470,9 +466,7 @@ def _leave_check(
             if not headway > cfg.sg_t:
                 feasible = False
                 witnesses.append(
-                    Witness(
-                        "leave", "headway", t_clear, headway, cfg.sg_t, z.index, z.lane, z.vehicle
-                    )
+                    Witness("leave", "headway", t_clear, headway, cfg.sg_t, z.index, z.lane, z.vehicle)
                 )
                 if not explain:
                     return ManeuverCheck(False, margin, tuple(headways), None, tuple(witnesses))
@@ -484,11 +478,7 @@ def _leave_check(
             # One constant jerk per decision step: +j_emg for whole steps until the step in
             # which the last zone is cleared ends, then -j_emg to standstill (DESIGN.md).
             n_steps = math.ceil(up(up(t_last - t1) / cfg.dt)) if t_last > t1 else 0
-            plan = (
-                ((cfg.j_emg, n_steps * cfg.dt), (-cfg.j_emg, INF))
-                if n_steps
-                else ((-cfg.j_emg, INF),)
-            )
+            plan = ((cfg.j_emg, n_steps * cfg.dt), (-cfg.j_emg, INF)) if n_steps else ((-cfg.j_emg, INF),)
             segs = prefix + _maneuver(v1, a1, plan, cfg, t1, s1)
             front_gap, t_min = _front_gap(segs, prep.front, cfg, cfg.sg_d, explain)
             if not front_gap > cfg.sg_d:
@@ -518,9 +508,7 @@ def _evaluate(prep: _Prepared, jerk: float | None, explain: bool) -> Verdict:
                 headway = dn(z.t_arr - t_out)
                 if not headway > cfg.sg_t:
                     step_witnesses.append(
-                        Witness(
-                            "step", "headway", t_out, headway, cfg.sg_t, z.index, z.lane, z.vehicle
-                        )
+                        Witness("step", "headway", t_out, headway, cfg.sg_t, z.index, z.lane, z.vehicle)
                     )
         if step_witnesses and not explain:
             empty = ManeuverCheck(False, -INF)
@@ -624,7 +612,5 @@ def _fallback(prep: _Prepared) -> EmergencyAction:
             )
             front_ok = leave.front_gap is None or leave.front_gap > 0.0
             if front_ok and all(math.isfinite(h) for _, h in leave.headways):
-                return EmergencyAction(
-                    cfg.j_emg, False, "no PSA jerk: committed to leaving the zone"
-                )
+                return EmergencyAction(cfg.j_emg, False, "no PSA jerk: committed to leaving the zone")
     return EmergencyAction(-cfg.j_emg, False, "no PSA jerk: braking")
