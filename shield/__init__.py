@@ -10,44 +10,46 @@ from __future__ import annotations
 from .dynamics import Segment, Trajectory, advance_ego, ego_trajectory, step_ego
 from .errors import ShieldInputError
 from .types import DEFAULT_CONFIG, Config, Ego, FrontVehicle, Lane, Scene, Track, Zone
+from .verifier import (
+    EmergencyAction,
+    ManeuverCheck,
+    Verdict,
+    Witness,
+    check,
+    emergency_action,
+    emergency_candidates,
+    explain_state,
+    is_safe_state,
+    safe_action_mask,
+    safe_actions,
+)
+
+__version__ = "0.1.0"
 
 __all__ = [
     "DEFAULT_CONFIG",
     "Config",
     "Ego",
+    "EmergencyAction",
     "FrontVehicle",
     "Lane",
+    "ManeuverCheck",
     "Scene",
     "Segment",
     "ShieldInputError",
     "Track",
     "Trajectory",
+    "Verdict",
+    "Witness",
     "Zone",
     "advance_ego",
+    "check",
     "ego_trajectory",
+    "emergency_action",
+    "emergency_candidates",
+    "explain_state",
+    "is_safe_state",
+    "safe_action_mask",
+    "safe_actions",
     "step_ego",
 ]
-
-try:  # the verifier is imported last: it builds on everything above
-    from .verifier import (  # noqa: F401
-        EmergencyAction,
-        Verdict,
-        Witness,
-        check,
-        emergency_action,
-        is_safe_state,
-        safe_actions,
-    )
-
-    __all__ += [
-        "EmergencyAction",
-        "Verdict",
-        "Witness",
-        "check",
-        "emergency_action",
-        "is_safe_state",
-        "safe_actions",
-    ]
-except ModuleNotFoundError as exc:  # pragma: no cover - only while the verifier is being written
-    if exc.name != f"{__name__}.verifier":
-        raise
