@@ -45,8 +45,9 @@ from .types import DEFAULT_CONFIG, Config, Ego, LaneId, Scene, validate_scene
 
 INF = math.inf
 POSITION_SLACK = 1e-9  # [m] allowance for float error of ego positions along a maneuver
-_MAX_FRONT_NODES = 600  # branch-and-bound budget; exhausting it fails closed
+_MAX_FRONT_NODES = 2000  # branch-and-bound budget; exhausting it fails closed
 _MIN_FRONT_WIDTH = 1e-7  # [s] narrowest interval the branch and bound splits
+FRONT_TOLERANCE = 1e-2  # [m] how close to the true minimum gap ``check`` reports it
 EMERGENCY_GRID = 0.01  # [m/s^3] resolution of the emergency jerk search
 
 
@@ -112,8 +113,10 @@ class ManeuverCheck:
     ``zone_margin``: for the stop, the distance [m] between the stopping point and the next
     zone (``inf`` without one); for the leave, the smallest headway [s] over the zones not yet
     cleared (``inf`` without one). ``headways``: ``(zone index, headway [s])`` per zone not yet
-    cleared (leave only). ``front_gap``: lower bound [m] on the smallest gap to the worst-case
-    front vehicle (``None`` without one, or when not computed). Bounds, not estimates.
+    cleared (leave only). ``front_gap`` [m] (``None`` without a front vehicle, or when not
+    computed): when the gap holds, a certified lower bound on its smallest value (from
+    ``check``: within ``FRONT_TOLERANCE`` of it); when it does not, a gap the worst case
+    actually reaches (the maneuver fails by at least that much). Bounds, not estimates.
     """
 
     feasible: bool
@@ -335,10 +338,12 @@ def _front_gap(
     thorough: bool,
 ) -> tuple[float, float]:
     """Lower bound [m] on the smallest gap to the worst-case front vehicle over the whole
-    trajectory ``segments`` (which ends standing), and the time [s] of the smallest node.
+    trajectory ``segments`` (which ends standing), and the time [s] where it is smallest.
 
-    Early exit: when ``thorough`` is False, stop as soon as the bound exceeds ``required``
-    or a node falls to it (the verdict is then decided)."""
+    Fast mode (``thorough=False``) stops as soon as the verdict ``gap > required`` is
+    decided; the bound it returns is then only as tight as that needed. Thorough mode refines
+    every interval until its bound is within ``FRONT_TOLERANCE`` of its nodes, so the returned
+    bound is within that tolerance of the true minimum. Both decide the same verdict."""
     gap_lo, v_lo = front
     b = config.front_b_max
     curvature = -config.a_min / 8.0  # g'' <= -a_min: interpolation error per width^2
@@ -347,45 +352,48 @@ def _front_gap(
         return dn(front_position(gap_lo, v_lo, b, t) - up(seg.position(t) + POSITION_SLACK))
 
     moving = [s for s in segments if s.t1 > s.t0 and not (s.v0 == 0.0 and s.a0 == 0.0 and s.j == 0.0)]
-    if not moving:
+    if not moving:  # the ego stands throughout: the gap can only grow
         seg0 = segments[0]
         return gap(seg0, seg0.t0), seg0.t0
     last = moving[-1]
     t_end = last.t1
+    if t_end == INF:
+        return -INF, INF  # a maneuver that never stops cannot be checked: fail closed
     # Quick bound: the front vehicle never goes back, the ego never beyond its final position.
     quick = dn(gap_lo - up(last.position(t_end) + POSITION_SLACK))
     if not thorough and quick > required:
         return quick, t_end
     t_f = v_lo / b
-    best, best_t = INF, 0.0
+    lowest, lowest_t = INF, 0.0  # the certified bound and where it is attained
     budget = _MAX_FRONT_NODES
     for seg in moving:
         cuts = [seg.t0, seg.t1]
         if seg.t0 < t_f < seg.t1:
-            cuts.insert(1, t_f)
+            cuts.insert(1, t_f)  # the front vehicle's stop: g'' jumps there
         for ta, tb in zip(cuts, cuts[1:], strict=False):
             stack = [(ta, tb, gap(seg, ta), gap(seg, tb))]
             while stack:
                 ta_, tb_, ga, gb = stack.pop()
-                node = ga if ga < gb else gb
-                if node < best:
-                    best, best_t = node, (ta_ if ga < gb else tb_)
-                if node <= required:
+                node, node_t = (ga, ta_) if ga < gb else (gb, tb_)
+                if node <= required:  # a real gap value at or below the requirement
+                    if node < lowest:
+                        lowest, lowest_t = node, node_t
                     if not thorough:
-                        return best, best_t
+                        return lowest, lowest_t
                     continue
                 width = tb_ - ta_
                 bound = dn(node - up(curvature * up(width * width)))
                 budget -= 1
-                if bound > required or width < _MIN_FRONT_WIDTH or budget <= 0:
-                    if bound < best and (bound <= required):
-                        best, best_t = bound, 0.5 * (ta_ + tb_)
+                decided = bound > required and (not thorough or bound >= node - FRONT_TOLERANCE)
+                if decided or width < _MIN_FRONT_WIDTH or budget <= 0:
+                    if bound < lowest:  # an exhausted interval keeps its (possibly failing) bound
+                        lowest, lowest_t = bound, node_t
                     continue
                 mid = 0.5 * (ta_ + tb_)
                 gm = gap(seg, mid)
                 stack.append((ta_, mid, ga, gm))
                 stack.append((mid, tb_, gm, gb))
-    return best, best_t
+    return lowest, lowest_t
 
 
 # ----------------------------------------------------------------------------------------
