@@ -1,0 +1,125 @@
+"""Deep Sets DQN baseline (paper, section V-B: "a balanced policy by DQN with lambda = 1").
+
+Read top to bottom:
+
+1. ``psi = DeepSetsEncoder(obs)`` (the same encoder as IQN, ``encoder.py``).
+2. ``Q(s, .) = head(psi)``.
+3. Target: ``r + gamma (1 - done) max_a' Q_target(s', a')`` (Mnih et al. 2015: the target
+   network both picks and evaluates a', as IQN's default does, so the two agents differ only in
+   learning a distribution instead of its mean).
+4. Loss: Huber (smooth L1, delta = 1) on the TD error; Adam; gradient-norm clipping.
+5. Acting: epsilon-greedy around ``argmax_a Q``; ``alpha`` is accepted and ignored (risk neutral).
+
+Every hyperparameter is in :class:`DQNConfig` (the shared ones equal IQN's defaults).
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from .encoder import DeepSetsEncoder, obs_to_torch
+
+
+@dataclass(frozen=True)
+class DQNConfig:
+    # reward and return
+    lam: float = 1.0  # interference penalty lambda (paper: 1)
+    gamma: float = 0.99
+    # network
+    hidden: int = 64
+    rho_hidden: int = 128
+    features: int = 64
+    history: str = "element"
+    # optimisation
+    lr: float = 5e-4
+    adam_eps: float = 3.125e-4
+    batch_size: int = 32
+    grad_clip: float = 10.0
+    buffer_size: int = 100_000
+    learning_starts: int = 2_000
+    train_every: int = 4
+    target_every: int = 2_000
+    # exploration
+    eps_start: float = 1.0
+    eps_end: float = 0.02
+    eps_decay_steps: int = 50_000
+    explore_safe_only: bool = False
+
+
+class QNetwork(nn.Module):
+    def __init__(self, n_stack: int, n_actions: int, cfg: DQNConfig) -> None:
+        super().__init__()
+        self.encoder = DeepSetsEncoder(
+            n_stack, hidden=cfg.hidden, rho_hidden=cfg.rho_hidden, features=cfg.features, history=cfg.history
+        )
+        d = self.encoder.out_dim
+        self.head = nn.Sequential(nn.Linear(d, cfg.rho_hidden), nn.ReLU(), nn.Linear(cfg.rho_hidden, n_actions))
+
+    def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        return self.head(self.encoder(obs))
+
+
+class DQNAgent:
+    name = "dqn"
+    risk_sensitive = False
+
+    def __init__(self, n_stack: int, n_actions: int, cfg: DQNConfig) -> None:
+        self.cfg, self.n_actions = cfg, n_actions
+        self.online = QNetwork(n_stack, n_actions, cfg)
+        self.target = copy.deepcopy(self.online).requires_grad_(False)
+        self.optimizer = torch.optim.Adam(self.online.parameters(), lr=cfg.lr, eps=cfg.adam_eps)
+        self.updates = 0
+
+    @torch.no_grad()
+    def risk_values(self, obs: dict[str, Any], alpha: float = 1.0, *, sample: bool = False) -> np.ndarray:
+        """Q of every action (alpha is ignored: DQN is risk neutral)."""
+        return self.online(obs_to_torch(obs))[0].numpy()
+
+    def greedy(self, obs: dict[str, Any], alpha: float = 1.0) -> int:
+        return int(np.argmax(self.risk_values(obs)))
+
+    def act(
+        self, obs: dict[str, Any], *, epsilon: float, alpha: float, rng: np.random.Generator, mask: np.ndarray | None = None
+    ) -> int:
+        if rng.random() < epsilon:
+            if self.cfg.explore_safe_only and mask is not None and mask.any():
+                return int(rng.choice(np.flatnonzero(mask)))
+            return int(rng.integers(self.n_actions))
+        return self.greedy(obs)
+
+    def update(self, batch: dict[str, Any]) -> dict[str, float]:
+        cfg = self.cfg
+        with torch.no_grad():
+            q_next = self.target(batch["next_obs"]).max(dim=1).values
+            target = batch["rewards"] + cfg.gamma * (1.0 - batch["dones"]) * q_next
+        q = self.online(batch["obs"]).gather(1, batch["actions"][:, None]).squeeze(1)
+        loss = nn.functional.smooth_l1_loss(q, target)
+        self.optimizer.zero_grad()
+        loss.backward()
+        nn.utils.clip_grad_norm_(self.online.parameters(), cfg.grad_clip)
+        self.optimizer.step()
+        self.updates += 1
+        return {"loss": loss.item(), "q_mean": q.detach().mean().item()}
+
+    def sync_target(self) -> None:
+        self.target.load_state_dict(self.online.state_dict())
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "online": self.online.state_dict(),
+            "target": self.target.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "updates": self.updates,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.online.load_state_dict(state["online"])
+        self.target.load_state_dict(state["target"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.updates = int(state["updates"])

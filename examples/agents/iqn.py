@@ -1,0 +1,200 @@
+"""Deep Sets IQN with risk-sensitive (CVaR_alpha) action selection (paper, section V-C).
+
+Implicit Quantile Networks (Dabney et al. 2018), read top to bottom:
+
+1. ``psi = DeepSetsEncoder(obs)`` (``encoder.py``), computed once per state.
+2. Quantile embedding: ``phi(tau) = ReLU(W cos(pi * i * tau) + b)``, ``i = 1..n_cos`` (64
+   cosines; ``i`` starts at 1 as in Dopamine and pfrl: ``i = 0`` is a constant the bias already
+   provides).
+3. ``Z_tau(s, .) = head(psi * phi(tau))``: one quantile value per action for every ``tau``.
+4. Loss: quantile Huber loss (kappa = 1) between ``N = 64`` online quantiles and ``N' = 64``
+   target samples ``r + gamma (1 - done) Z'_tau'(s', a*)``, summed over the online quantiles and
+   averaged over the target samples and the batch (IQN eq. 3, as in Dopamine).
+5. Acting: ``CVaR_alpha(s, a) = E_{tau ~ U(0, alpha)} Z_tau(s, a)`` with ``K = 32`` taus;
+   ``pi_alpha(s) = argmax_a CVaR_alpha(s, a)``. During training ``alpha ~ U(0, 1)`` is drawn once
+   per episode (``train.py``) and the taus are sampled; at evaluation the taus are the midpoints
+   ``alpha (k + 1/2) / K`` (the same integral without sampling noise, so a greedy evaluation is
+   deterministic). One network serves every ``alpha`` at run time.
+
+Target action (``target_alpha``). The network is not conditioned on alpha, so it holds one return
+distribution per (s, a), that of *one* continuation policy. Default ``"neutral"``: ``a* =
+argmax_a mean_k Z_target(s', a; tau_k)`` with ``tau_k ~ U(0, 1)``, the risk-neutral greedy
+action, chosen and evaluated with the target network (Dopamine's IQN; not double-Q). This is the
+distributional Bellman optimality operator of the paper's section II-B, whose fixed point is well
+defined (its mean is Q*); CVaR_alpha then ranks the actions now by the lower tail of "take a,
+then continue greedily", and drawing alpha per episode makes the behaviour visit the states
+that risk-averse policies reach, so the tails are learned where they are used. The alternative
+``"episode"`` picks ``a*`` by CVaR at each transition's own (stored) episode alpha, as IQN's
+Algorithm 1 does for one fixed distortion; with alpha varying it regresses one network onto a
+mixture of the distributions of different continuation policies (no single fixed point), so it
+is only an option to measure against.
+
+Every hyperparameter is in :class:`IQNConfig`.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from .encoder import DeepSetsEncoder, obs_to_torch
+
+
+@dataclass(frozen=True)
+class IQNConfig:
+    # reward and return
+    lam: float = 1.0  # interference penalty lambda (paper: 1)
+    gamma: float = 0.99
+    # network
+    hidden: int = 64  # phi width and pooled size
+    rho_hidden: int = 128
+    features: int = 64  # per rho; psi has 2 * features
+    history: str = "element"  # how the 5 stacked frames enter the Deep Sets (encoder.py)
+    n_cos: int = 64  # cosine features of the tau embedding
+    # IQN
+    n_tau: int = 64  # N: online quantile samples per update
+    n_tau_target: int = 64  # N': target quantile samples
+    n_tau_policy: int = 32  # K: taus for the risk measure when acting
+    kappa: float = 1.0  # Huber threshold
+    target_alpha: str = "neutral"  # target action rule: "neutral" or "episode" (module docstring)
+    # optimisation
+    lr: float = 5e-4
+    adam_eps: float = 3.125e-4  # Dopamine: 0.01 / batch size
+    batch_size: int = 32
+    grad_clip: float = 10.0
+    buffer_size: int = 100_000
+    learning_starts: int = 2_000  # env steps before the first update
+    train_every: int = 4  # env steps per gradient update
+    target_every: int = 2_000  # env steps per hard target-network copy
+    # exploration (epsilon-greedy, linear decay)
+    eps_start: float = 1.0
+    eps_end: float = 0.02
+    eps_decay_steps: int = 50_000
+    explore_safe_only: bool = False  # random actions from A (paper) or from A_PSA only
+
+
+def quantile_huber_loss(pred: torch.Tensor, target: torch.Tensor, taus: torch.Tensor, kappa: float) -> torch.Tensor:
+    """IQN loss: pred (B, N) quantile values at taus (B, N); target (B, N') samples.
+
+    ``rho_tau(u) = |tau - 1{u < 0}| * Huber_kappa(u) / kappa`` with ``u = target - pred``;
+    sum over the N online quantiles, mean over the N' target samples and the batch.
+    """
+    u = target[:, None, :] - pred[:, :, None]  # (B, N, N')
+    abs_u = u.abs()
+    huber = torch.where(abs_u <= kappa, 0.5 * u.pow(2), kappa * (abs_u - 0.5 * kappa))
+    weight = (taus[:, :, None] - (u.detach() < 0).float()).abs()
+    return (weight * huber / kappa).sum(dim=1).mean(dim=1).mean()
+
+
+def cvar_taus(alpha: float | torch.Tensor, k: int, batch: int = 1, *, sample: bool = True) -> torch.Tensor:
+    """(batch, k) quantile fractions for CVaR_alpha: ``U(0, alpha)`` samples or midpoints.
+
+    ``alpha`` may be a tensor of shape (batch,) (one level per row); ``alpha = 1`` is the mean.
+    """
+    alpha = torch.as_tensor(alpha, dtype=torch.float32).reshape(-1, 1)
+    if sample:
+        u = torch.rand(batch, k)
+    else:
+        u = ((torch.arange(k, dtype=torch.float32) + 0.5) / k).expand(batch, k)
+    return alpha * u
+
+
+class IQNNetwork(nn.Module):
+    def __init__(self, n_stack: int, n_actions: int, cfg: IQNConfig) -> None:
+        super().__init__()
+        self.encoder = DeepSetsEncoder(
+            n_stack, hidden=cfg.hidden, rho_hidden=cfg.rho_hidden, features=cfg.features, history=cfg.history
+        )
+        d = self.encoder.out_dim
+        self.register_buffer("i_pi", torch.arange(1, cfg.n_cos + 1, dtype=torch.float32) * math.pi)
+        self.tau_embedding = nn.Linear(cfg.n_cos, d)
+        self.head = nn.Sequential(nn.Linear(d, cfg.rho_hidden), nn.ReLU(), nn.Linear(cfg.rho_hidden, n_actions))
+
+    def quantiles(self, psi: torch.Tensor, taus: torch.Tensor) -> torch.Tensor:
+        """psi (B, d), taus (B, T) -> quantile values (B, T, n_actions)."""
+        phi = torch.relu(self.tau_embedding(torch.cos(taus[..., None] * self.i_pi)))
+        return self.head(psi[:, None, :] * phi)
+
+    def forward(self, obs: dict[str, torch.Tensor], taus: torch.Tensor) -> torch.Tensor:
+        return self.quantiles(self.encoder(obs), taus)
+
+
+class IQNAgent:
+    name = "iqn"
+    risk_sensitive = True
+
+    def __init__(self, n_stack: int, n_actions: int, cfg: IQNConfig) -> None:
+        if cfg.target_alpha not in ("neutral", "episode"):
+            raise ValueError(f"target_alpha must be 'neutral' or 'episode', got {cfg.target_alpha!r}")
+        self.cfg, self.n_actions = cfg, n_actions
+        self.online = IQNNetwork(n_stack, n_actions, cfg)
+        self.target = copy.deepcopy(self.online).requires_grad_(False)
+        self.optimizer = torch.optim.Adam(self.online.parameters(), lr=cfg.lr, eps=cfg.adam_eps)
+        self.updates = 0
+
+    # ---- acting ----------------------------------------------------------------------------
+    @torch.no_grad()
+    def risk_values(self, obs: dict[str, Any], alpha: float = 1.0, *, sample: bool = False) -> np.ndarray:
+        """CVaR_alpha of every action in one observation (array of n_actions)."""
+        taus = cvar_taus(alpha, self.cfg.n_tau_policy, sample=sample)
+        return self.online(obs_to_torch(obs), taus).mean(dim=1)[0].numpy()
+
+    def greedy(self, obs: dict[str, Any], alpha: float = 1.0) -> int:
+        """Evaluation policy: argmax_a CVaR_alpha (midpoint taus, deterministic)."""
+        return int(np.argmax(self.risk_values(obs, alpha, sample=False)))
+
+    def act(
+        self, obs: dict[str, Any], *, epsilon: float, alpha: float, rng: np.random.Generator, mask: np.ndarray | None = None
+    ) -> int:
+        """Training policy: epsilon-greedy around argmax_a CVaR_alpha with U(0, alpha) taus."""
+        if rng.random() < epsilon:
+            if self.cfg.explore_safe_only and mask is not None and mask.any():
+                return int(rng.choice(np.flatnonzero(mask)))
+            return int(rng.integers(self.n_actions))
+        return int(np.argmax(self.risk_values(obs, alpha, sample=True)))
+
+    # ---- learning ------------------------------------------------------------------------
+    def update(self, batch: dict[str, Any]) -> dict[str, float]:
+        cfg, b = self.cfg, batch["actions"].shape[0]
+        with torch.no_grad():
+            psi_next = self.target.encoder(batch["next_obs"])
+            alpha = torch.ones(b) if cfg.target_alpha == "neutral" else batch["alphas"]
+            z_policy = self.target.quantiles(psi_next, cvar_taus(alpha, cfg.n_tau_policy, b))  # (B, K, A)
+            a_star = z_policy.mean(dim=1).argmax(dim=1)  # target action (module docstring)
+            z_next = self.target.quantiles(psi_next, torch.rand(b, cfg.n_tau_target))  # (B, N', A)
+            z_next = z_next.gather(2, a_star[:, None, None].expand(b, cfg.n_tau_target, 1)).squeeze(2)
+            target = batch["rewards"][:, None] + cfg.gamma * (1.0 - batch["dones"][:, None]) * z_next
+        taus = torch.rand(b, cfg.n_tau)
+        z = self.online(batch["obs"], taus)  # (B, N, A)
+        z = z.gather(2, batch["actions"][:, None, None].expand(b, cfg.n_tau, 1)).squeeze(2)
+        loss = quantile_huber_loss(z, target, taus, cfg.kappa)
+        self.optimizer.zero_grad()
+        loss.backward()
+        nn.utils.clip_grad_norm_(self.online.parameters(), cfg.grad_clip)
+        self.optimizer.step()
+        self.updates += 1
+        return {"loss": loss.item(), "q_mean": z.detach().mean().item()}
+
+    def sync_target(self) -> None:
+        self.target.load_state_dict(self.online.state_dict())
+
+    # ---- persistence ---------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "online": self.online.state_dict(),
+            "target": self.target.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "updates": self.updates,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.online.load_state_dict(state["online"])
+        self.target.load_state_dict(state["target"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.updates = int(state["updates"])

@@ -1,0 +1,207 @@
+"""A gymnasium wrapper that puts the proactive shield between an agent and any env.
+
+The wrapped env must put a :class:`shield.Scene` in ``info[scene_key]`` after ``reset`` and
+after every non-final ``step``: the scene of the state in which the *next* action is chosen
+(the state the returned observation shows). Its discrete action ``i`` is the jerk
+``config.actions[i]``; in evaluation mode it must also accept a float jerk (the emergency
+action, which need not be one of ``config.actions``).
+
+Two modes (paper, section V):
+
+``"train"``
+    An action outside ``A_PSA`` is *not executed*: the wrapper returns reward ``-lam``,
+    ``terminated=True`` and the observation unchanged, so the replay buffer stores the unsafe
+    action as it was (it is not replaced by the emergency action, which need not be in ``A``).
+    Safe actions are passed through with the env's reward.
+``"eval"``
+    An action outside ``A_PSA`` is replaced by ``shield.emergency_action`` (the smallest-|jerk|
+    PSA jerk within ``config.j_emg``); the episode goes on. The emergency jerk is recorded and
+    ``stats.j_interference`` = sum of ``a_emg^2`` over all finished episodes / their number
+    (the paper's J_interference). The reward is the env's reward minus ``lam`` per
+    interference, so returns stay comparable with training.
+
+``action_masks()`` returns the boolean ``A_PSA`` mask of the current state in the layout
+sb3-contrib's ``MaskablePPO`` reads (one bool per discrete action). It is *not* patched when
+no action is safe (all False): a masked distribution that gives all-False masks a uniform
+choice (sb3-contrib does) and the wrapper then treats the choice as an interference.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Literal, Protocol, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+
+import shield
+
+Mode = Literal["train", "eval"]
+
+
+class Verifier(Protocol):
+    """What the wrapper needs of a verifier: the module :mod:`shield` itself satisfies it."""
+
+    def safe_actions(self, scene: Any, config: Any = None) -> tuple[float, ...]: ...
+
+    def emergency_action(self, scene: Any, config: Any = None) -> Any: ...
+
+
+def safe_mask(safe: tuple[float, ...], actions: tuple[float, ...]) -> np.ndarray:
+    """Boolean mask over ``actions`` of the jerks in ``safe`` (the PSA subset of them)."""
+    return np.array([any(math.isclose(a, s, abs_tol=1e-12) for s in safe) for a in actions], dtype=bool)
+
+
+@dataclass
+class InterferenceStats:
+    """Running interference statistics of one wrapper (all modes).
+
+    ``episodes`` counts finished episodes; ``interferences`` actions outside ``A_PSA``;
+    ``sum_sq_jerk`` the sum of the squared emergency jerks actually applied (eval mode);
+    ``unverified`` emergency actions for which no jerk was PSA (the fallback was applied).
+    """
+
+    episodes: int = 0
+    interferences: int = 0
+    unverified: int = 0
+    sum_sq_jerk: float = 0.0
+    jerks: list[float] = field(default_factory=list)
+
+    @property
+    def j_interference(self) -> float:
+        """Paper's J_interference = sum a_emg^2 / N over the N finished episodes."""
+        return self.sum_sq_jerk / self.episodes if self.episodes else 0.0
+
+
+class ShieldWrapper(gym.Wrapper):
+    """Shield an env whose ``info`` carries a :class:`shield.Scene` (see module docstring).
+
+    Args:
+        env: the env to wrap; ``Discrete(len(config.actions))`` actions.
+        config: the shield configuration (``j_emg`` is the emergency jerk limit used in eval
+            mode); defaults to ``shield.Config()``.
+        mode: ``"train"`` or ``"eval"``.
+        lam: the interference penalty lambda >= 0 (paper: 1).
+        scene_key: the ``info`` key holding the scene.
+        verifier: object with ``safe_actions``/``emergency_action`` (default: :mod:`shield`).
+        to_env_action: maps an emergency jerk to what the env's ``step`` accepts.
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        config: Any = None,
+        *,
+        mode: Mode = "train",
+        lam: float = 1.0,
+        scene_key: str = "scene",
+        verifier: Verifier | None = None,
+        to_env_action: Callable[[float], Any] = float,
+    ) -> None:
+        super().__init__(env)
+        if mode not in ("train", "eval"):
+            raise ValueError(f"mode must be 'train' or 'eval', got {mode!r}")
+        if not (isinstance(lam, int | float) and math.isfinite(lam) and lam >= 0):
+            raise ValueError(f"lam must be a finite number >= 0, got {lam!r}")
+        self.config = shield.Config() if config is None else config
+        self.mode: Mode = mode
+        self.lam = float(lam)
+        self.scene_key = scene_key
+        self.verifier: Verifier = shield if verifier is None else verifier  # type: ignore[assignment]
+        self.to_env_action = to_env_action
+        n = len(self.config.actions)
+        space = env.action_space
+        if not isinstance(space, gym.spaces.Discrete) or int(space.n) != n:
+            raise ValueError(f"env action space must be Discrete({n}) (one per config.actions), got {space}")
+        env_jerks = getattr(env.unwrapped, "jerks", None)
+        if env_jerks is not None and not np.allclose(np.asarray(env_jerks, float), self.config.actions):
+            raise ValueError(f"env jerks {tuple(env_jerks)} differ from config.actions {self.config.actions}")
+        self.action_space = gym.spaces.Discrete(n)
+        self.stats = InterferenceStats()
+        self._scene: Any = None
+        self._mask: np.ndarray | None = None
+        self._episode_sq = 0.0
+        self._episode_count = 0
+
+    # ---- shield queries -------------------------------------------------------------------
+    def _update(self, info: dict[str, Any]) -> None:
+        if self.scene_key not in info:
+            raise KeyError(f"info has no {self.scene_key!r}: the wrapped env must report its shield.Scene")
+        self._scene = info[self.scene_key]
+        safe = self.verifier.safe_actions(self._scene, self.config)
+        self._mask = safe_mask(tuple(safe), self.config.actions)
+        info["safe_actions"] = self._mask.copy()
+
+    def action_masks(self) -> np.ndarray:
+        """Boolean mask of the PSA actions in the current state (sb3-contrib layout)."""
+        if self._mask is None:
+            raise RuntimeError("action_masks() before reset() or after the episode ended")
+        return self._mask.copy()
+
+    @property
+    def scene(self) -> Any:
+        """The shield.Scene of the current state (None before reset / after the end)."""
+        return self._scene
+
+    # ---- gymnasium API -------------------------------------------------------------------
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        self._episode_sq = 0.0
+        self._episode_count = 0
+        self._update(info)
+        self._obs = obs
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        if self._mask is None:
+            raise RuntimeError("step() before reset() or after the episode ended")
+        index = int(action)
+        if not (0 <= index < len(self.config.actions)) or index != action:
+            raise ValueError(f"action must be an index in 0..{len(self.config.actions) - 1}, got {action!r}")
+        safe = bool(self._mask[index])
+        if safe:
+            obs, reward, terminated, truncated, info = self.env.step(index)
+            info.update(interference=False, emergency_jerk=None, proposed_action=index)
+        elif self.mode == "train":
+            # Not executed: the transition (s, a_unsafe, -lam, terminal) goes to the replay.
+            self._episode_count += 1
+            self.stats.interferences += 1
+            obs, reward, terminated, truncated = self._obs, -self.lam, True, False
+            info = {
+                "interference": True,
+                "emergency_jerk": None,
+                "proposed_action": index,
+                "goal": False,
+                "collision": False,
+                "timeout": False,
+                self.scene_key: self._scene,
+            }
+        else:
+            emg = self.verifier.emergency_action(self._scene, self.config)
+            jerk = float(emg.jerk)
+            self._episode_count += 1
+            self._episode_sq += jerk * jerk
+            self.stats.interferences += 1
+            self.stats.unverified += 0 if emg.verified else 1
+            self.stats.jerks.append(jerk)
+            obs, reward, terminated, truncated, info = self.env.step(self.to_env_action(jerk))
+            reward = float(reward) - self.lam
+            info.update(
+                interference=True,
+                emergency_jerk=jerk,
+                emergency_verified=bool(emg.verified),
+                proposed_action=index,
+            )
+        self._obs = obs
+        if terminated or truncated:
+            self.stats.episodes += 1
+            self.stats.sum_sq_jerk += self._episode_sq
+            info["episode_interferences"] = self._episode_count
+            info["episode_sum_sq_jerk"] = self._episode_sq
+            self._mask = None
+            self._scene = None
+        else:
+            self._update(info)
+        return obs, reward, terminated, truncated, info
