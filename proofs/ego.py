@@ -1,0 +1,270 @@
+"""Ego kinematics: the phases of shield.dynamics.run, their event times and phase orders."""
+
+from __future__ import annotations
+
+import random
+
+import sympy as sp
+import z3
+
+from . import terms as T
+from .core import Outcome, Z3Env, obligation, prove, prove_all, sym_identity
+
+t1, t2 = sp.symbols("t1 t2", real=True)
+s0 = sp.Symbol("s0", real=True)
+
+
+def _rand_point(rng: random.Random, *syms: sp.Symbol) -> dict[sp.Symbol, sp.Rational]:
+    return {s: sp.Rational(rng.randint(1, 97), rng.randint(1, 13)) for s in syms}
+
+
+@obligation(
+    "ego.phase_ode",
+    solver="sympy",
+    statement="each phase's closed form solves s' = v, v' = a, a' = j: the free phase "
+    "(s = v0 t + a0 t^2/2 + j t^3/6), the pinned phase (s' = v_max, v' = 0, the acceleration "
+    "state follows j) and the standing phase (s' = v = a = 0)",
+    assumptions="none (identities of polynomials in t)",
+    variants={"k2": "s = v0 t + a0 t^2/2 + j t^3/2 (factorial dropped)"},
+)
+def phase_ode(variant: str | None) -> Outcome:
+    s = T.phase_s(T.v, T.a, T.j, T.t)
+    if variant == "k2":
+        s = T.v * T.t + T.a * T.t**2 / 2 + T.j * T.t**3 / 2
+    vv = T.phase_v(T.v, T.a, T.j, T.t)
+    aa = T.phase_a(T.a, T.j, T.t)
+    smp = lambda r: _rand_point(r, T.v, T.a, T.j, T.t)  # noqa: E731
+    pin_s = s0 + T.VMAX * T.t
+    pin_acc = T.a + T.j * T.t
+    return prove_all(
+        [
+            lambda: sym_identity(sp.diff(s, T.t), vv, smp),
+            lambda: sym_identity(sp.diff(vv, T.t), aa, smp),
+            lambda: sym_identity(sp.diff(aa, T.t), T.j, smp),
+            lambda: sym_identity(s.subs(T.t, 0) + vv.subs(T.t, 0) - T.v, sp.Integer(0), smp),
+            lambda: sym_identity(sp.diff(pin_s, T.t, 2), sp.Integer(0), smp),
+            lambda: sym_identity(sp.diff(pin_acc, T.t), T.j, smp),
+        ]
+    )
+
+
+@obligation(
+    "ego.phase_flow",
+    solver="sympy",
+    statement="flow property of one phase: advancing t1 then t2 from the state reached at t1 "
+    "equals advancing t1 + t2 (position, speed and acceleration)",
+    assumptions="none (identities); across events see ego.events_first_root and "
+    "ego.phase_orders: the phase that follows an event is the same from either start",
+    variants={"stale_a": "the second leg starts from the old acceleration a0 (not a0 + j t1)"},
+)
+def phase_flow(variant: str | None) -> Outcome:
+    v1 = T.phase_v(T.v, T.a, T.j, t1)
+    a1 = T.phase_a(T.a, T.j, t1)
+    if variant == "stale_a":
+        a1 = T.a
+    smp = lambda r: _rand_point(r, T.v, T.a, T.j, t1, t2)  # noqa: E731
+    return prove_all(
+        [
+            lambda: sym_identity(
+                T.phase_s(T.v, T.a, T.j, t1) + T.phase_s(v1, a1, T.j, t2),
+                T.phase_s(T.v, T.a, T.j, t1 + t2),
+                smp,
+            ),
+            lambda: sym_identity(T.phase_v(v1, a1, T.j, t2), T.phase_v(T.v, T.a, T.j, t1 + t2), smp),
+            lambda: sym_identity(T.phase_a(a1, T.j, t2), T.phase_a(T.a, T.j, t1 + t2), smp),
+        ]
+    )
+
+
+@obligation(
+    "ego.first_positive_root",
+    solver="z3",
+    statement="dynamics.first_positive_root's cancellation-free form: with q = -(p1 + "
+    "sign(p1) sqrt(p1^2 - 4 p2 p0))/2, q/p2 and p0/q are roots of p0 + p1 x + p2 x^2, every "
+    "real root is one of them, and no real root exists when the discriminant is negative; "
+    "the degenerate forms (p2 = 0: -p0/p1; p0 = 0: 0 and -p1/p2) likewise",
+    assumptions="p2 != 0 and p0 != 0 for the main form (the code branches on exact zeros)",
+    variants={"vieta": "second root q/p0 instead of p0/q"},
+)
+def first_positive_root(variant: str | None) -> Outcome:
+    p0, p1, p2, x, sq, q = z3.Reals("p0 p1 p2 x sq q")
+    disc = p1 * p1 - 4 * p2 * p0
+    sgn = z3.If(p1 >= 0, z3.RealVal(1), z3.RealVal(-1))  # copysign(., 0.0) is +
+    base = [p2 != 0, p0 != 0, disc >= 0, sq >= 0, sq * sq == disc, q == -(p1 + sgn * sq) / 2]
+    r1 = q / p2
+    r2 = (q / p0) if variant == "vieta" else (p0 / q)
+    poly = lambda y: p0 + p1 * y + p2 * y * y  # noqa: E731
+    return prove_all(
+        [
+            lambda: prove(base, q != 0),
+            lambda: prove(base, z3.And(poly(r1) == 0, poly(r2) == 0)),
+            lambda: prove(base + [poly(x) == 0], z3.Or(x == r1, x == r2)),
+            lambda: prove([p2 != 0, disc < 0], poly(x) != 0),
+            lambda: prove([p2 != 0, p0 == 0, poly(x) == 0], z3.Or(x == 0, x == -p1 / p2)),
+            lambda: prove([p2 == 0, p1 != 0, poly(x) == 0], x == -p0 / p1),
+        ]
+    )
+
+
+def _below_first_positive_root(p0, p1, p2, tt, tag):
+    """``tt`` is below every positive root of p0 + p1 x + p2 x^2 (explicit root formulas)."""
+    sq = z3.Real(f"sq_{tag}")
+    rp, rm = z3.Real(f"rp_{tag}"), z3.Real(f"rm_{tag}")
+    disc = p1 * p1 - 4 * p2 * p0
+    defs = [sq >= 0, z3.Implies(disc >= 0, sq * sq == disc)]
+    quad = z3.And(
+        p2 != 0,
+        z3.Or(
+            disc < 0,
+            z3.And(
+                2 * p2 * rp == -p1 + sq,
+                2 * p2 * rm == -p1 - sq,
+                z3.Or(rp <= 0, tt < rp),
+                z3.Or(rm <= 0, tt < rm),
+            ),
+        ),
+    )
+    lin = z3.And(p2 == 0, z3.Or(p1 == 0, z3.Or(-p0 / p1 <= 0, tt < -p0 / p1)))
+    return defs + [z3.Or(quad, lin)]
+
+
+@obligation(
+    "ego.events_first_root",
+    solver="z3",
+    statement="in a free phase the state stays admissible until the first event: for "
+    "0 < t < tau with tau below the first positive root of v(t) = 0 and of v(t) = v_max and "
+    "of a(t) = a bound, 0 < v(t) <= v_max and a_min <= a(t) <= a_max; at the event v = 0 the "
+    "speed falls (a <= 0, so the reset to a = 0 only raises a) and at v = v_max it rises "
+    "(a >= 0, the limiter engages with a >= 0)",
+    assumptions="free mode of run: 0 <= v <= v_max, a_min <= a <= a_max, not standing "
+    "(v = 0, a <= 0, j <= 0), not pinned (v = v_max and (a > 0 or a = 0 < j)); the held "
+    "acceleration uses j = 0",
+    variants={"no_vmax_event": "the v_max event is forgotten (only v = 0 and a bounds)"},
+)
+def events_first_root(variant: str | None) -> Outcome:
+    v, a, jj, tt, vm, amin, amax = z3.Reals("v a j t vmax amin amax")
+    dom = [
+        vm > 0, amin < 0, amax > 0, v >= 0, v <= vm, a >= amin, a <= amax,
+        z3.Not(z3.And(v == 0, a <= 0, jj <= 0)),
+        z3.Not(z3.And(v == vm, z3.Or(a > 0, z3.And(a == 0, jj > 0)))),
+        z3.Implies(a == amax, jj <= 0), z3.Implies(a == amin, jj >= 0),  # held: j = 0 there
+        z3.Implies(v == 0, a >= 0),  # run reads (v = 0, a < 0) as (0, 0)
+        tt > 0,
+    ]
+    vt = v + a * tt + jj * tt * tt / 2
+    at = a + jj * tt
+    ev0 = _below_first_positive_root(v, a, jj / 2, tt, "0")
+    evm = _below_first_positive_root(v - vm, a, jj / 2, tt, "m")
+    eva = [z3.Implies(jj > 0, tt <= (amax - a) / jj), z3.Implies(jj < 0, tt <= (amin - a) / jj)]
+    evm_used = [] if variant == "no_vmax_event" else evm
+    # event claims: at a root of v(t) = 0 reached first, a(t) <= 0; at v_max, a(t) >= 0
+    vr = v + a * tt + jj * tt * tt / 2
+    return prove_all(
+        [
+            lambda: prove(dom + ev0 + eva, vt > 0),
+            lambda: prove(dom + evm_used + eva, vt <= vm),
+            lambda: prove(dom + eva, z3.And(at >= amin, at <= amax)),
+            lambda: prove(dom + [vr == 0] + _strictly_first(v, a, jj, tt, "z"), at <= 0),
+            lambda: prove(dom + [vr == vm] + _strictly_first(v - vm, a, jj, tt, "w"), at >= 0),
+        ]
+    )
+
+
+def _strictly_first(p0, a, jj, tt, tag):
+    """``tt`` is a root of p0 + a x + j/2 x^2 and no smaller positive root exists."""
+    p1, p2 = a, jj / 2
+    sq = z3.Real(f"sf_{tag}")
+    disc = p1 * p1 - 4 * p2 * p0
+    other = z3.Real(f"ot_{tag}")
+    return [
+        sq >= 0,
+        z3.Implies(disc >= 0, sq * sq == disc),
+        z3.Or(
+            z3.And(p2 == 0, p1 != 0),
+            z3.And(
+                p2 != 0,
+                # the other root (sum of roots = -p1/p2) is not a smaller positive root
+                other == -p1 / p2 - tt,
+                z3.Or(other <= 0, other >= tt),
+            ),
+        ),
+    ]
+
+
+# Phase orders of run under a constant jerk (abstract modes). FREE = free motion with the
+# acceleration inside its bounds, HMAX / HMIN = free motion with the acceleration held at a
+# bound, PIN = pinned at v_max, STAND = standing.  (mode, jerk sign) -> successors.
+PHASE_GRAPH: dict[tuple[str, str], tuple[str, ...]] = {
+    ("FREE", "+"): ("HMAX", "PIN", "FREE0"),  # a reaches a_max, v reaches v_max, v reaches 0
+    ("FREE0", "+"): ("HMAX", "PIN"),  # after the reset at standstill: a = 0, moving off
+    ("HMAX", "+"): ("PIN",),
+    ("PIN", "+"): ("PINMAX",),
+    ("PINMAX", "+"): (),
+    ("FREE", "-"): ("HMIN", "PIN", "STAND"),
+    ("PIN", "-"): ("FREEB",),  # the acceleration falls to 0: braking starts from v_max
+    ("FREEB", "-"): ("HMIN", "STAND"),  # a <= 0 from v_max: v falls, never pinned again
+    ("HMIN", "-"): ("STAND",),
+    ("STAND", "-"): (),
+    ("FREE", "0"): ("PIN", "STAND"),
+    ("PIN", "0"): (),
+    ("STAND", "0"): (),
+}
+
+
+def longest_phase_order(sign: str) -> int:
+    def depth(m: str, seen: tuple[str, ...]) -> int:
+        if m in seen:
+            raise AssertionError(f"cycle through {m}")
+        return 1 + max((depth(n, seen + (m,)) for n in PHASE_GRAPH[(m, sign)]), default=0)
+
+    return max(depth(m, ()) for (m, s) in PHASE_GRAPH if s == sign)
+
+
+@obligation(
+    "ego.phase_orders",
+    solver="z3",
+    statement="every phase order is covered: run's case split (stand / pinned / held at a "
+    "bound / free) is exhaustive and disjoint on the admissible states and obeys DESIGN.md's "
+    "rules (stand only at v = 0 with a <= 0 while j <= 0, so a positive jerk moves off at "
+    "once; pinned only at v_max with a >= 0, and always while a > 0: the limiter holds v_max "
+    "while a > 0 and lets a follow j; braking starts once a < 0); PHASE_GRAPH, the "
+    "successor modes of each event, is acyclic for each jerk sign, so a step has at most 5 "
+    "phases (< _MAX_PHASES = 16). tests/test_proofs_drift.py checks that every segment "
+    "sequence run produces is a path of PHASE_GRAPH",
+    assumptions="0 <= v <= v_max, a_min <= a <= a_max, constant j; run reads (v = 0, a < 0) "
+    "as (0, 0)",
+    variants={"stand_ignores_jerk": "standing decided by v = 0 and a <= 0 alone (a positive "
+              "jerk would not move the car off)"},
+)
+def phase_orders(variant: str | None) -> Outcome:
+    v, a, jj, vm, amin, amax = z3.Reals("v a j vmax amin amax")
+    dom = [vm > 0, amin < 0, amax > 0, v >= 0, v <= vm, a >= amin, a <= amax,
+           z3.Implies(v == 0, a >= 0)]
+    if variant == "stand_ignores_jerk":
+        stand = z3.And(v <= 0, a <= 0)
+    else:
+        stand = z3.And(v <= 0, a <= 0, jj <= 0)
+    pin = z3.And(z3.Not(stand), v >= vm, z3.Or(a > 0, z3.And(a == 0, jj > 0)))
+    free = z3.And(z3.Not(stand), z3.Not(pin))
+    hmax = z3.And(free, jj > 0, a >= amax)
+    hmin = z3.And(free, jj < 0, a <= amin)
+    interior = z3.And(free, z3.Not(hmax), z3.Not(hmin))
+    modes = [stand, pin, hmax, hmin, interior]
+    pairs = [z3.Not(z3.And(m1, m2)) for i, m1 in enumerate(modes) for m2 in modes[i + 1:]]
+    o = prove_all(
+        [
+            lambda: prove(dom, z3.And(z3.Or(*modes), *pairs)),
+            lambda: prove(dom + [stand], z3.And(v == 0, a == 0, jj <= 0)),
+            lambda: prove(dom + [v == 0, jj > 0], z3.Not(stand)),
+            lambda: prove(dom + [pin], z3.And(v == vm, a >= 0)),
+            lambda: prove(dom + [v == vm, a > 0], pin),
+            lambda: prove(dom + [v == vm, a < 0], free),
+            lambda: prove(dom + [interior, jj != 0], z3.And(a + 0 >= amin, a <= amax)),
+        ]
+    )
+    if not o.proved:
+        return o
+    longest = {s: longest_phase_order(s) for s in "+-0"}
+    if max(longest.values()) > 5:
+        return Outcome("refuted", f"phase orders too long: {longest}")
+    return Outcome("proved", f"7 parts; longest phase orders {longest}")
