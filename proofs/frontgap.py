@@ -1,0 +1,117 @@
+"""The front gap: verifier._front_gap's branch and bound."""
+
+from __future__ import annotations
+
+import z3
+
+from .core import Outcome, obligation, prove, prove_all, satisfiable
+
+
+def _cubic(c0, c1, c2, c3, x):
+    return c0 + x * (c1 + x * (c2 + x * c3))
+
+
+def _cubic2(c2, c3, x):  # second derivative
+    return 2 * c2 + 6 * c3 * x
+
+
+@obligation(
+    "front.interpolation",
+    solver="z3",
+    statement="interpolation lemma on one piece: if g is a polynomial of degree <= 3 on "
+    "[p, q] with g'' <= M there, then g(t) >= min(g(p), g(q)) - M (q - p)^2/8 for all t in "
+    "[p, q]; also across a C^1 joint of two such pieces at c in (p, q) (the front vehicle's "
+    "stop time, when the float cut and the branch of front_position fall on different sides)",
+    assumptions="p < q, M >= 0; between the verifier's nodes the gap is such a piece "
+    "(ego: a cubic per segment; front: a quadratic or a constant)",
+    variants={"k16": "M (q - p)^2/16 instead of /8"},
+    timeout=40,
+)
+def interpolation(variant: str | None) -> Outcome:
+    # On [0, w]: the claim is invariant under a shift of time (a cubic of t - p is a cubic)
+    # and, for the two-piece case, under adding a constant to g (both sides move with it).
+    t, M, w, c0, c1, c2, c3 = z3.Reals("t M w c0 c1 c2 c3")
+    k = 16 if variant == "k16" else 8
+    g = lambda x: _cubic(c0, c1, c2, c3, x)  # noqa: E731
+    hyp = [w > 0, M >= 0, _cubic2(c2, c3, 0) <= M, _cubic2(c2, c3, w) <= M, 0 <= t, t <= w]
+    lo = z3.If(g(0) <= g(w), g(0), g(w))
+    one = lambda: prove(hyp, g(t) >= lo - M * w * w / k, timeout_s=15)  # noqa: E731
+    # two pieces joined C^1 at c in (0, w)
+    c, e0, e1, e2, e3 = z3.Reals("c e0 e1 e2 e3")
+    g1 = lambda x: _cubic(0, c1, c2, c3, x)  # noqa: E731
+    g2 = lambda x: _cubic(e0, e1, e2, e3, x)  # noqa: E731
+    hyp2 = [
+        w > 0, M >= 0, 0 < c, c < w,
+        g1(c) == g2(c), c1 + 2 * c2 * c + 3 * c3 * c * c == e1 + 2 * e2 * c + 3 * e3 * c * c,
+        _cubic2(c2, c3, 0) <= M, _cubic2(c2, c3, c) <= M, _cubic2(e2, e3, c) <= M, _cubic2(e2, e3, w) <= M,
+        0 <= t, t <= w,
+    ]
+    lo2 = z3.If(g1(0) <= g2(w), g1(0), g2(w))
+    left = lambda: prove(hyp2 + [t <= c], g1(t) >= lo2 - M * w * w / k, timeout_s=15)  # noqa: E731
+    right = lambda: prove(hyp2 + [t >= c], g2(t) >= lo2 - M * w * w / k, timeout_s=15)  # noqa: E731
+    return prove_all([one, left, right])
+
+
+@obligation(
+    "front.curvature",
+    solver="z3",
+    statement="g = x_front - x_ego has g'' = a_front - a_ego <= -a_min: the worst-case front "
+    "vehicle's acceleration is -b while braking and 0 standing, the ego's kinematic "
+    "acceleration is a_min <= a <= a_max in free motion and 0 pinned or standing",
+    assumptions="b > 0, a_min < 0 < a_max",
+    variants={"front_accelerates": "the front vehicle may accelerate with +1 m/s^2"},
+)
+def curvature(variant: str | None) -> Outcome:
+    b, amin, amax, af, ae = z3.Reals("b amin amax a_front a_ego")
+    front_ok = z3.Or(af == -b, af == 0)
+    if variant == "front_accelerates":
+        front_ok = z3.Or(front_ok, af == 1)
+    ego_ok = z3.Or(z3.And(ae >= amin, ae <= amax), ae == 0)
+    return prove([b > 0, amin < 0, amax > 0, front_ok, ego_ok], af - ae <= -amin)
+
+
+@obligation(
+    "front.min_before_standstill",
+    solver="z3",
+    statement="when front_b_max < |a_min| the smallest gap can come before either vehicle "
+    "stops and be smaller than the gap at both ends of the interval (witness found, so a "
+    "check at standstill or at nodes alone would be unsound); the lemma's bound with "
+    "M = -a_min still holds there (ego holding a_min, front braking with b)",
+    assumptions="b < -a_min, ego faster than the front vehicle, both still moving on [0, w]",
+    variants={"nodes_only": "M = 0: the minimum of the two node values taken as the bound"},
+)
+def min_before_standstill(variant: str | None) -> Outcome:
+    b, A, v0, vf, gap, w, t = z3.Reals("b A v_ego v_front gap w t")
+    g = lambda x: gap + vf * x - b * x * x / 2 - (v0 * x + A * x * x / 2)  # noqa: E731
+    M = 0 if variant == "nodes_only" else -A
+    moving = [b > 0, A < 0, b < -A, vf > 0, v0 > vf, w > 0, w <= vf / b, w <= v0 / -A, 0 <= t, t <= w]
+    lo = z3.If(g(0) <= g(w), g(0), g(w))
+    wit = satisfiable(moving + [g(t) < lo])
+    if wit.status != "proved":
+        return Outcome("refuted", "no interior minimum below both ends exists (the case is vacuous)")
+    return prove(moving, g(t) >= lo - M * w * w / 8)
+
+
+@obligation(
+    "front.after_standstill",
+    solver="z3",
+    statement="once the ego stands the gap cannot shrink (g' = v_front >= 0), so the branch "
+    "and bound may stop at the last moving segment; and the quick bound gap_lo - x_ego(end) "
+    "is a lower bound of the gap everywhere (the worst front position max(...) is >= gap_lo, "
+    "the ego never passes its final position); the standstill form is needed for it: the "
+    "parabola alone bends back below gap_lo after v/b",
+    assumptions="b > 0, v_lo >= 0, t >= 0; ego positions nondecreasing",
+    variants={"parabola_forever": "the front position taken as gap + v t - b t^2/2 at all t"},
+)
+def after_standstill(variant: str | None) -> Outcome:
+    b, vf, g0, t, xe, xend, vfront = z3.Reals("b vf gap_lo t x_ego x_end v_front")
+    if variant == "parabola_forever":
+        fpos = g0 + vf * t - b * t * t / 2
+    else:
+        fpos = z3.If(t <= vf / b, g0 + vf * t - b * t * t / 2, g0 + vf * vf / (2 * b))
+    return prove_all(
+        [
+            lambda: prove([vfront >= 0], vfront - 0 >= 0),
+            lambda: prove([b > 0, vf >= 0, t >= 0, xe <= xend], fpos - xe >= g0 - xend),
+        ]
+    )
