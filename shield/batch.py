@@ -1,0 +1,1387 @@
+"""Vectorised batch API: PSA masks of N scenes of one shape at once (for RL training).
+
+``safe_action_masks(batch, config)[i, j]`` is **exactly** ``safe_action_mask(batch.scene(i),
+config)[j]`` of :mod:`shield.verifier`, for every row: the batch API is an accelerator of the
+scalar verifier, never a second opinion.
+
+How exactness is kept (DESIGN.md, "Soundness", item 4):
+
+* The ego dynamics are :func:`shield.dynamics.run` vectorised operation by operation (same
+  IEEE operations in the same order), so predicted states and maneuver segments are those of
+  the scalar code bit for bit (up to the sign of a zero speed, which no verdict reads).
+* Every other quantity (arrival bounds, stopping distances, clearing times, the smallest front
+  gap) is computed vectorised in plain floating point. The scalar code computes the same
+  real-valued formula with outward rounding, so both agree to ~1e-13 relative. A row's verdict
+  is decided in the vectorised path only where every margin it depends on clears its
+  threshold by a band (``_REL = 1e-9`` relative to the magnitudes involved, plus the
+  conditioning of roots); a (row, action) whose margin falls inside a band, or whose front
+  check could exhaust the scalar branch-and-bound budget, is re-decided by the scalar
+  ``safe_action_mask`` of ``batch.scene(i)``. The verdicts are therefore identical by
+  construction; the scalar path is taken rarely (``stats["fallback_rows"]``).
+* The front check: the scalar lower-bounds the gap ``g = x_front - x_ego`` by branch and bound
+  and calls the maneuver front-safe when a quick bound (the front vehicle never goes back, the
+  ego never passes its final position) or the branch and bound certifies ``g > sg_d``. Here the
+  quick bound is computed in closed form, and the exact minimum of ``g`` on each polynomial
+  piece (ends and roots of ``g'``) replaces the branch and bound; from the piece minima the
+  number of nodes the scalar branch and bound can need is bounded (``g'' <= -a_min``), and
+  rows that might exhaust its budget go to the scalar path.
+
+Layout of :class:`BatchScenes` (``N`` rows, ``Z`` zone slots, ``T`` track slots per zone):
+zone slot ``z`` of a row is present iff ``zone_mask[i, z]``; the lane that feeds it is lane
+slot ``z`` (``lane_v_max``, ``lane_visible_until``). The ghost of a lane is present iff its
+``lane_visible_until`` is finite (``+inf``: the lane is fully visible; NaN is an error, so a
+forgotten value cannot silently remove the ghost). Track slot ``(z, m)`` is present iff
+``track_mask[i, z, m]`` (and its zone is present). ``NaN`` in ``zone_length_on_lane`` and
+``track_length`` means ``None``; ``track_bounds[..., :]`` (optional) holds an exact box
+``(d_lo, d_hi, v_lo, v_hi)`` or all NaN (no box, the k-sigma box of ``d, v, sigma`` applies).
+Values in absent slots are never read (they may be anything, NaN included).
+``batch.scene(i)`` builds the row's :class:`~shield.types.Scene` with the present zones in
+slot order, lane id = zone slot index ``z`` and lanes in zone order; errors name fields of that
+scene (``"lanes[1].tracks[0].v"``) and the row (``ShieldInputError.row``).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass, fields, replace
+from typing import Any, NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+
+from .errors import ShieldInputError
+from .types import (
+    DEFAULT_CONFIG,
+    Config,
+    Ego,
+    FrontVehicle,
+    Lane,
+    Scene,
+    Track,
+    Zone,
+    validate_scene,
+)
+from .verifier import POSITION_SLACK, safe_action_mask
+
+FArr = npt.NDArray[np.float64]
+BArr = npt.NDArray[np.bool_]
+IArr = npt.NDArray[np.intp]
+
+_INF = math.inf
+_MAXF = sys.float_info.max  # = math.nextafter(inf, 0): the scalar's arrival time of no ghost
+_REL = 1e-9  # decision band, relative to the magnitudes a margin is computed from
+_MAX_PHASES = 16  # as in shield.dynamics
+_FRONT_BUDGET = 560  # < the scalar's 600 branch-and-bound nodes, with a margin
+
+__all__ = ["BatchScenes", "safe_action_masks"]
+
+
+# ----------------------------------------------------------------------------------------
+# The batch container.
+
+
+_FLOAT_FIELDS_N = ("ego_v", "ego_a")
+_ZONE_FIELDS = ("zone_enter", "zone_exit", "zone_length_on_lane", "lane_v_max", "lane_visible_until")
+_TRACK_FIELDS = ("track_d", "track_v", "track_sigma_d", "track_sigma_v", "track_length")
+_FRONT_FIELDS = ("front_gap", "front_v", "front_sigma_d", "front_sigma_v")
+
+
+def _float_array(value: Any, name: str) -> FArr:
+    try:
+        arr = np.asarray(value)
+    except Exception as exc:  # pragma: no cover - exotic inputs
+        raise ShieldInputError(name, f"not an array: {exc}") from None
+    if arr.dtype.kind not in "fiu":
+        raise ShieldInputError(name, f"expected a real (float or int) array, got dtype {arr.dtype}")
+    out = np.array(arr, dtype=np.float64, copy=True)
+    out.flags.writeable = False
+    return out
+
+
+def _bool_array(value: Any, name: str) -> BArr:
+    arr = np.asarray(value)
+    if arr.dtype.kind != "b":
+        raise ShieldInputError(name, f"expected a bool array, got dtype {arr.dtype}")
+    out = np.array(arr, dtype=np.bool_, copy=True)
+    out.flags.writeable = False
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class BatchScenes:
+    """``N`` scenes of one shape as padded arrays (see the module docstring for the layout).
+
+    Shapes: ``ego_v, ego_a``: (N,) [m/s, m/s^2]. ``zone_enter, zone_exit`` [m],
+    ``zone_length_on_lane`` [m] (NaN = None), ``zone_mask``: (N, Z). ``lane_v_max`` [m/s],
+    ``lane_visible_until`` [m] (+inf = fully visible, no ghost): (N, Z), lane slot ``z``
+    feeds zone slot ``z``. ``track_d`` [m], ``track_v`` [m/s], ``track_sigma_d``,
+    ``track_sigma_v``, ``track_length`` [m] (NaN = None), ``track_mask``: (N, Z, T);
+    ``track_bounds``: (N, Z, T, 4) or None. ``front_gap`` [m], ``front_v`` [m/s],
+    ``front_sigma_d``, ``front_sigma_v``, ``front_mask``: (N,).
+
+    Track and front arrays may be omitted (``None``): no tracks (T = 0) / no front vehicle.
+    Omitted sigmas are 0, omitted lengths None. Arrays are copied and made read-only; values
+    are validated on construction as the scalar types do (config-free rules) and against the
+    config by :func:`safe_action_masks` (the rules of ``validate_scene``); the first bad row
+    raises ``ShieldInputError(field, message, row=i)``.
+    """
+
+    ego_v: FArr
+    ego_a: FArr
+    zone_enter: FArr
+    zone_exit: FArr
+    zone_length_on_lane: FArr
+    zone_mask: BArr
+    lane_v_max: FArr
+    lane_visible_until: FArr
+    track_d: FArr | None = None
+    track_v: FArr | None = None
+    track_sigma_d: FArr | None = None
+    track_sigma_v: FArr | None = None
+    track_length: FArr | None = None
+    track_mask: BArr | None = None
+    track_bounds: FArr | None = None
+    front_gap: FArr | None = None
+    front_v: FArr | None = None
+    front_sigma_d: FArr | None = None
+    front_sigma_v: FArr | None = None
+    front_mask: BArr | None = None
+
+    def __post_init__(self) -> None:
+        put = object.__setattr__
+        for name in _FLOAT_FIELDS_N + _ZONE_FIELDS:
+            put(self, name, _float_array(getattr(self, name), name))
+        put(self, "zone_mask", _bool_array(self.zone_mask, "zone_mask"))
+        if self.ego_v.ndim != 1:
+            raise ShieldInputError("ego_v", f"expected shape (N,), got {self.ego_v.shape}")
+        n = self.ego_v.shape[0]
+        if self.ego_a.shape != (n,):
+            raise ShieldInputError("ego_a", f"expected shape ({n},), got {self.ego_a.shape}")
+        if self.zone_mask.ndim != 2 or self.zone_mask.shape[0] != n:
+            raise ShieldInputError("zone_mask", f"expected shape ({n}, Z), got {self.zone_mask.shape}")
+        nz = self.zone_mask.shape[1]
+        for name in _ZONE_FIELDS:
+            if getattr(self, name).shape != (n, nz):
+                raise ShieldInputError(
+                    name, f"expected shape ({n}, {nz}), got {getattr(self, name).shape}"
+                )
+        # tracks
+        if self.track_d is None:
+            for name in _TRACK_FIELDS[1:] + ("track_mask", "track_bounds"):
+                if getattr(self, name) is not None:
+                    raise ShieldInputError(name, "given without track_d")
+            shape3: tuple[int, ...] = (n, nz, 0)
+            for name in _TRACK_FIELDS:
+                put(self, name, _float_array(np.zeros(shape3), name))
+            put(self, "track_mask", _bool_array(np.zeros(shape3, dtype=bool), "track_mask"))
+        else:
+            put(self, "track_d", _float_array(self.track_d, "track_d"))
+            td = self.track_d
+            assert td is not None
+            if td.ndim != 3 or td.shape[:2] != (n, nz):
+                raise ShieldInputError("track_d", f"expected shape ({n}, {nz}, T), got {td.shape}")
+            shape3 = td.shape
+            if self.track_v is None or self.track_mask is None:
+                raise ShieldInputError(
+                    "track_v" if self.track_v is None else "track_mask", "required with track_d"
+                )
+            defaults = {"track_sigma_d": 0.0, "track_sigma_v": 0.0, "track_length": math.nan}
+            for name in _TRACK_FIELDS[1:]:
+                val = getattr(self, name)
+                if val is None:
+                    val = np.full(shape3, defaults[name])
+                put(self, name, _float_array(val, name))
+                if getattr(self, name).shape != shape3:
+                    raise ShieldInputError(
+                        name, f"expected shape {shape3}, got {getattr(self, name).shape}"
+                    )
+            put(self, "track_mask", _bool_array(self.track_mask, "track_mask"))
+            if self.track_mask is None or self.track_mask.shape != shape3:
+                raise ShieldInputError("track_mask", f"expected shape {shape3}")
+            if self.track_bounds is not None:
+                put(self, "track_bounds", _float_array(self.track_bounds, "track_bounds"))
+                tb = self.track_bounds
+                assert tb is not None
+                if tb.shape != shape3 + (4,):
+                    raise ShieldInputError(
+                        "track_bounds", f"expected shape {shape3 + (4,)}, got {tb.shape}"
+                    )
+        # front
+        if self.front_gap is None:
+            for name in _FRONT_FIELDS[1:] + ("front_mask",):
+                if getattr(self, name) is not None:
+                    raise ShieldInputError(name, "given without front_gap")
+            for name in _FRONT_FIELDS:
+                put(self, name, _float_array(np.zeros(n), name))
+            put(self, "front_mask", _bool_array(np.zeros(n, dtype=bool), "front_mask"))
+        else:
+            if self.front_v is None or self.front_mask is None:
+                raise ShieldInputError(
+                    "front_v" if self.front_v is None else "front_mask", "required with front_gap"
+                )
+            for name in _FRONT_FIELDS:
+                val = getattr(self, name)
+                if val is None:
+                    val = np.zeros(n)
+                put(self, name, _float_array(val, name))
+                if getattr(self, name).shape != (n,):
+                    raise ShieldInputError(name, f"expected shape ({n},)")
+            put(self, "front_mask", _bool_array(self.front_mask, "front_mask"))
+            if self.front_mask is None or self.front_mask.shape != (n,):
+                raise ShieldInputError("front_mask", f"expected shape ({n},)")
+        bad = _bad_rows(self, None)
+        if bad.any():
+            self._raise_row(int(np.argmax(bad)), None)
+
+    # ---- shape -------------------------------------------------------------------------
+    @property
+    def n(self) -> int:
+        """Number of rows (scenes)."""
+        return int(self.ego_v.shape[0])
+
+    def __len__(self) -> int:
+        return self.n
+
+    @property
+    def max_zones(self) -> int:
+        """Number of zone slots ``Z``."""
+        return int(self.zone_mask.shape[1])
+
+    @property
+    def max_tracks(self) -> int:
+        """Number of track slots per zone ``T``."""
+        assert self.track_mask is not None
+        return int(self.track_mask.shape[2])
+
+    # ---- conversions -------------------------------------------------------------------
+    @classmethod
+    def from_scenes(
+        cls,
+        scenes: Sequence[Scene],
+        max_tracks: int | None = None,
+        max_zones: int | None = None,
+    ) -> BatchScenes:
+        """Pack scenes into arrays. ``max_zones`` / ``max_tracks`` fix the padded shape (a
+        scene with more zones, or a lane with more tracks, raises: dropping a vehicle is never
+        silent); by default they are the largest counts in ``scenes``. Lanes are stored in the
+        order of the zones they feed; lane ids are not kept (``scene(i)`` uses the slot index).
+        """
+        if isinstance(scenes, Scene) or not isinstance(scenes, Sequence):
+            raise ShieldInputError("scenes", "must be a sequence of Scene")
+        for i, sc in enumerate(scenes):
+            if not isinstance(sc, Scene):
+                raise ShieldInputError("scenes", f"expected Scene, got {type(sc).__name__}", row=i)
+        n = len(scenes)
+        nz_need = max((len(sc.zones) for sc in scenes), default=0)
+        nt_need = max((len(ln.tracks) for sc in scenes for ln in sc.lanes), default=0)
+        nz = nz_need if max_zones is None else int(max_zones)
+        nt = nt_need if max_tracks is None else int(max_tracks)
+        nan = math.nan
+        ego_v = np.zeros(n)
+        ego_a = np.zeros(n)
+        z_en = np.full((n, nz), nan)
+        z_ex = np.full((n, nz), nan)
+        z_len = np.full((n, nz), nan)
+        z_mask = np.zeros((n, nz), dtype=bool)
+        l_vmax = np.full((n, nz), nan)
+        l_vis = np.full((n, nz), nan)
+        t_d = np.full((n, nz, nt), nan)
+        t_v = np.full((n, nz, nt), nan)
+        t_sd = np.zeros((n, nz, nt))
+        t_sv = np.zeros((n, nz, nt))
+        t_len = np.full((n, nz, nt), nan)
+        t_mask = np.zeros((n, nz, nt), dtype=bool)
+        t_bounds: FArr | None = None
+        f_gap = np.full(n, nan)
+        f_v = np.full(n, nan)
+        f_sd = np.zeros(n)
+        f_sv = np.zeros(n)
+        f_mask = np.zeros(n, dtype=bool)
+        for i, sc in enumerate(scenes):
+            if len(sc.zones) > nz:
+                raise ShieldInputError(
+                    "zones", f"{len(sc.zones)} zones, more than max_zones={nz}", row=i
+                )
+            ego_v[i] = sc.ego.v
+            ego_a[i] = sc.ego.a
+            for z, zone in enumerate(sc.zones):
+                z_en[i, z] = zone.enter
+                z_ex[i, z] = zone.exit
+                z_len[i, z] = nan if zone.length_on_lane is None else zone.length_on_lane
+                z_mask[i, z] = True
+                lane = sc.lane_of(z)
+                l_vmax[i, z] = lane.v_max
+                l_vis[i, z] = lane.visible_until
+                if len(lane.tracks) > nt:
+                    raise ShieldInputError(
+                        f"lanes[{z}].tracks",
+                        f"{len(lane.tracks)} tracks, more than max_tracks={nt}",
+                        row=i,
+                    )
+                for m, tr in enumerate(lane.tracks):
+                    t_d[i, z, m] = tr.d
+                    t_v[i, z, m] = tr.v
+                    t_sd[i, z, m] = tr.sigma_d
+                    t_sv[i, z, m] = tr.sigma_v
+                    t_len[i, z, m] = nan if tr.length is None else tr.length
+                    t_mask[i, z, m] = True
+                    if tr.bounds is not None:
+                        if t_bounds is None:
+                            t_bounds = np.full((n, nz, nt, 4), nan)
+                        t_bounds[i, z, m] = tr.bounds
+            if sc.front is not None:
+                f_gap[i] = sc.front.gap
+                f_v[i] = sc.front.v
+                f_sd[i] = sc.front.sigma_d
+                f_sv[i] = sc.front.sigma_v
+                f_mask[i] = True
+        return cls(
+            ego_v, ego_a, z_en, z_ex, z_len, z_mask, l_vmax, l_vis,
+            t_d, t_v, t_sd, t_sv, t_len, t_mask, t_bounds,
+            f_gap, f_v, f_sd, f_sv, f_mask,
+        )  # fmt: skip
+
+    def scene(self, i: int) -> Scene:
+        """Row ``i`` as a :class:`Scene` (zones in slot order, lane id = zone slot index)."""
+        return self._build(int(i))
+
+    def scenes(self) -> list[Scene]:
+        """Every row as a :class:`Scene`."""
+        return [self._build(i) for i in range(self.n)]
+
+    def take(self, rows: Any) -> BatchScenes:
+        """The batch of the selected rows (an index array or a boolean mask)."""
+        kw: dict[str, Any] = {}
+        for f in fields(self):
+            val = getattr(self, f.name)
+            kw[f.name] = None if val is None else val[rows]
+        return BatchScenes(**kw)
+
+    # ---- row construction with paths ---------------------------------------------------
+    def _build(self, i: int, config: Config | None = None) -> Scene:
+        """Build row ``i`` through the scalar constructors (and ``validate_scene`` when a
+        config is given); errors are re-raised with the full field path and the row."""
+        if not 0 <= i < self.n:
+            raise IndexError(f"row {i} out of range for a batch of {self.n}")
+        assert self.track_mask is not None and self.front_mask is not None
+
+        def fix(exc: ShieldInputError, prefix: str, short: str) -> ShieldInputError:
+            fld = exc.field
+            msg = str(exc)[len(fld) + 2 :]
+            if fld.startswith(short + "."):
+                fld = prefix + fld[len(short) :]
+            return ShieldInputError(fld, msg, row=i)
+
+        def f(x: Any) -> float:
+            return float(x)
+
+        def opt(x: Any) -> float | None:
+            return None if math.isnan(x) else float(x)
+
+        try:
+            ego = Ego(f(self.ego_v[i]), f(self.ego_a[i]))
+        except ShieldInputError as exc:
+            raise fix(exc, "ego", "ego") from None
+        zones: list[Zone] = []
+        lanes: list[Lane] = []
+        for z in np.flatnonzero(self.zone_mask[i]):
+            zi = len(zones)
+            try:
+                zones.append(
+                    Zone(
+                        f(self.zone_enter[i, z]),
+                        f(self.zone_exit[i, z]),
+                        int(z),
+                        opt(self.zone_length_on_lane[i, z]),
+                    )
+                )
+            except ShieldInputError as exc:
+                raise fix(exc, f"zones[{zi}]", "zone") from None
+            tracks: list[Track] = []
+            assert self.track_d is not None and self.track_v is not None
+            assert self.track_sigma_d is not None and self.track_sigma_v is not None
+            assert self.track_length is not None
+            for m in np.flatnonzero(self.track_mask[i, z]):
+                bounds: tuple[float, float, float, float] | None = None
+                if self.track_bounds is not None:
+                    b = self.track_bounds[i, z, m]
+                    if not np.isnan(b).all():
+                        bounds = (f(b[0]), f(b[1]), f(b[2]), f(b[3]))
+                try:
+                    tracks.append(
+                        Track(
+                            f(self.track_d[i, z, m]),
+                            f(self.track_v[i, z, m]),
+                            f(self.track_sigma_d[i, z, m]),
+                            f(self.track_sigma_v[i, z, m]),
+                            opt(self.track_length[i, z, m]),
+                            bounds,
+                        )
+                    )
+                except ShieldInputError as exc:
+                    raise fix(exc, f"lanes[{zi}].tracks[{len(tracks)}]", "track") from None
+            try:
+                lanes.append(
+                    Lane(int(z), f(self.lane_v_max[i, z]), f(self.lane_visible_until[i, z]), tuple(tracks))
+                )
+            except ShieldInputError as exc:
+                raise fix(exc, f"lanes[{zi}]", "lane") from None
+        front = None
+        if self.front_mask[i]:
+            assert self.front_gap is not None and self.front_v is not None
+            assert self.front_sigma_d is not None and self.front_sigma_v is not None
+            try:
+                front = FrontVehicle(
+                    f(self.front_gap[i]),
+                    f(self.front_v[i]),
+                    f(self.front_sigma_d[i]),
+                    f(self.front_sigma_v[i]),
+                )
+            except ShieldInputError as exc:
+                raise fix(exc, "front", "front") from None
+        try:
+            scene = Scene(ego, tuple(zones), tuple(lanes), front)
+        except ShieldInputError as exc:  # pragma: no cover - the layout cannot produce these
+            raise ShieldInputError(exc.field, str(exc), row=i) from None
+        if config is not None:
+            try:
+                validate_scene(scene, config)
+            except ShieldInputError as exc:
+                raise ShieldInputError(exc.field, str(exc)[len(exc.field) + 2 :], row=i) from None
+        return scene
+
+    def _raise_row(self, i: int, config: Config | None) -> None:
+        self._build(i, config)
+        raise AssertionError(f"row {i} flagged invalid but builds (a batch validation bug)")
+
+    def validate(self, config: Config | None = None) -> None:
+        """Raise ``ShieldInputError(field, message, row=i)`` for the first row the scalar API
+        would reject (with ``config``: including the rules of ``validate_scene``)."""
+        bad = _bad_rows(self, config)
+        if bad.any():
+            self._raise_row(int(np.argmax(bad)), config)
+
+
+def _bad_rows(b: BatchScenes, config: Config | None) -> BArr:
+    """Rows the scalar constructors (and, with a config, ``validate_scene``) reject."""
+    assert b.track_d is not None and b.track_v is not None and b.track_mask is not None
+    assert b.track_sigma_d is not None and b.track_sigma_v is not None
+    assert b.track_length is not None and b.front_mask is not None
+    assert b.front_gap is not None and b.front_v is not None
+    assert b.front_sigma_d is not None and b.front_sigma_v is not None
+    fin = np.isfinite
+    with np.errstate(invalid="ignore", over="ignore"):
+        bad = ~fin(b.ego_v) | (b.ego_v < 0) | ~fin(b.ego_a)
+        zm = b.zone_mask
+        lol = b.zone_length_on_lane
+        zbad = (
+            ~fin(b.zone_enter)
+            | ~fin(b.zone_exit)
+            | ~(b.zone_exit > b.zone_enter)
+            | (~np.isnan(lol) & (~fin(lol) | (lol <= 0)))
+            | ~fin(b.lane_v_max)
+            | (b.lane_v_max <= 0)
+            | np.isnan(b.lane_visible_until)
+            | (b.lane_visible_until == -_INF)
+        )
+        bad |= (zm & zbad).any(axis=1)
+        tm = b.track_mask & zm[:, :, None]
+        ln = b.track_length
+        tbad = (
+            ~fin(b.track_d)
+            | ~fin(b.track_v)
+            | ~fin(b.track_sigma_d)
+            | (b.track_sigma_d < 0)
+            | ~fin(b.track_sigma_v)
+            | (b.track_sigma_v < 0)
+            | (~np.isnan(ln) & (~fin(ln) | (ln <= 0)))
+        )
+        has_box = None
+        if b.track_bounds is not None:
+            tb = b.track_bounds
+            has_box = ~np.isnan(tb).all(axis=3)
+            box_bad = (
+                ~fin(tb).all(axis=3)
+                | (tb[..., 1] < tb[..., 0])
+                | (tb[..., 3] < tb[..., 2])
+                | (tb[..., 3] < 0)
+            )
+            tbad |= has_box & box_bad
+        if config is not None:
+            k = config.k
+            bad |= (b.ego_v > config.v_max) | ~((config.a_min <= b.ego_a) & (b.ego_a <= config.a_max))
+            vbad = b.track_v + k * b.track_sigma_v < 0
+            if has_box is not None:
+                vbad &= ~has_box
+            tbad |= vbad
+        if tbad.size:
+            bad |= (tm & tbad).any(axis=(1, 2))
+        fm = b.front_mask
+        fbad = (
+            ~fin(b.front_gap)
+            | ~fin(b.front_v)
+            | ~fin(b.front_sigma_d)
+            | (b.front_sigma_d < 0)
+            | ~fin(b.front_sigma_v)
+            | (b.front_sigma_v < 0)
+        )
+        if config is not None:
+            fbad |= b.front_v + config.k * b.front_sigma_v < 0
+        bad |= fm & fbad
+    out: BArr = np.asarray(bad, dtype=bool)
+    return out
+
+
+# ----------------------------------------------------------------------------------------
+# Vectorised ego dynamics: shield.dynamics.run, operation by operation.
+
+
+class _Slot(NamedTuple):
+    """One phase of a vectorised run for the rows ``rows`` (a Segment per row)."""
+
+    rows: IArr
+    t0: FArr
+    t1: FArr
+    s0: FArr
+    v0: FArr
+    a0: FArr
+    j: FArr
+
+
+def _fpr(p0: FArr, p1: FArr, p2: FArr) -> FArr:
+    """Vectorised :func:`shield.dynamics.first_positive_root` (same operations)."""
+    with np.errstate(all="ignore"):
+        r_lin = -p0 / p1
+        r_lin = np.where((p1 != 0.0) & (r_lin > 0.0), r_lin, _INF)
+        r_zero = -p1 / p2
+        r_zero = np.where(r_zero > 0.0, r_zero, _INF)
+        disc = p1 * p1 - 4.0 * p2 * p0
+        q = -0.5 * (p1 + np.copysign(np.sqrt(disc), p1))
+        r1 = q / p2
+        best = np.where((r1 > 0.0) & (r1 < _INF), r1, _INF)
+        r2 = p0 / q
+        best = np.where((q != 0.0) & (r2 > 0.0) & (r2 < best), r2, best)
+        best = np.where(disc < 0.0, _INF, best)
+        out: FArr = np.where(p2 == 0.0, r_lin, np.where(p0 == 0.0, r_zero, best))
+    return out
+
+
+def _speed_events(v: FArr, a: FArr, jk: FArr, horizon: FArr, v_max: float) -> tuple[FArr, FArr]:
+    """``first_positive_root(v, a, jk/2)`` (speed reaches 0) and
+    ``first_positive_root(v - v_max, a, jk/2)`` (speed reaches ``v_max``), computed exactly
+    (same operations as the scalar) for the rows where that root can come before
+    ``horizon`` = min(tau_a, remaining time); elsewhere ``inf``. That is exact for the phase
+    machine: a root beyond the horizon never wins the ``min`` and never equals it.
+
+    A row is skipped only when its speed stays, over ``[0, 1.001 horizon]``, away from 0 and
+    from ``v_max`` by ``1e-6`` of the speed scale (far beyond the float error of the roots,
+    ~1e-8 relative even at a near-double root)."""
+    n = v.shape[0]
+    t0 = np.full(n, _INF)
+    tm = np.full(n, _INF)
+    with np.errstate(all="ignore"):
+        h = horizon * 1.001 + 1e-9
+        v_end = v + h * (a + 0.5 * jk * h)
+        tv = -a / jk
+        inner = (jk != 0.0) & (tv > 0.0) & (tv < h)
+        v_vert = np.where(inner, v - a * a / (2.0 * jk), v)
+        lo = np.minimum(np.minimum(v, v_end), v_vert)
+        hi = np.maximum(np.maximum(v, v_end), v_vert)
+        margin = 1e-6 * (1.0 + v + np.abs(a) * h + np.abs(jk) * h * h)
+        unsure = ~np.isfinite(margin) | ~np.isfinite(lo) | ~np.isfinite(hi)
+        need0 = (lo <= margin) | unsure
+        needm = (hi >= v_max - margin) | unsure
+    if need0.any():
+        i = np.flatnonzero(need0)
+        t0[i] = _fpr(v[i], a[i], 0.5 * jk[i])
+    if needm.any():
+        i = np.flatnonzero(needm)
+        tm[i] = _fpr(v[i] - v_max, a[i], 0.5 * jk[i])
+    return t0, tm
+
+
+def _as(x: Any, n: int) -> FArr:
+    arr: FArr = np.array(np.broadcast_to(np.asarray(x, dtype=np.float64), (n,)))
+    return arr
+
+
+def _run(
+    v: FArr,
+    a: FArr,
+    jerk: Any,
+    duration: Any,
+    cfg: Config,
+    t_start: Any = 0.0,
+    s_start: Any = 0.0,
+    record: bool = False,
+) -> tuple[FArr, FArr, FArr, list[_Slot]]:
+    """Vectorised :func:`shield.dynamics.run`: final ``(s, v, a)`` per row and, with
+    ``record``, the segments phase by phase (``_Slot`` per phase, rows that have it)."""
+    n = v.shape[0]
+    v_max, a_max, a_min = cfg.v_max, cfg.a_max, cfg.a_min
+    v = np.array(v, dtype=np.float64)
+    a = np.array(a, dtype=np.float64)
+    low = v <= 0.0
+    if low.any():
+        v[low] = 0.0
+        a[low & (a < 0.0)] = 0.0
+    np.minimum(v, v_max, out=v)
+    jerk = _as(jerk, n)
+    dur = _as(duration, n)
+    ts = _as(t_start, n)
+    s = _as(s_start, n)
+    t = np.zeros(n)
+    rows: IArr = np.arange(n)
+    out_s = np.empty(n)
+    out_v = np.empty(n)
+    out_a = np.empty(n)
+    slots: list[_Slot] = []
+    zeros = np.zeros(n)
+    with np.errstate(all="ignore"):
+        for _ in range(_MAX_PHASES):
+            if rows.size == 0:
+                break
+            stop = t >= dur
+            standing = (v <= 0.0) & (a <= 0.0) & (jerk <= 0.0)
+            if standing.any():
+                st = standing & ~stop
+                if record and st.any():
+                    m = int(st.sum())
+                    slots.append(
+                        _Slot(rows[st], ts[st] + t[st], ts[st] + dur[st], s[st], zeros[:m], zeros[:m], zeros[:m])
+                    )
+                v = np.where(st, 0.0, v)
+                a = np.where(st, 0.0, a)
+                stop = stop | st
+            if stop.any():
+                out_s[rows[stop]] = s[stop]
+                out_v[rows[stop]] = v[stop]
+                out_a[rows[stop]] = a[stop]
+                keep = ~stop
+                rows, v, a, s, t, jerk, dur, ts = (
+                    x[keep] for x in (rows, v, a, s, t, jerk, dur, ts)
+                )
+                if rows.size == 0:
+                    break
+            rem = dur - t
+            pinned = (v >= v_max) & ((a > 0.0) | ((a == 0.0) & (jerk > 0.0)))
+            if pinned.any():
+                pi = np.flatnonzero(pinned)
+                fi = np.flatnonzero(~pinned)
+                # ---- pinned at v_max: v held, the acceleration state follows the jerk
+                pa, pj, pr, pt, ps, pts = a[pi], jerk[pi], rem[pi], t[pi], s[pi], ts[pi]
+                jp = pj > 0.0
+                jn = pj < 0.0
+                below = pa < a_max
+                tau = np.where(jp, np.where(below, (a_max - pa) / pj, _INF), np.where(jn, pa / -pj, _INF))
+                rate = np.where(jp & below, pj, np.where(jn, pj, 0.0))
+                target = np.where(jp, np.where(below, a_max, pa), np.where(jn, 0.0, pa))
+                step = np.where(tau < pr, tau, pr)
+                if record:
+                    m = pi.size
+                    slots.append(
+                        _Slot(rows[pi], pts + pt, pts + pt + step, ps, np.full(m, v_max), zeros[:m], zeros[:m])
+                    )
+                ps = ps + v_max * step
+                pt = pt + step
+                pa = np.where(
+                    step == tau, target, np.minimum(np.maximum(pa + rate * step, a_min), a_max)
+                )
+                p_state = (rows[pi], np.full(pi.size, v_max), pa, ps, pt, pj, dur[pi], pts)
+                rows, v, a, s, t, jerk, dur, ts, rem = (
+                    x[fi] for x in (rows, v, a, s, t, jerk, dur, ts, rem)
+                )
+            else:
+                p_state = None
+            if rows.size:
+                # ---- free motion with the jerk, unless a is held at a bound it reached
+                jk = jerk
+                hold_hi = (jk > 0.0) & (a >= a_max)
+                hold_lo = (jk < 0.0) & (a <= a_min)
+                held = hold_hi | hold_lo
+                if held.any():
+                    a = np.where(hold_hi, a_max, np.where(hold_lo, a_min, a))
+                    jk = np.where(held, 0.0, jk)
+                tau_a = np.where(jk > 0.0, (a_max - a) / jk, np.where(jk < 0.0, (a_min - a) / jk, _INF))
+                tau_0, tau_m = _speed_events(v, a, jk, np.minimum(tau_a, rem), v_max)
+                tau = np.minimum(np.minimum(tau_a, tau_0), tau_m)
+                step = np.where(tau < rem, tau, rem)
+                if record:
+                    slots.append(_Slot(rows, ts + t, ts + t + step, s, v, a, jk))
+                s = s + step * (v + step * (0.5 * a + step * jk / 6.0))
+                v_new = v + step * (a + 0.5 * jk * step)
+                a_new = a + jk * step
+                t = t + step
+                ended = step < tau
+                if ended.any():
+                    ei = np.flatnonzero(ended)
+                    ri = rows[ei]
+                    out_s[ri] = s[ei]
+                    out_v[ri] = np.minimum(np.maximum(v_new[ei], 0.0), v_max)
+                    out_a[ri] = np.minimum(np.maximum(a_new[ei], a_min), a_max)
+                    ci = np.flatnonzero(~ended)
+                    rows, s, t, jerk, dur, ts = (x[ci] for x in (rows, s, t, jerk, dur, ts))
+                    v_new, a_new, jk, tau, tau_0, tau_m, tau_a = (
+                        x[ci] for x in (v_new, a_new, jk, tau, tau_0, tau_m, tau_a)
+                    )
+                if rows.size:
+                    e0 = tau == tau_0
+                    em = ~e0 & (tau == tau_m)
+                    v = np.where(
+                        e0, 0.0, np.where(em, v_max, np.minimum(np.maximum(v_new, 0.0), v_max))
+                    )
+                    a = np.where(
+                        e0,
+                        0.0,
+                        np.where(
+                            em,
+                            np.where(tau == tau_a, a_max, np.maximum(a_new, 0.0)),
+                            np.where(jk > 0.0, a_max, a_min),
+                        ),
+                    )
+                else:
+                    v = v_new
+                    a = a_new
+            if p_state is not None:
+                rows, v, a, s, t, jerk, dur, ts = (
+                    np.concatenate((p, q)) for p, q in zip(p_state, (rows, v, a, s, t, jerk, dur, ts), strict=True)
+                )
+        else:
+            if rows.size:
+                raise AssertionError("ego dynamics: too many phases (a logic error, please report)")
+    return out_s, out_v, out_a, slots
+
+
+# ----------------------------------------------------------------------------------------
+# Closed forms in plain floating point (the scalar code computes them rounded outward).
+
+
+def _stop_distance(v: FArr, a: FArr, cfg: Config) -> FArr:
+    """Stopping distance [m] of the emergency stop (``kinematics.stopping_distance`` without
+    outward rounding; the same real-valued formula)."""
+    J = cfg.j_emg
+    with np.errstate(all="ignore"):
+        pos = a > 0.0
+        out: FArr = _ramp_stop(v, np.minimum(a, 0.0), cfg)
+        if pos.any():
+            i = np.flatnonzero(pos)
+            vp, ap = v[i], a[i]
+            peak = vp + ap * ap / (2.0 * J)
+            capped = peak > cfg.v_max
+            a1 = np.sqrt(np.maximum(ap * ap - 2.0 * J * (cfg.v_max - vp), 0.0))
+            a1 = np.minimum(a1, ap)
+            da = ap - a1
+            rise_c = (vp * da + da * da * (2.0 * ap + a1) / (6.0 * J)) / J + cfg.v_max * a1 / J
+            rise_u = vp * ap / J + ap * ap * ap / (3.0 * J * J)
+            v_r = np.where(capped, cfg.v_max, peak)
+            rise = np.where(capped, rise_c, rise_u)
+            out[i] = rise + _ramp_stop(v_r, np.zeros(i.size), cfg)
+    return out
+
+
+def _ramp_stop(v: FArr, a: FArr, cfg: Config) -> FArr:
+    """``kinematics._ramp_stop_distance`` without outward rounding (``v >= 0``, ``a <= 0``)."""
+    J = cfg.j_emg
+    A = cfg.a_min
+    delta = a - A
+    v1 = v - delta * (-(a + A)) / (2.0 * J)
+    vv = np.maximum(v1, 0.0)
+    hold = delta / J * (vv + delta * (-a - 2.0 * A) / (6.0 * J)) + vv * vv / (-2.0 * A)
+    r = np.sqrt(a * a + 2.0 * J * v)
+    apr = 2.0 * J * v / (r - a)  # = a + r, without cancellation
+    ramp = apr * apr * (2.0 * r - a) / (6.0 * J * J)
+    out: FArr = np.where(v <= 0.0, 0.0, np.where(v1 > 0.0, hold, ramp))
+    return out
+
+
+class _Rows(NamedTuple):
+    """Views of a range of rows of a :class:`BatchScenes` (track arrays always present)."""
+
+    ego_v: FArr
+    ego_a: FArr
+    zone_enter: FArr
+    zone_exit: FArr
+    zone_length_on_lane: FArr
+    zone_mask: BArr
+    lane_v_max: FArr
+    lane_visible_until: FArr
+    track_d: FArr
+    track_v: FArr
+    track_sigma_d: FArr
+    track_sigma_v: FArr
+    track_length: FArr
+    track_mask: BArr
+    track_bounds: FArr | None
+    front_gap: FArr
+    front_v: FArr
+    front_sigma_d: FArr
+    front_sigma_v: FArr
+    front_mask: BArr
+
+
+def _rows(b: BatchScenes, lo: int, hi: int) -> _Rows:
+    vals = []
+    for name in _Rows._fields:
+        x = getattr(b, name)
+        vals.append(None if x is None else x[lo:hi])
+    return _Rows(*vals)
+
+
+def _arrivals(r: _Rows, cfg: Config, zm: BArr) -> tuple[FArr, BArr]:
+    """Earliest worst-case arrival [s] per zone slot (n, Z) (``verifier.zone_arrival``
+    without outward rounding; ``inf`` for slots that do not count), and the rows where a
+    "surely left" decision is too close to call (those go to the scalar path)."""
+    n, nz = zm.shape
+    unsure = np.zeros(n, dtype=bool)
+    with np.errstate(all="ignore"):
+        vis = r.lane_visible_until
+        ghost = np.where(vis <= 0.0, 0.0, np.where(np.isinf(vis), _MAXF, vis / r.lane_v_max))
+        nt = r.track_d.shape[2]
+        idx = np.flatnonzero(r.track_mask & zm[:, :, None]) if nt else np.zeros(0, dtype=np.intp)
+        if idx.size:
+            zi = idx // nt
+            k = cfg.k
+            d = r.track_d.reshape(-1)[idx]
+            kd = k * r.track_sigma_d.reshape(-1)[idx]
+            d_lo = d - kd
+            d_hi = d + kd
+            v_hi = r.track_v.reshape(-1)[idx] + k * r.track_sigma_v.reshape(-1)[idx]
+            if r.track_bounds is not None:
+                tb = r.track_bounds.reshape(-1, 4)[idx]
+                box = ~np.isnan(tb).all(axis=1)
+                if box.any():
+                    d_lo = np.where(box, tb[:, 0], d_lo)
+                    d_hi = np.where(box, tb[:, 1], d_hi)
+                    v_hi = np.where(box, tb[:, 3], v_hi)
+            reach = -(r.zone_length_on_lane.reshape(-1)[zi] + r.track_length.reshape(-1)[idx])
+            left = d_hi < reach  # "surely left the zone": ignored (False when a length is None)
+            close = np.abs(d_hi - reach) <= _REL * (1.0 + np.abs(d_hi) + np.abs(reach))
+            if close.any():
+                unsure[zi[close] // nz] = True
+            lane_v = r.lane_v_max.reshape(-1)[zi]
+            v_cap = np.where(lane_v > v_hi, lane_v, v_hi)
+            A = cfg.other_a_max
+            dv = v_cap - v_hi
+            d_cap = dv * (v_cap + v_hi) / (2.0 * A)
+            t_cap = d_lo / v_cap + dv * dv / (2.0 * A * v_cap)
+            t_acc = 2.0 * d_lo / (v_hi + np.sqrt(v_hi * v_hi + 2.0 * A * d_lo))
+            arr = np.where(d_lo > d_cap, t_cap, t_acc)
+            arr = np.where(v_hi >= v_cap, d_lo / v_cap, arr)
+            arr = np.where(d_lo <= 0.0, 0.0, arr)
+            arr = np.where(left, _INF, arr)
+            full = np.full((nt, n * nz), _INF)
+            full[idx % nt, zi] = arr
+            best = full[0]
+            for m in range(1, nt):
+                best = np.minimum(best, full[m])
+            ghost = np.minimum(ghost, best.reshape(n, nz))
+        out: FArr = np.where(zm, ghost, _INF)
+    return out, unsure
+
+
+def _pos(s0: FArr, v0: FArr, a0: FArr, j: FArr | float, tau: FArr) -> FArr:
+    out: FArr = s0 + tau * (v0 + tau * (0.5 * a0 + tau * j / 6.0))
+    return out
+
+
+_NEWTON_STEPS = 5
+
+
+def _solve_segment(
+    s0: FArr, v0: FArr, a0: FArr, j: FArr, length: FArr, goal: FArr
+) -> tuple[FArr, FArr]:
+    """First ``tau`` in ``[0, length]`` with ``s0 + tau (v0 + tau (a0/2 + tau j/6)) = goal``
+    (the position is nondecreasing and reaches ``goal`` by ``length``), and an error
+    allowance [s] for it.
+
+    The bracket is first cut at the inflection ``tau = -a0/j``, so that the position is
+    convex or concave on it; from the chord's root, Newton then converges monotonically
+    (after at most one overshoot) and quadratically."""
+    n = s0.shape[0]
+    with np.errstate(all="ignore"):
+        lin = (j == 0.0) & (a0 == 0.0)
+        tau = (goal - s0) / v0
+        err = np.zeros(n)
+        nl = np.flatnonzero(~lin)
+        if nl.size:
+            S, V, A, Jk, L, G = s0[nl], v0[nl], a0[nl], j[nl], length[nl], goal[nl]
+            ti = np.where(Jk != 0.0, -A / Jk, np.where(A >= 0.0, 0.0, L))
+            ti = np.minimum(np.maximum(ti, 0.0), L)
+            left = _pos(S, V, A, Jk, ti) >= G
+            lo = np.where(left, 0.0, ti)
+            hi = np.where(left, ti, L)
+            f_lo = _pos(S, V, A, Jk, lo) - G
+            f_hi = _pos(S, V, A, Jk, hi) - G
+            x = lo + (hi - lo) * (-f_lo / (f_hi - f_lo))
+            x = np.where(np.isfinite(x), np.minimum(np.maximum(x, lo), hi), hi)
+            for _ in range(_NEWTON_STEPS):
+                f = _pos(S, V, A, Jk, x) - G
+                fp = V + x * (A + 0.5 * Jk * x)
+                nx = x - f / fp
+                x = np.where(np.isfinite(nx), np.minimum(np.maximum(nx, lo), hi), x)
+            f = _pos(S, V, A, Jk, x) - G
+            fp = V + x * (A + 0.5 * Jk * x)
+            e = 2.0 * np.abs(f) / fp
+            slow = ~(e <= 1e-13 * (1.0 + x))
+            if slow.any():  # rare: a root where the speed is nearly 0; iterate on
+                si = np.flatnonzero(slow)
+                xs, Ss, Vs, As_, Js, Gs, los, his = (
+                    y[si] for y in (x, S, V, A, Jk, G, lo, hi)
+                )
+                for _ in range(60):
+                    f = _pos(Ss, Vs, As_, Js, xs) - Gs
+                    fp = Vs + xs * (As_ + 0.5 * Js * xs)
+                    nx = xs - f / fp
+                    xs = np.where(np.isfinite(nx), np.minimum(np.maximum(nx, los), his), xs)
+                f = _pos(Ss, Vs, As_, Js, xs) - Gs
+                fp = Vs + xs * (As_ + 0.5 * Js * xs)
+                x[si] = xs
+                e[si] = 2.0 * np.abs(f) / fp
+            x = np.where(_pos(S, V, A, Jk, lo) >= G, lo, x)
+            tau[nl] = x
+            err[nl] = np.where(np.isnan(e), _INF, e)
+        speed = v0 + tau * (a0 + 0.5 * j * tau)
+        scale = 1.0 + np.abs(goal) + np.abs(s0)
+        err = err + 1e-11 * (1.0 + np.abs(tau)) + 1e-14 * scale / speed
+        err = np.where(np.isnan(err), _INF, err)
+    return tau, err
+
+
+def _reach(slots: list[_Slot], n: int, goal: FArr) -> tuple[FArr, FArr]:
+    """Vectorised ``verifier._time_to_reach``: first time [s] each row's front reaches
+    ``goal + POSITION_SLACK`` on the recorded segments (``goal``: (n, K), NaN = not
+    wanted), ``inf`` if never; and an error allowance [s] of that time."""
+    g = goal + POSITION_SLACK
+    kk = g.shape[1]
+    res = np.full((n, kk), _INF)
+    err = np.zeros((n, kk))
+    done = np.isnan(g)
+    with np.errstate(all="ignore"):
+        for sl in slots:
+            if done.all():
+                break
+            length = sl.t1 - sl.t0
+            end = _pos(sl.s0, sl.v0, sl.a0, sl.j, length)
+            end = np.where(sl.t1 < _INF, end, np.where(sl.v0 > 0.0, _INF, sl.s0))
+            G = g[sl.rows]
+            hit = ~done[sl.rows] & (end[:, None] >= G)
+            if not hit.any():
+                continue
+            r, c = np.nonzero(hit)
+            rr = sl.rows[r]
+            tau, e = _solve_segment(sl.s0[r], sl.v0[r], sl.a0[r], sl.j[r], length[r], G[r, c])
+            res[rr, c] = sl.t0[r] + tau
+            err[rr, c] = e
+            done[rr, c] = True
+    return res, err
+
+
+def _leave_times(
+    v1: FArr, a1: FArr, s1: FArr, t1: float, goal: FArr, cfg: Config
+) -> tuple[FArr, FArr]:
+    """Clearing times [s] under the emergency leave (jerk ``+j_emg`` from ``(v1, a1)`` at
+    ``(t1, s1)``): the first time the front reaches ``goal + POSITION_SLACK`` (``goal``:
+    (K, n), NaN = not wanted), with an error allowance. The leave profile in closed form:
+    an optional ramp to standstill (from a braking state), a ramp of ``a`` to ``a_max`` (or
+    until the limiter), a hold at ``a_max`` until ``v_max``, then ``v_max``: the phases
+    ``shield.dynamics.run`` goes through."""
+    J, vm, am = cfg.j_emg, cfg.v_max, cfg.a_max
+    g = goal + POSITION_SLACK
+    with np.errstate(all="ignore"):
+        low = v1 <= 0.0
+        v = np.minimum(np.where(low, 0.0, v1), vm)
+        a = np.where(low & (a1 < 0.0), 0.0, a1)
+        pin0 = (v >= vm) & (a >= 0.0)
+        dip = ~pin0 & (a < 0.0) & (v - a * a / (2.0 * J) <= 0.0) & (v > 0.0)
+        tau0 = 2.0 * v / (-a + np.sqrt(np.maximum(a * a - 2.0 * J * v, 0.0)))
+        tau0 = np.where(dip, tau0, 0.0)
+        s_dip = s1 + tau0 * (v + tau0 * (0.5 * a + tau0 * J / 6.0))
+        vr = np.where(dip, 0.0, v)
+        ar = np.where(dip, 0.0, a)
+        sr = np.where(dip, s_dip, s1)
+        tr = t1 + tau0
+        tau_a = np.maximum((am - ar) / J, 0.0)
+        dvm = vm - vr
+        root = np.sqrt(ar * ar + 2.0 * J * dvm)
+        tau_m = np.where(ar > 0.0, 2.0 * dvm / (ar + root), (root - ar) / J)
+        ramp = np.where(pin0, 0.0, np.minimum(tau_a, tau_m))
+        s_ramp = sr + ramp * (vr + ramp * (0.5 * ar + ramp * J / 6.0))
+        v_h = vr + ramp * (ar + 0.5 * J * ramp)
+        hold = ~pin0 & (tau_a < tau_m)
+        hold_len = np.where(hold, np.maximum(vm - v_h, 0.0) / am, 0.0)
+        s_hold = s_ramp + hold_len * (v_h + 0.5 * am * hold_len)
+        t_lin = tr + ramp + hold_len
+        # the linear piece by default; then the goals inside an earlier piece
+        res = t_lin + (g - s_hold) / vm
+        scale = 1.0 + np.abs(g) + np.abs(s1)
+        err = 1e-11 * (1.0 + np.abs(res)) + 1e-14 * scale / vm
+        want = ~np.isnan(g)
+        in_dip = want & dip & (g <= s_dip)
+        in_ramp = want & ~in_dip & (ramp > 0.0) & (g <= s_ramp)
+        in_hold = want & ~in_dip & ~in_ramp & hold & (g <= s_hold)
+        for sel, kind in ((in_dip, 0), (in_ramp, 1)):
+            if sel.any():
+                c, r = np.nonzero(sel)
+                if kind == 0:
+                    ss, vv, aa, ll, t0 = s1[r], v[r], a[r], tau0[r], np.full(r.size, t1)
+                else:
+                    ss, vv, aa, ll, t0 = sr[r], vr[r], ar[r], ramp[r], tr[r]
+                tau, e = _solve_segment(ss, vv, aa, np.full(r.size, J), ll, g[c, r])
+                res[c, r] = t0 + tau
+                err[c, r] = e
+        if in_hold.any():
+            c, r = np.nonzero(in_hold)
+            d = g[c, r] - s_ramp[r]
+            vh = v_h[r]
+            tau = 2.0 * d / (vh + np.sqrt(vh * vh + 2.0 * am * d))
+            t = tr[r] + ramp[r] + tau
+            res[c, r] = t
+            err[c, r] = 1e-11 * (1.0 + np.abs(t)) + 1e-14 * scale[c, r] / (vh + am * tau)
+        res = np.where(want, res, _INF)
+        err = np.where(np.isnan(err), _INF, err)
+    return res, err
+
+
+def _decide(x: FArr, thr: float | FArr, tol: FArr) -> tuple[BArr, BArr]:
+    """``x > thr`` as (surely true, surely false); within ``tol`` (or NaN): neither."""
+    d = x - thr
+    yes: BArr = d > tol
+    no: BArr = d < -tol
+    return yes, no
+
+
+def _front_min(
+    slots: list[_Slot], n: int, gap_lo: FArr, v_lo: FArr, cfg: Config, req: float, tol: FArr
+) -> tuple[FArr, FArr]:
+    """Smallest gap [m] to the worst-case front vehicle over the moving segments (the exact
+    minimum on each polynomial piece, which the scalar branch and bound approximates from
+    below), and a bound on the number of nodes the scalar branch and bound needs to
+    certify it: a node interval of width ``w`` is split only while ``min g - c w^2 <=
+    sg_d`` (``c = -a_min/8``), so a piece of length ``L`` whose minimum exceeds ``sg_d`` by
+    ``e`` costs at most ``max(1, 4 L / sqrt(e / c))`` nodes."""
+    b = cfg.front_b_max
+    c = -cfg.a_min / 8.0
+    with np.errstate(all="ignore"):
+        t_f = v_lo / b
+        f_stop = gap_lo + v_lo * v_lo / (2.0 * b)
+        gmin = np.full(n, _INF)
+        pops = np.zeros(n)
+        moving_any = np.zeros(n, dtype=bool)
+        for sl in slots:
+            mv = (sl.t1 > sl.t0) & ~((sl.v0 == 0.0) & (sl.a0 == 0.0) & (sl.j == 0.0))
+            if not mv.any():
+                continue
+            rows = sl.rows[mv]
+            t0, t1, s0, v0, a0, j = sl.t0[mv], sl.t1[mv], sl.s0[mv], sl.v0[mv], sl.a0[mv], sl.j[mv]
+            moving_any[rows] = True
+            tf, gl, vl, fs, tl = t_f[rows], gap_lo[rows], v_lo[rows], f_stop[rows], tol[rows]
+            m_all = np.full(rows.size, _INF)
+            p_all = np.zeros(rows.size)
+            for before in (True, False):
+                if before:
+                    sel = t0 < tf
+                    ta = t0
+                    tb = np.minimum(t1, tf)
+                else:
+                    sel = t1 > tf
+                    ta = np.maximum(t0, tf)
+                    tb = t1
+                if not sel.any():
+                    continue
+                ua = ta - t0
+                ub = tb - t0
+                c2 = -0.5 * j
+                if before:
+                    c0 = vl - b * t0 - v0
+                    c1 = -b - a0
+                else:
+                    c0 = -v0
+                    c1 = -a0
+                disc = np.maximum(c1 * c1 - 4.0 * c2 * c0, 0.0)
+                q = -0.5 * (c1 + np.copysign(np.sqrt(disc), c1))
+                r1 = np.where(c2 != 0.0, q / c2, -c0 / c1)
+                r2 = np.where(c2 != 0.0, c0 / q, ua)
+                best = np.full(rows.size, _INF)
+                for u in (ua, ub, r1, r2):
+                    u = np.where(np.isfinite(u), np.minimum(np.maximum(u, ua), ub), ua)
+                    t = t0 + u
+                    front = gl + vl * t - 0.5 * b * t * t if before else fs
+                    g = front - _pos(s0, v0, a0, j, u) - POSITION_SLACK
+                    best = np.minimum(best, g)
+                best = np.where(sel, best, _INF)
+                width = ub - ua
+                excess = best - req - tl
+                w0 = np.sqrt(excess / c) * (1.0 - 1e-6)
+                p = np.where(excess > 0.0, np.where(width < w0, 1.0, 4.0 * width / w0), _INF)
+                p = np.where(np.isnan(p), _INF, p)
+                p_all += np.where(sel, p, 0.0)
+                m_all = np.minimum(m_all, best)
+            gmin[rows] = np.minimum(gmin[rows], m_all)
+            pops[rows] += p_all
+        gmin = np.where(moving_any, gmin, gap_lo - POSITION_SLACK)
+    return gmin, pops
+
+
+def _front_decide(
+    slots: list[_Slot], n: int, gap_lo: FArr, v_lo: FArr, cfg: Config, tol: FArr
+) -> tuple[BArr, BArr]:
+    """The scalar front verdict (``_front_gap(...) > sg_d``) where the quick bound did not
+    settle it: (surely front-safe, surely not)."""
+    req = cfg.sg_d
+    gmin, pops = _front_min(slots, n, gap_lo, v_lo, cfg, req, tol)
+    yes, no = _decide(gmin, req, tol)
+    yes &= pops <= _FRONT_BUDGET
+    return yes, no
+
+
+# ----------------------------------------------------------------------------------------
+# The batch verdict.
+
+_CHUNK = 8192  # rows per dense vectorised pass: keeps the temporaries in cache
+
+
+def _config_subset(cfg: Config, actions: tuple[float, ...], cache: dict[Any, Config]) -> Config:
+    got = cache.get(actions)
+    if got is None:
+        got = replace(cfg, actions=actions)
+        cache[actions] = got
+    return got
+
+
+def safe_action_masks(
+    batch: BatchScenes, config: Config | None = None, *, stats: dict[str, Any] | None = None
+) -> BArr:
+    """PSA of each of ``config.actions`` for each row: a bool array (N, len(actions)), equal
+    to ``[safe_action_mask(batch.scene(i), config) for i in range(N)]``.
+
+    Raises ``ShieldInputError(field, message, row=i)`` for the first row the scalar API
+    rejects. ``stats`` (optional dict) receives ``rows``, ``checks``, ``fallback_rows`` and
+    ``fallback_checks`` (how many rows / (row, action) pairs took the scalar path).
+    """
+    cfg = DEFAULT_CONFIG if config is None else config
+    if not isinstance(batch, BatchScenes):
+        raise ShieldInputError("batch", f"expected BatchScenes, got {type(batch).__name__}")
+    if not isinstance(cfg, Config):
+        raise ShieldInputError("config", f"expected Config, got {type(cfg).__name__}")
+    batch.validate(cfg)
+    yes, no = _vectorised(batch, cfg)
+    out = yes
+    unk = ~(yes | no)
+    rows = np.flatnonzero(unk.any(axis=1))
+    cache: dict[Any, Config] = {}
+    acts = cfg.actions
+    for i in rows:
+        cols = np.flatnonzero(unk[i])
+        sub = _config_subset(cfg, tuple(acts[c] for c in cols), cache)
+        out[i, cols] = safe_action_mask(batch.scene(int(i)), sub)
+    if stats is not None:
+        stats["rows"] = batch.n
+        stats["checks"] = int(unk.size)
+        stats["fallback_rows"] = int(rows.size)
+        stats["fallback_checks"] = int(unk.sum())
+    return out
+
+
+def _pieces(idx: IArr, size: int = _CHUNK) -> list[IArr]:
+    return [idx[p : p + size] for p in range(0, idx.size, size)]
+
+
+def _any0(x: BArr) -> BArr:
+    out = x[0].copy() if x.shape[0] else np.zeros(x.shape[1:], dtype=bool)
+    for i in range(1, x.shape[0]):
+        out |= x[i]
+    return out
+
+
+def _all0(x: BArr) -> BArr:
+    out = x[0].copy() if x.shape[0] else np.ones(x.shape[1:], dtype=bool)
+    for i in range(1, x.shape[0]):
+        out &= x[i]
+    return out
+
+
+def _min0(x: FArr) -> FArr:
+    out = x[0].copy() if x.shape[0] else np.full(x.shape[1:], _INF)
+    for i in range(1, x.shape[0]):
+        np.minimum(out, x[i], out=out)
+    return out
+
+
+def _max0(x: FArr) -> FArr:
+    out = x[0].copy() if x.shape[0] else np.full(x.shape[1:], -_INF)
+    for i in range(1, x.shape[0]):
+        np.maximum(out, x[i], out=out)
+    return out
+
+
+def _vectorised(b: BatchScenes, cfg: Config) -> tuple[BArr, BArr]:
+    """(surely PSA, surely not PSA) per (row, action); neither: the scalar path decides.
+
+    Dense stages run in cache-sized chunks; the rare paths (zones left during the step, the
+    full front analysis) run once over the rows that need them. Per-zone arrays are
+    zone-major, (Z, rows), so that reductions over zones are a few whole-array operations."""
+    assert b.front_mask is not None and b.front_gap is not None and b.front_v is not None
+    assert b.front_sigma_d is not None and b.front_sigma_v is not None
+    n, nz = b.n, b.max_zones
+    acts = np.asarray(cfg.actions, dtype=np.float64)
+    na = acts.size
+    m = n * na
+    dt, J, k = cfg.dt, cfg.j_emg, cfg.k
+    sg_d, sg_t = cfg.sg_d, cfg.sg_t
+    with np.errstate(all="ignore"):
+        # ---- per scene: arrival bounds; per (scene, action): the step and zone relations
+        t_arr = np.empty((nz, n))
+        row_unsure = np.empty(n, dtype=bool)
+        s1 = np.empty(m)
+        v1 = np.empty(m)
+        a1 = np.empty(m)
+        inst = np.empty((nz, m), dtype=bool)  # zones the ego leaves during the step
+        remz = np.empty((nz, m), dtype=bool)  # zones not yet cleared after it
+        inside = np.empty(m, dtype=bool)
+        near = np.empty(m)
+        exit_t = np.ascontiguousarray(b.zone_exit.T)
+        v0 = np.repeat(b.ego_v, na)
+        a0 = np.repeat(b.ego_a, na)
+        jerk = np.tile(acts, n)
+        rows_per = max(1, _CHUNK // na)
+        for lo in range(0, n, rows_per):
+            hi = min(n, lo + rows_per)
+            r = _rows(b, lo, hi)
+            sl = slice(lo * na, hi * na)
+            zm = r.zone_mask & (r.zone_exit > 0.0)
+            ta, row_unsure[lo:hi] = _arrivals(r, cfg, zm)
+            t_arr[:, lo:hi] = ta.T
+            s, v1[sl], a1[sl], _ = _run(v0[sl], a0[sl], jerk[sl], dt, cfg)
+            s1[sl] = s
+            ins = np.zeros(s.size, dtype=bool)
+            nr = np.full(s.size, _INF)
+            for z in range(nz):
+                ez = np.repeat(r.zone_exit[:, z], na)
+                mz = np.repeat(zm[:, z], na)
+                passed = ez <= s
+                inst[z, sl] = mz & passed
+                rz = mz & ~passed
+                remz[z, sl] = rz
+                enz = np.repeat(r.zone_enter[:, z], na)
+                ins |= rz & (enz <= s)
+                np.minimum(nr, np.where(rz, enz, _INF), out=nr)
+            inside[sl] = ins
+            near[sl] = nr
+        fm = b.front_mask
+        fmm = np.repeat(fm, na)
+        gap_lo_r = b.front_gap - k * b.front_sigma_d
+        v_lo_r = np.maximum(b.front_v - k * b.front_sigma_v, 0.0)
+        # three-valued results: (surely true, surely false)
+        # ---- the step: zones left during it
+        step_y = np.ones(m, dtype=bool)
+        step_n = np.zeros(m, dtype=bool)
+        ri = np.flatnonzero(_any0(inst))
+        if ri.size:
+            rr = ri // na
+            _, _, _, slots = _run(v0[ri], a0[ri], jerk[ri], dt, cfg, record=True)
+            sel = inst[:, ri]
+            goal = np.where(sel, exit_t[:, rr], np.nan)
+            t_out, err = _reach(slots, ri.size, goal.T)
+            t_out = np.minimum(t_out.T, dt)
+            ta = t_arr[:, rr]
+            tol = _REL * (1.0 + np.abs(ta) + np.abs(t_out)) + err.T
+            y, no_ = _decide(ta - t_out, sg_t, tol)
+            step_y[ri] = _all0(y | ~sel)
+            step_n[ri] = _any0(no_ & sel)
+        live = ~step_n
+        # ---- stop: zones
+        has_near = near < _INF
+        sd = np.zeros(m)
+        for ni in _pieces(np.flatnonzero(live & ~inside & (has_near | fmm))):
+            sd[ni] = _stop_distance(v1[ni], a1[ni], cfg)
+        margin = (near - s1) - sd
+        tol = _REL * (1.0 + np.abs(near) + np.abs(s1) + sd)
+        y, no_ = _decide(margin, sg_d, tol)
+        sz_y = ~inside & (~has_near | y)
+        sz_n = inside | (has_near & no_)
+        # ---- stop: front (quick bound, then the full analysis where it does not settle it)
+        sf_y = np.ones(m, dtype=bool)
+        sf_n = np.zeros(m, dtype=bool)
+        rf = np.flatnonzero(live & ~sz_n & fmm)
+        if rf.size:
+            rr = rf // na
+            gl, vl = gap_lo_r[rr], v_lo_r[rr]
+            fin = s1[rf] + sd[rf]
+            tolf = _REL * (1.0 + np.abs(gl) + np.abs(fin) + vl * vl / cfg.front_b_max)
+            qy, _ = _decide(gl - fin - POSITION_SLACK, sg_d, tolf)
+            sf_y[rf] = qy
+            full = np.flatnonzero(~qy)
+            if full.size:
+                rs = rf[full]
+                _, _, _, pre = _run(v0[rs], a0[rs], jerk[rs], dt, cfg, record=True)
+                _, _, _, man = _run(v1[rs], a1[rs], -J, _INF, cfg, dt, s1[rs], record=True)
+                fy, fn = _front_decide(pre + man, rs.size, gl[full], vl[full], cfg, tolf[full])
+                sf_y[rs] = fy
+                sf_n[rs] = fn
+        stop_y = sz_y & sf_y
+        stop_n = sz_n | sf_n
+        # ---- leave (only where it can change the verdict)
+        lv_y = np.zeros(m, dtype=bool)
+        lv_n = np.zeros(m, dtype=bool)
+        need = live & ~stop_y
+        any_rem = _any0(remz)
+        same = need & ~any_rem  # no zone left to clear: the leave check is the stop's
+        lv_y[same] = stop_y[same]
+        lv_n[same] = stop_n[same]
+        rl = np.flatnonzero(need & any_rem)
+        lz_y = np.zeros(m, dtype=bool)
+        lz_n = np.zeros(m, dtype=bool)
+        t_last = np.zeros(m)
+        t_err = np.zeros(m)
+        for p in _pieces(rl):
+            rr = p // na
+            sel = remz[:, p]
+            goal = np.where(sel, exit_t[:, rr], np.nan)
+            t_clear, err = _leave_times(v1[p], a1[p], s1[p], dt, goal, cfg)
+            ta = t_arr[:, rr]
+            tol = _REL * (1.0 + np.abs(ta) + np.abs(t_clear)) + err
+            y, no_ = _decide(ta - t_clear, sg_t, tol)
+            lz_y[p] = _all0(y | ~sel)
+            lz_n[p] = _any0(no_ & sel)
+            t_last[p] = _max0(np.where(sel, t_clear, -_INF))
+            t_err[p] = _max0(np.where(sel, err + _REL * (1.0 + np.abs(t_clear)), 0.0))
+        lf_y = np.ones(m, dtype=bool)
+        lf_n = np.zeros(m, dtype=bool)
+        rs = rl[~lz_n[rl] & fmm[rl]]
+        if rs.size:
+            # +j_emg for whole steps until the step in which the last zone is cleared ends
+            x = (t_last[rs] - dt) / dt
+            ok_n = ~(np.abs(x - np.round(x)) <= t_err[rs] / dt + 1e-12 * (1.0 + x))
+            ok_n &= np.isfinite(x)
+            dur = np.where(ok_n, np.ceil(x), 1.0) * dt
+            sn, vn, an, _ = _run(v1[rs], a1[rs], J, dur, cfg, dt, s1[rs])
+            rrf = rs // na
+            gl, vl = gap_lo_r[rrf], v_lo_r[rrf]
+            fin = sn + _stop_distance(vn, an, cfg)
+            tolf = _REL * (1.0 + np.abs(gl) + np.abs(fin) + vl * vl / cfg.front_b_max)
+            qy, _ = _decide(gl - fin - POSITION_SLACK, sg_d, tolf)
+            fy = qy.copy()
+            fn = np.zeros(rs.size, dtype=bool)
+            full = np.flatnonzero(~qy)
+            if full.size:
+                rs2 = rs[full]
+                _, _, _, pre = _run(v0[rs2], a0[rs2], jerk[rs2], dt, cfg, record=True)
+                sa, va, aa, man1 = _run(
+                    v1[rs2], a1[rs2], J, dur[full], cfg, dt, s1[rs2], record=True
+                )
+                _, _, _, man2 = _run(va, aa, -J, _INF, cfg, dt + dur[full], sa, record=True)
+                fy[full], fn[full] = _front_decide(
+                    pre + man1 + man2, rs2.size, gl[full], vl[full], cfg, tolf[full]
+                )
+            lf_y[rs] = fy & ok_n
+            lf_n[rs] = fn & ok_n
+        lv_y[rl] = lz_y[rl] & lf_y[rl]
+        lv_n[rl] = lz_n[rl] | lf_n[rl]
+        yes = step_y & ~step_n & (stop_y | lv_y)
+        no = step_n | (stop_n & lv_n)
+        ru = np.repeat(row_unsure, na)
+        yes &= ~ru
+        no &= ~ru
+    return yes.reshape(n, na), no.reshape(n, na)
