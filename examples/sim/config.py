@@ -82,11 +82,13 @@ class WorldParams:
     yield_trigger: float = 15.0  # [m] cooperative vehicles yield while ego d_stl <= this
     yield_distance: float = 10.0  # [m] virtual obstacle this far before the zone entry
     yield_timeout: float = 10.0  # [s] a yielding vehicle drives on after this long
+    yield_notice: float = 10.0  # [m] drivers decide this far before their comfortable braking point
 
     # --- perception ---
     sensor_range: float = 80.0  # [m] (>= 60 m: see ``validate``)
     noise_ref_distance: float = 50.0  # [m] sigma_eff = sigma * r / noise_ref_distance
     noise_k: float = 3.0  # truncation of the Gaussian noise, in sigmas (= shield's k)
+    occlusion_memory: bool = True  # visible_until also from last step's bound (see env._perceive)
 
     # --- geometry ranges (drawn per episode) ---
     lane_width: tuple[float, float] = (3.0, 3.75)  # [m]

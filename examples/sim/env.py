@@ -29,7 +29,8 @@ initial frame repeated before the first step):
   ``ghosts_mask`` (F, 2) is 0 once the ego has cleared that lane's zone;
 * ``front`` (F, 3): ``[gap, v, present]`` of the front vehicle (merging), ``[cap, 0, 0]`` if none.
 
-Distances are capped at ``obs_cap`` (100 m), which also replaces infinities.
+Every entry is clipped to ``[-obs_cap, obs_cap]`` (100), which also replaces infinities (the
+observation space's bounds).
 
 Info (every step; at reset ``verified=True``, ``jerk=0``): ``scene`` (:class:`shield.Scene` of the
 new state), ``safe_actions`` (bool ``np.ndarray`` over ``actions``; all True when the env runs
@@ -165,7 +166,8 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         else:
             raise ValueError(f"action_mode must be 'discrete' or 'continuous', got {action_mode!r}")
         n = params.n_stack
-        box = lambda *shape: spaces.Box(-np.inf, np.inf, shape, np.float32)  # noqa: E731
+        cap = float(params.obs_cap)
+        box = lambda *shape: spaces.Box(-cap, cap, shape, np.float32)  # noqa: E731
         self.observation_space = spaces.Dict(
             {
                 "ego": box(n, 4),
@@ -177,6 +179,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
             }
         )
         self.idm = IdmParams.from_world(params)
+        self._cap = np.float32(params.obs_cap)
         src = fastscene if fast_scene else None
         self._mk_track = src.make_track if src else shield.Track
         self._mk_zone = src.make_zone if src else shield.Zone
@@ -215,6 +218,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         self._s, self._a = -d0, 0.0
         for v_try in (v0, 0.5 * v0, 0.25 * v0, 0.0):
             self._v = min(v_try, p.ego_v_max)
+            self._vis_memory = [None] * len(geo.lanes)  # no memory before the first observation
             self._perceive()
             if self._is_pss(self._scene):
                 break
@@ -233,33 +237,38 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         return bool(fn(scene, self.shield_config))
 
     def _populate(self) -> None:
-        """Initial traffic: each lane filled from its downstream end to its spawn point with the
-        spacing the spawn process produces (a geometric number of steps between arrivals at the
-        platoon's speed, never below the IDM headway ``s0 + v T``), then settled by IDM for a few
-        steps. No vehicle is ever created later inside the sensor's reach."""
+        """Initial traffic: a free-flow snapshot of each lane from its downstream end back to its
+        spawn point. Every vehicle drives at its own desired speed; the spacing is what the spawn
+        process produces (a geometric number of steps between arrivals, times the speed), but
+        never less than IDM's desired gap ``s*(v, v - v_ahead)`` to the car ahead, so no car
+        starts in a braking conflict. (Chaining speeds into converged platoons instead would put
+        one slow car's crawl, 20 % of cars at mu = 6, sigma = 6 m/s, on the whole lane at t = 0.)
+        A few IDM steps then settle the snapshot. No vehicle is ever created later inside the
+        sensor's reach."""
         p, ep, idm, rt = self.params, self.episode, self.idm, self._rng_traffic
+        root_ab = 2.0 * math.sqrt(idm.a * idm.b)
         for i, lg in enumerate(self.geo.lanes):  # type: ignore[union-attr]
             vehicles = self._lanes[i]
             u = lg.u_remove
-            v_prev = INF
+            v_ahead = None
             while True:
-                v_des = draw_desired_speed(rt, ep.mu, ep.sigma, p.v_des_min, p.lane_v_max)
+                v = draw_desired_speed(rt, ep.mu, ep.sigma, p.v_des_min, p.lane_v_max)
                 length = rt.uniform(*p.vehicle_length)
                 coop = rt.random() < ep.p_coop
-                v = v_des if v_des < v_prev else v_prev
                 k = 1
-                if ep.p_new > 0.0:
-                    while rt.random() >= ep.p_new and k < 200:
-                        k += 1
+                while k < 1000 and rt.random() >= ep.p_new:
+                    k += 1
+                spacing = v * p.dt * k
+                if v_ahead is None:
+                    u -= rt.random() * spacing
                 else:
-                    k = 10**6
-                spacing = max(idm.s0 + v * idm.T, v * p.dt * k)
-                u = u - spacing if vehicles else u - rt.random() * spacing
+                    s_star = idm.s0 + max(0.0, v * idm.T + v * (v - v_ahead) / root_ab)
+                    u -= max(spacing, s_star)
                 if u < lg.u_spawn:
                     break
-                vehicles.append(self._new_vehicle(u, v, length, v_des, coop))
+                vehicles.append(self._new_vehicle(u, v, length, v, coop))
                 u -= length
-                v_prev = v
+                v_ahead = v
         for _ in range(10):
             self._traffic_step(ego=None)
 
@@ -339,7 +348,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
             u_y = lg.u_in - p.yield_distance
             for veh in lanes[i]:
                 if veh.coop:
-                    update_yield(veh, active, t, u_y, idm, p.yield_timeout)
+                    update_yield(veh, active, t, u_y, idm, p.yield_timeout, p.yield_notice)
         # 2. IDM accelerations (synchronous), fixed for the step
         for i, lg in enumerate(geo.lanes):
             leader = (geo.ego_u(s) - L, v) if (merged and i == mi) else None
@@ -478,6 +487,9 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         mk_track, mk_zone, mk_lane = self._mk_track, self._mk_zone, self._mk_lane
         hypot = math.hypot
         zones, lanes = [], []
+        memory = self._vis_memory if p.occlusion_memory else None
+        new_memory: list[tuple[float, dict[int, float]] | None] = [None] * len(geo.lanes)
+        v_max_dt = p.lane_v_max * p.dt * (1.0 + 1e-12)
         items: list[tuple[float, float, float, Vehicle]] = []
         truth: list[list[Vehicle]] = []
         ghosts: list[tuple[float, float, float] | None] = []
@@ -491,10 +503,12 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
             enter = lg.s_enter - s
             u_in, zl, y, dirn = lg.u_in, lg.zone_len, lg.y, lg.direction
             vu = visible_until(u_in, u_in + zl + self._l_max, rng_iv, shadows)
+            box_lo: dict[int, float] = {}
             r_lo, r_hi = rng_iv if rng_iv is not None else (INF, -INF)
             tracks = []
             tv: list[Vehicle] = []
             dy2 = (y - sy) ** 2
+            seen_ids = set()
             for veh in self._lanes[i]:
                 u = veh.u
                 if u < r_lo:
@@ -512,6 +526,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
                         break
                 if hidden:
                     continue
+                seen_ids.add(veh.vid)
                 r = math.sqrt((dirn * u - sx) ** 2 + dy2)
                 sd, sv = sig_d * r, sig_v * r
                 if d + 2.0 * k * sd < gone:
@@ -519,8 +534,23 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
                 dm = d + sd * truncated_normal(rp, k) if sd > 0.0 else d
                 vm = veh.v + sv * truncated_normal(rp, k) if sv > 0.0 else veh.v
                 tracks.append(mk_track(dm, vm, sd, sv, veh.length))
+                box_lo[veh.vid] = dm - k * sd
                 tv.append(veh)
                 items.append((dm, vm, enter, veh))
+            mem = memory[i] if memory is not None else None
+            if mem is not None:
+                # One-step occlusion memory (sound): a vehicle hidden now was either hidden
+                # beyond last step's bound, or tracked last step (then its box is known); in
+                # dt it covers at most v_max dt. So nothing hidden is closer than this bound.
+                vu_prev, lost_lo = mem[0], mem[1]
+                bound = vu_prev
+                for vid, d_lo in lost_lo.items():
+                    if d_lo < bound and vid not in seen_ids:  # tracked last step, hidden now
+                        bound = d_lo
+                bound -= v_max_dt
+                if bound > vu:
+                    vu = bound
+            new_memory[i] = (vu, box_lo)
             zones.append(mk_zone(enter, lg.s_exit - s, lg.id, zl))
             lanes.append(mk_lane(lg.id, p.lane_v_max, vu, tuple(tracks)))
             truth.append(tv)
@@ -541,6 +571,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         self._scene = self._mk_scene(self._mk_ego(self._v, self._a), tuple(zones), tuple(lanes), front)
         self._scene_truth = truth
         self._views = views
+        self._vis_memory = new_memory
         self._obs_items = items
         self._ghost_items = ghosts
 
@@ -597,7 +628,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         return row
 
     def _init_stack(self) -> None:
-        row = np.asarray(self._frame(), np.float32)
+        row = np.clip(np.asarray(self._frame(), np.float32), -self._cap, self._cap)
         self._buf = np.tile(row, (self.params.n_stack, 1))
         self._obs = _views(self._buf)
 
@@ -608,6 +639,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         buf = np.empty_like(old)
         buf[1:] = old[:-1]
         buf[0] = self._frame()
+        np.clip(buf[0], -self._cap, self._cap, out=buf[0])
         self._buf = buf
         self._obs = _views(buf)
 

@@ -148,7 +148,7 @@ class LaneGeom:
     ``d = u_in - u``. Along the ego path the zone spans front positions ``(s_enter, s_exit)``.
     Vehicles spawn with their front at ``u_spawn`` (out of sensor range from every ego position
     of the episode) and are removed once their rear passes ``u_remove`` (out of sensor reach for
-    the target lane; 40 m past the zone for a crossed lane, where they can no longer interact).
+    the target lane; 60 m past the zone for a crossed lane, where they can no longer interact).
     """
 
     id: str
@@ -340,9 +340,10 @@ def make_geometry(scenario: str, rng: random.Random, params: WorldParams,
                 id=lane_id, y=y_c, direction=direction, u_in=u_lo, zone_len=u_hi - u_lo,
                 s_enter=s_enter, s_exit=s_exit, u_spawn=min(cov_lo - margin, u_lo - 20.0),
                 # Past its zone a vehicle of a crossed lane can no longer meet the ego: it leaves
-                # the simulation 40 m on (saves half the IDM work). Target-lane vehicles stay
+                # the simulation 60 m on (saves IDM work; the car behind then has a gap > 60 m, where IDM's
+                # interaction term is < 0.1 m/s^2). Target-lane vehicles stay
                 # until out of sensor reach: they are the front vehicle.
-                u_remove=cov_hi + margin if merge else min(cov_hi + margin, u_hi + 40.0 + L_MAX),
+                u_remove=cov_hi + margin if merge else min(cov_hi + margin, u_hi + 60.0 + L_MAX),
                 merge=merge,
             )
         )

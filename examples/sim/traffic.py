@@ -19,9 +19,10 @@ Cooperative vehicles (probability ``p_coop``) yield while the ego is within ``yi
 its stop line and has not cleared their zone: IDM then also follows a virtual standing obstacle
 ``yield_distance`` before the zone entry (the paper's "desired speed 0", in a form that keeps IDM
 defined and stops the car short of the zone: a car standing closer would arrive too soon for the
-shield ever to let the ego pass). A vehicle decides once, when yielding starts, and only yields if
-it can still stop comfortably (``v^2 / (2 b_comf)``) before the obstacle; it drives on once the
-ego has cleared its zone or after ``yield_timeout`` seconds, and never yields again.
+shield ever to let the ego pass). A driver decides once, when it reaches its comfortable braking
+point (``s0 + v^2 / (2 b_comf)`` before the obstacle, plus ``yield_notice``), and yields only if it
+can still stop comfortably there; it drives on once the ego has cleared its zone or
+``yield_timeout`` seconds after it began to yield, and never yields again.
 """
 
 from __future__ import annotations
@@ -94,7 +95,7 @@ class Vehicle:
     """
 
     __slots__ = ("vid", "u", "v", "length", "v_des", "coop", "yield_state", "yield_t0",
-                 "u0", "v0", "acc", "t_stop", "slot", "seen")
+                 "u0", "v0", "acc", "t_stop")
 
     def __init__(self, vid: int, u: float, v: float, length: float, v_des: float, coop: bool) -> None:
         self.vid = vid
@@ -109,8 +110,6 @@ class Vehicle:
         self.v0 = v
         self.acc = 0.0
         self.t_stop = INF
-        self.slot = -1  # observation slot (-1: none)
-        self.seen = False
 
     def position(self, t: float) -> float:
         """Front position [m] at time ``t`` [s] into the current step."""
@@ -206,21 +205,27 @@ def lane_accelerations(
 
 
 def update_yield(veh: Vehicle, active: bool, t: float, u_yield: float, p: IdmParams,
-                 timeout: float) -> None:
+                 timeout: float, notice: float) -> None:
     """Advance ``veh``'s yielding state (see module docstring). ``active``: the ego is within the
     trigger distance of its stop line and has not cleared this vehicle's zone; ``t`` [s] now;
-    ``u_yield`` [m] the rear of the virtual obstacle."""
+    ``u_yield`` [m] the rear of the virtual obstacle; ``notice`` [m] how far before its
+    comfortable braking point a driver decides.
+
+    While ``active``, an undecided cooperative driver decides once the obstacle is within its
+    comfortable stopping distance ``s0 + v^2 / (2 b)`` plus ``notice``: it yields (the timeout
+    clock starts) if it can still stop comfortably, else it goes first and never yields."""
     state = veh.yield_state
     if not veh.coop or state == DONE:
         return
     if state == UNDECIDED:
         if active:
-            room = u_yield - veh.u - p.s0
-            if room > 0.0 and veh.v * veh.v <= 2.0 * p.b * room:
+            room = u_yield - veh.u
+            need = p.s0 + veh.v * veh.v / (2.0 * p.b)
+            if room < need:
+                veh.yield_state = DONE  # too close to stop comfortably: it goes first
+            elif room <= need + notice:
                 veh.yield_state = YIELDING
                 veh.yield_t0 = t
-            else:
-                veh.yield_state = DONE  # too close to stop comfortably: it goes first
     elif not active or t - veh.yield_t0 >= timeout:
         veh.yield_state = DONE
 
