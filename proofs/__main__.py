@@ -25,6 +25,10 @@ def _run_one(job: tuple[str, str | None]) -> tuple[str, str | None, Outcome, flo
         out = REGISTRY[name].check(variant)
     except Exception as exc:  # a crash is a failure, not a proof
         out = Outcome("error", f"{type(exc).__name__}: {exc}")
+    if not isinstance(out, Outcome):
+        out = Outcome("error", f"obligation returned {type(out).__name__}, not an Outcome")
+    cex = None if out.counterexample is None else {k: str(v) for k, v in out.counterexample.items()}
+    out = Outcome(out.status, out.detail, cex)
     return name, variant, out, time.perf_counter() - t0
 
 

@@ -195,12 +195,15 @@ def _strictly_first(p0, a, jj, tt, tag):
 # acceleration inside its bounds, HMAX / HMIN = free motion with the acceleration held at a
 # bound, PIN = pinned at v_max, STAND = standing.  (mode, jerk sign) -> successors.
 PHASE_GRAPH: dict[tuple[str, str], tuple[str, ...]] = {
-    ("FREE", "+"): ("HMAX", "PIN", "FREE0"),  # a reaches a_max, v reaches v_max, v reaches 0
-    ("FREE0", "+"): ("HMAX", "PIN"),  # after the reset at standstill: a = 0, moving off
-    ("HMAX", "+"): ("PIN",),
+    # a reaches a_max, v reaches v_max (a < a_max, or = a_max at the same instant), v reaches 0
+    ("FREE", "+"): ("HMAX", "PIN", "PINMAX", "FREE0"),
+    ("FREE0", "+"): ("HMAX", "PIN", "PINMAX"),  # after the reset at standstill: moving off
+    ("HMAX", "+"): ("PINMAX",),
     ("PIN", "+"): ("PINMAX",),
     ("PINMAX", "+"): (),
-    ("FREE", "-"): ("HMIN", "PIN", "STAND"),
+    # a reaches a_min, v reaches v_max (pinned if a > 0; tangent with a = 0: braking from
+    # v_max at once), v reaches 0
+    ("FREE", "-"): ("HMIN", "PIN", "FREEB", "STAND"),
     ("PIN", "-"): ("FREEB",),  # the acceleration falls to 0: braking starts from v_max
     ("FREEB", "-"): ("HMIN", "STAND"),  # a <= 0 from v_max: v falls, never pinned again
     ("HMIN", "-"): ("STAND",),

@@ -240,19 +240,8 @@ def recursive_feasibility(variant: str | None) -> Outcome:
     )
 
 
-@obligation(
-    "step.fallback_rule",
-    solver="z3",
-    statement="emergency_action's fallback is DESIGN.md's rule: commit to +j_emg exactly "
-    "when the stop cannot end short of a zone not yet cleared (ignoring sg_d) - the nearest "
-    "such zone by entry -, no worst-case vehicle is in that zone now (its earliest arrival "
-    "> 0), and the front gap under the leave stays positive; otherwise brake at -j_emg. "
-    "Checked for two zones not yet cleared (the rule looks at the nearest only)",
-    assumptions="zones listed are those with exit > 0; D = stopping_distance >= 0; the code's "
-    "extra 'all headways finite' holds (clearing times are finite: the leave reaches v_max > 0)",
-    variants={"farthest": "the zone-free test applied to the farther zone"},
-)
-def fallback_rule(variant: str | None) -> Outcome:
+def fallback_terms(variant: str | None = None):
+    """The z3 variables and the code's and DESIGN.md's fallback conditions (two zones)."""
     e1, e2, D, a1, a2, fg = z3.Reals("enter1 enter2 D T_arr1 T_arr2 front_gap")
     has_front = z3.Bool("has_front")
     # code: nxt = min(zones, key=enter); cannot_stop = nxt.enter <= 0 or D >= nxt.enter
@@ -266,4 +255,23 @@ def fallback_rule(variant: str | None) -> Outcome:
     cant1, cant2 = D >= e1, D >= e2
     that_a = z3.If(z3.And(cant1, z3.Or(z3.Not(cant2), e1 <= e2)), a1, a2)
     design = z3.And(z3.Or(cant1, cant2), that_a > 0, z3.Or(z3.Not(has_front), fg > 0))
-    return prove([D >= 0, a1 >= 0, a2 >= 0], code == design)
+    names = {"enter1": e1, "enter2": e2, "D": D, "T_arr1": a1, "T_arr2": a2, "front_gap": fg,
+             "has_front": has_front}
+    return names, code, design
+
+
+@obligation(
+    "step.fallback_rule",
+    solver="z3",
+    statement="emergency_action's fallback is DESIGN.md's rule: commit to +j_emg exactly "
+    "when the stop cannot end short of a zone not yet cleared (ignoring sg_d) - the nearest "
+    "such zone by entry -, no worst-case vehicle is in that zone now (its earliest arrival "
+    "> 0), and the front gap under the leave stays positive; otherwise brake at -j_emg. "
+    "Checked for two zones not yet cleared (the rule looks at the nearest only)",
+    assumptions="zones listed are those with exit > 0; D = stopping_distance >= 0; the code's "
+    "extra 'all headways finite' holds (clearing times are finite: the leave reaches v_max > 0)",
+    variants={"farthest": "the zone-free test applied to the farther zone"},
+)
+def fallback_rule(variant: str | None) -> Outcome:
+    names, code, design = fallback_terms(variant)
+    return prove([names["D"] >= 0, names["T_arr1"] >= 0, names["T_arr2"] >= 0], code == design)

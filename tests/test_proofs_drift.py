@@ -1,0 +1,437 @@
+"""No drift between proof and code: each test evaluates the very terms the obligations prove
+(proofs.terms, lambdified by proofs.model at 50 digits, or the z3 terms themselves) and the
+function in shield/ on many random inputs, and asserts they agree to rounding, with shield's
+outward-rounded result on the safe side."""
+
+from __future__ import annotations
+
+import math
+from fractions import Fraction
+
+import mpmath
+import pytest
+import z3
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+from proofs import model as M
+from proofs.ego import PHASE_GRAPH
+from proofs.leave import example_numbers
+from proofs.step import fallback_terms
+from shield import dynamics, kinematics, verifier
+from shield.dynamics import run
+from shield.types import Config, Ego, FrontVehicle, Lane, Scene, Track, Zone
+
+INF = math.inf
+SET = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+SET_SLOW = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+def fl(lo: float, hi: float) -> st.SearchStrategy[float]:
+    return st.floats(lo, hi, allow_nan=False, allow_infinity=False)
+
+
+configs = st.builds(
+    Config,
+    dt=fl(0.05, 1.0),
+    j_emg=fl(0.5, 20.0),
+    a_min=fl(-12.0, -0.5),
+    a_max=fl(0.2, 5.0),
+    v_max=fl(1.0, 40.0),
+    front_b_max=fl(0.5, 12.0),
+)
+
+
+@st.composite
+def cfg_state(draw: st.DrawFn) -> tuple[Config, float, float]:
+    cfg = draw(configs)
+    v = draw(st.one_of(fl(0.0, cfg.v_max), st.sampled_from([0.0, cfg.v_max])))
+    assume(v == 0.0 or v >= 1e-300)  # subnormal speeds: known shield bug, see test_proofs_bugs.py
+    a = draw(st.one_of(fl(cfg.a_min, cfg.a_max), st.sampled_from([0.0, cfg.a_min, cfg.a_max])))
+    assume(a == 0.0 or abs(a) >= 1e-300)
+    return cfg, v, a
+
+
+def close(x: float, y: float, rel: float = 1e-9, abs_: float = 1e-9) -> bool:
+    return abs(x - y) <= abs_ + rel * max(abs(x), abs(y))
+
+
+# ---------------------------------------------------------------- ego.* -----------------
+@SET
+@given(cfg_state(), fl(-25.0, 25.0), fl(0.0, 5.0))
+def test_segments_are_the_proved_phase(cs, jerk, dur):
+    """ego.phase_ode: every segment of run evaluates the proved phase polynomial."""
+    cfg, v, a = cs
+    segs: list[dynamics.Segment] = []
+    run(v, a, jerk, dur, cfg, segs)
+    for seg in segs:
+        if seg.t1 == INF or seg.t1 <= seg.t0:
+            continue
+        for frac in (0.0, 0.37, 1.0):
+            tau = frac * (seg.t1 - seg.t0)
+            exact_s = seg.s0 + M.ev("phase_s", seg.v0, seg.a0, seg.j, tau)
+            exact_v = M.ev("phase_v", seg.v0, seg.a0, seg.j, tau)
+            assert close(seg.position(seg.t0 + tau), float(exact_s), 1e-12, 1e-9)
+            assert close(seg.speed(seg.t0 + tau), float(exact_v), 1e-12, 1e-9)
+
+
+@SET
+@given(cfg_state(), fl(-25.0, 25.0), fl(0.0, 3.0), fl(0.0, 3.0))
+def test_flow_property(cs, jerk, t1, t2):
+    """ego.phase_flow + step.*: advancing t1 then t2 equals advancing t1 + t2."""
+    cfg, v, a = cs
+    s_a, v_a, a_a = run(v, a, jerk, t1 + t2, cfg)
+    s1, v1, a1 = run(v, a, jerk, t1, cfg)
+    s2, v2, a2 = run(v1, a1, jerk, t2, cfg, s_start=s1)
+    scale = 1.0 + abs(s_a)
+    assert abs(s_a - s2) <= 1e-7 * scale
+    assert abs(v_a - v2) <= 1e-6 * (1 + cfg.v_max)
+    assert abs(a_a - a2) <= 1e-6 * (1 + cfg.a_max - cfg.a_min)
+
+
+def _mode(seg: dynamics.Segment, cfg: Config, jerk: float) -> str:
+    if seg.v0 == 0.0 and seg.a0 == 0.0 and seg.j == 0.0 and seg.acc_rate == 0.0 and jerk <= 0:
+        return "STAND"
+    if seg.a0 == 0.0 and seg.j == 0.0 and seg.v0 == cfg.v_max and (seg.acc0 > 0 or seg.acc_rate > 0):
+        return "PINMAX" if jerk > 0 and seg.acc0 >= cfg.a_max and seg.acc_rate == 0.0 else "PIN"
+    if jerk > 0 and seg.j == 0.0 and seg.acc0 >= cfg.a_max:
+        return "HMAX"
+    if jerk < 0 and seg.j == 0.0 and seg.acc0 <= cfg.a_min:
+        return "HMIN"
+    if jerk > 0 and seg.v0 == 0.0 and seg.a0 == 0.0:
+        return "FREE0"
+    if jerk < 0 and seg.v0 == cfg.v_max and seg.a0 == 0.0:
+        return "FREEB"
+    return "FREE"
+
+
+@SET
+@given(cfg_state(), st.one_of(fl(-25.0, 25.0), st.just(0.0)), st.one_of(fl(0.0, 20.0), st.just(INF)))
+def test_phase_orders_are_paths_of_the_graph(cs, jerk, dur):
+    """ego.phase_orders: the segment sequence of run is a path of PHASE_GRAPH."""
+    cfg, v, a = cs
+    assume(jerk == 0.0 or abs(jerk) >= 1e-3)  # tinier jerks: phases absorbed by float time
+    segs: list[dynamics.Segment] = []
+    run(v, a, jerk, dur, cfg, segs)
+    sign = "+" if jerk > 0 else "-" if jerk < 0 else "0"
+    modes = [_mode(s, cfg, jerk) for s in segs if s.t1 > s.t0]
+    assert len(segs) <= 5
+    for m1, m2 in zip(modes, modes[1:], strict=False):
+        key = (m1, sign)
+        if key not in PHASE_GRAPH:  # initial modes named by how they start
+            key = ("FREE", sign)
+        assert m2 in PHASE_GRAPH[key] or (m2 == "FREE" and "FREE0" in PHASE_GRAPH[key]), (modes, sign)
+
+
+@SET
+@given(fl(-100, 100), fl(-100, 100), fl(-100, 100))
+def test_first_positive_root(p0, p1, p2):
+    """ego.first_positive_root: the float function returns the smallest positive root of the
+    proved pair q/p2, p0/q (evaluated at 50 digits)."""
+    assume(abs(p2) > 1e-6 and abs(p0) > 1e-6)
+    got = dynamics.first_positive_root(p0, p1, p2)
+    P0, P1, P2 = (mpmath.mpf(x) for x in (p0, p1, p2))
+    disc = P1 * P1 - 4 * P2 * P0
+    if disc < 0:
+        assert got == INF or abs(float(disc)) < 1e-9 * (p1 * p1 + abs(4 * p2 * p0))
+        return
+    q = -(P1 + (1 if p1 >= 0 else -1) * mpmath.sqrt(disc)) / 2
+    roots = [r for r in (q / P2, P0 / q) if r > 0]
+    if not roots:
+        assert got == INF or got < 1e-9
+        return
+    best = float(min(roots))
+    assert close(got, best, 1e-7, 1e-12)
+
+
+# ---------------------------------------------------------------- stop.* ----------------
+@SET
+@given(cfg_state())
+def test_stopping_distance_is_the_proved_form(cs):
+    """stop.*: kinematics.stopping_distance >= the proved closed form (outward rounding), tight,
+    and the closed form is the standstill position of run under -j_emg (the stop profile)."""
+    cfg, v, a = cs
+    exact = M.stopping_distance(v, a, cfg.j_emg, cfg.a_min, cfg.v_max)
+    got = kinematics.stopping_distance(v, a, cfg)
+    assert mpmath.mpf(got) >= exact
+    assert got <= float(exact) * (1 + 1e-10) + 1e-12
+    s_run, v_run, a_run = run(v, a, -cfg.j_emg, INF, cfg)
+    assert v_run == 0.0 and a_run == 0.0
+    assert close(s_run, float(exact), 1e-9, 1e-9)
+
+
+@SET
+@given(cfg_state())
+def test_ramp_stop_distance_is_the_proved_form(cs):
+    cfg, v, a = cs
+    a = min(a, 0.0)
+    exact = M.ramp_stop_distance(v, a, cfg.j_emg, cfg.a_min)
+    got = kinematics._ramp_stop_distance(v, a, cfg)
+    assert mpmath.mpf(got) >= exact
+    assert got <= float(exact) * (1 + 1e-10) + 1e-12
+
+
+@SET
+@given(cfg_state())
+def test_stop_flow_invariant(cs):
+    """step.stop_flow_invariant: the stopping distance shrinks by exactly the step's distance."""
+    cfg, v, a = cs
+    s1, v1, a1 = run(v, a, -cfg.j_emg, cfg.dt, cfg)
+    before = kinematics.stopping_distance(v, a, cfg)
+    after = s1 + kinematics.stopping_distance(v1, a1, cfg)
+    assert close(before, after, 1e-9, 1e-9)
+
+
+# ---------------------------------------------------------------- others.* --------------
+@st.composite
+def arrivals(draw: st.DrawFn) -> tuple[float, float, float, float]:
+    d = draw(st.one_of(fl(-10.0, 500.0), st.just(0.0)))
+    u = draw(fl(0.0, 30.0))
+    lane = draw(fl(1.0, 30.0))
+    Ao = draw(fl(0.1, 5.0))
+    return d, u, max(lane, u), Ao
+
+
+@SET
+@given(arrivals())
+def test_earliest_arrival_is_the_proved_form(x):
+    d, u, vc, Ao = x
+    exact = M.earliest_arrival(d, u, vc, Ao)
+    got = kinematics.earliest_arrival(d, u, vc, Ao)
+    assert mpmath.mpf(got) <= exact
+    assert got >= float(exact) * (1 - 1e-10) - 1e-12
+
+
+@SET_SLOW
+@given(arrivals(), st.lists(fl(-3.0, 1.0), min_size=1, max_size=40), fl(0.0, 1.0), fl(0.0, 5.0))
+def test_no_admissible_trajectory_arrives_sooner(x, accs, vfrac, extra_d):
+    """others.arrival_lower_bound: a random admissible trajectory from inside the box
+    (front >= d_lo, speed <= v_hi, acceleration <= A, speed <= cap) arrives no sooner."""
+    d_lo, v_hi, vc, Ao = x
+    assume(d_lo > 0)
+    bound = kinematics.earliest_arrival(d_lo, v_hi, vc, Ao)
+    pos, v, t, h = -(d_lo + extra_d), vfrac * v_hi, 0.0, 0.25
+    for f in accs * 10:
+        acc = f * Ao if f > 0 else f
+        v_new = v + acc * h
+        if v_new > vc:  # reaches the cap within the step
+            tc = (vc - v) / acc
+            dist = v * tc + acc * tc * tc / 2 + vc * (h - tc)
+            v_new = vc
+        elif v_new < 0:
+            tc = v / -acc
+            dist = v * tc + acc * tc * tc / 2
+            v_new = 0.0
+        else:
+            dist = v * h + acc * h * h / 2
+        if pos + dist >= 0:
+            assert t + h >= bound  # arrival happens within (t, t + h]
+            return
+        pos, v, t = pos + dist, v_new, t + h
+
+
+@SET
+@given(st.one_of(fl(-5.0, 500.0), st.just(INF)), fl(0.5, 40.0))
+def test_ghost_arrival_is_the_proved_form(vis, vl):
+    got = kinematics.ghost_arrival(vis, vl)
+    if vis <= 0:
+        assert got == 0.0
+        return
+    if vis == INF:
+        assert got > 1e300
+        return
+    exact = M.ev("t_ghost", vis, vl)
+    assert mpmath.mpf(got) <= exact and got >= float(exact) * (1 - 1e-12) - 1e-300
+
+
+@SET
+@given(fl(-50.0, 200.0), fl(0.0, 40.0), fl(0.5, 12.0), fl(0.0, 20.0))
+def test_front_position_is_the_proved_form(gap, vf, b, t):
+    got = kinematics.front_position(gap, vf, b, t)
+    exact = M.front_position(gap, vf, b, t)
+    assert mpmath.mpf(got) <= exact
+    assert got >= float(exact) - 1e-9 * (1 + abs(float(exact)))
+    # the parabola is a lower bound at every t (others.front_worst)
+    assert M.ev("f_para", gap, vf, b, t) <= M.ev("f_stand", gap, vf, b) + mpmath.mpf(10) ** -40
+
+
+@SET
+@given(fl(-100.0, 10.0), st.one_of(st.none(), fl(0.5, 30.0)), st.one_of(st.none(), fl(0.5, 20.0)))
+def test_has_left_zone_is_the_proved_threshold(d_hi, L, ln):
+    got = kinematics.has_left_zone(d_hi, L, ln)
+    if L is None or ln is None:
+        assert got is False
+        return
+    exact = Fraction(d_hi) < -(Fraction(L) + Fraction(ln))
+    assert (not got) or exact  # shield may keep a track that has just left, never the reverse
+    if Fraction(d_hi) < -(Fraction(L) + Fraction(ln)) - Fraction(1, 10**9):
+        assert got
+
+
+@SET
+@given(fl(-1.0, 50.0), fl(0.0, 40.0), fl(0.0, 5.0), fl(0.0, 5.0), fl(0.0, 3.0))
+def test_perception_box_is_outward(d, v, sd, sv, k):
+    d_lo, d_hi, v_lo, v_hi = kinematics.perception_box(d, v, sd, sv, k)
+    D, V, SD, SV, K = (Fraction(x) for x in (d, v, sd, sv, k))
+    assert Fraction(d_lo) <= D - K * SD and Fraction(d_hi) >= D + K * SD
+    assert Fraction(v_hi) >= V + K * SV and Fraction(v_lo) <= max(Fraction(0), V - K * SV)
+    assert v_lo >= 0.0
+
+
+# ---------------------------------------------------------------- front.* ---------------
+@SET_SLOW
+@given(cfg_state(), fl(0.0, 60.0), fl(0.0, 30.0), st.sampled_from(["stop", "leave"]), st.integers(0, 6))
+def test_front_gap_is_a_sound_lower_bound(cs, gap, vf, which, n):
+    """front.interpolation + front.curvature: _front_gap is below the true minimum gap (dense
+    samples of the exact worst front and the exact segments), and the lemma's bound
+    min(g(a), g(b)) - (-a_min) w^2/8 holds on every segment."""
+    cfg, v, a = cs
+    plan = ((-cfg.j_emg, INF),) if which == "stop" else ((cfg.j_emg, n * cfg.dt), (-cfg.j_emg, INF))
+    segs = verifier._maneuver(v, a, plan, cfg, 0.0, 0.0)
+    lo, _ = verifier._front_gap(segs, (gap, vf), cfg, cfg.sg_d, True)
+    true_min = INF
+    for seg in segs:
+        t1 = seg.t1 if seg.t1 < INF else seg.t0 + 1.0
+        if t1 <= seg.t0:
+            continue
+        ts = [seg.t0 + (t1 - seg.t0) * i / 200 for i in range(201)]
+        g = [float(M.front_position(gap, vf, cfg.front_b_max, t)) - seg.position(t) for t in ts]
+        true_min = min(true_min, min(g))
+        bound = min(g[0], g[-1]) - (-cfg.a_min) * (t1 - seg.t0) ** 2 / 8
+        assert min(g) >= bound - 1e-7 * (1 + abs(bound))
+    if lo > cfg.sg_d:  # decided "front-safe": the bound must hold
+        assert true_min > cfg.sg_d - 1e-9
+    required = -INF  # nothing decided early: the result must be a lower bound
+    lo_all, _ = verifier._front_gap(segs, (gap, vf), cfg, required, True)
+    assert lo_all <= true_min + 1e-9
+
+
+# ---------------------------------------------------------------- leave.* ---------------
+def test_leave_example_matches_shield():
+    """leave.example_6_4: shield's leave profile and stop-then-leave history over 40 m from
+    (6.4, -8) take the exactly computed times."""
+    cfg = Config()
+    n = example_numbers()
+    leave = verifier._maneuver(6.4, -8.0, ((cfg.j_emg, INF),), cfg, 0.0, 0.0)
+    t_leave = verifier._time_to_reach(leave, 40.0)
+    assert abs(t_leave - float(n["t_leave"])) < 1e-6
+    stopfirst = verifier._maneuver(6.4, -8.0, ((-cfg.j_emg, 0.8), (cfg.j_emg, INF)), cfg, 0.0, 0.0)
+    t_sf = verifier._time_to_reach(stopfirst, 40.0)
+    assert abs(t_sf - float(n["t_stopfirst"])) < 1e-6
+    assert 0.7 <= t_leave - t_sf <= float(n["bound"])
+
+
+# ---------------------------------------------------------------- step.* ----------------
+@SET
+@given(arrivals(), fl(0.05, 1.0))
+def test_arrival_shift(x, dt):
+    """step.arrival_shift: the worst case advanced dt arrives dt sooner (to rounding)."""
+    d, u, vc, Ao = x
+    T0 = kinematics.earliest_arrival(d, u, vc, Ao)
+    assume(T0 > dt + 1e-6)
+    if u + Ao * dt <= vc:
+        d2, u2 = d - (u * dt + Ao * dt * dt / 2), u + Ao * dt
+    else:
+        tc = (vc - u) / Ao
+        d2, u2 = d - (u * tc + Ao * tc * tc / 2) - vc * (dt - tc), vc
+    T1 = kinematics.earliest_arrival(d2, min(u2, vc), vc, Ao)
+    assert close(T1, T0 - dt, 1e-8, 1e-8)
+
+
+@SET
+@given(st.floats(0.0, 50.0), st.floats(0.0, 1e-6), st.floats(0.0, 40.0))
+def test_fallback_rule_matches_the_proved_rule(enter_far, eps, D_raw):
+    """step.fallback_rule: _fallback follows the z3 term that was proved equal to DESIGN.md."""
+    cfg = Config()
+    names, code, design = fallback_terms()
+    for e1, a1, a2 in ((enter_far * 0.3 - 5, 0.0, 2.0), (enter_far * 0.5, 3.0, 0.0), (enter_far, 1.0, 1.0)):
+        zones = (
+            verifier._ZoneBound(0, e1, e1 + 10.0, a1, "L0", "ghost"),
+            verifier._ZoneBound(1, enter_far + 1.0, enter_far + 12.0, a2, "L1", "ghost"),
+        )
+        ego = Ego(min(D_raw, cfg.v_max), 0.0)
+        prep = verifier._Prepared(cfg, ego, zones, None)
+        got = verifier._fallback(prep)
+        D = kinematics.stopping_distance(ego.v, ego.a, cfg)
+        sub = [(names["enter1"], z3.RealVal(Fraction(e1))), (names["enter2"], z3.RealVal(Fraction(enter_far + 1.0))),
+               (names["D"], z3.RealVal(Fraction(D))), (names["T_arr1"], z3.RealVal(Fraction(a1))),
+               (names["T_arr2"], z3.RealVal(Fraction(a2))), (names["front_gap"], z3.RealVal(1)),
+               (names["has_front"], z3.BoolVal(False))]
+        want_leave = z3.is_true(z3.simplify(z3.substitute(design, *sub)))
+        assert (got.jerk == cfg.j_emg) == want_leave
+        assert not got.verified
+
+
+# ------------------------------------------- behavioural: one step and recursive feasibility
+@st.composite
+def scenes(draw: st.DrawFn) -> tuple[Scene, Config]:
+    cfg = draw(st.builds(Config, dt=fl(0.1, 0.5), j_emg=fl(2.0, 8.0)))
+    v = draw(fl(0.0, cfg.v_max))
+    a = draw(fl(cfg.a_min, cfg.a_max))
+    nz = draw(st.integers(1, 2))
+    zones, lanes = [], []
+    start = draw(fl(-3.0, 40.0))
+    for i in range(nz):
+        length = draw(fl(2.0, 15.0))
+        zones.append(Zone(start, start + length, f"L{i}", 6.0))
+        tracks = []
+        if draw(st.booleans()):
+            tracks.append(Track(draw(fl(-5.0, 120.0)), draw(fl(0.0, 15.0)), draw(fl(0.0, 1.0)), draw(fl(0.0, 0.5)), 4.5))
+        vis = draw(st.one_of(st.just(INF), fl(0.0, 150.0)))
+        lanes.append(Lane(f"L{i}", draw(fl(5.0, 15.0)), vis, tuple(tracks)))
+        start = start + length + draw(fl(1.0, 30.0))
+    front = None
+    if draw(st.booleans()):
+        front = FrontVehicle(draw(fl(2.0, 80.0)), draw(fl(0.0, 15.0)), draw(fl(0.0, 0.5)), draw(fl(0.0, 0.3)))
+    return Scene(Ego(v, a), tuple(zones), tuple(lanes), front), cfg
+
+
+@SET_SLOW
+@given(scenes())
+def test_recursive_feasibility(sc):
+    """step.recursive_feasibility: PSS(s) => the first step of the maneuver that held is PSA."""
+    scene, cfg = sc
+    state = verifier.explain_state(scene, cfg)
+    assume(state.safe)
+    jerk = -cfg.j_emg if state.maneuver == "stop" else cfg.j_emg
+    v = verifier.check(scene, jerk, cfg)
+    assert v.safe, (state.maneuver, v.reasons)
+
+
+@SET_SLOW
+@given(scenes(), st.sampled_from([-1.5, 0.0, 1.5]))
+def test_one_step_soundness(sc, jerk):
+    """step.one_step_soundness + step.in_step_zone: during a PSA step the ego is in a zone only
+    more than sg_t before any worst-case arrival, and the gap to the worst front stays > sg_d."""
+    scene, cfg = sc
+    assume(verifier.check(scene, jerk, cfg).safe)
+    prep = verifier._prepare(scene, cfg)
+    segs: list[dynamics.Segment] = []
+    run(scene.ego.v, scene.ego.a, jerk, cfg.dt, cfg, segs)
+    traj = dynamics.Trajectory(segs)
+    for i in range(101):
+        t = cfg.dt * i / 100
+        x = traj.position(t)
+        for z in prep.zones:
+            if z.enter <= x < z.exit:
+                assert t + cfg.sg_t < z.t_arr
+        if prep.front is not None:
+            gap_lo, v_lo = prep.front
+            assert float(M.front_position(gap_lo, v_lo, cfg.front_b_max, t)) - x > cfg.sg_d - 1e-9
+
+
+@SET
+@given(cfg_state(), fl(0.0, 200.0), fl(0.01, 5.0))
+def test_time_to_reach_is_certified(cs, target, dur):
+    """step.in_step_zone: _time_to_reach's t satisfies exact position(t) >= target."""
+    cfg, v, a = cs
+    segs = verifier._maneuver(v, a, ((cfg.j_emg, INF),), cfg, 0.0, 0.0)
+    t = verifier._time_to_reach(segs, target)
+    assert t < INF
+    seg = dynamics.Trajectory(segs).segment_at(t)
+    exact = seg.s0 + M.ev("phase_s", seg.v0, seg.a0, seg.j, t - seg.t0)
+    assert exact >= target
+
+
+if __name__ == "__main__":  # pragma: no cover
+    pytest.main([__file__, "-q"])
