@@ -1,0 +1,666 @@
+"""The batch API (``shield.batch``) against the scalar verifier, row by row.
+
+``safe_action_masks(batch, config)[i]`` must equal ``safe_action_mask(batch.scene(i),
+config)`` exactly, on every row. Checked on
+
+* seeded random batches (numpy generation with holes in the zone/track masks, garbage in
+  padded slots, exact boxes, lengths, fronts, states at the limits) for the default and for
+  non-default configs;
+* Hypothesis-drawn lists of scenes (own strategy, and ``shield.strategies`` when present);
+* near-boundary scenes: a knob (zone entry, zone exit, front gap, track distance,
+  visibility, ego speed or acceleration) is bisected until a verdict flips, then the rows at
+  the flip (down to adjacent floats) and around it are checked: there the vectorised path
+  must hand the row to the scalar path, or decide it correctly.
+
+Also: padding and masks do not change verdicts; bad rows raise ``ShieldInputError`` naming
+the row and the field; the vectorised ego dynamics are ``shield.dynamics.run`` bit for bit;
+the fraction of rows that took the scalar path on random batches is printed (``-s``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from shield import Config, Ego, FrontVehicle, Lane, Scene, ShieldInputError, Track, Zone
+from shield.batch import BatchScenes, _run, safe_action_masks
+from shield.dynamics import run
+from shield.types import validate_scene
+from shield.verifier import safe_action_mask
+
+DEFAULT = Config()
+OTHER = Config(
+    dt=0.2,
+    actions=(-9.0, -3.0, -0.5, 0.0, 0.5, 2.0, 7.0),
+    j_emg=4.0,
+    sg_d=1.0,
+    sg_t=0.8,
+    k=2.0,
+    v_max=20.0,
+    a_max=3.0,
+    a_min=-6.0,
+    other_a_max=2.0,
+    front_b_max=7.0,
+)
+
+
+# ----------------------------------------------------------------------------------------
+# Generators
+
+
+def random_batch(
+    rng: np.random.Generator, n: int, cfg: Config = DEFAULT, nz: int = 3, nt: int = 3
+) -> BatchScenes:
+    """A valid batch with varied features; padded slots hold garbage (NaN, inf, huge)."""
+
+    def pick(shape: Any, *choices: tuple[float, Any]) -> np.ndarray:
+        """Mix of generators: ``(probability, values)``; the rest from the last entry."""
+        out = np.array(choices[-1][1], dtype=float) * np.ones(shape)
+        u = rng.random(shape)
+        acc = 0.0
+        for p, vals in choices[:-1]:
+            sel = (u >= acc) & (u < acc + p)
+            out = np.where(sel, vals, out)
+            acc += p
+        return out
+
+    garbage = rng.choice([np.nan, np.inf, -np.inf, -1e300, 0.0, -5.0])
+    ego_v = pick(n, (0.1, 0.0), (0.1, cfg.v_max), (1.0, rng.uniform(0, cfg.v_max, n)))
+    ego_a = pick(
+        n, (0.1, cfg.a_min), (0.1, cfg.a_max), (0.05, 0.0), (1.0, rng.uniform(cfg.a_min, cfg.a_max, n))
+    )
+    zmask = rng.random((n, nz)) < rng.uniform(0.2, 0.9)
+    enter = rng.uniform(-12, 70, (n, nz))
+    exit_ = enter + rng.uniform(1, 20, (n, nz))
+    lol = pick((n, nz), (0.5, np.nan), (1.0, rng.uniform(2, 12, (n, nz))))
+    vmax = rng.uniform(4, 18, (n, nz))
+    vis = pick((n, nz), (0.4, np.inf), (0.1, 0.0), (1.0, rng.uniform(-5, 90, (n, nz))))
+    tmask = rng.random((n, nz, nt)) < rng.uniform(0.2, 0.8)
+    td = rng.uniform(-30, 110, (n, nz, nt))
+    tsd = pick((n, nz, nt), (0.3, 0.0), (1.0, rng.uniform(0, 1.0, (n, nz, nt))))
+    tsv = pick((n, nz, nt), (0.3, 0.0), (1.0, rng.uniform(0, 1.0, (n, nz, nt))))
+    tv = np.maximum(rng.uniform(-1, 18, (n, nz, nt)), -cfg.k * tsv)
+    tl = pick((n, nz, nt), (0.5, np.nan), (1.0, rng.uniform(3, 6, (n, nz, nt))))
+    box = rng.random((n, nz, nt)) < 0.1
+    lo_d = rng.uniform(-20, 90, (n, nz, nt))
+    lo_v = rng.uniform(0, 12, (n, nz, nt))
+    bounds = np.stack(
+        [lo_d, lo_d + rng.uniform(0, 5, lo_d.shape), lo_v, lo_v + rng.uniform(0, 5, lo_v.shape)],
+        axis=-1,
+    )
+    bounds = np.where(box[..., None], bounds, np.nan)
+    td = np.where(box, 0.5 * (bounds[..., 0] + bounds[..., 1]), td)
+    tv = np.where(box, 0.5 * (bounds[..., 2] + bounds[..., 3]), tv)
+    fmask = rng.random(n) < 0.6
+    fgap = rng.uniform(-3, 70, n)
+    fsd = pick(n, (0.3, 0.0), (1.0, rng.uniform(0, 1, n)))
+    fsv = pick(n, (0.3, 0.0), (1.0, rng.uniform(0, 1, n)))
+    fv = np.maximum(rng.uniform(-1, 18, n), -cfg.k * fsv)
+
+    def pad(x: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        return np.where(mask, x, garbage)
+
+    zm3 = zmask[:, :, None] & tmask
+    return BatchScenes(
+        ego_v, ego_a, pad(enter, zmask), pad(exit_, zmask), pad(lol, zmask), zmask,
+        pad(vmax, zmask), pad(vis, zmask),
+        pad(td, zm3), pad(tv, zm3), pad(tsd, zm3), pad(tsv, zm3), pad(tl, zm3), tmask,
+        np.where(zm3[..., None], bounds, garbage if not np.isnan(garbage) else np.nan),
+        pad(fgap, fmask), pad(fv, fmask), pad(fsd, fmask), pad(fsv, fmask), fmask,
+    )  # fmt: skip
+
+
+def scalar_masks(scenes: list[Scene], cfg: Config) -> np.ndarray:
+    return np.array([safe_action_mask(s, cfg) for s in scenes], dtype=bool).reshape(
+        len(scenes), len(cfg.actions)
+    )
+
+
+def assert_same(batch: BatchScenes, cfg: Config) -> dict[str, Any]:
+    stats: dict[str, Any] = {}
+    got = safe_action_masks(batch, cfg, stats=stats)
+    ref = scalar_masks(batch.scenes(), cfg)
+    bad = np.flatnonzero((got != ref).any(axis=1))
+    assert bad.size == 0, (
+        f"{bad.size} rows differ, first {bad[0]}: batch {got[bad[0]]} scalar {ref[bad[0]]} "
+        f"scene {batch.scene(int(bad[0]))}"
+    )
+    return stats
+
+
+# ----------------------------------------------------------------------------------------
+# Batch == scalar
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_random_batches_default_config(seed: int) -> None:
+    b = random_batch(np.random.default_rng(seed), 2500)
+    stats = assert_same(b, DEFAULT)
+    print(f"\nseed {seed}: scalar path for {stats['fallback_rows']}/{stats['rows']} rows")
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_random_batches_other_config(seed: int) -> None:
+    b = random_batch(np.random.default_rng(100 + seed), 1500, OTHER, nz=2, nt=4)
+    assert_same(b, OTHER)
+
+
+def test_fallback_fraction_is_small() -> None:
+    """The scalar path is rare on random batches (printed with ``-s``)."""
+    b = random_batch(np.random.default_rng(7), 8000)
+    stats = assert_same(b, DEFAULT)
+    frac = stats["fallback_rows"] / stats["rows"]
+    print(
+        f"\nscalar-path fraction on random batches: {frac:.5f} of rows "
+        f"({stats['fallback_rows']}/{stats['rows']}), "
+        f"{stats['fallback_checks']}/{stats['checks']} checks"
+    )
+    assert frac < 0.01
+
+
+def test_edge_states() -> None:
+    """Standstill, the limiter, accelerations at their bounds, the zone at the bumper,
+    ghosts at the zone, vehicles inside zones, fronts at zero gap."""
+    rows = []
+    for v in (0.0, 1e-9, 0.3, 5.0, 14.0 - 1e-12, 14.0):
+        for a in (-8.0, -3.0, -1e-12, 0.0, 1e-12, 1.0, 2.0):
+            for enter in (-3.0, 0.0, 0.4, 3.0, 12.0, 30.0):
+                for front in (None, FrontVehicle(0.0, 0.0), FrontVehicle(4.0, 2.0), FrontVehicle(20.0, 8.0, 0.3, 0.2)):
+                    for vis in (0.0, 15.0, math.inf):
+                        rows.append(
+                            Scene(
+                                Ego(v, a),
+                                (Zone(enter, enter + 6.0, "x", 5.0),),
+                                (Lane("x", 12.0, vis, (Track(-1.0, 3.0, 0.1, 0.1, 4.0),) if vis == 15.0 else ()),),
+                                front,
+                            )
+                        )
+    assert_same(BatchScenes.from_scenes(rows), DEFAULT)
+
+
+# Hypothesis: lists of scenes of one shape
+
+_real = st.floats(allow_nan=False, allow_infinity=False, width=64)
+
+
+@st.composite
+def scene_st(draw: Any, cfg: Config = DEFAULT) -> Scene:
+    v = draw(st.one_of(st.just(0.0), st.just(cfg.v_max), st.floats(0.0, cfg.v_max)))
+    a = draw(st.one_of(st.sampled_from([cfg.a_min, 0.0, cfg.a_max]), st.floats(cfg.a_min, cfg.a_max)))
+    nzones = draw(st.integers(0, 2))
+    zones, lanes = [], []
+    for i in range(nzones):
+        enter = draw(st.floats(-10.0, 60.0))
+        width = draw(st.floats(0.5, 20.0))
+        lol = draw(st.one_of(st.none(), st.floats(1.0, 12.0)))
+        zones.append(Zone(enter, enter + width, i, lol))
+        tracks = []
+        for _ in range(draw(st.integers(0, 2))):
+            sv = draw(st.floats(0.0, 1.0))
+            tracks.append(
+                Track(
+                    draw(st.floats(-30.0, 100.0)),
+                    draw(st.floats(-cfg.k * sv, 18.0)),
+                    draw(st.floats(0.0, 1.0)),
+                    sv,
+                    draw(st.one_of(st.none(), st.floats(2.0, 6.0))),
+                )
+            )
+        vis = draw(st.one_of(st.just(math.inf), st.floats(-5.0, 90.0)))
+        lanes.append(Lane(i, draw(st.floats(3.0, 18.0)), vis, tuple(tracks)))
+    front = None
+    if draw(st.booleans()):
+        sv = draw(st.floats(0.0, 1.0))
+        front = FrontVehicle(draw(st.floats(-2.0, 60.0)), draw(st.floats(-cfg.k * sv, 18.0)), draw(st.floats(0.0, 1.0)), sv)
+    return Scene(Ego(v, a), tuple(zones), tuple(lanes), front)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(scene_st(), min_size=1, max_size=12))
+def test_hypothesis_scenes(scenes: list[Scene]) -> None:
+    b = BatchScenes.from_scenes(scenes)
+    got = safe_action_masks(b, DEFAULT)
+    assert (got == scalar_masks(scenes, DEFAULT)).all()
+
+
+def test_shield_strategies_if_present() -> None:
+    """Scenes from ``shield.strategies`` (an independent generator), when it exists."""
+    strategies = pytest.importorskip("shield.strategies")
+
+    @settings(max_examples=30, deadline=None, suppress_health_check=list(HealthCheck))
+    @given(st.lists(strategies.scenes(DEFAULT), min_size=1, max_size=8))
+    def check(scenes: list[Scene]) -> None:
+        b = BatchScenes.from_scenes(scenes)
+        assert (safe_action_masks(b, DEFAULT) == scalar_masks(scenes, DEFAULT)).all()
+
+    check()
+
+
+# Near-boundary scenes: bisect a knob until a verdict flips, test at the flip.
+
+
+def _knobs(scene: Scene) -> list[tuple[str, Any, float, float]]:
+    """(name, scene(x) builder, lo, hi) for the knobs of ``scene``."""
+    out: list[tuple[str, Any, float, float]] = []
+    ego = scene.ego
+    out.append(("ego.v", lambda x: dataclasses.replace(scene, ego=Ego(x, ego.a)), 0.0, 14.0))
+    out.append(("ego.a", lambda x: dataclasses.replace(scene, ego=Ego(ego.v, x)), -8.0, 2.0))
+    if scene.front is not None:
+        f = scene.front
+        out.append(
+            ("front.gap", lambda x: dataclasses.replace(scene, front=dataclasses.replace(f, gap=x)), -2.0, 80.0)
+        )
+        out.append(
+            ("front.v", lambda x: dataclasses.replace(scene, front=dataclasses.replace(f, v=x)), 0.0, 18.0)
+        )
+    for zi, z in enumerate(scene.zones):
+        width = z.exit - z.enter
+
+        def enter(x: float, zi: int = zi, width: float = width) -> Scene:
+            zs = list(scene.zones)
+            zs[zi] = dataclasses.replace(zs[zi], enter=x, exit=x + width)
+            return dataclasses.replace(scene, zones=tuple(zs))
+
+        def exit_(x: float, zi: int = zi, z: Zone = z) -> Scene:
+            zs = list(scene.zones)
+            zs[zi] = dataclasses.replace(zs[zi], exit=z.enter + x)
+            return dataclasses.replace(scene, zones=tuple(zs))
+
+        out.append((f"zones[{zi}].enter", enter, -15.0, 80.0))
+        out.append((f"zones[{zi}].exit", exit_, 1e-3, 30.0))
+        lane_i = next(i for i, ln in enumerate(scene.lanes) if ln.id == z.lane)
+        lane = scene.lanes[lane_i]
+
+        def vis(x: float, lane_i: int = lane_i, lane: Lane = lane) -> Scene:
+            lns = list(scene.lanes)
+            lns[lane_i] = dataclasses.replace(lane, visible_until=x)
+            return dataclasses.replace(scene, lanes=tuple(lns))
+
+        out.append((f"lanes[{lane_i}].visible_until", vis, -2.0, 120.0))
+        for ti, t in enumerate(lane.tracks):
+
+            def dist(x: float, lane_i: int = lane_i, lane: Lane = lane, ti: int = ti) -> Scene:
+                lns = list(scene.lanes)
+                trs = list(lane.tracks)
+                trs[ti] = dataclasses.replace(trs[ti], d=x)
+                lns[lane_i] = dataclasses.replace(lane, tracks=tuple(trs))
+                return dataclasses.replace(scene, lanes=tuple(lns))
+
+            out.append((f"lanes[{lane_i}].tracks[{ti}].d", dist, -40.0, 120.0))
+    return out
+
+
+def _flip_rows(scene: Scene, cfg: Config, rng: np.random.Generator, grid: int = 24) -> list[Scene]:
+    """For each knob, rows at every verdict flip found on a coarse grid, bisected down to
+    adjacent floats, plus neighbours within 1e-9 relative."""
+    rows: list[Scene] = []
+    for _name, build, lo, hi in _knobs(scene):
+        xs = np.linspace(lo, hi, grid)
+        masks = []
+        for x in xs:
+            try:
+                masks.append(safe_action_mask(build(float(x)), cfg))
+            except ShieldInputError:
+                masks.append(None)
+        for i in range(grid - 1):
+            if masks[i] is None or masks[i + 1] is None or masks[i] == masks[i + 1]:
+                continue
+            a, b = float(xs[i]), float(xs[i + 1])
+            ma = masks[i]
+            for _ in range(80):
+                mid = 0.5 * (a + b)
+                if mid in (a, b):
+                    break
+                if safe_action_mask(build(mid), cfg) == ma:
+                    a = mid
+                else:
+                    b = mid
+            pts = [a, b, math.nextafter(a, -math.inf), math.nextafter(b, math.inf)]
+            scale = 1.0 + abs(a)
+            pts += list(a + scale * rng.uniform(-1e-9, 1e-9, 4))
+            pts += list(a + scale * rng.uniform(-1e-6, 1e-6, 2))
+            for p in pts:
+                try:
+                    s = build(float(p))
+                    validate_scene(s, cfg)
+                except ShieldInputError:
+                    continue
+                rows.append(s)
+    return rows
+
+
+def _boundary_rows(seed: int, n_base: int, cfg: Config) -> list[Scene]:
+    rng = np.random.default_rng(seed)
+    base = random_batch(rng, n_base, cfg, nz=2, nt=2).scenes()
+    rows: list[Scene] = []
+    for s in base:
+        rows.extend(_flip_rows(s, cfg, rng))
+    return rows
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_near_boundary_scenes(seed: int) -> None:
+    rows = _boundary_rows(seed, 10, DEFAULT)
+    assert len(rows) > 50
+    stats = assert_same(BatchScenes.from_scenes(rows, max_tracks=2, max_zones=2), DEFAULT)
+    print(
+        f"\nnear-boundary seed {seed}: {len(rows)} rows, scalar path for "
+        f"{stats['fallback_rows']} rows"
+    )
+
+
+def test_near_boundary_other_config() -> None:
+    rows = _boundary_rows(11, 5, OTHER)
+    assert rows
+    assert_same(BatchScenes.from_scenes(rows), OTHER)
+
+
+# ----------------------------------------------------------------------------------------
+# Padding, masks, round trip
+
+
+def test_padding_does_not_change_verdicts() -> None:
+    rng = np.random.default_rng(3)
+    b = random_batch(rng, 600, nz=2, nt=2)
+    ref = safe_action_masks(b)
+    scenes = b.scenes()
+    wide = BatchScenes.from_scenes(scenes, max_tracks=5, max_zones=4)
+    assert (safe_action_masks(wide) == ref).all()
+    # permute zone slots and track slots, fill the holes with garbage
+    perm_z = np.array([1, 0])
+    perm_t = np.array([1, 0])
+    kw: dict[str, Any] = {}
+    for f in dataclasses.fields(b):
+        x = getattr(b, f.name)
+        if x is None:
+            kw[f.name] = None
+        elif f.name.startswith("track_"):
+            kw[f.name] = x[:, perm_z][:, :, perm_t]
+        elif f.name.startswith(("zone_", "lane_")):
+            kw[f.name] = x[:, perm_z]
+        else:
+            kw[f.name] = x
+    perm = BatchScenes(**kw)
+    assert (safe_action_masks(perm) == ref).all()
+    # a row's verdict does not depend on the other rows
+    idx = rng.permutation(b.n)
+    assert (safe_action_masks(b.take(idx)) == ref[idx]).all()
+
+
+def test_round_trip() -> None:
+    b = random_batch(np.random.default_rng(5), 300)
+    scenes = b.scenes()
+    b2 = BatchScenes.from_scenes(scenes, max_tracks=b.max_tracks, max_zones=b.max_zones)
+
+    def content(s: Scene) -> Any:  # everything but lane ids (slot indices, holes closed)
+        zones = [(z.enter, z.exit, z.length_on_lane) for z in s.zones]
+        lanes = [(ln.v_max, ln.visible_until, ln.tracks) for ln in (s.lane_of(i) for i in range(len(s.zones)))]
+        return s.ego, zones, lanes, s.front
+
+    for i in range(b.n):
+        assert content(b2.scene(i)) == content(scenes[i])
+    scenes2 = b2.scenes()
+    assert BatchScenes.from_scenes(scenes2).scenes() == scenes2
+    for f in dataclasses.fields(b2):
+        x, y = getattr(b2, f.name), getattr(BatchScenes.from_scenes(scenes2, b.max_tracks, b.max_zones), f.name)
+        assert (x is None and y is None) or np.array_equal(x, y, equal_nan=True), f.name
+    # from_scenes keeps everything a verdict reads (lanes reordered, ids replaced)
+    s = Scene(
+        Ego(3.0, -1.0),
+        (Zone(5.0, 9.0, "b", 4.0), Zone(20.0, 30.0, "a")),
+        (
+            Lane("a", 10.0, math.inf, (Track(30.0, 5.0, 0.2, 0.1, 4.5),)),
+            Lane("b", 12.0, 25.0, (Track.from_bounds(3.0, 4.0, 1.0, 2.0, 4.0), Track(-2.0, 1.0))),
+        ),
+        FrontVehicle(12.0, 4.0, 0.1, 0.2),
+    )
+    got = BatchScenes.from_scenes([s]).scene(0)
+    assert got.zones[0].lane == 0 and got.zones[1].lane == 1
+    assert got.lanes[0].tracks == s.lanes[1].tracks
+    assert got.lanes[1].tracks == s.lanes[0].tracks
+    assert got.front == s.front and got.ego == s.ego
+    assert safe_action_mask(got) == safe_action_mask(s)
+
+
+def test_empty_and_trivial() -> None:
+    assert safe_action_masks(BatchScenes.from_scenes([])).shape == (0, 3)
+    s = Scene(Ego(5.0, 0.0))
+    b = BatchScenes.from_scenes([s, s])
+    assert (safe_action_masks(b) == np.array([safe_action_mask(s)] * 2)).all()
+    # arrays given directly, with no tracks and no front
+    b = BatchScenes(
+        np.array([5.0]), np.array([0.0]), np.array([[10.0]]), np.array([[15.0]]),
+        np.array([[np.nan]]), np.array([[True]]), np.array([[10.0]]), np.array([[np.inf]]),
+    )  # fmt: skip
+    assert safe_action_masks(b).tolist() == [list(safe_action_mask(b.scene(0)))]
+
+
+def test_too_many_tracks_raise() -> None:
+    s = Scene(Ego(1.0, 0.0), (Zone(5, 9, 0),), (Lane(0, 10.0, math.inf, (Track(5, 1), Track(9, 1))),))
+    with pytest.raises(ShieldInputError) as e:
+        BatchScenes.from_scenes([s, s], max_tracks=1)
+    assert e.value.row == 0 and e.value.field == "lanes[0].tracks"
+
+
+# ----------------------------------------------------------------------------------------
+# Bad rows
+
+
+def _arrays(b: BatchScenes) -> dict[str, Any]:
+    return {f.name: (None if getattr(b, f.name) is None else np.array(getattr(b, f.name))) for f in dataclasses.fields(b)}
+
+
+def _base() -> dict[str, Any]:
+    rows = [
+        Scene(
+            Ego(5.0, 0.5),
+            (Zone(10.0, 16.0, 0, 5.0), Zone(30.0, 40.0, 1)),
+            (
+                Lane(0, 12.0, 30.0, (Track(20.0, 5.0, 0.2, 0.2, 4.5), Track(40.0, 6.0, 0.1, 0.1))),
+                Lane(1, 10.0, math.inf, (Track(25.0, 4.0, 0.3, 0.3),)),
+            ),
+            FrontVehicle(20.0, 3.0, 0.1, 0.1),
+        )
+    ] * 6
+    return _arrays(BatchScenes.from_scenes(rows))
+
+
+@pytest.mark.parametrize(
+    "name, index, value, field, needs_config",
+    [
+        ("track_v", (3, 1, 0), np.nan, "lanes[1].tracks[0].v", False),
+        ("track_v", (4, 1, 0), -2.0, "lanes[1].tracks[0].v", True),  # v + k sigma_v < 0
+        ("track_d", (2, 0, 1), np.inf, "lanes[0].tracks[1].d", False),
+        ("track_sigma_d", (5, 0, 0), -0.1, "lanes[0].tracks[0].sigma_d", False),
+        ("track_length", (1, 0, 0), 0.0, "lanes[0].tracks[0].length", False),
+        ("ego_v", (2,), 14.5, "ego.v", True),
+        ("ego_v", (2,), -1.0, "ego.v", False),
+        ("ego_a", (3,), -9.0, "ego.a", True),
+        ("ego_a", (3,), np.nan, "ego.a", False),
+        ("zone_exit", (4, 1), 30.0, "zones[1].exit", False),
+        ("zone_enter", (4, 0), np.nan, "zones[0].enter", False),
+        ("zone_length_on_lane", (1, 0), -1.0, "zones[0].length_on_lane", False),
+        ("lane_visible_until", (2, 1), np.nan, "lanes[1].visible_until", False),
+        ("lane_visible_until", (2, 1), -np.inf, "lanes[1].visible_until", False),
+        ("lane_v_max", (5, 0), 0.0, "lanes[0].v_max", False),
+        ("front_v", (3,), -1.0, "front.v", True),
+        ("front_gap", (3,), np.nan, "front.gap", False),
+        ("front_sigma_v", (3,), np.inf, "front.sigma_v", False),
+    ],
+)
+def test_bad_rows_raise_with_row_and_field(
+    name: str, index: tuple[int, ...], value: float, field: str, needs_config: bool
+) -> None:
+    arrays = _base()
+    arrays[name][index] = value
+    # a second bad row later: the first one is reported
+    later = list(index)
+    later[0] = 5 if index[0] < 5 else index[0]
+    if later[0] != index[0]:  # of the same kind (construction-time or config-time)
+        if needs_config:
+            arrays["ego_v"][later[0]] = 14.5
+        else:
+            arrays["ego_a"][later[0]] = np.nan
+    if needs_config:
+        b = BatchScenes(**arrays)
+        with pytest.raises(ShieldInputError) as e:
+            safe_action_masks(b, DEFAULT)
+        # the scalar API names the same field on that row's scene
+        with pytest.raises(ShieldInputError) as e2:
+            safe_action_mask(b.scene(index[0]), DEFAULT)
+        assert e2.value.field == field
+    else:
+        with pytest.raises(ShieldInputError) as e:
+            BatchScenes(**arrays)
+    assert e.value.row == index[0]
+    assert e.value.field == field
+    assert f"row {index[0]}" in str(e.value)
+
+
+def test_masked_out_garbage_is_not_an_error() -> None:
+    arrays = _base()
+    arrays["zone_mask"][2, 1] = False
+    arrays["zone_enter"][2, 1] = np.nan
+    arrays["lane_visible_until"][2, 1] = np.nan
+    arrays["track_v"][2, 1, 0] = -np.inf  # in the masked zone
+    arrays["track_mask"][3, 0, 1] = False
+    arrays["track_d"][3, 0, 1] = np.nan
+    arrays["front_mask"][4] = False
+    arrays["front_v"][4] = -100.0
+    b = BatchScenes(**arrays)
+    assert_same(b, DEFAULT)
+
+
+def test_holes_renumber_fields() -> None:
+    """Field names index the row's scene: with zone slot 0 absent, slot 1 is zones[0]."""
+    arrays = _base()
+    arrays["zone_mask"][1, 0] = False
+    arrays["track_v"][1, 1, 0] = np.nan
+    with pytest.raises(ShieldInputError) as e:
+        BatchScenes(**arrays)
+    assert e.value.row == 1 and e.value.field == "lanes[0].tracks[0].v"
+
+
+@pytest.mark.parametrize(
+    "name, value",
+    [
+        ("ego_v", np.array([True] * 6)),
+        ("zone_mask", np.ones((6, 2))),
+        ("track_d", np.zeros((6, 3, 2))),
+        ("track_v", np.zeros((6, 2, 7))),
+        ("ego_a", np.array(["1.0"] * 6)),
+        ("lane_visible_until", np.zeros((6, 3))),
+    ],
+)
+def test_bad_arrays_raise(name: str, value: Any) -> None:
+    arrays = _base()
+    arrays[name] = value
+    with pytest.raises(ShieldInputError) as e:
+        BatchScenes(**arrays)
+    assert e.value.field == name
+
+
+def test_bad_arguments() -> None:
+    b = BatchScenes(**_base())
+    with pytest.raises(ShieldInputError):
+        safe_action_masks("not a batch")  # type: ignore[arg-type]
+    with pytest.raises(ShieldInputError):
+        safe_action_masks(b, "config")  # type: ignore[arg-type]
+
+
+def test_random_corruption_reports_first_bad_row() -> None:
+    """Corrupt random cells of random rows; the batch reports the first row the scalar API
+    rejects (constructors, then ``validate_scene``), with the scalar's field name."""
+    rng = np.random.default_rng(9)
+    base = random_batch(rng, 40, nz=2, nt=2)
+    names = [
+        "ego_v", "ego_a", "zone_enter", "zone_exit", "zone_length_on_lane", "lane_v_max",
+        "lane_visible_until", "track_d", "track_v", "track_sigma_d", "track_sigma_v",
+        "track_length", "front_gap", "front_v", "front_sigma_d", "front_sigma_v",
+    ]  # fmt: skip
+    values = [np.nan, np.inf, -np.inf, -1.0, -50.0, 0.0, 100.0]
+    for _ in range(60):
+        arrays = _arrays(base)
+        for _ in range(rng.integers(1, 4)):
+            name = names[rng.integers(len(names))]
+            arr = arrays[name]
+            idx = tuple(rng.integers(s) for s in arr.shape)
+            arr[idx] = values[rng.integers(len(values))]
+        # the scalar API on the rows in order: building the scenes fails at the first row
+        # a constructor rejects; checking them at the first row validate_scene rejects
+        first = None
+        scenes = []
+        for i in range(base.n):
+            try:
+                one = BatchScenes(**{k: (None if v is None else v[i : i + 1]) for k, v in arrays.items()})
+                scenes.append(one.scene(0))
+            except ShieldInputError as exc:
+                first = (i, exc.field)
+                break
+        if first is None:
+            for i, sc in enumerate(scenes):
+                try:
+                    validate_scene(sc, DEFAULT)
+                except ShieldInputError as exc:
+                    first = (i, exc.field)
+                    break
+        try:
+            b = BatchScenes(**arrays)
+            safe_action_masks(b, DEFAULT)
+            got = None
+        except ShieldInputError as exc:
+            got = (exc.row, exc.field)
+        assert got == first
+
+
+# ----------------------------------------------------------------------------------------
+# The vectorised ego dynamics are shield.dynamics.run, bit for bit
+
+
+def _adversarial_states(rng: np.random.Generator, n: int, cfg: Config) -> tuple[np.ndarray, ...]:
+    """States whose events (standstill, limiter, acceleration bound) fall close to the end of
+    the step, or exactly on it."""
+    dt = cfg.dt
+    j = rng.choice([-cfg.j_emg, cfg.j_emg, 0.0, *cfg.actions], n) * np.where(rng.random(n) < 0.2, rng.uniform(0.1, 2, n), 1)
+    a = rng.uniform(cfg.a_min, cfg.a_max, n)
+    v = rng.uniform(0, cfg.v_max, n)
+    kind = rng.integers(0, 6, n)
+    eps = rng.choice([0.0, 1e-15, -1e-15, 1e-12, -1e-12, 1e-9, -1e-9, 1e-6], n)
+    # speed reaches 0 at ~dt under constant acceleration a < 0 (jerk 0)
+    v = np.where(kind == 1, -a * dt * (1 + eps), v)
+    # acceleration reaches its bound at ~dt
+    a = np.where(kind == 2, np.where(j > 0, cfg.a_max - j * dt * (1 + eps), cfg.a_min - j * dt * (1 + eps)), a)
+    a = np.clip(a, cfg.a_min, cfg.a_max)
+    # speed reaches v_max at ~dt
+    v = np.where(kind == 3, cfg.v_max - a * dt * (1 + eps) - 0.5 * j * dt * dt, v)
+    # exactly at the limits
+    v = np.where(kind == 4, rng.choice([0.0, cfg.v_max, -0.0], n), v)
+    a = np.where(kind == 5, rng.choice([cfg.a_min, cfg.a_max, 0.0], n), a)
+    v = np.clip(v, 0.0, cfg.v_max)
+    dur = rng.choice([dt, dt, math.inf, 2 * dt, 7 * dt], n)
+    return v, a, j, dur
+
+
+@pytest.mark.parametrize("cfg", [DEFAULT, OTHER])
+def test_vectorised_run_is_bit_exact(cfg: Config) -> None:
+    rng = np.random.default_rng(1)
+    v, a, j, dur = _adversarial_states(rng, 30000, cfg)
+    s_b, v_b, a_b, slots = _run(v, a, j, dur, cfg, 0.3, 1.5, record=True)
+    per_row: list[list[tuple[float, ...]]] = [[] for _ in range(v.size)]
+    for sl in slots:
+        for r, t0, t1, s0, v0, a0, jj in zip(sl.rows, sl.t0, sl.t1, sl.s0, sl.v0, sl.a0, sl.j, strict=True):
+            per_row[r].append((t0, t1, s0, v0, a0, jj))
+    for i in range(v.size):
+        segs: list[Any] = []
+        ref = run(float(v[i]), float(a[i]), float(j[i]), float(dur[i]), cfg, segs, 0.3, 1.5)
+        got = (s_b[i], v_b[i], a_b[i])
+        assert all(x == y or (math.isnan(x) and math.isnan(y)) for x, y in zip(ref, got, strict=True)), (
+            i, v[i], a[i], j[i], dur[i], ref, got,
+        )
+        assert [(g.t0, g.t1, g.s0, g.v0, g.a0, g.j) for g in segs] == per_row[i], i
