@@ -17,12 +17,14 @@ verifier's maneuvers, ``step_ego`` and the simulator all share.
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Sequence
 from typing import NamedTuple
 
 from .types import Config, Ego
 
 INF = math.inf
+_TINY = sys.float_info.min  # smallest normal float
 _MAX_PHASES = 16  # a step has at most ~5 phases; the bound only guards against a logic error
 
 
@@ -103,10 +105,14 @@ def run(
     trajectory's segments, in time order, to ``segments`` when given.
     """
     v_max, a_max, a_min = config.v_max, config.a_max, config.a_min
-    if v <= 0.0:
+    # Subnormal speeds and accelerations read as 0: their event times would underflow to 0
+    # and be lost (a car at 5e-324 m/s braking would otherwise run backwards).
+    if v < _TINY:
         v = 0.0
         if a < 0.0:
             a = 0.0
+    if -_TINY < a < _TINY:
+        a = 0.0
     if v > v_max:
         v = v_max
     t = 0.0
@@ -167,6 +173,10 @@ def run(
         if step < tau:  # the duration ran out before any event
             v = min(max(v_new, 0.0), v_max)
             a = min(max(a_new, a_min), a_max)
+            if v < _TINY:
+                v = 0.0
+            if -_TINY < a < _TINY:
+                a = 0.0
             break
         if tau == tau_0:  # standstill: the acceleration resets to 0
             v, a = 0.0, 0.0

@@ -114,9 +114,8 @@ class ManeuverCheck:
     zone (``inf`` without one); for the leave, the smallest headway [s] over the zones not yet
     cleared (``inf`` without one). ``headways``: ``(zone index, headway [s])`` per zone not yet
     cleared (leave only). ``front_gap`` [m] (``None`` without a front vehicle, or when not
-    computed): when the gap holds, a certified lower bound on its smallest value (from
-    ``check``: within ``FRONT_TOLERANCE`` of it); when it does not, a gap the worst case
-    actually reaches (the maneuver fails by at least that much). Bounds, not estimates.
+    computed): a certified lower bound on the smallest gap over the maneuver; from ``check``
+    within ``FRONT_TOLERANCE`` of the true minimum. Bounds, not estimates.
     """
 
     feasible: bool
@@ -341,9 +340,10 @@ def _front_gap(
     trajectory ``segments`` (which ends standing), and the time [s] where it is smallest.
 
     Fast mode (``thorough=False``) stops as soon as the verdict ``gap > required`` is
-    decided; the bound it returns is then only as tight as that needed. Thorough mode refines
-    every interval until its bound is within ``FRONT_TOLERANCE`` of its nodes, so the returned
-    bound is within that tolerance of the true minimum. Both decide the same verdict."""
+    decided: it returns a certified lower bound above ``required``, or a gap the worst case
+    actually reaches at or below it. Thorough mode refines every interval until its bound is
+    within ``FRONT_TOLERANCE`` of its nodes, so it returns a certified lower bound within that
+    tolerance of the true minimum (exhausting the budget only makes the bound lower)."""
     gap_lo, v_lo = front
     b = config.front_b_max
     curvature = -config.a_min / 8.0  # g'' <= -a_min: interpolation error per width^2
@@ -375,16 +375,15 @@ def _front_gap(
             while stack:
                 ta_, tb_, ga, gb = stack.pop()
                 node, node_t = (ga, ta_) if ga < gb else (gb, tb_)
-                if node <= required:  # a real gap value at or below the requirement
-                    if node < lowest:
-                        lowest, lowest_t = node, node_t
-                    if not thorough:
-                        return lowest, lowest_t
-                    continue
+                if node <= required and not thorough:  # a gap actually reached: decided
+                    return node, node_t
                 width = tb_ - ta_
                 bound = dn(node - up(curvature * up(width * width)))
                 budget -= 1
-                decided = bound > required and (not thorough or bound >= node - FRONT_TOLERANCE)
+                if thorough:  # refine until the bound is within tolerance of the nodes
+                    decided = bound >= node - FRONT_TOLERANCE
+                else:
+                    decided = bound > required
                 if decided or width < _MIN_FRONT_WIDTH or budget <= 0:
                     if bound < lowest:  # an exhausted interval keeps its (possibly failing) bound
                         lowest, lowest_t = bound, node_t
@@ -614,11 +613,24 @@ def _fallback(prep: _Prepared) -> EmergencyAction:
         nxt = min(ahead, key=lambda z: z.enter)
         cannot_stop = nxt.enter <= 0.0 or stopping_distance(ego.v, ego.a, cfg) >= nxt.enter
         zone_free = nxt.t_arr > 0.0
-        if cannot_stop and zone_free:
-            leave = _leave_check(
-                _Prepared(cfg, ego, prep.zones, prep.front), 0.0, ego.v, ego.a, 0.0, [], True
-            )
-            front_ok = leave.front_gap is None or leave.front_gap > 0.0
-            if front_ok and all(math.isfinite(h) for _, h in leave.headways):
+        if cannot_stop and zone_free and _leave_front_positive(prep):
                 return EmergencyAction(cfg.j_emg, False, "no PSA jerk: committed to leaving the zone")
     return EmergencyAction(-cfg.j_emg, False, "no PSA jerk: braking")
+
+
+def _leave_front_positive(prep: _Prepared) -> bool:
+    """Whether the gap to the worst-case front vehicle stays certainly positive under the
+    leave maneuver from the current state (+j_emg for whole steps until the last zone is
+    cleared, then -j_emg): the fallback's condition for committing to leave."""
+    cfg = prep.config
+    ego = prep.ego
+    leave = _maneuver(ego.v, ego.a, ((cfg.j_emg, INF),), cfg, 0.0, 0.0)
+    t_last = max((_time_to_reach(leave, z.exit) for z in prep.zones), default=0.0)
+    if t_last == INF:
+        return False
+    if prep.front is None:
+        return True
+    n_steps = math.ceil(up(t_last / cfg.dt)) if t_last > 0.0 else 0
+    plan = ((cfg.j_emg, n_steps * cfg.dt), (-cfg.j_emg, INF)) if n_steps else ((-cfg.j_emg, INF),)
+    gap, _ = _front_gap(_maneuver(ego.v, ego.a, plan, cfg, 0.0, 0.0), prep.front, cfg, 0.0, False)
+    return gap > 0.0
