@@ -1,0 +1,212 @@
+"""Command line: ``python -m shield check SCENE.json`` and ``python -m shield fuzz``.
+
+``check SCENE.json [--config CONFIG.json] [--jerk J]``
+    Prints the verdicts as JSON: the safe actions, each action's verdict
+    (``Verdict.to_dict()``: maneuver, margins, witnesses, reasons), the reasons by action, the
+    PSS verdict of the state itself and the emergency action. ``--jerk`` checks that one jerk
+    instead of the configured actions. ``SCENE.json`` may be ``-`` (standard input) or a
+    counterexample record written by ``fuzz --out`` (its ``scene`` and ``shield_config`` are
+    used). Input the shield cannot check: exit status 2, the ``ShieldInputError`` message on
+    standard error.
+
+``fuzz --budget SECONDS --seed S [--config CONFIG.json] [--jobs N] [--out FILE]``
+    Runs the closed-loop falsification campaign of :mod:`shield.falsify` against the installed
+    shield (random scenes, scenes on the shield's own decision boundary, noisy re-observation)
+    with a progress bar (when tqdm is installed), prints the scenes tried, decisions checked,
+    collisions, margin violations and unverified emergencies, and the first counterexample as a
+    JSON scene (exit status 1; 0 when none was found). ``--out`` writes the full counterexample
+    records (scene, jerk, world, seed and index to replay it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import multiprocessing as mp
+import sys
+import time
+from collections.abc import Sequence
+from typing import Any
+
+from . import falsify
+from . import verifier as _verifier
+from .errors import ShieldInputError
+from .types import DEFAULT_CONFIG, Config, Scene
+
+
+def _finite(obj: Any) -> Any:
+    """JSON has no infinity: non-finite floats become the strings "inf", "-inf", "nan"."""
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return "nan" if math.isnan(obj) else ("inf" if obj > 0 else "-inf")
+    if isinstance(obj, dict):
+        return {str(k): _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_finite(v) for v in obj]
+    return obj
+
+
+def _dump(obj: Any) -> str:
+    return json.dumps(_finite(obj), indent=2, allow_nan=False)
+
+
+class _InputError(Exception):
+    """Unreadable input (file, JSON): exit status 2 like a ShieldInputError."""
+
+
+def _load_json(path: str) -> Any:
+    try:
+        if path == "-":
+            return json.load(sys.stdin)
+        with open(path, encoding="utf-8") as f:
+            return json.load(f)
+    except OSError as exc:
+        raise _InputError(f"{path}: {exc.strerror or exc}") from exc
+    except json.JSONDecodeError as exc:
+        raise _InputError(f"{path}: invalid JSON: {exc}") from exc
+
+
+def _load_config(path: str | None) -> Config | None:
+    if path is None:
+        return None
+    data = _load_json(path)
+    if not isinstance(data, dict):
+        raise ShieldInputError("config", "expected a JSON object")
+    return Config.from_dict(data)
+
+
+def check_report(scene: Scene, config: Config, jerk: float | None = None) -> dict[str, Any]:
+    """The JSON report of ``check`` (a dict)."""
+    jerks = [jerk] if jerk is not None else list(config.actions)
+    verdicts = [_verifier.check(scene, j, config) for j in jerks]
+    em = _verifier.emergency_action(scene, config)
+    state = _verifier.explain_state(scene, config)
+    return {
+        "safe_actions": list(_verifier.safe_actions(scene, config)),
+        "checked": jerks,
+        "verdicts": [v.to_dict() for v in verdicts],
+        "reasons": {repr(j): list(v.reasons) for j, v in zip(jerks, verdicts, strict=True)},
+        "state": {
+            "pss": state.safe,
+            "maneuver": state.maneuver,
+            "reasons": list(state.reasons),
+            "verdict": state.to_dict(),
+        },
+        "emergency_action": {"jerk": em.jerk, "verified": em.verified, "reason": em.reason},
+    }
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    data = _load_json(args.scene)
+    config = _load_config(args.config)
+    if isinstance(data, dict) and "scene" in data and "ego" not in data:  # a fuzz counterexample
+        if config is None and isinstance(data.get("shield_config"), dict):
+            config = Config.from_dict(data["shield_config"])
+        data = data["scene"]
+    if not isinstance(data, dict):
+        raise ShieldInputError("scene", "expected a JSON object")
+    scene = Scene.from_dict(data)
+    print(_dump(check_report(scene, config or DEFAULT_CONFIG, args.jerk)))
+    return 0
+
+
+def _progress_bar(enabled: bool, budget: float) -> Any:
+    if not enabled:
+        return None
+    try:
+        from tqdm import tqdm
+    except ImportError:  # tqdm is optional: no bar
+        return None
+    return tqdm(total=round(budget, 1), unit="s", desc="fuzz", file=sys.stderr,
+                bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} s {postfix}")
+
+
+def _cmd_fuzz(args: argparse.Namespace) -> int:
+    config = _load_config(args.config)
+    if args.budget <= 0:
+        raise ShieldInputError("--budget", "must be > 0 seconds")
+    bar = _progress_bar(not args.no_progress, args.budget)
+    base: dict[str, Any] = {"seed": args.seed, "budget": args.budget, "config": config,
+                            "max_scenes": args.max_scenes, "stop_at_first": args.stop_at_first}
+    t0 = time.monotonic()
+
+    def advance() -> None:
+        if bar is not None:
+            bar.update(max(0.0, min(round(time.monotonic() - t0, 1), bar.total) - bar.n))
+
+    def tick(stats: falsify.CampaignStats) -> None:
+        if bar is not None:
+            bar.set_postfix(scenes=stats.scenes, decisions=stats.decisions, failed=stats.failed_runs,
+                            refresh=False)
+            advance()
+
+    jobs = max(1, args.jobs)
+    if jobs == 1:
+        result = falsify.run_campaign(progress=tick, **base)
+    else:
+        ctx = mp.get_context("spawn")
+        with ctx.Pool(jobs) as pool:
+            pending = [pool.apply_async(falsify.campaign_worker, ({**base, "start": w, "stride": jobs},)) for w in range(jobs)]
+            while not all(p.ready() for p in pending):
+                time.sleep(0.2)
+                advance()
+            parts = [p.get() for p in pending]
+        stats = falsify.CampaignStats()
+        found: list[falsify.Counterexample] = []
+        for part in parts:
+            stats.merge(part.stats)
+            found.extend(part.counterexamples)
+        found.sort(key=lambda c: (c.index if c.index is not None else 0))
+        result = falsify.CampaignResult(stats, found)
+    if bar is not None:
+        bar.update(bar.total - bar.n)
+        bar.close()
+    print(f"seed {args.seed}, budget {args.budget:g} s, {jobs} job(s)")
+    print(result.stats.summary())
+    if args.out:
+        with open(args.out, "w", encoding="utf-8") as f:
+            f.write(_dump([c.to_dict() for c in result.counterexamples]))
+    first = result.first
+    if first is None:
+        print("no counterexample found")
+        return 0
+    print(f"first counterexample (scene {first.index} of seed {first.seed}, {first.mode} observations): "
+          f"{first.kind}: {first.detail}")
+    print(f"the ego took jerk {first.jerk!r} at step {first.step} ({'PSA' if first.verified else 'not PSA'}) in:")
+    print(_dump(first.scene.to_dict()))
+    return 1
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m shield", description="Proactive safety shield.")
+    sub = p.add_subparsers(dest="command", required=True)
+    c = sub.add_parser("check", help="verdicts on one scene, as JSON")
+    c.add_argument("scene", metavar="SCENE.json", help="a scene (Scene.to_dict JSON), or - for stdin")
+    c.add_argument("--config", metavar="CONFIG.json", help="a config (Config.to_dict JSON)")
+    c.add_argument("--jerk", type=float, metavar="J", help="check this jerk [m/s^3] instead of config.actions")
+    c.set_defaults(func=_cmd_check)
+    f = sub.add_parser("fuzz", help="closed-loop falsification campaign against this shield")
+    f.add_argument("--budget", type=float, default=60.0, metavar="SECONDS", help="wall-clock budget (default 60)")
+    f.add_argument("--seed", type=int, default=0, metavar="S", help="campaign seed (default 0)")
+    f.add_argument("--config", metavar="CONFIG.json", help="a fixed world config (default: random configs)")
+    f.add_argument("--jobs", type=int, default=1, metavar="N", help="worker processes (default 1)")
+    f.add_argument("--max-scenes", type=int, default=None, metavar="N", help="stop after N scenes (per job)")
+    f.add_argument("--stop-at-first", action="store_true", help="stop at the first counterexample")
+    f.add_argument("--out", metavar="FILE", help="write all counterexample records (JSON) to FILE")
+    f.add_argument("--no-progress", action="store_true", help="no progress bar")
+    f.set_defaults(func=_cmd_fuzz)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``python -m shield`` (and the ``shield`` console script)."""
+    args = _parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except (ShieldInputError, _InputError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
