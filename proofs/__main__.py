@@ -37,8 +37,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("-k", default="", help="only obligations whose name contains this")
     p.add_argument("--variants", action="store_true", help="also refute the wrong variants")
     p.add_argument("-j", type=int, default=2, help="worker processes")
+    p.add_argument("--markdown", action="store_true", help="print the obligations as markdown")
     args = p.parse_args(argv)
     load_all()
+    if args.markdown:
+        for n, ob in REGISTRY.items():
+            wrong = "; ".join(f"`{k}`: {v}" for k, v in ob.variants.items())
+            print(f"### `{n}` ({ob.kind}, {ob.solver})\n")
+            print(f"{ob.statement[0].upper()}{ob.statement[1:]}.\n")
+            print(f"*Assumptions:* {ob.assumptions}.\n")
+            print(f"*Wrong variant refuted:* {wrong}.\n")
+        return 0
     names = [n for n in REGISTRY if args.k in n]
     jobs: list[tuple[str, str | None]] = [(n, None) for n in names]
     if args.variants:

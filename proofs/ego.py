@@ -52,7 +52,11 @@ def phase_ode(variant: str | None) -> Outcome:
     "ego.phase_flow",
     solver="sympy",
     statement="flow property of one phase: advancing t1 then t2 from the state reached at t1 "
-    "equals advancing t1 + t2 (position, speed and acceleration)",
+    "equals advancing t1 + t2 (position, speed and acceleration); since the event "
+    "polynomials (v, v - v_max, a - bound) from the intermediate state are the shifted ones, "
+    "each event comes tau - t1 later from there, and with ego.phase_orders (the next phase "
+    "depends only on the state) the flow property holds over every phase order: a maneuver "
+    "of one constant jerk is attainable as whole steps of step_ego",
     assumptions="none (identities); across events see ego.events_first_root and "
     "ego.phase_orders: the phase that follows an event is the same from either start",
     variants={"stale_a": "the second leg starts from the old acceleration a0 (not a0 + j t1)"},

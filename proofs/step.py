@@ -268,10 +268,35 @@ def fallback_terms(variant: str | None = None):
     "such zone by entry -, no worst-case vehicle is in that zone now (its earliest arrival "
     "> 0), and the front gap under the leave stays positive; otherwise brake at -j_emg. "
     "Checked for two zones not yet cleared (the rule looks at the nearest only)",
-    assumptions="zones listed are those with exit > 0; D = stopping_distance >= 0; the code's "
-    "extra 'all headways finite' holds (clearing times are finite: the leave reaches v_max > 0)",
+    assumptions="zones listed are those with exit > 0; D = stopping_distance >= 0; front_gap is "
+    "a certified lower bound of the leave's smallest gap (_leave_front_positive, required = 0; "
+    "it was not before shield 2f6b1b6, see README Findings); the last clearing time is finite "
+    "(the leave reaches v_max > 0)",
     variants={"farthest": "the zone-free test applied to the farther zone"},
 )
 def fallback_rule(variant: str | None) -> Outcome:
     names, code, design = fallback_terms(variant)
     return prove([names["D"] >= 0, names["T_arr1"] >= 0, names["T_arr2"] >= 0], code == design)
+
+
+@obligation(
+    "step.front_shift",
+    solver="z3",
+    statement="the front worst case advanced by dt is the worst case from its predicted state "
+    "(it keeps braking): from (F(dt), max(v - b dt, 0)) the worst position after tau equals "
+    "F(dt + tau), in the braking phase and after the standstill; with others.front_worst's "
+    "monotonicity, a consistent new box (gap' >= its predicted position, v' >= its predicted "
+    "speed) gives a worst case no further back, so the front-gap minimum over the rest of "
+    "the maneuver after a step is at least the one checked before it, phase by phase",
+    assumptions="b > 0, v >= 0, dt >= 0, tau >= 0",
+    variants={"no_speed_shift": "the predicted front vehicle restarts braking from its old speed"},
+)
+def front_shift(variant: str | None) -> Outcome:
+    g, vf, b, h, t = z3.Reals("gap vf b dt tau")
+
+    def worst(gg, vv, tt):
+        return z3.If(tt <= vv / b, gg + vv * tt - b * tt * tt / 2, gg + vv * vv / (2 * b))
+
+    v_next = vf if variant == "no_speed_shift" else z3.If(vf - b * h > 0, vf - b * h, 0)
+    dom = [b > 0, vf >= 0, h >= 0, t >= 0]
+    return prove(dom, worst(worst(g, vf, h), v_next, t) == worst(g, vf, h + t))

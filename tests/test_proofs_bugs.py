@@ -1,13 +1,9 @@
-"""Counterexamples found while proving shield/ (see proofs/README.md, "Findings").
-
-Each test states the contract and is marked xfail while shield/ violates it; when the owner
-fixes shield/ the test passes (XPASS) and the mark should be removed."""
+"""Regression tests: the counterexamples found while proving shield/ (proofs/README.md,
+"Findings"), each fixed in shield 2f6b1b6. Each test states the contract it broke."""
 
 from __future__ import annotations
 
 import math
-
-import pytest
 
 from proofs import model as M
 from shield import check, emergency_action, safe_actions, verifier
@@ -17,7 +13,6 @@ from shield.types import Config, Ego, FrontVehicle, Lane, Scene, Track, Zone
 INF = math.inf
 
 
-@pytest.mark.xfail(reason="shield bug: run misses the standstill when v (or a at v = 0) is subnormal", strict=False)
 def test_subnormal_speed_never_moves_backwards():
     """run(5e-324, -8, -5, 0.3): first_positive_root's p0/q underflows to 0, the standstill
     event is missed and the free phase integrates a negative speed: s = -0.36 m."""
@@ -29,7 +24,6 @@ def test_subnormal_speed_never_moves_backwards():
     assert s == s, "NaN distance for an infinite-duration stop"
 
 
-@pytest.mark.xfail(reason="shield bug: subnormal speed makes PSA certify a margin the car does not have", strict=False)
 def test_subnormal_speed_psa_matches_standstill():
     """A car at v = 5e-324 is standing; the verdicts must be those of v = 0. With the zone
     0.3 m ahead (< sg_d) and a vehicle arriving before the ego could clear it, v = 0 has no
@@ -45,8 +39,6 @@ def test_subnormal_speed_psa_matches_standstill():
         assert safe_actions(scene(5e-324, front), cfg) == safe_actions(scene(0.0, front), cfg)
 
 
-@pytest.mark.xfail(reason="shield bug: _front_gap(thorough) is not a lower bound once a node <= required; "
-                   "the fallback compares it with 0", strict=False)
 def test_fallback_never_commits_into_the_front_vehicle():
     """emergency_action commits to +j_emg (no PSA jerk) because the leave's front gap is
     reported as 0.058 m > 0, but the true minimum gap to the worst-case front vehicle under
@@ -76,7 +68,6 @@ def test_fallback_never_commits_into_the_front_vehicle():
     assert true_min > 0.0, f"committed to leaving, true minimum gap {true_min:.3f} m"
 
 
-@pytest.mark.xfail(reason="shield docs: ManeuverCheck.front_gap / Witness.value are said to be bounds", strict=False)
 def test_reported_front_gap_is_a_lower_bound():
     """check(...).stop.front_gap is documented as a lower bound on the smallest gap; once a
     node falls to sg_d the branch and bound stops refining and reports a node value instead."""

@@ -6,6 +6,7 @@ outward-rounded result on the safe side."""
 from __future__ import annotations
 
 import math
+import os
 from fractions import Fraction
 
 import mpmath
@@ -23,8 +24,10 @@ from shield.dynamics import run
 from shield.types import Config, Ego, FrontVehicle, Lane, Scene, Track, Zone
 
 INF = math.inf
-SET = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-SET_SLOW = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# PROOFS_EXAMPLES scales the example counts down for mutation testing (make mutation)
+_N = int(os.environ.get("PROOFS_EXAMPLES", "150"))
+SET = settings(max_examples=_N, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+SET_SLOW = settings(max_examples=max(5, _N // 4), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 def fl(lo: float, hi: float) -> st.SearchStrategy[float]:
@@ -46,9 +49,7 @@ configs = st.builds(
 def cfg_state(draw: st.DrawFn) -> tuple[Config, float, float]:
     cfg = draw(configs)
     v = draw(st.one_of(fl(0.0, cfg.v_max), st.sampled_from([0.0, cfg.v_max])))
-    assume(v == 0.0 or v >= 1e-300)  # subnormal speeds: known shield bug, see test_proofs_bugs.py
     a = draw(st.one_of(fl(cfg.a_min, cfg.a_max), st.sampled_from([0.0, cfg.a_min, cfg.a_max])))
-    assume(a == 0.0 or abs(a) >= 1e-300)
     return cfg, v, a
 
 
@@ -435,3 +436,29 @@ def test_time_to_reach_is_certified(cs, target, dur):
 
 if __name__ == "__main__":  # pragma: no cover
     pytest.main([__file__, "-q"])
+
+
+@SET
+@given(cfg_state(), fl(-25.0, 25.0), st.integers(1, 12))
+def test_maneuver_attainable_by_steps(cs, jerk, k):
+    """ego.phase_flow: k whole steps of step_ego with one jerk reach the state of one run
+    over k dt (the maneuvers the shield relies on are what it commands step by step)."""
+    cfg, v, a = cs
+    ego = Ego(v, a)
+    for _ in range(k):
+        ego = dynamics.step_ego(ego, jerk, cfg.dt, cfg)
+    _, v1, a1 = run(v, a, jerk, k * cfg.dt, cfg)
+    assert abs(ego.v - v1) <= 1e-6 * (1 + cfg.v_max)
+    assert abs(ego.a - a1) <= 1e-6 * (1 + cfg.a_max - cfg.a_min)
+    traj = dynamics.ego_trajectory(Ego(v, a), [jerk] * k, cfg.dt, cfg)
+    assert traj.speed(k * cfg.dt) == pytest.approx(ego.v, abs=1e-9)
+
+
+@SET
+@given(fl(-20.0, 80.0), fl(0.0, 30.0), fl(0.5, 12.0), fl(0.0, 2.0), fl(0.0, 5.0))
+def test_front_shift(gap, vf, b, dt, tau):
+    """step.front_shift: the worst front from its predicted state is the same worst case."""
+    g1 = float(M.front_position(gap, vf, b, dt))
+    v1 = max(vf - b * dt, 0.0)
+    assert close(float(M.front_position(g1, v1, b, tau)), float(M.front_position(gap, vf, b, dt + tau)), 1e-9, 1e-9)
+    assert kinematics.front_position(g1, v1, b, tau) <= float(M.front_position(gap, vf, b, dt + tau)) + 1e-9
