@@ -457,24 +457,52 @@ class BatchScenes:
         raise AssertionError(f"row {i} flagged invalid but builds (a batch validation bug)")
 
     def validate(self, config: Config | None = None) -> None:
-        """Raise ``ShieldInputError(field, message, row=i)`` for the first row the scalar API
-        would reject (with ``config``: including the rules of ``validate_scene``)."""
+        """Raise ``ShieldInputError(field, message, row=i)`` for the first row that
+        ``validate_scene(self.scene(i), config)`` rejects (the constructors' rules were
+        checked on construction)."""
         bad = _bad_rows(self, config)
         if bad.any():
             self._raise_row(int(np.argmax(bad)), config)
 
 
 def _bad_rows(b: BatchScenes, config: Config | None) -> BArr:
-    """Rows the scalar constructors (and, with a config, ``validate_scene``) reject."""
+    """Rows the scalar constructors reject (``config is None``), or, with a config, rows
+    ``validate_scene`` rejects (the construction-time rules already hold: the arrays are
+    read-only copies checked on construction)."""
     assert b.track_d is not None and b.track_v is not None and b.track_mask is not None
     assert b.track_sigma_d is not None and b.track_sigma_v is not None
     assert b.track_length is not None and b.front_mask is not None
     assert b.front_gap is not None and b.front_v is not None
     assert b.front_sigma_d is not None and b.front_sigma_v is not None
     fin = np.isfinite
+    zm = b.zone_mask
+    fm = b.front_mask
+    nt = b.max_tracks
+    # flat indices of the present tracks (in a present zone)
+    idx = np.flatnonzero(b.track_mask & zm[:, :, None]) if nt else np.zeros(0, dtype=np.intp)
+    row_of = idx // max(1, b.max_zones * nt)
+
+    def tr(x: FArr) -> FArr:
+        out: FArr = x.reshape(-1)[idx]
+        return out
+
+    has_box = None
+    if b.track_bounds is not None and idx.size:
+        tb = b.track_bounds.reshape(-1, 4)[idx]
+        has_box = ~np.isnan(tb).all(axis=1)
     with np.errstate(invalid="ignore", over="ignore"):
+        if config is not None:
+            k = config.k
+            bad = (b.ego_v > config.v_max) | ~((config.a_min <= b.ego_a) & (b.ego_a <= config.a_max))
+            vbad = tr(b.track_v) + k * tr(b.track_sigma_v) < 0
+            if has_box is not None:
+                vbad &= ~has_box
+            if vbad.any():
+                bad[row_of[vbad]] = True
+            bad |= fm & (b.front_v + k * b.front_sigma_v < 0)
+            out: BArr = np.asarray(bad, dtype=bool)
+            return out
         bad = ~fin(b.ego_v) | (b.ego_v < 0) | ~fin(b.ego_a)
-        zm = b.zone_mask
         lol = b.zone_length_on_lane
         zbad = (
             ~fin(b.zone_enter)
@@ -487,38 +515,31 @@ def _bad_rows(b: BatchScenes, config: Config | None) -> BArr:
             | (b.lane_visible_until == -_INF)
         )
         bad |= (zm & zbad).any(axis=1)
-        tm = b.track_mask & zm[:, :, None]
-        ln = b.track_length
-        tbad = (
-            ~fin(b.track_d)
-            | ~fin(b.track_v)
-            | ~fin(b.track_sigma_d)
-            | (b.track_sigma_d < 0)
-            | ~fin(b.track_sigma_v)
-            | (b.track_sigma_v < 0)
-            | (~np.isnan(ln) & (~fin(ln) | (ln <= 0)))
-        )
-        has_box = None
-        if b.track_bounds is not None:
-            tb = b.track_bounds
-            has_box = ~np.isnan(tb).all(axis=3)
-            box_bad = (
-                ~fin(tb).all(axis=3)
-                | (tb[..., 1] < tb[..., 0])
-                | (tb[..., 3] < tb[..., 2])
-                | (tb[..., 3] < 0)
+        if idx.size:
+            ln = tr(b.track_length)
+            sd = tr(b.track_sigma_d)
+            sv = tr(b.track_sigma_v)
+            tbad = (
+                ~fin(tr(b.track_d))
+                | ~fin(tr(b.track_v))
+                | ~fin(sd)
+                | (sd < 0)
+                | ~fin(sv)
+                | (sv < 0)
+                | (~np.isnan(ln) & (~fin(ln) | (ln <= 0)))
             )
-            tbad |= has_box & box_bad
-        if config is not None:
-            k = config.k
-            bad |= (b.ego_v > config.v_max) | ~((config.a_min <= b.ego_a) & (b.ego_a <= config.a_max))
-            vbad = b.track_v + k * b.track_sigma_v < 0
             if has_box is not None:
-                vbad &= ~has_box
-            tbad |= vbad
-        if tbad.size:
-            bad |= (tm & tbad).any(axis=(1, 2))
-        fm = b.front_mask
+                assert b.track_bounds is not None
+                tb = b.track_bounds.reshape(-1, 4)[idx]
+                box_bad = (
+                    ~fin(tb).all(axis=1)
+                    | (tb[:, 1] < tb[:, 0])
+                    | (tb[:, 3] < tb[:, 2])
+                    | (tb[:, 3] < 0)
+                )
+                tbad |= has_box & box_bad
+            if tbad.any():
+                bad[row_of[tbad]] = True
         fbad = (
             ~fin(b.front_gap)
             | ~fin(b.front_v)
@@ -527,10 +548,8 @@ def _bad_rows(b: BatchScenes, config: Config | None) -> BArr:
             | ~fin(b.front_sigma_v)
             | (b.front_sigma_v < 0)
         )
-        if config is not None:
-            fbad |= b.front_v + config.k * b.front_sigma_v < 0
         bad |= fm & fbad
-    out: BArr = np.asarray(bad, dtype=bool)
+    out = np.asarray(bad, dtype=bool)
     return out
 
 
@@ -600,6 +619,57 @@ def _speed_events(v: FArr, a: FArr, jk: FArr, horizon: FArr, v_max: float) -> tu
         i = np.flatnonzero(needm)
         tm[i] = _fpr(v[i] - v_max, a[i], 0.5 * jk[i])
     return t0, tm
+
+
+def _step(v: FArr, a: FArr, acts: Sequence[float], cfg: Config) -> tuple[FArr, FArr, FArr]:
+    """``run(v, a, j, cfg.dt, cfg)`` for every row and every action ``j``: (n, A) arrays of
+    ``s, v, a``, bit for bit.
+
+    Rows strictly inside the limits whose step meets no event (the acceleration bound, or a
+    speed event by the test of :func:`_speed_events`) take one free phase of length ``dt``:
+    the scalar code's operations with the jerk a Python float. The others go through
+    :func:`_run`."""
+    dt, v_max, a_max, a_min = cfg.dt, cfg.v_max, cfg.a_max, cfg.a_min
+    n = v.shape[0]
+    na = len(acts)
+    s1 = np.empty((n, na))
+    v1 = np.empty((n, na))
+    a1 = np.empty((n, na))
+    h = dt * 1.001 + 1e-9
+    with np.errstate(all="ignore"):
+        interior = (v > 0.0) & (v < v_max) & (a > a_min) & (a < a_max)
+        base_margin = 1e-6 * (1.0 + v + np.abs(a) * h)
+        slow: list[IArr] = []
+        for c, j in enumerate(acts):
+            j = float(j)
+            ok = interior.copy()
+            if j > 0.0:
+                ok &= (a_max - a) / j > dt
+            elif j < 0.0:
+                ok &= (a_min - a) / j > dt
+            v_end = v + h * (a + 0.5 * j * h)
+            lo = np.minimum(v, v_end)
+            hi = np.maximum(v, v_end)
+            if j != 0.0:
+                tv = -a / j
+                inner = (tv > 0.0) & (tv < h)
+                if inner.any():
+                    v_vert = np.where(inner, v - a * a / (2.0 * j), v)
+                    lo = np.minimum(lo, v_vert)
+                    hi = np.maximum(hi, v_vert)
+            margin = base_margin + 1e-6 * abs(j) * h * h
+            ok &= (lo > margin) & (hi < v_max - margin)
+            c6 = dt * j / 6.0
+            s1[:, c] = 0.0 + dt * (v + dt * (0.5 * a + c6))
+            v1[:, c] = np.minimum(np.maximum(v + dt * (a + 0.5 * j * dt), 0.0), v_max)
+            a1[:, c] = np.minimum(np.maximum(a + j * dt, a_min), a_max)
+            slow.append(np.flatnonzero(~ok))
+        rows = np.concatenate(slow)
+        if rows.size:
+            cols = np.concatenate([np.full(x.size, c) for c, x in enumerate(slow)])
+            jerks = np.asarray(acts, dtype=np.float64)[cols]
+            s1[rows, cols], v1[rows, cols], a1[rows, cols], _ = _run(v[rows], a[rows], jerks, dt, cfg)
+    return s1, v1, a1
 
 
 def _as(x: Any, n: int) -> FArr:
@@ -829,56 +899,89 @@ def _rows(b: BatchScenes, lo: int, hi: int) -> _Rows:
     return _Rows(*vals)
 
 
-def _arrivals(r: _Rows, cfg: Config, zm: BArr) -> tuple[FArr, BArr]:
-    """Earliest worst-case arrival [s] per zone slot (n, Z) (``verifier.zone_arrival``
-    without outward rounding; ``inf`` for slots that do not count), and the rows where a
-    "surely left" decision is too close to call (those go to the scalar path)."""
-    n, nz = zm.shape
-    unsure = np.zeros(n, dtype=bool)
+def _ghost_arrivals(b: BatchScenes, zm: BArr) -> FArr:
+    """Arrival bound [s] of each lane's ghost (N, Z), ``inf`` for zones that do not count
+    (``ghost_arrival``; no ghost: the scalar's ``nextafter(inf, 0)``)."""
     with np.errstate(all="ignore"):
-        vis = r.lane_visible_until
-        ghost = np.where(vis <= 0.0, 0.0, np.where(np.isinf(vis), _MAXF, vis / r.lane_v_max))
-        nt = r.track_d.shape[2]
-        idx = np.flatnonzero(r.track_mask & zm[:, :, None]) if nt else np.zeros(0, dtype=np.intp)
-        if idx.size:
-            zi = idx // nt
-            k = cfg.k
-            d = r.track_d.reshape(-1)[idx]
-            kd = k * r.track_sigma_d.reshape(-1)[idx]
-            d_lo = d - kd
-            d_hi = d + kd
-            v_hi = r.track_v.reshape(-1)[idx] + k * r.track_sigma_v.reshape(-1)[idx]
-            if r.track_bounds is not None:
-                tb = r.track_bounds.reshape(-1, 4)[idx]
-                box = ~np.isnan(tb).all(axis=1)
-                if box.any():
-                    d_lo = np.where(box, tb[:, 0], d_lo)
-                    d_hi = np.where(box, tb[:, 1], d_hi)
-                    v_hi = np.where(box, tb[:, 3], v_hi)
-            reach = -(r.zone_length_on_lane.reshape(-1)[zi] + r.track_length.reshape(-1)[idx])
-            left = d_hi < reach  # "surely left the zone": ignored (False when a length is None)
-            close = np.abs(d_hi - reach) <= _REL * (1.0 + np.abs(d_hi) + np.abs(reach))
-            if close.any():
-                unsure[zi[close] // nz] = True
-            lane_v = r.lane_v_max.reshape(-1)[zi]
-            v_cap = np.where(lane_v > v_hi, lane_v, v_hi)
-            A = cfg.other_a_max
-            dv = v_cap - v_hi
-            d_cap = dv * (v_cap + v_hi) / (2.0 * A)
-            t_cap = d_lo / v_cap + dv * dv / (2.0 * A * v_cap)
-            t_acc = 2.0 * d_lo / (v_hi + np.sqrt(v_hi * v_hi + 2.0 * A * d_lo))
-            arr = np.where(d_lo > d_cap, t_cap, t_acc)
-            arr = np.where(v_hi >= v_cap, d_lo / v_cap, arr)
-            arr = np.where(d_lo <= 0.0, 0.0, arr)
-            arr = np.where(left, _INF, arr)
-            full = np.full((nt, n * nz), _INF)
-            full[idx % nt, zi] = arr
-            best = full[0]
-            for m in range(1, nt):
-                best = np.minimum(best, full[m])
-            ghost = np.minimum(ghost, best.reshape(n, nz))
+        vis = b.lane_visible_until
+        ghost = np.where(vis <= 0.0, 0.0, np.where(np.isinf(vis), _MAXF, vis / b.lane_v_max))
         out: FArr = np.where(zm, ghost, _INF)
-    return out, unsure
+    return out
+
+
+def _track_arrivals(b: BatchScenes, cfg: Config, idx: IArr) -> tuple[IArr, FArr, BArr]:
+    """Earliest worst-case arrival [s] of the tracks at flat indices ``idx`` of (N, Z, T)
+    (``verifier.zone_arrival`` without outward rounding; ``inf`` for a track that has surely
+    left its zone), their flat zone indices, and whether the "surely left" decision is too
+    close to call (such rows go to the scalar path)."""
+    assert b.track_d is not None and b.track_v is not None and b.track_length is not None
+    assert b.track_sigma_d is not None and b.track_sigma_v is not None
+    nt = b.max_tracks
+    with np.errstate(all="ignore"):
+        zi = idx // nt
+        k = cfg.k
+        d = b.track_d.reshape(-1)[idx]
+        kd = k * b.track_sigma_d.reshape(-1)[idx]
+        d_lo = d - kd
+        d_hi = d + kd
+        v_hi = b.track_v.reshape(-1)[idx] + k * b.track_sigma_v.reshape(-1)[idx]
+        if b.track_bounds is not None:
+            tb = b.track_bounds.reshape(-1, 4)[idx]
+            box = ~np.isnan(tb).all(axis=1)
+            if box.any():
+                d_lo = np.where(box, tb[:, 0], d_lo)
+                d_hi = np.where(box, tb[:, 1], d_hi)
+                v_hi = np.where(box, tb[:, 3], v_hi)
+        reach = -(b.zone_length_on_lane.reshape(-1)[zi] + b.track_length.reshape(-1)[idx])
+        left = d_hi < reach  # "surely left the zone": ignored (False when a length is None)
+        close = np.abs(d_hi - reach) <= _REL * (1.0 + np.abs(d_hi) + np.abs(reach))
+        lane_v = b.lane_v_max.reshape(-1)[zi]
+        v_cap = np.where(lane_v > v_hi, lane_v, v_hi)
+        A = cfg.other_a_max
+        dv = v_cap - v_hi
+        d_cap = dv * (v_cap + v_hi) / (2.0 * A)
+        t_cap = d_lo / v_cap + dv * dv / (2.0 * A * v_cap)
+        t_acc = 2.0 * d_lo / (v_hi + np.sqrt(v_hi * v_hi + 2.0 * A * d_lo))
+        arr = np.where(d_lo > d_cap, t_cap, t_acc)
+        arr = np.where(v_hi >= v_cap, d_lo / v_cap, arr)
+        arr = np.where(d_lo <= 0.0, 0.0, arr)
+        arr = np.where(left, _INF, arr)
+    return zi, arr, close
+
+
+class _Arrivals:
+    """Arrival bounds per (scene, zone slot), computed on demand for the scenes whose
+    verdict reads them."""
+
+    def __init__(self, b: BatchScenes, cfg: Config, zm: BArr) -> None:
+        assert b.track_mask is not None
+        self.b, self.cfg = b, cfg
+        self.nz = b.max_zones
+        self.flat = _ghost_arrivals(b, zm).reshape(-1)
+        nt = b.max_tracks
+        present = b.track_mask & zm[:, :, None] if nt else np.zeros((b.n, self.nz, 0), dtype=bool)
+        self.tracks = np.flatnonzero(present)
+        self.per_row = max(1, self.nz * nt)
+        self.done = np.zeros(b.n, dtype=bool)
+        self.unsure = np.zeros(b.n, dtype=bool)
+
+    def need(self, rows: BArr) -> None:
+        todo = rows & ~self.done
+        if not todo.any() or self.tracks.size == 0:
+            self.done |= todo
+            return
+        sel = self.tracks[todo[self.tracks // self.per_row]]
+        for p in _pieces(sel):
+            zi, arr, close = _track_arrivals(self.b, self.cfg, p)
+            np.minimum.at(self.flat, zi, arr)
+            if close.any():
+                self.unsure[zi[close] // self.nz] = True
+        self.done |= todo
+
+    def of(self, rows: IArr) -> FArr:
+        """(Z, len(rows)) arrival bounds of the scenes ``rows`` (computed before)."""
+        out: FArr = self.flat[rows[None, :] * self.nz + np.arange(self.nz)[:, None]]
+        return out
 
 
 def _pos(s0: FArr, v0: FArr, a0: FArr, j: FArr | float, tau: FArr) -> FArr:
@@ -924,17 +1027,25 @@ def _solve_segment(
             f = _pos(S, V, A, Jk, x) - G
             fp = V + x * (A + 0.5 * Jk * x)
             e = 2.0 * np.abs(f) / fp
-            slow = ~(e <= 1e-13 * (1.0 + x))
+            floor = 1e-12 * (1.0 + x) + 1e-13 * (1.0 + np.abs(G) + np.abs(S)) / fp
+            slow = ~(e <= floor)
             if slow.any():  # rare: a root where the speed is nearly 0; iterate on
                 si = np.flatnonzero(slow)
-                xs, Ss, Vs, As_, Js, Gs, los, his = (
-                    y[si] for y in (x, S, V, A, Jk, G, lo, hi)
+                xs, Ss, Vs, As_, Js, Gs, los, his, fl = (
+                    y[si] for y in (x, S, V, A, Jk, G, lo, hi, floor)
                 )
-                for _ in range(60):
+                es = e[si]
+                for it in range(48):
                     f = _pos(Ss, Vs, As_, Js, xs) - Gs
                     fp = Vs + xs * (As_ + 0.5 * Js * xs)
                     nx = xs - f / fp
                     xs = np.where(np.isfinite(nx), np.minimum(np.maximum(nx, los), his), xs)
+                    if it % 8 == 7:
+                        f = _pos(Ss, Vs, As_, Js, xs) - Gs
+                        fp = Vs + xs * (As_ + 0.5 * Js * xs)
+                        es = 2.0 * np.abs(f) / fp
+                        if (es <= fl).all():
+                            break
                 f = _pos(Ss, Vs, As_, Js, xs) - Gs
                 fp = Vs + xs * (As_ + 0.5 * Js * xs)
                 x[si] = xs
@@ -1232,11 +1343,6 @@ def _vectorised(b: BatchScenes, cfg: Config) -> tuple[BArr, BArr]:
     sg_d, sg_t = cfg.sg_d, cfg.sg_t
     with np.errstate(all="ignore"):
         # ---- per scene: arrival bounds; per (scene, action): the step and zone relations
-        t_arr = np.empty((nz, n))
-        row_unsure = np.empty(n, dtype=bool)
-        s1 = np.empty(m)
-        v1 = np.empty(m)
-        a1 = np.empty(m)
         inst = np.empty((nz, m), dtype=bool)  # zones the ego leaves during the step
         remz = np.empty((nz, m), dtype=bool)  # zones not yet cleared after it
         inside = np.empty(m, dtype=bool)
@@ -1245,16 +1351,19 @@ def _vectorised(b: BatchScenes, cfg: Config) -> tuple[BArr, BArr]:
         v0 = np.repeat(b.ego_v, na)
         a0 = np.repeat(b.ego_a, na)
         jerk = np.tile(acts, n)
+        zm_all = b.zone_mask & (b.zone_exit > 0.0)
+        arrivals = _Arrivals(b, cfg, zm_all)
+        s3, v3, a3 = _step(b.ego_v, b.ego_a, cfg.actions, cfg)
+        s1 = s3.reshape(-1)
+        v1 = v3.reshape(-1)
+        a1 = a3.reshape(-1)
         rows_per = max(1, _CHUNK // na)
         for lo in range(0, n, rows_per):
             hi = min(n, lo + rows_per)
             r = _rows(b, lo, hi)
             sl = slice(lo * na, hi * na)
-            zm = r.zone_mask & (r.zone_exit > 0.0)
-            ta, row_unsure[lo:hi] = _arrivals(r, cfg, zm)
-            t_arr[:, lo:hi] = ta.T
-            s, v1[sl], a1[sl], _ = _run(v0[sl], a0[sl], jerk[sl], dt, cfg)
-            s1[sl] = s
+            zm = zm_all[lo:hi]
+            s = s1[sl]
             ins = np.zeros(s.size, dtype=bool)
             nr = np.full(s.size, _INF)
             for z in range(nz):
@@ -1280,12 +1389,15 @@ def _vectorised(b: BatchScenes, cfg: Config) -> tuple[BArr, BArr]:
         ri = np.flatnonzero(_any0(inst))
         if ri.size:
             rr = ri // na
+            need_rows = np.zeros(n, dtype=bool)
+            need_rows[rr] = True
+            arrivals.need(need_rows)
             _, _, _, slots = _run(v0[ri], a0[ri], jerk[ri], dt, cfg, record=True)
             sel = inst[:, ri]
             goal = np.where(sel, exit_t[:, rr], np.nan)
             t_out, err = _reach(slots, ri.size, goal.T)
             t_out = np.minimum(t_out.T, dt)
-            ta = t_arr[:, rr]
+            ta = arrivals.of(rr)
             tol = _REL * (1.0 + np.abs(ta) + np.abs(t_out)) + err.T
             y, no_ = _decide(ta - t_out, sg_t, tol)
             step_y[ri] = _all0(y | ~sel)
@@ -1335,12 +1447,15 @@ def _vectorised(b: BatchScenes, cfg: Config) -> tuple[BArr, BArr]:
         lz_n = np.zeros(m, dtype=bool)
         t_last = np.zeros(m)
         t_err = np.zeros(m)
+        need_rows = np.zeros(n, dtype=bool)
+        need_rows[rl // na] = True
+        arrivals.need(need_rows)
         for p in _pieces(rl):
             rr = p // na
             sel = remz[:, p]
             goal = np.where(sel, exit_t[:, rr], np.nan)
             t_clear, err = _leave_times(v1[p], a1[p], s1[p], dt, goal, cfg)
-            ta = t_arr[:, rr]
+            ta = arrivals.of(rr)
             tol = _REL * (1.0 + np.abs(ta) + np.abs(t_clear)) + err
             y, no_ = _decide(ta - t_clear, sg_t, tol)
             lz_y[p] = _all0(y | ~sel)
@@ -1381,7 +1496,7 @@ def _vectorised(b: BatchScenes, cfg: Config) -> tuple[BArr, BArr]:
         lv_n[rl] = lz_n[rl] | lf_n[rl]
         yes = step_y & ~step_n & (stop_y | lv_y)
         no = step_n | (stop_n & lv_n)
-        ru = np.repeat(row_unsure, na)
+        ru = np.repeat(arrivals.unsure, na)
         yes &= ~ru
         no &= ~ru
     return yes.reshape(n, na), no.reshape(n, na)

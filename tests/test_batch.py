@@ -664,3 +664,18 @@ def test_vectorised_run_is_bit_exact(cfg: Config) -> None:
             i, v[i], a[i], j[i], dur[i], ref, got,
         )
         assert [(g.t0, g.t1, g.s0, g.v0, g.a0, g.j) for g in segs] == per_row[i], i
+
+
+@pytest.mark.parametrize("cfg", [DEFAULT, OTHER])
+def test_vectorised_step_is_bit_exact(cfg: Config) -> None:
+    """The per-action fast path of the step (no event during it) against ``run``."""
+    from shield.batch import _step
+
+    rng = np.random.default_rng(2)
+    v, a, _, _ = _adversarial_states(rng, 20000, cfg)
+    s3, v3, a3 = _step(v, a, cfg.actions, cfg)
+    for i in range(v.size):
+        for c, j in enumerate(cfg.actions):
+            ref = run(float(v[i]), float(a[i]), float(j), cfg.dt, cfg)
+            got = (s3[i, c], v3[i, c], a3[i, c])
+            assert ref == got, (v[i], a[i], j, ref, got)
