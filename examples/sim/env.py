@@ -78,8 +78,8 @@ from . import fastscene
 from .traffic import (
     IdmParams,
     Vehicle,
+    DONE,
     draw_desired_speed,
-    finish_step,
     lane_accelerations,
     spawn_speed,
     update_yield,
@@ -113,11 +113,16 @@ _VEH, _VMASK, _GHOST, _GMASK, _FRONT = (
 
 
 def _views(buf: np.ndarray) -> dict[str, np.ndarray]:
-    """The observation dict as views of a ``(n_stack, FRAME_SIZE)`` buffer."""
+    """The observation dict as views of a ``(n_stack, FRAME_SIZE)`` buffer (written out: this
+    runs every step)."""
     n = buf.shape[0]
     return {
-        key: buf[:, _OFFSETS[key] : _OFFSETS[key] + size].reshape((n, *shape))
-        for key, size, shape in OBS_LAYOUT
+        "ego": buf[:, 0:4],
+        "vehicles": buf[:, _VEH:_VMASK].reshape(n, MAX_VEHICLES, 3),
+        "vehicles_mask": buf[:, _VMASK:_GHOST],
+        "ghosts": buf[:, _GHOST:_GMASK].reshape(n, MAX_LANES, 3),
+        "ghosts_mask": buf[:, _GMASK:_FRONT],
+        "front": buf[:, _FRONT:FRAME_SIZE],
     }
 
 
@@ -179,7 +184,6 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
             }
         )
         self.idm = IdmParams.from_world(params)
-        self._cap = np.float32(params.obs_cap)
         src = fastscene if fast_scene else None
         self._mk_track = src.make_track if src else shield.Track
         self._mk_zone = src.make_zone if src else shield.Zone
@@ -347,7 +351,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
             active = close and not self._cleared[i]
             u_y = lg.u_in - p.yield_distance
             for veh in lanes[i]:
-                if veh.coop:
+                if veh.coop and veh.yield_state != DONE:
                     update_yield(veh, active, t, u_y, idm, p.yield_timeout, p.yield_notice)
         # 2. IDM accelerations (synchronous), fixed for the step
         for i, lg in enumerate(geo.lanes):
@@ -374,8 +378,15 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         rt, ep = self._rng_traffic, self.episode
         for i, lg in enumerate(geo.lanes):
             vehicles = lanes[i]
-            for veh in vehicles:
-                finish_step(veh, dt)
+            for veh in vehicles:  # finish_step inlined (exact end of the planned step)
+                ts = veh.t_stop
+                if ts <= dt:
+                    veh.u = veh.u0 + ts * (veh.v0 + 0.5 * veh.acc * ts)
+                    veh.v = 0.0
+                else:
+                    veh.u = veh.u0 + dt * (veh.v0 + 0.5 * veh.acc * dt)
+                    vn = veh.v0 + veh.acc * dt
+                    veh.v = vn if vn > 0.0 else 0.0
             while vehicles and vehicles[0].u - vehicles[0].length > lg.u_remove:
                 vehicles.pop(0)
             if rt.random() < ep.p_new:
@@ -424,7 +435,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         mi = self._merge_lane
         if mi >= 0:
             offset = geo.u_merge - geo.s_merge
-            fv = self._front_vehicle(s)
+            fv = self._front_cache[1] if self._front_cache[0] == s else self._front_vehicle(s)
             if fv is not None:
                 gap_lo, _ = difference_range(segs, fv, -fv.length - offset)
                 log.min_front_gap = min(log.min_front_gap, gap_lo)
@@ -558,6 +569,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         front = None
         self._front_truth: Vehicle | None = None
         fv = self._front_vehicle(s)
+        self._front_cache = (s, fv)  # the state does not change until the next step begins
         if fv is not None:
             lg = geo.lanes[self._merge_lane]
             rear = fv.u - fv.length
@@ -584,13 +596,17 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
 
     # ------------------------------------------------------------------ observation
     def _frame(self) -> list[float]:
-        """The newest frame as one flat list in the layout of :data:`OBS_LAYOUT`."""
+        """The newest frame as one flat list in the layout of :data:`OBS_LAYOUT`, every entry
+        clipped to ``[-obs_cap, obs_cap]`` (speeds and accelerations are far inside)."""
         geo, p = self.geo, self.params
         assert geo is not None
         cap = p.obs_cap
+        ncap = -cap
         s = self._s
         row = [0.0] * FRAME_SIZE
-        row[0:4] = (-s, self._v, geo.s_goal - s, self._a)
+        d_stl, d_goal = -s, geo.s_goal - s
+        row[0:4] = (ncap if d_stl < ncap else (cap if d_stl > cap else d_stl), self._v,
+                    ncap if d_goal < ncap else (cap if d_goal > cap else d_goal), self._a)
         items = self._obs_items
         if len(items) > MAX_VEHICLES:
             items = sorted(items, key=lambda it: it[0])[:MAX_VEHICLES]
@@ -609,26 +625,28 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
                 j = min((x for x in range(MAX_VEHICLES) if x not in used), key=free_since.__getitem__)
                 slot_of[vh.vid] = j
             o = _VEH + 3 * j
-            row[o] = dm if dm < cap else cap
-            row[o + 1] = vm
-            row[o + 2] = de if de < cap else cap
+            row[o] = ncap if dm < ncap else (cap if dm > cap else dm)
+            row[o + 1] = ncap if vm < ncap else (cap if vm > cap else vm)
+            row[o + 2] = ncap if de < ncap else (cap if de > cap else de)
             row[_VMASK + j] = 1.0
         for i, g in enumerate(self._ghost_items):
             if g is not None:
                 o = _GHOST + 3 * i
-                row[o] = g[0] if g[0] < cap else cap
-                row[o + 1] = g[1]
-                row[o + 2] = g[2] if g[2] < cap else cap
+                row[o] = ncap if g[0] < ncap else (cap if g[0] > cap else g[0])
+                row[o + 1] = g[1] if g[1] < cap else cap
+                row[o + 2] = ncap if g[2] < ncap else (cap if g[2] > cap else g[2])
                 row[_GMASK + i] = 1.0
         f = self._scene.front
         if f is None:
             row[_FRONT] = cap
         else:
-            row[_FRONT : _FRONT + 3] = (f.gap if f.gap < cap else cap, f.v, 1.0)
+            gap, fv = f.gap, f.v
+            row[_FRONT : _FRONT + 3] = (ncap if gap < ncap else (cap if gap > cap else gap),
+                                        ncap if fv < ncap else (cap if fv > cap else fv), 1.0)
         return row
 
     def _init_stack(self) -> None:
-        row = np.clip(np.asarray(self._frame(), np.float32), -self._cap, self._cap)
+        row = np.asarray(self._frame(), np.float32)
         self._buf = np.tile(row, (self.params.n_stack, 1))
         self._obs = _views(self._buf)
 
@@ -636,10 +654,9 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         """Shift the stack by one frame into a *new* buffer (returned observations are never
         mutated afterwards, so agents may keep them)."""
         old = self._buf
-        buf = np.empty_like(old)
+        buf = np.empty(old.shape, np.float32)
         buf[1:] = old[:-1]
-        buf[0] = self._frame()
-        np.clip(buf[0], -self._cap, self._cap, out=buf[0])
+        buf[0] = self._frame()  # already clipped to [-obs_cap, obs_cap]
         self._buf = buf
         self._obs = _views(buf)
 

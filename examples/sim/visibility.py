@@ -67,7 +67,10 @@ def lane_view(
     the closed range interval (``None``: out of range) and the list of open shadow intervals."""
     rng = range_on_line(sx, sy, y_line, sensor_range)
     shadows: list[Interval] = []
+    lo, hi = (sy, y_line) if y_line > sy else (y_line, sy)
     for box in boxes:
+        if box.y1 <= lo or box.y0 >= hi:
+            continue  # not between the sensor and the line (the common case: skip the call)
         sh = shadow_on_line(sx, sy, box, y_line)
         if sh is not None:
             shadows.append(sh if direction > 0 else (-sh[1], -sh[0]))
