@@ -1,0 +1,1 @@
+"""``make mutation``: cosmic-ray over shield/ against the proofs' drift tests (run.sh)."""
