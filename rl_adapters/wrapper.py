@@ -54,6 +54,17 @@ def safe_mask(safe: tuple[float, ...], actions: tuple[float, ...]) -> np.ndarray
     return np.array([any(math.isclose(a, s, abs_tol=1e-12) for s in safe) for a in actions], dtype=bool)
 
 
+def _declared_jerks(env: Any) -> tuple[float, ...] | None:
+    """The jerk of each discrete action, if the env declares them (``jerks`` or ``actions``)."""
+    for name in ("jerks", "actions"):
+        value = getattr(env, name, None)
+        try:
+            return tuple(float(x) for x in value)  # type: ignore[union-attr]
+        except (TypeError, ValueError):
+            continue
+    return None
+
+
 @dataclass
 class InterferenceStats:
     """Running interference statistics of one wrapper (all modes).
@@ -115,9 +126,9 @@ class ShieldWrapper(gym.Wrapper):
         space = env.action_space
         if not isinstance(space, gym.spaces.Discrete) or int(space.n) != n:
             raise ValueError(f"env action space must be Discrete({n}) (one per config.actions), got {space}")
-        env_jerks = getattr(env.unwrapped, "jerks", None)
-        if env_jerks is not None and not np.allclose(np.asarray(env_jerks, float), self.config.actions):
-            raise ValueError(f"env jerks {tuple(env_jerks)} differ from config.actions {self.config.actions}")
+        env_jerks = _declared_jerks(env.unwrapped)
+        if env_jerks is not None and (len(env_jerks) != n or not np.allclose(env_jerks, self.config.actions)):
+            raise ValueError(f"env jerks {env_jerks} differ from config.actions {self.config.actions}")
         self.action_space = gym.spaces.Discrete(n)
         self.stats = InterferenceStats()
         self._scene: Any = None

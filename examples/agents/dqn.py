@@ -38,7 +38,10 @@ class DQNConfig:
     history: str = "element"
     # optimisation
     lr: float = 5e-4
-    adam_eps: float = 3.125e-4
+    # Adam's eps: Dopamine's 0.01 / 32 suits Atari value scales; with the rare +-1 rewards here the
+    # gradients are ~1e-4 and that eps shrinks the steps (measured, IQN on the tiny run of
+    # tests/test_rl_train.py: 2 of 3 seeds learned with 3.1e-4, 6 of 6 with 1e-8).
+    adam_eps: float = 1e-8
     batch_size: int = 32
     grad_clip: float = 10.0
     buffer_size: int = 100_000
