@@ -63,7 +63,7 @@ from .types import (
     Zone,
     validate_scene,
 )
-from .verifier import POSITION_SLACK, safe_action_mask
+from .verifier import _MAX_FRONT_NODES, _MIN_FRONT_WIDTH, POSITION_SLACK, safe_action_mask
 
 FArr = npt.NDArray[np.float64]
 BArr = npt.NDArray[np.bool_]
@@ -73,7 +73,9 @@ _INF = math.inf
 _MAXF = sys.float_info.max  # = math.nextafter(inf, 0): the scalar's arrival time of no ghost
 _REL = 1e-9  # decision band, relative to the magnitudes a margin is computed from
 _MAX_PHASES = 16  # as in shield.dynamics
-_FRONT_BUDGET = 560  # < the scalar's 600 branch-and-bound nodes, with a margin
+_TINY = sys.float_info.min  # as in shield.dynamics: subnormal speeds/accelerations read as 0
+# nodes the scalar front branch and bound may use, with a margin (more: the scalar path)
+_FRONT_BUDGET = int(_MAX_FRONT_NODES * 0.95) - 8
 
 __all__ = ["BatchScenes", "safe_action_masks"]
 
@@ -637,6 +639,11 @@ def _step(v: FArr, a: FArr, acts: Sequence[float], cfg: Config) -> tuple[FArr, F
     a1 = np.empty((n, na))
     h = dt * 1.001 + 1e-9
     with np.errstate(all="ignore"):
+        # run's input normalisation: subnormal speeds and accelerations read as 0
+        low = v < _TINY
+        v = np.where(low, 0.0, v)
+        a = np.where((low & (a < 0.0)) | ((a > -_TINY) & (a < _TINY)), 0.0, a)
+        v = np.minimum(v, v_max)
         interior = (v > 0.0) & (v < v_max) & (a > a_min) & (a < a_max)
         base_margin = 1e-6 * (1.0 + v + np.abs(a) * h)
         slow: list[IArr] = []
@@ -662,7 +669,8 @@ def _step(v: FArr, a: FArr, acts: Sequence[float], cfg: Config) -> tuple[FArr, F
             c6 = dt * j / 6.0
             s1[:, c] = 0.0 + dt * (v + dt * (0.5 * a + c6))
             v1[:, c] = np.minimum(np.maximum(v + dt * (a + 0.5 * j * dt), 0.0), v_max)
-            a1[:, c] = np.minimum(np.maximum(a + j * dt, a_min), a_max)
+            a_new = np.minimum(np.maximum(a + j * dt, a_min), a_max)
+            a1[:, c] = np.where((a_new > -_TINY) & (a_new < _TINY), 0.0, a_new)
             slow.append(np.flatnonzero(~ok))
         rows = np.concatenate(slow)
         if rows.size:
@@ -693,10 +701,11 @@ def _run(
     v_max, a_max, a_min = cfg.v_max, cfg.a_max, cfg.a_min
     v = np.array(v, dtype=np.float64)
     a = np.array(a, dtype=np.float64)
-    low = v <= 0.0
+    low = v < _TINY  # subnormal speeds and accelerations read as 0 (as in run)
     if low.any():
         v[low] = 0.0
         a[low & (a < 0.0)] = 0.0
+    a[(a > -_TINY) & (a < _TINY)] = 0.0
     np.minimum(v, v_max, out=v)
     jerk = _as(jerk, n)
     dur = _as(duration, n)
@@ -789,8 +798,10 @@ def _run(
                     ei = np.flatnonzero(ended)
                     ri = rows[ei]
                     out_s[ri] = s[ei]
-                    out_v[ri] = np.minimum(np.maximum(v_new[ei], 0.0), v_max)
-                    out_a[ri] = np.minimum(np.maximum(a_new[ei], a_min), a_max)
+                    ve = np.minimum(np.maximum(v_new[ei], 0.0), v_max)
+                    ae = np.minimum(np.maximum(a_new[ei], a_min), a_max)
+                    out_v[ri] = np.where(ve < _TINY, 0.0, ve)
+                    out_a[ri] = np.where((ae > -_TINY) & (ae < _TINY), 0.0, ae)
                     ci = np.flatnonzero(~ended)
                     rows, s, t, jerk, dur, ts = (x[ci] for x in (rows, s, t, jerk, dur, ts))
                     v_new, a_new, jk, tau, tau_0, tau_m, tau_a = (
@@ -989,7 +1000,7 @@ def _pos(s0: FArr, v0: FArr, a0: FArr, j: FArr | float, tau: FArr) -> FArr:
     return out
 
 
-_NEWTON_STEPS = 5
+_NEWTON_STEPS = 4
 
 
 def _solve_segment(
@@ -1101,9 +1112,9 @@ def _leave_times(
     J, vm, am = cfg.j_emg, cfg.v_max, cfg.a_max
     g = goal + POSITION_SLACK
     with np.errstate(all="ignore"):
-        low = v1 <= 0.0
+        low = v1 < _TINY
         v = np.minimum(np.where(low, 0.0, v1), vm)
-        a = np.where(low & (a1 < 0.0), 0.0, a1)
+        a = np.where((low & (a1 < 0.0)) | ((a1 > -_TINY) & (a1 < _TINY)), 0.0, a1)
         pin0 = (v >= vm) & (a >= 0.0)
         dip = ~pin0 & (a < 0.0) & (v - a * a / (2.0 * J) <= 0.0) & (v > 0.0)
         tau0 = 2.0 * v / (-a + np.sqrt(np.maximum(a * a - 2.0 * J * v, 0.0)))
@@ -1169,9 +1180,10 @@ def _front_min(
     """Smallest gap [m] to the worst-case front vehicle over the moving segments (the exact
     minimum on each polynomial piece, which the scalar branch and bound approximates from
     below), and a bound on the number of nodes the scalar branch and bound needs to
-    certify it: a node interval of width ``w`` is split only while ``min g - c w^2 <=
-    sg_d`` (``c = -a_min/8``), so a piece of length ``L`` whose minimum exceeds ``sg_d`` by
-    ``e`` costs at most ``max(1, 4 L / sqrt(e / c))`` nodes."""
+    certify it. A node interval of width ``w`` is split only while ``min g - c w^2 <= sg_d``
+    (``c = -a_min/8``), i.e. only while ``w >= w0 = sqrt(e / c)`` on a piece whose minimum
+    exceeds ``sg_d`` by ``e``; the dyadic tree of a piece of length ``L`` then has at most
+    ``2^(D+2) - 1 <= 4 L / w0 + 1`` nodes (``2^D <= L / w0``), or 1 when ``L < w0``."""
     b = cfg.front_b_max
     c = -cfg.a_min / 8.0
     with np.errstate(all="ignore"):
@@ -1225,7 +1237,8 @@ def _front_min(
                 width = ub - ua
                 excess = best - req - tl
                 w0 = np.sqrt(excess / c) * (1.0 - 1e-6)
-                p = np.where(excess > 0.0, np.where(width < w0, 1.0, 4.0 * width / w0), _INF)
+                p = np.where(width < w0, 1.0, 4.0 * width / w0 + 1.0)
+                p = np.where((excess > 0.0) & (w0 > 4.0 * _MIN_FRONT_WIDTH), p, _INF)
                 p = np.where(np.isnan(p), _INF, p)
                 p_all += np.where(sel, p, 0.0)
                 m_all = np.minimum(m_all, best)
@@ -1250,7 +1263,7 @@ def _front_decide(
 # ----------------------------------------------------------------------------------------
 # The batch verdict.
 
-_CHUNK = 8192  # rows per dense vectorised pass: keeps the temporaries in cache
+_CHUNK = 16384  # rows per dense vectorised pass: keeps the temporaries in cache
 
 
 def _config_subset(cfg: Config, actions: tuple[float, ...], cache: dict[Any, Config]) -> Config:
@@ -1345,8 +1358,6 @@ def _vectorised(b: BatchScenes, cfg: Config) -> tuple[BArr, BArr]:
         # ---- per scene: arrival bounds; per (scene, action): the step and zone relations
         inst = np.empty((nz, m), dtype=bool)  # zones the ego leaves during the step
         remz = np.empty((nz, m), dtype=bool)  # zones not yet cleared after it
-        inside = np.empty(m, dtype=bool)
-        near = np.empty(m)
         exit_t = np.ascontiguousarray(b.zone_exit.T)
         v0 = np.repeat(b.ego_v, na)
         a0 = np.repeat(b.ego_a, na)
@@ -1357,27 +1368,19 @@ def _vectorised(b: BatchScenes, cfg: Config) -> tuple[BArr, BArr]:
         s1 = s3.reshape(-1)
         v1 = v3.reshape(-1)
         a1 = a3.reshape(-1)
-        rows_per = max(1, _CHUNK // na)
-        for lo in range(0, n, rows_per):
-            hi = min(n, lo + rows_per)
-            r = _rows(b, lo, hi)
-            sl = slice(lo * na, hi * na)
-            zm = zm_all[lo:hi]
-            s = s1[sl]
-            ins = np.zeros(s.size, dtype=bool)
-            nr = np.full(s.size, _INF)
-            for z in range(nz):
-                ez = np.repeat(r.zone_exit[:, z], na)
-                mz = np.repeat(zm[:, z], na)
-                passed = ez <= s
-                inst[z, sl] = mz & passed
-                rz = mz & ~passed
-                remz[z, sl] = rz
-                enz = np.repeat(r.zone_enter[:, z], na)
-                ins |= rz & (enz <= s)
-                np.minimum(nr, np.where(rz, enz, _INF), out=nr)
-            inside[sl] = ins
-            near[sl] = nr
+        inside = np.zeros(m, dtype=bool)
+        near = np.full(m, _INF)
+        for z in range(nz):
+            ez = b.zone_exit[:, z, None]
+            mz = zm_all[:, z, None]
+            passed = (ez <= s3).reshape(-1)
+            mzm = np.broadcast_to(mz, s3.shape).reshape(-1)
+            inst[z] = mzm & passed
+            rz = mzm & ~passed
+            remz[z] = rz
+            enz = np.broadcast_to(b.zone_enter[:, z, None], s3.shape).reshape(-1)
+            inside |= rz & (enz <= s1)
+            np.minimum(near, np.where(rz, enz, _INF), out=near)
         fm = b.front_mask
         fmm = np.repeat(fm, na)
         gap_lo_r = b.front_gap - k * b.front_sigma_d

@@ -630,18 +630,22 @@ def _adversarial_states(rng: np.random.Generator, n: int, cfg: Config) -> tuple[
     j = rng.choice([-cfg.j_emg, cfg.j_emg, 0.0, *cfg.actions], n) * np.where(rng.random(n) < 0.2, rng.uniform(0.1, 2, n), 1)
     a = rng.uniform(cfg.a_min, cfg.a_max, n)
     v = rng.uniform(0, cfg.v_max, n)
-    kind = rng.integers(0, 6, n)
+    kind = rng.integers(0, 7, n)
     eps = rng.choice([0.0, 1e-15, -1e-15, 1e-12, -1e-12, 1e-9, -1e-9, 1e-6], n)
     # speed reaches 0 at ~dt under constant acceleration a < 0 (jerk 0)
     v = np.where(kind == 1, -a * dt * (1 + eps), v)
+    # speed and acceleration both subnormal-ish or tiny
+    v = np.where(kind == 6, rng.choice([5e-324, 1e-300, 1e-17, 3e-308], n), v)
+    a = np.where(kind == 6, rng.choice([-1e-310, 1e-310, -1e-17, -8.0, 1e-300], n), a)
     # acceleration reaches its bound at ~dt
     a = np.where(kind == 2, np.where(j > 0, cfg.a_max - j * dt * (1 + eps), cfg.a_min - j * dt * (1 + eps)), a)
     a = np.clip(a, cfg.a_min, cfg.a_max)
     # speed reaches v_max at ~dt
     v = np.where(kind == 3, cfg.v_max - a * dt * (1 + eps) - 0.5 * j * dt * dt, v)
-    # exactly at the limits
-    v = np.where(kind == 4, rng.choice([0.0, cfg.v_max, -0.0], n), v)
-    a = np.where(kind == 5, rng.choice([cfg.a_min, cfg.a_max, 0.0], n), a)
+    # exactly at the limits, or subnormal (read as 0 by run)
+    tiny = [5e-324, 1e-310, 2.2250738585072014e-308, 2.2250738585072014e-308 * 2]
+    v = np.where(kind == 4, rng.choice([0.0, cfg.v_max, -0.0, *tiny], n), v)
+    a = np.where(kind == 5, rng.choice([cfg.a_min, cfg.a_max, 0.0, -0.0, *tiny, *(-t for t in tiny)], n), a)
     v = np.clip(v, 0.0, cfg.v_max)
     dur = rng.choice([dt, dt, math.inf, 2 * dt, 7 * dt], n)
     return v, a, j, dur
