@@ -368,16 +368,19 @@ def mp_covered(v0: Any, v_cap: Any, acc: Any, t: Any) -> Any:
     return v0 * tc + acc * tc * tc / 2 + v_cap * (t - tc)
 
 
-def mp_arrival(d: float, v: float, v_cap: float, acc: float, dps: int = 50) -> Any:
+def mp_arrival(d: float, v: float, v_cap: float, acc: float, dps: int = 40) -> Any:
     """Exact earliest arrival over ``d`` [m] (bisection on the covered distance)."""
     with mpmath.workdps(dps):
         d_, v_, c_, a_ = (mpmath.mpf(x) for x in (d, v, v_cap, acc))
         if d_ <= 0:
             return mpmath.mpf(0)
-        lo, hi = mpmath.mpf(0), mpmath.mpf(1)
+        hi = mpmath.mpf(1)
         while mp_covered(v_, c_, a_, hi) < d_:
             hi *= 2
-        for _ in range(dps * 4):
+        while mp_covered(v_, c_, a_, hi / 2) >= d_:
+            hi /= 2
+        lo = hi / 2  # bracket [hi/2, hi]: bisection is relative from here
+        for _ in range(int(dps * 3.4)):
             mid = (lo + hi) / 2
             if mp_covered(v_, c_, a_, mid) >= d_:
                 hi = mid
