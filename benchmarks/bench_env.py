@@ -79,7 +79,8 @@ def main() -> None:
     b = replay_pass(episodes)
     n = a["steps"]
     print(f"{n} steps in {a['episodes']} episodes (random safe action; emergency action when none)")
-    print(f"  shield on,  all included          : {n / a['wall']:8.0f} steps/s wall  {n / a['cpu']:8.0f} steps/s cpu")
+    print(f"  shield on,  all included          : {n / a['wall']:8.0f} steps/s wall  "
+          f"{n / a['cpu']:8.0f} steps/s cpu")
     print(f"  shield on,  excl. emergency search: {n / (a['wall'] - a['t_emg']):8.0f} steps/s wall  "
           f"{n / (a['cpu'] - a['c_emg']):8.0f} steps/s cpu")
     print(f"  shield off (same actions replayed): {b['steps'] / b['wall']:8.0f} steps/s wall  "

@@ -41,7 +41,7 @@ def test_registered_and_makes() -> None:
     assert env.unwrapped.params.sigma_d == 1.0
     obs, info = env.reset(seed=0)
     assert env.observation_space.contains(obs)
-    assert INFO_KEYS <= set(info)
+    assert set(info) >= INFO_KEYS
 
 
 def test_check_env_passes() -> None:
@@ -168,7 +168,7 @@ def test_info_keys_and_verified_semantics() -> None:
         i = 2 if mask[2] or seen_unsafe else int(np.argmin(mask))  # try an unsafe action once
         seen_unsafe |= not mask[i]
         obs, r, term, trunc, info = env.step(i)
-        assert INFO_KEYS <= set(info)
+        assert set(info) >= INFO_KEYS
         assert info["verified"] == bool(mask[i])
         assert info["scenario"] == env.episode.scenario
         assert r == (1.0 if info["goal"] else 0.0)
@@ -185,13 +185,15 @@ def test_info_keys_and_verified_semantics() -> None:
 def test_step_after_end_raises_and_time_limit() -> None:
     env = OccludedIntersectionEnv(time_limit=3.0)
     env.reset(seed=0)
-    for k in range(20):
+    n = 0
+    for _ in range(20):
         _, _, term, trunc, info = env.step(0)
+        n += 1
         if term or trunc:
             break
     assert trunc or term
     if trunc:
-        assert info["timeout"] and k + 1 == 10  # 3.0 s / 0.3 s
+        assert info["timeout"] and n == 10  # 3.0 s / 0.3 s
     with pytest.raises(RuntimeError):
         env.step(0)
 

@@ -67,12 +67,14 @@ def test_yielding_obstacle_and_ego_leader() -> None:
     veh = Vehicle(0, 0.0, 8.0, 4.5, 10.0, True)
     veh.yield_state = YIELDING
     acc = lane_accelerations([veh], P, 14.0, 0.3, u_yield=40.0)[0]
-    assert acc == pytest.approx(clip_acceleration(idm_acceleration(8.0, 10.0, 40.0, 0.0, P), 8.0, 14.0, 0.3, P))
+    raw = idm_acceleration(8.0, 10.0, 40.0, 0.0, P)
+    assert acc == pytest.approx(clip_acceleration(raw, 8.0, 14.0, 0.3, P))
     # a follower behind the merged ego follows the ego, not the car ahead of the ego
     lead = Vehicle(1, 80.0, 10.0, 4.5, 12.0, False)
     fol = Vehicle(2, 30.0, 10.0, 4.5, 12.0, False)
     accs = lane_accelerations([lead, fol], P, 14.0, 0.3, -math.inf, ego_leader=(40.0, 3.0))
-    assert accs[1] == pytest.approx(clip_acceleration(idm_acceleration(10.0, 12.0, 10.0, 3.0, P), 10.0, 14.0, 0.3, P))
+    raw = idm_acceleration(10.0, 12.0, 10.0, 3.0, P)
+    assert accs[1] == pytest.approx(clip_acceleration(raw, 10.0, 14.0, 0.3, P))
     assert accs[0] == pytest.approx(lane_accelerations([lead], P, 14.0, 0.3, -math.inf)[0])
 
 

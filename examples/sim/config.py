@@ -18,9 +18,11 @@ Units: SI (m, s, m/s, m/s^2, m/s^3) everywhere.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import random
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
+from typing import Any
 
 import shield
 
@@ -131,9 +133,7 @@ class WorldParams:
 
     def replace(self, **changes: object) -> WorldParams:
         """A copy with ``changes`` applied (``dataclasses.replace``)."""
-        kw = {f.name: getattr(self, f.name) for f in fields(self)}
-        kw.update(changes)
-        return WorldParams(**kw)  # type: ignore[arg-type]
+        return dataclasses.replace(self, **changes)  # type: ignore[arg-type]
 
 
 @dataclass(frozen=True)
@@ -163,7 +163,8 @@ def draw_episode(params: WorldParams, rng: random.Random) -> EpisodeParams:
         "p_coop": rng.choice(P_COOP_CHOICES),
         "sigma_d": rng.choice(SIGMA_D_CHOICES),
     }
-    out = {k: (v if getattr(params, k) is None else getattr(params, k)) for k, v in draws.items()}
+    out: dict[str, Any] = {k: (v if getattr(params, k) is None else getattr(params, k))
+                           for k, v in draws.items()}
     sigma_d = float(out["sigma_d"])
     sigma_v = 2.0 * sigma_d if params.sigma_v is None else float(params.sigma_v)
     return EpisodeParams(

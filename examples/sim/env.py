@@ -64,6 +64,7 @@ import shield
 from shield.dynamics import Segment
 from shield.dynamics import run as ego_run
 
+from . import fastscene
 from .collision import (
     difference_range,
     ego_zone_interval,
@@ -71,14 +72,13 @@ from .collision import (
     vehicle_zone_interval,
     zone_collision,
 )
-from .config import EpisodeParams, WorldParams, draw_episode, shield_config
+from .config import WorldParams, draw_episode, shield_config
 from .geometry import Geometry, make_geometry
 from .perception import measure, truncated_normal
-from . import fastscene
 from .traffic import (
+    DONE,
     IdmParams,
     Vehicle,
-    DONE,
     draw_desired_speed,
     lane_accelerations,
     spawn_speed,
@@ -172,8 +172,11 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
             raise ValueError(f"action_mode must be 'discrete' or 'continuous', got {action_mode!r}")
         n = params.n_stack
         cap = float(params.obs_cap)
-        box = lambda *shape: spaces.Box(-cap, cap, shape, np.float32)  # noqa: E731
-        self.observation_space = spaces.Dict(
+
+        def box(*shape: int) -> spaces.Box:
+            return spaces.Box(-cap, cap, shape, np.float32)
+
+        self.observation_space: spaces.Dict = spaces.Dict(  # type: ignore[assignment]
             {
                 "ego": box(n, 4),
                 "vehicles": box(n, MAX_VEHICLES, 3),
@@ -222,7 +225,8 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         self._s, self._a = -d0, 0.0
         for v_try in (v0, 0.5 * v0, 0.25 * v0, 0.0):
             self._v = min(v_try, p.ego_v_max)
-            self._vis_memory = [None] * len(geo.lanes)  # no memory before the first observation
+            # no occlusion memory before the first observation
+            self._vis_memory: list[tuple[float, dict[int, float]] | None] = [None for _ in geo.lanes]
             self._perceive()
             if self._is_pss(self._scene):
                 break
@@ -363,7 +367,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
                 veh.u0, veh.v0, veh.acc = veh.u, veh.v, acc
                 veh.t_stop = -veh.v / acc if (acc < 0.0 and veh.v + acc * dt < 0.0) else INF
         collision = follower = False
-        if present:
+        if ego is not None:
             # 3. the ego's exact trajectory for the step
             segs: list[Segment] = []
             s1, v1, a1 = ego_run(v, a, ego, dt, self.shield_config, segs, 0.0, s)
@@ -499,7 +503,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         hypot = math.hypot
         zones, lanes = [], []
         memory = self._vis_memory if p.occlusion_memory else None
-        new_memory: list[tuple[float, dict[int, float]] | None] = [None] * len(geo.lanes)
+        new_memory: list[tuple[float, dict[int, float]] | None] = [None for _ in geo.lanes]
         v_max_dt = p.lane_v_max * p.dt * (1.0 + 1e-12)
         items: list[tuple[float, float, float, Vehicle]] = []
         truth: list[list[Vehicle]] = []
@@ -704,7 +708,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         if self._front_truth is not None:
             tracked.add(self._front_truth.vid)
         vehicles = []
-        for i, lg in enumerate(geo.lanes):
+        for i in range(len(geo.lanes)):
             rng_iv, shadows = self._views[i]
             for vh in self._lanes[i]:
                 vehicles.append(
@@ -719,7 +723,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
             "sensor_range": self.params.sensor_range, "params": self.episode,
         }
 
-    def render(self) -> np.ndarray | None:  # type: ignore[override]
+    def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
             return None
         from .rendering import render_frame

@@ -43,7 +43,7 @@ def _make_zone(enter: float, exit: float, lane: str, length_on_lane: float) -> Z
 
 
 def _make_lane(id: str, v_max: float, visible_until: float, tracks: tuple[Track, ...]) -> Lane:
-    if not (0.0 < v_max < _BIG and -_BIG < visible_until and visible_until == visible_until):
+    if not (0.0 < v_max < _BIG and visible_until > -_BIG and visible_until == visible_until):
         raise ValueError(f"simulator produced an invalid lane {(v_max, visible_until)}")
     ln = _new(Lane)
     ln.__dict__.update(id=id, v_max=v_max, visible_until=visible_until, tracks=tracks)
@@ -102,8 +102,8 @@ if FAST_OK:
     make_track, make_zone, make_lane = _make_track, _make_zone, _make_lane
     make_front, make_ego, make_scene = _make_front, _make_ego, _make_scene
 else:  # pragma: no cover - only if the shield's types change shape
-    make_track, make_zone, make_lane = Track, Zone, Lane  # type: ignore[assignment]
-    make_front, make_ego, make_scene = FrontVehicle, Ego, Scene  # type: ignore[assignment]
+    make_track, make_zone, make_lane = Track, Zone, Lane
+    make_front, make_ego, make_scene = FrontVehicle, Ego, Scene
 
 # The validated constructors, for callers (and tests) that want them.
 SAFE_CONSTRUCTORS = {"track": Track, "zone": Zone, "lane": Lane, "front": FrontVehicle,

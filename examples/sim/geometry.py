@@ -197,7 +197,8 @@ def _uniform(rng: random.Random, lo_hi: tuple[float, float]) -> float:
 
 def _band_overlap(ys: np.ndarray, lo: float, hi: float) -> np.ndarray:
     """Whether each body (rows of corner ``y``) overlaps the open band ``lo < y < hi``."""
-    return (ys.max(axis=1) > lo) & (ys.min(axis=1) < hi)
+    out: np.ndarray = (ys.max(axis=1) > lo) & (ys.min(axis=1) < hi)
+    return out
 
 
 def _refine(path: Path, s_out: float, s_in: float, lo: float, hi: float, length: float,
@@ -219,7 +220,8 @@ def conflict_interval(path: Path, band: tuple[float, float], s_range: tuple[floa
                       need_exit: bool = True) -> tuple[float, float]:
     """Ego front positions ``(s_enter, s_exit)`` [m] between which the ego body overlaps the
     horizontal band ``band = (y_lo, y_hi)``; searched over ``s_range`` (must bracket it) on a
-    ``ds`` grid, each boundary then bisected to 1e-9 m (the overlap set is one interval). With ``need_exit=False`` the body may stay in the band (a merge): ``s_exit`` is then inf."""
+    ``ds`` grid, each boundary then bisected to 1e-9 m (the overlap set is one interval).
+    With ``need_exit=False`` the body may stay in the band (a merge): ``s_exit`` is then inf."""
     lo, hi = band
     s = np.arange(s_range[0], s_range[1] + ds, ds)
     _, ys = path.body_corners(s, length, width)

@@ -85,7 +85,8 @@ def render_frame(snap: dict[str, Any], dpi: int = 100, size: tuple[float, float]
         poly = _shadow_polygon(sx, sy, box)
         if poly is not None:
             ax.add_patch(Polygon(poly, closed=True, color="k", alpha=0.18, lw=0, zorder=2))
-    ax.add_patch(Circle((sx, sy), snap["sensor_range"], fill=False, ls=":", lw=0.8, color="#2e7d32", zorder=2))
+    ax.add_patch(Circle((sx, sy), snap["sensor_range"], fill=False, ls=":", lw=0.8, color="#2e7d32",
+                        zorder=2))
     for box in geo.occluders:
         ax.add_patch(Rectangle((box.x0, box.y0), box.x1 - box.x0, box.y1 - box.y0, color=OCC, zorder=3))
     # conflict zones and ghosts (only for zones the ego has not cleared)
@@ -122,8 +123,8 @@ def render_frame(snap: dict[str, Any], dpi: int = 100, size: tuple[float, float]
              f"PSA[{psa}]", fontsize=8, family="monospace")
     fig.text(0.01, 0.915, f"{ep.scenario}  p_new={ep.p_new} mu={ep.mu} sigma={ep.sigma} "
              f"p_coop={ep.p_coop} sigma_d={ep.sigma_d} sigma_v={ep.sigma_v}", fontsize=7, family="monospace")
-    canvas.draw()
-    buf = np.asarray(canvas.buffer_rgba())
+    canvas.draw()  # type: ignore[no-untyped-call]
+    buf = np.asarray(canvas.buffer_rgba())  # type: ignore[no-untyped-call]
     return buf[:, :, :3].copy()
 
 

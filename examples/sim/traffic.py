@@ -63,13 +63,13 @@ def idm_acceleration(v: float, v0: float, gap: float, v_lead: float, p: IdmParam
 
     Unclipped (see :func:`clip_acceleration`); a gap <= 0 is read as 1 mm (full braking).
     """
-    free = 1.0 - (v / v0) ** p.delta
+    free: float = 1.0 - (v / v0) ** p.delta
     if gap == INF:
         return p.a * free
     if gap < 1e-3:
         gap = 1e-3
     s_star = p.s0 + max(0.0, v * p.T + v * (v - v_lead) / (2.0 * math.sqrt(p.a * p.b)))
-    return p.a * (free - (s_star / gap) ** 2)
+    return p.a * (free - (s_star / gap) * (s_star / gap))
 
 
 def clip_acceleration(acc: float, v: float, v_max: float, dt: float, p: IdmParams) -> float:

@@ -83,10 +83,7 @@ def is_seen(u: float, rng: Interval | None, shadows: Sequence[Interval]) -> bool
     """Whether the lane point ``u`` is seen (in range and in no shadow)."""
     if rng is None or u < rng[0] or u > rng[1]:
         return False
-    for a, b in shadows:
-        if a < u < b:
-            return False
-    return True
+    return all(not a < u < b for a, b in shadows)
 
 
 def first_hidden_upstream(u_start: float, rng: Interval | None, shadows: Sequence[Interval]) -> float:
