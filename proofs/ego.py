@@ -8,7 +8,7 @@ import sympy as sp
 import z3
 
 from . import terms as T
-from .core import Outcome, Z3Env, obligation, prove, prove_all, sym_identity
+from .core import Outcome, obligation, prove, prove_all, sym_identity
 
 t1, t2 = sp.symbols("t1 t2", real=True)
 s0 = sp.Symbol("s0", real=True)
@@ -148,10 +148,17 @@ def _below_first_positive_root(p0, p1, p2, tt, tag):
 def events_first_root(variant: str | None) -> Outcome:
     v, a, jj, tt, vm, amin, amax = z3.Reals("v a j t vmax amin amax")
     dom = [
-        vm > 0, amin < 0, amax > 0, v >= 0, v <= vm, a >= amin, a <= amax,
+        vm > 0,
+        amin < 0,
+        amax > 0,
+        v >= 0,
+        v <= vm,
+        a >= amin,
+        a <= amax,
         z3.Not(z3.And(v == 0, a <= 0, jj <= 0)),
         z3.Not(z3.And(v == vm, z3.Or(a > 0, z3.And(a == 0, jj > 0)))),
-        z3.Implies(a == amax, jj <= 0), z3.Implies(a == amin, jj >= 0),  # held: j = 0 there
+        z3.Implies(a == amax, jj <= 0),
+        z3.Implies(a == amin, jj >= 0),  # held: j = 0 there
         z3.Implies(v == 0, a >= 0),  # run reads (v = 0, a < 0) as (0, 0)
         tt > 0,
     ]
@@ -238,15 +245,15 @@ def longest_phase_order(sign: str) -> int:
     "successor modes of each event, is acyclic for each jerk sign, so a step has at most 5 "
     "phases (< _MAX_PHASES = 16). tests/test_proofs_drift.py checks that every segment "
     "sequence run produces is a path of PHASE_GRAPH",
-    assumptions="0 <= v <= v_max, a_min <= a <= a_max, constant j; run reads (v = 0, a < 0) "
-    "as (0, 0)",
-    variants={"stand_ignores_jerk": "standing decided by v = 0 and a <= 0 alone (a positive "
-              "jerk would not move the car off)"},
+    assumptions="0 <= v <= v_max, a_min <= a <= a_max, constant j; run reads (v = 0, a < 0) as (0, 0)",
+    variants={
+        "stand_ignores_jerk": "standing decided by v = 0 and a <= 0 alone (a positive "
+        "jerk would not move the car off)"
+    },
 )
 def phase_orders(variant: str | None) -> Outcome:
     v, a, jj, vm, amin, amax = z3.Reals("v a j vmax amin amax")
-    dom = [vm > 0, amin < 0, amax > 0, v >= 0, v <= vm, a >= amin, a <= amax,
-           z3.Implies(v == 0, a >= 0)]
+    dom = [vm > 0, amin < 0, amax > 0, v >= 0, v <= vm, a >= amin, a <= amax, z3.Implies(v == 0, a >= 0)]
     if variant == "stand_ignores_jerk":
         stand = z3.And(v <= 0, a <= 0)
     else:
@@ -257,7 +264,7 @@ def phase_orders(variant: str | None) -> Outcome:
     hmin = z3.And(free, jj < 0, a <= amin)
     interior = z3.And(free, z3.Not(hmax), z3.Not(hmin))
     modes = [stand, pin, hmax, hmin, interior]
-    pairs = [z3.Not(z3.And(m1, m2)) for i, m1 in enumerate(modes) for m2 in modes[i + 1:]]
+    pairs = [z3.Not(z3.And(m1, m2)) for i, m1 in enumerate(modes) for m2 in modes[i + 1 :]]
     o = prove_all(
         [
             lambda: prove(dom, z3.And(z3.Or(*modes), *pairs)),

@@ -33,7 +33,7 @@ def interpolation(variant: str | None) -> Outcome:
     t, M, w, c0, c1, c2, c3 = z3.Reals("t M w c0 c1 c2 c3")
     k = 16 if variant == "k16" else 8
     g = lambda x: _cubic(c0, c1, c2, c3, x)  # noqa: E731
-    hyp = [w > 0, M >= 0, _cubic2(c2, c3, 0) <= M, _cubic2(c2, c3, w) <= M, 0 <= t, t <= w]
+    hyp = [w > 0, M >= 0, _cubic2(c2, c3, 0) <= M, _cubic2(c2, c3, w) <= M, t >= 0, t <= w]
     lo = z3.If(g(0) <= g(w), g(0), g(w))
     one = lambda: prove(hyp, g(t) >= lo - M * w * w / k, timeout_s=15)  # noqa: E731
     # two pieces joined C^1 at c in (0, w)
@@ -41,10 +41,18 @@ def interpolation(variant: str | None) -> Outcome:
     g1 = lambda x: _cubic(0, c1, c2, c3, x)  # noqa: E731
     g2 = lambda x: _cubic(e0, e1, e2, e3, x)  # noqa: E731
     hyp2 = [
-        w > 0, M >= 0, 0 < c, c < w,
-        g1(c) == g2(c), c1 + 2 * c2 * c + 3 * c3 * c * c == e1 + 2 * e2 * c + 3 * e3 * c * c,
-        _cubic2(c2, c3, 0) <= M, _cubic2(c2, c3, c) <= M, _cubic2(e2, e3, c) <= M, _cubic2(e2, e3, w) <= M,
-        0 <= t, t <= w,
+        w > 0,
+        M >= 0,
+        c > 0,
+        c < w,
+        g1(c) == g2(c),
+        c1 + 2 * c2 * c + 3 * c3 * c * c == e1 + 2 * e2 * c + 3 * e3 * c * c,
+        _cubic2(c2, c3, 0) <= M,
+        _cubic2(c2, c3, c) <= M,
+        _cubic2(e2, e3, c) <= M,
+        _cubic2(e2, e3, w) <= M,
+        t >= 0,
+        t <= w,
     ]
     lo2 = z3.If(g1(0) <= g2(w), g1(0), g2(w))
     left = lambda: prove(hyp2 + [t <= c], g1(t) >= lo2 - M * w * w / k, timeout_s=15)  # noqa: E731
@@ -84,7 +92,7 @@ def min_before_standstill(variant: str | None) -> Outcome:
     b, A, v0, vf, gap, w, t = z3.Reals("b A v_ego v_front gap w t")
     g = lambda x: gap + vf * x - b * x * x / 2 - (v0 * x + A * x * x / 2)  # noqa: E731
     M = 0 if variant == "nodes_only" else -A
-    moving = [b > 0, A < 0, b < -A, vf > 0, v0 > vf, w > 0, w <= vf / b, w <= v0 / -A, 0 <= t, t <= w]
+    moving = [b > 0, A < 0, b < -A, vf > 0, v0 > vf, w > 0, w <= vf / b, w <= v0 / -A, t >= 0, t <= w]
     lo = z3.If(g(0) <= g(w), g(0), g(w))
     wit = satisfiable(moving + [g(t) < lo])
     if wit.status != "proved":

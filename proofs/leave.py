@@ -8,8 +8,15 @@ import z3
 from .core import Outcome, obligation, prove, prove_all
 
 # DESIGN.md's example: defaults j_emg = 5, a_max = 2, v_max = 14, a_min = -8; state (6.4, -8).
-EXAMPLE = {"J": sp.Integer(5), "AMAX": sp.Integer(2), "VMAX": sp.Integer(14), "A": sp.Integer(-8),
-           "v": sp.Rational(32, 5), "a": sp.Integer(-8), "D": sp.Integer(40)}
+EXAMPLE = {
+    "J": sp.Integer(5),
+    "AMAX": sp.Integer(2),
+    "VMAX": sp.Integer(14),
+    "A": sp.Integer(-8),
+    "v": sp.Rational(32, 5),
+    "a": sp.Integer(-8),
+    "D": sp.Integer(40),
+}
 
 
 def from_rest_time(dist: sp.Expr, J: sp.Expr, amax: sp.Expr, vmax: sp.Expr) -> sp.Expr:
@@ -44,9 +51,17 @@ def example_numbers() -> dict[str, sp.Expr]:
     t_s = v / (-A)
     s_s = v**2 / (-2 * A)
     t_stopfirst = t_s + from_rest_time(D - s_s, J, E["AMAX"], E["VMAX"])
-    return {"disc": disc, "t_l0": t_l0, "s_l0": s_l0, "t_leave": t_leave, "t_s": t_s, "s_s": s_s,
-            "t_stopfirst": t_stopfirst, "advantage": sp.nsimplify(t_leave - t_stopfirst),
-            "bound": -a / J - t_s}
+    return {
+        "disc": disc,
+        "t_l0": t_l0,
+        "s_l0": s_l0,
+        "t_leave": t_leave,
+        "t_s": t_s,
+        "s_s": s_s,
+        "t_stopfirst": t_stopfirst,
+        "advantage": sp.nsimplify(t_leave - t_stopfirst),
+        "bound": -a / J - t_s,
+    }
 
 
 @obligation(
@@ -59,8 +74,7 @@ def example_numbers() -> dict[str, sp.Expr]:
     "(its reset at standstill only raises a_leave); (2) where v > v_leave, v_leave < v_max so "
     "(v - v_leave)' = f(v, a) - a_leave <= a - a_leave <= 0; (3) positions follow. The "
     "integration is the hand proof in proofs/README.md",
-    assumptions="j <= J, a <= a_max, 0 <= v <= v_max with the limiter; the history has v > 0 "
-    "after its start",
+    assumptions="j <= J, a <= a_max, 0 <= v <= v_max with the limiter; the history has v > 0 after its start",
     variants={"no_amax": "histories not bounded by a_max"},
 )
 def optimal_nonstanding(variant: str | None) -> Outcome:
@@ -69,7 +83,9 @@ def optimal_nonstanding(variant: str | None) -> Outcome:
     acc_ok = [] if variant == "no_amax" else [acc <= amax]
     return prove_all(
         [
-            lambda: prove([J > 0, amax > 0, jj <= J, acc > aL, aL <= amax] + acc_ok, z3.And(aL < amax, jj - J <= 0)),
+            lambda: prove(
+                [J > 0, amax > 0, jj <= J, acc > aL, aL <= amax] + acc_ok, z3.And(aL < amax, jj - J <= 0)
+            ),
             lambda: prove([vm > 0, v > vL, vL >= 0, v <= vm, acc <= aL], f(v, acc) - f(vL, aL) <= 0),
         ]
     )
@@ -100,9 +116,13 @@ def stop_first_bound(variant: str | None) -> Outcome:
     return prove_all(
         [
             lambda: prove([J > 0, amax > 0, a >= 0, u >= 0], mn(a + J * u, amax) >= mn(J * u, amax)),
-            lambda: prove([J > 0, a < 0, v >= 0, 2 * J * v <= a * a, sq >= 0, sq * sq == a * a - 2 * J * v],
-                          z3.And(tl0 >= 0, tl0 <= -a / J, v + a * tl0 + J * tl0 * tl0 / 2 == 0)),
-            lambda: prove([J > 0, amax > 0, u >= 0, T2 >= 0, T2 <= u], mn(J * (u - T2), amax) <= mn(J * u, amax)),
+            lambda: prove(
+                [J > 0, a < 0, v >= 0, 2 * J * v <= a * a, sq >= 0, sq * sq == a * a - 2 * J * v],
+                z3.And(tl0 >= 0, tl0 <= -a / J, v + a * tl0 + J * tl0 * tl0 / 2 == 0),
+            ),
+            lambda: prove(
+                [J > 0, amax > 0, u >= 0, T2 >= 0, u >= T2], mn(J * (u - T2), amax) <= mn(J * u, amax)
+            ),
         ]
     )
 
@@ -121,7 +141,11 @@ def stop_first_bound(variant: str | None) -> Outcome:
 def example_6_4(variant: str | None) -> Outcome:
     n = example_numbers()
     adv = n["advantage"]
-    lo, hi = (sp.Integer(-100), sp.Integer(0)) if variant == "leave_soonest" else (sp.Rational(7, 10), sp.Rational(8, 10))
+    lo, hi = (
+        (sp.Integer(-100), sp.Integer(0))
+        if variant == "leave_soonest"
+        else (sp.Rational(7, 10), sp.Rational(8, 10))
+    )
     checks = {
         "double root": n["disc"] == 0,
         "t_l0 = 1.6": sp.simplify(n["t_l0"] - sp.Rational(8, 5)) == 0,
@@ -132,6 +156,9 @@ def example_6_4(variant: str | None) -> Outcome:
     }
     bad = [k for k, ok in checks.items() if not ok]
     if bad:
-        return Outcome("refuted", f"fails: {bad}; advantage = {sp.N(adv, 6)} s",
-                       {"v": 6.4, "a": -8.0, "distance": 40.0, "advantage": float(adv)})
+        return Outcome(
+            "refuted",
+            f"fails: {bad}; advantage = {sp.N(adv, 6)} s",
+            {"v": 6.4, "a": -8.0, "distance": 40.0, "advantage": float(adv)},
+        )
     return Outcome("proved", f"advantage {sp.N(adv, 6)} s, bound {n['bound']} s")

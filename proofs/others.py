@@ -27,8 +27,12 @@ def t_cap_expr(variant: str | None = None) -> sp.Expr:
 
 def _arr_sample(rng: random.Random) -> dict[sp.Symbol, sp.Rational]:
     u = sp.Rational(rng.randint(0, 40), 3)
-    return {T.u: u, T.vc: u + sp.Rational(rng.randint(1, 30), 3), T.Ao: sp.Rational(rng.randint(1, 12), 4),
-            T.d: sp.Rational(rng.randint(1, 900), 7)}
+    return {
+        T.u: u,
+        T.vc: u + sp.Rational(rng.randint(1, 30), 3),
+        T.Ao: sp.Rational(rng.randint(1, 12), 4),
+        T.d: sp.Rational(rng.randint(1, 900), 7),
+    }
 
 
 def _arr_dom(env: Z3Env) -> list:
@@ -127,13 +131,22 @@ def arrival_monotone(variant: str | None) -> Outcome:
             base = [Ao > 0]
             if which == "d":
                 hyps = base + [d1 <= d2, u1 >= 0, c1 >= u1, c1 > 0]
-                lhs, rhs = _arrival_piecewise(env, d1, u1, c1, variant), _arrival_piecewise(env, d2, u1, c1, variant)
+                lhs, rhs = (
+                    _arrival_piecewise(env, d1, u1, c1, variant),
+                    _arrival_piecewise(env, d2, u1, c1, variant),
+                )
             elif which == "u":
-                hyps = base + [d1 > 0, 0 <= u1, u1 <= u2, u2 <= c1, c1 > 0]
-                lhs, rhs = _arrival_piecewise(env, d1, u2, c1, variant), _arrival_piecewise(env, d1, u1, c1, variant)
+                hyps = base + [d1 > 0, u1 >= 0, u1 <= u2, u2 <= c1, c1 > 0]
+                lhs, rhs = (
+                    _arrival_piecewise(env, d1, u2, c1, variant),
+                    _arrival_piecewise(env, d1, u1, c1, variant),
+                )
             else:
-                hyps = base + [d1 > 0, 0 <= u1, u1 <= c1, c1 <= c2, c1 > 0]
-                lhs, rhs = _arrival_piecewise(env, d1, u1, c2, variant), _arrival_piecewise(env, d1, u1, c1, variant)
+                hyps = base + [d1 > 0, u1 >= 0, u1 <= c1, c1 <= c2, c1 > 0]
+                lhs, rhs = (
+                    _arrival_piecewise(env, d1, u1, c2, variant),
+                    _arrival_piecewise(env, d1, u1, c1, variant),
+                )
             return prove(hyps, lhs <= rhs, env, timeout_s=12)
 
         return run
@@ -160,8 +173,7 @@ def arrival_lower_bound(variant: str | None) -> Outcome:
     amax = 2 * Ao if variant == "accel_unbounded" else Ao
     return prove_all(
         [
-            lambda: prove([Ao > 0, v <= vc, acc <= amax, v > vw, vw <= vc],
-                          z3.And(vw < vc, acc - Ao <= 0)),
+            lambda: prove([Ao > 0, v <= vc, acc <= amax, v > vw, vw <= vc], z3.And(vw < vc, acc - Ao <= 0)),
             lambda: prove([cov <= covw, covw < dlo], cov < dlo),
         ]
     )
@@ -185,8 +197,9 @@ def ghost(variant: str | None) -> Outcome:
     y, dist, spd = z3.Reals("y dist spd")
     return prove_all(
         [
-            lambda: prove([vis > 0, vl > 0, y >= 0, y < tg, dist >= vis, spd <= vl, spd >= 0],
-                          spd * y < dist, env),
+            lambda: prove(
+                [vis > 0, vl > 0, y >= 0, y < tg, dist >= vis, spd <= vl, spd >= 0], spd * y < dist, env
+            ),
             lambda: prove([vis > 0, vl > 0], vl * tg == vis, env),
         ]
     )

@@ -15,9 +15,16 @@ r_, a1_ = sp.symbols("r a1", positive=True)
 
 
 def _smp(rng: random.Random) -> dict[sp.Symbol, sp.Rational]:
-    return {T.v: sp.Rational(rng.randint(1, 90), 7), T.a: -sp.Rational(rng.randint(0, 30), 7),
-            T.J: sp.Rational(rng.randint(1, 30), 4), T.A: -sp.Rational(rng.randint(31, 60), 7),
-            tau: sp.Rational(rng.randint(1, 9), 17), T.VMAX: 15, r_: 4, a1_: 1}
+    return {
+        T.v: sp.Rational(rng.randint(1, 90), 7),
+        T.a: -sp.Rational(rng.randint(0, 30), 7),
+        T.J: sp.Rational(rng.randint(1, 30), 4),
+        T.A: -sp.Rational(rng.randint(31, 60), 7),
+        tau: sp.Rational(rng.randint(1, 9), 17),
+        T.VMAX: 15,
+        r_: 4,
+        a1_: 1,
+    }
 
 
 def _after(v0: sp.Expr, a0: sp.Expr, jj: sp.Expr) -> tuple[sp.Expr, sp.Expr, sp.Expr]:
@@ -98,8 +105,14 @@ def arrival_shift(variant: str | None) -> Outcome:
     t_acc = lambda dd, uu, ss: 2 * dd / (uu + ss)  # noqa: E731
     t_cap = lambda dd, uu: dd / vc + (vc - uu) * (vc - uu) / (2 * Ao * vc)  # noqa: E731
     dom = [d > 0, u >= 0, vc > 0, u <= vc, Ao > 0, h > 0]
-    below = dom + [u2 == u + Ao * h, u2 <= vc, d2 == d - (u * h + Ao * h * h / 2), d2 > 0,
-                   sq2 >= 0, sq2 * sq2 == u2 * u2 + 2 * Ao * d2]
+    below = dom + [
+        u2 == u + Ao * h,
+        u2 <= vc,
+        d2 == d - (u * h + Ao * h * h / 2),
+        d2 > 0,
+        sq2 >= 0,
+        sq2 * sq2 == u2 * u2 + 2 * Ao * d2,
+    ]
     tc = (vc - u) / Ao
     dcap = (vc - u) * (vc + u) / (2 * Ao)
     reach = dom + [tc < h, d2 == d - dcap - vc * (h - tc), d2 > 0]
@@ -111,7 +124,9 @@ def arrival_shift(variant: str | None) -> Outcome:
             lambda: prove(below, (d2 - (vc - u2) * (vc + u2) / (2 * Ao)) == d - dcap, env),
             lambda: prove(reach, d2 / vc == t_cap(d, u) - shift, env),
             lambda: prove(dom + [u == vc, d2 == d - vc * h, d2 > 0], d2 / vc == d / vc - shift, env),
-            lambda: prove([vis > 0, vl > 0, h > 0, vis - vl * h > 0], (vis - vl * h) / vl == vis / vl - shift),
+            lambda: prove(
+                [vis > 0, vl > 0, h > 0, vis - vl * h > 0], (vis - vl * h) / vl == vis / vl - shift
+            ),
             lambda: prove([h > 0], z3.If(0 - h > 0, 0 - h, 0) == 0),
         ]
     )
@@ -125,8 +140,10 @@ def arrival_shift(variant: str | None) -> Outcome:
     "is cleared within the step), so the braking starts at the same time n dt; and it is a "
     "step boundary no earlier than T and less than one step later",
     assumptions="dt > 0, T > 0 measured from the current state, n a positive integer",
-    variants={"instant": "braking starts at the instant T the last zone is cleared (not a "
-              "step boundary, not executable with one constant jerk per step)"},
+    variants={
+        "instant": "braking starts at the instant T the last zone is cleared (not a "
+        "step boundary, not executable with one constant jerk per step)"
+    },
 )
 def switch_invariance(variant: str | None) -> Outcome:
     h, Tl = z3.Reals("dt T")
@@ -134,12 +151,16 @@ def switch_invariance(variant: str | None) -> Outcome:
     nr = z3.ToReal(n)
     ceil_def = [h > 0, Tl > 0, n >= 1, (nr - 1) * h < Tl, Tl <= nr * h]
     sw = Tl if variant == "instant" else nr * h
+
     def p(hyps, goal):
         return prove(hyps, goal, logic=None)
 
     return prove_all(
         [
-            lambda: p(ceil_def + [Tl > h], z3.And((nr - 2) * h < Tl - h, Tl - h <= (nr - 1) * h, h + (nr - 1) * h == sw)),
+            lambda: p(
+                ceil_def + [Tl > h],
+                z3.And((nr - 2) * h < Tl - h, Tl - h <= (nr - 1) * h, h + (nr - 1) * h == sw),
+            ),
             lambda: p(ceil_def + [Tl <= h], z3.And(n == 1, h == sw)),
             lambda: p(ceil_def, z3.And(sw >= Tl, sw < Tl + h, sw == nr * h)),
         ]
@@ -147,11 +168,17 @@ def switch_invariance(variant: str | None) -> Outcome:
 
 
 def _zone_step_hyps(variant: str | None):
-    x = {k: z3.Real(k) for k in "t dt x_t x_dt x_out t_out enter exit T_arr T_v T_clear sg_t".split()}
-    hyps = [x["dt"] > 0, x["t"] >= 0, x["t"] <= x["dt"], x["sg_t"] >= 0,
-            x["x_t"] <= x["x_dt"],  # ego positions nondecreasing (v >= 0)
-            x["T_v"] >= x["T_arr"],  # others.arrival_lower_bound / ghost: every vehicle arrives no sooner
-            x["exit"] > x["enter"]]
+    names = ["t", "dt", "x_t", "x_dt", "x_out", "t_out", "enter", "exit", "T_arr", "T_v", "T_clear", "sg_t"]
+    x = {k: z3.Real(k) for k in names}
+    hyps = [
+        x["dt"] > 0,
+        x["t"] >= 0,
+        x["t"] <= x["dt"],
+        x["sg_t"] >= 0,
+        x["x_t"] <= x["x_dt"],  # ego positions nondecreasing (v >= 0)
+        x["T_v"] >= x["T_arr"],  # others.arrival_lower_bound / ghost: every vehicle arrives no sooner
+        x["exit"] > x["enter"],
+    ]
     return x, hyps
 
 
@@ -173,8 +200,12 @@ def _zone_step_hyps(variant: str | None):
 )
 def one_step_soundness(variant: str | None) -> Outcome:
     x, hyps = _zone_step_hyps(variant)
-    left = [x["exit"] <= x["x_dt"], x["t_out"] <= x["dt"], x["x_out"] >= x["exit"],
-            z3.Implies(x["t"] >= x["t_out"], x["x_t"] >= x["x_out"])]
+    left = [
+        x["exit"] <= x["x_dt"],
+        x["t_out"] <= x["dt"],
+        x["x_out"] >= x["exit"],
+        z3.Implies(x["t"] >= x["t_out"], x["x_t"] >= x["x_out"]),
+    ]
     if variant != "no_in_step_check":
         left.append(x["T_arr"] - x["t_out"] > x["sg_t"])
     stop_held = [x["exit"] > x["x_dt"], x["enter"] > x["x_dt"]]
@@ -197,10 +228,21 @@ def one_step_soundness(variant: str | None) -> Outcome:
     variants={"uncertified": "t_out a float root with position >= exit - slack (no margin)"},
 )
 def in_step_zone(variant: str | None) -> Outcome:
-    slack, pf, pt, ext, tout, t, xt, tarr, tv, sgt = z3.Reals("slack p_float p_true exit t_out t x_t T_arr T_v sg_t")
+    slack, pf, pt, ext, tout, t, xt, tarr, tv, sgt = z3.Reals(
+        "slack p_float p_true exit t_out t x_t T_arr T_v sg_t"
+    )
     cert = pf + slack >= ext if variant == "uncertified" else pf - slack >= ext
-    hyps = [slack > 0, pt - pf <= slack, pf - pt <= slack, cert, t >= tout,
-            xt >= pt, tarr - tout > sgt, sgt >= 0, tv >= tarr]
+    hyps = [
+        slack > 0,
+        pt - pf <= slack,
+        pf - pt <= slack,
+        cert,
+        t >= tout,
+        xt >= pt,
+        tarr - tout > sgt,
+        sgt >= 0,
+        tv >= tarr,
+    ]
     return prove(hyps, z3.And(xt >= ext, tv > tout + sgt))
 
 
@@ -218,20 +260,20 @@ def in_step_zone(variant: str | None) -> Outcome:
     "(step.arrival_shift), which is what the next PSS compares with times from then",
     assumptions="exact reals (floating point: outward rounding can only move a verdict to "
     "'unsafe' by ulps, see README); the front branch and bound does not exhaust its budget",
-    variants={"double_shift": "the in-step check compares T_arr - dt - t_out (the shift "
-              "counted twice)"},
+    variants={"double_shift": "the in-step check compares T_arr - dt - t_out (the shift counted twice)"},
 )
 def recursive_feasibility(variant: str | None) -> Outcome:
     enter, ext, D0, D1, s1, sgd, G0, G1 = z3.Reals("enter exit D0 D1 s1 sg_d G0 G1")
-    stop_pss = [ext > enter, enter > 0, enter - D0 > sgd, sgd >= 0, G0 > sgd, s1 >= 0, s1 <= D0]
-    lemmas = [D1 == D0 - s1, G1 == G0]
-    stop_psa = z3.And(ext > s1, enter > s1, enter - s1 - D1 > sgd, G1 > sgd)
+    stop_pss = [ext > enter, enter > 0, enter - D0 > sgd, sgd >= 0, sgd < G0, s1 >= 0, s1 <= D0]
+    lemmas = [D0 - s1 == D1, G1 == G0]
+    stop_psa = z3.And(ext > s1, enter > s1, enter - s1 - D1 > sgd, sgd < G1)
     tarr, tclr, sgt, h, tout, tclr2, H0, H1 = z3.Reals("T_arr T_clear sg_t dt t_out T_clear_next H0 H1")
-    leave_pss = [tarr - tclr > sgt, sgt >= 0, h > 0, tclr > 0, H0 > sgd]
+    leave_pss = [tarr - tclr > sgt, sgt >= 0, h > 0, tclr > 0, sgd < H0]
     leave_lem = [z3.Implies(tclr <= h, tout == tclr), tclr2 == tclr, H1 == H0]
     shift = h if variant == "double_shift" else 0
-    leave_psa = z3.And(z3.Implies(tclr <= h, tarr - shift - tout > sgt),
-                       z3.Implies(tclr > h, tarr - tclr2 > sgt), H1 > sgd)
+    leave_psa = z3.And(
+        z3.Implies(tclr <= h, tarr - shift - tout > sgt), z3.Implies(tclr > h, tarr - tclr2 > sgt), sgd < H1
+    )
     return prove_all(
         [
             lambda: prove(stop_pss + lemmas, stop_psa),
@@ -248,15 +290,25 @@ def fallback_terms(variant: str | None = None):
     nxt_e = z3.If(e1 <= e2, e1, e2)
     nxt_a = z3.If(e1 <= e2, a1, a2)
     far_a = z3.If(e1 <= e2, a2, a1)
-    code = z3.And(z3.Or(nxt_e <= 0, D >= nxt_e), (far_a if variant == "farthest" else nxt_a) > 0,
-                  z3.Or(z3.Not(has_front), fg > 0))
+    code = z3.And(
+        z3.Or(nxt_e <= 0, nxt_e <= D),
+        (far_a if variant == "farthest" else nxt_a) > 0,
+        z3.Or(z3.Not(has_front), fg > 0),
+    )
     # DESIGN: some zone not yet cleared cannot be stopped short of (D >= its entry, or the
     # ego is already in it); "that zone" = the first such zone along the path
-    cant1, cant2 = D >= e1, D >= e2
+    cant1, cant2 = e1 <= D, e2 <= D
     that_a = z3.If(z3.And(cant1, z3.Or(z3.Not(cant2), e1 <= e2)), a1, a2)
     design = z3.And(z3.Or(cant1, cant2), that_a > 0, z3.Or(z3.Not(has_front), fg > 0))
-    names = {"enter1": e1, "enter2": e2, "D": D, "T_arr1": a1, "T_arr2": a2, "front_gap": fg,
-             "has_front": has_front}
+    names = {
+        "enter1": e1,
+        "enter2": e2,
+        "D": D,
+        "T_arr1": a1,
+        "T_arr2": a2,
+        "front_gap": fg,
+        "has_front": has_front,
+    }
     return names, code, design
 
 

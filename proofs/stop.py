@@ -78,7 +78,7 @@ def ramp_stop(variant: str | None) -> Outcome:
     v, a, J, A = env(T.v), env(T.a), env(T.J), env(T.A)
     r = env(T.R)
     tz = env(T.T_RAMP_STOP) if variant != "root_minus" else (a - r) / J
-    dom = [J > 0, A < 0, A <= a, a <= 0, v > 0]
+    dom = [J > 0, A < 0, a >= A, a <= 0, v > 0]
     vt = lambda tt: v + a * tt - J * tt * tt / 2  # noqa: E731
     y = z3.Real("y")
     return prove_all(
@@ -238,18 +238,24 @@ def uncapped_bounds_capped(variant: str | None) -> Outcome:
 )
 def rounding_monotone(variant: str | None) -> Outcome:
     J, A, a, v, vm = z3.Reals("J A a v vmax")
-    dl, dh, v1l, v1h, wl, wh, rl, rh, dal, dah, a1l, a1h = z3.Reals("dl dh v1l v1h wl wh rl rh dal dah a1l a1h")
+    dl, dh, v1l, v1h, wl, wh, rl, rh, dal, dah, a1l, a1h = z3.Reals(
+        "dl dh v1l v1h wl wh rl rh dal dah a1l a1h"
+    )
     hold = lambda D, V, W: D / J * (V + D * W / (6 * J)) + V * V / (-2 * A)  # noqa: E731
     lo0 = [] if variant == "v1_any_sign" else [v1l >= 0]
     rs = lambda r: (a + r) * (a + r) * (2 * r - a)  # noqa: E731
     cap = lambda D, B: (v * D + D * D * (2 * a + B) / (6 * J)) / J + vm * B / J  # noqa: E731
     return prove_all(
         [
-            lambda: prove([J > 0, A < 0, 0 <= dl, dl <= dh, v1l <= v1h, 0 <= wl, wl <= wh] + lo0,
-                          hold(dl, v1l, wl) <= hold(dh, v1h, wh)),
+            lambda: prove(
+                [J > 0, A < 0, dl >= 0, dl <= dh, v1l <= v1h, wl >= 0, wl <= wh] + lo0,
+                hold(dl, v1l, wl) <= hold(dh, v1h, wh),
+            ),
             lambda: prove([a <= 0, -a <= rl, rl <= rh], rs(rl) <= rs(rh)),
-            lambda: prove([J > 0, a > 0, v >= 0, vm >= 0, 0 <= dal, dal <= dah, 0 <= a1l, a1l <= a1h],
-                          cap(dal, a1l) <= cap(dah, a1h)),
+            lambda: prove(
+                [J > 0, a > 0, v >= 0, vm >= 0, dal >= 0, dal <= dah, a1l >= 0, a1l <= a1h],
+                cap(dal, a1l) <= cap(dah, a1h),
+            ),
         ]
     )
 
@@ -279,8 +285,9 @@ def optimal(variant: str | None) -> Outcome:
             # (1): a < a_stop: a_stop = max(a0 - J t, A) is on its ramp (a_stop > A since a >= A)
             lambda: prove(dom + [jj >= jlo, acc >= A, acc < a_s, a_s >= A], z3.And(a_s > A, jj + J >= 0)),
             # (2): speed rule monotone on the bad set
-            lambda: prove(dom + [v >= 0, v < v_s, v_s <= vm, acc >= a_s, v > 0],
-                          f(v, acc) - f(v_s, a_s) >= 0),
+            lambda: prove(
+                dom + [v >= 0, v < v_s, v_s <= vm, acc >= a_s, v > 0], f(v, acc) - f(v_s, a_s) >= 0
+            ),
             # (2'): the standing profile (v_stop = 0) is never above a moving history
             lambda: prove(dom + [v >= 0, v_s == 0], v >= v_s),
             # (3): stop time and distance

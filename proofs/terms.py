@@ -43,6 +43,8 @@ RISE = v * a / J + a**3 / (3 * J**2)  # a > 0 falls to 0, uncapped
 PEAK = v + a**2 / (2 * J)
 A1 = sp.sqrt(a**2 - 2 * J * (VMAX - v))  # acceleration when the limiter engages
 RISE_CAPPED = (v * (a - A1) + (a - A1) ** 2 * (2 * a + A1) / (6 * J)) / J + VMAX * A1 / J
+
+
 # stop from (w, 0) once the rise has ended: the ramp-and-hold form with a = 0
 def ramp_hold_at(vv: sp.Expr, aa: sp.Expr) -> sp.Expr:
     return RAMP_HOLD.subs({v: vv, a: aa}, simultaneous=True)
@@ -63,6 +65,7 @@ T_GHOST = vis / vl
 F_PARA = gap + vf * t - b * t**2 / 2
 F_STAND = gap + vf**2 / (2 * b)
 T_F = vf / b
+
 
 # ---- front gap (verifier._front_gap) ---------------------------------------------------
 def interpolation_bound(ga: sp.Expr, gb: sp.Expr, M: sp.Expr, width: sp.Expr) -> sp.Expr:

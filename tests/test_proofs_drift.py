@@ -329,7 +329,7 @@ def test_arrival_shift(x, dt):
     """step.arrival_shift: the worst case advanced dt arrives dt sooner (to rounding)."""
     d, u, vc, Ao = x
     T0 = kinematics.earliest_arrival(d, u, vc, Ao)
-    assume(T0 > dt + 1e-6)
+    assume(dt + 1e-6 < T0)
     if u + Ao * dt <= vc:
         d2, u2 = d - (u * dt + Ao * dt * dt / 2), u + Ao * dt
     else:
@@ -354,10 +354,15 @@ def test_fallback_rule_matches_the_proved_rule(enter_far, eps, D_raw):
         prep = verifier._Prepared(cfg, ego, zones, None)
         got = verifier._fallback(prep)
         D = kinematics.stopping_distance(ego.v, ego.a, cfg)
-        sub = [(names["enter1"], z3.RealVal(Fraction(e1))), (names["enter2"], z3.RealVal(Fraction(enter_far + 1.0))),
-               (names["D"], z3.RealVal(Fraction(D))), (names["T_arr1"], z3.RealVal(Fraction(a1))),
-               (names["T_arr2"], z3.RealVal(Fraction(a2))), (names["front_gap"], z3.RealVal(1)),
-               (names["has_front"], z3.BoolVal(False))]
+        sub = [
+            (names["enter1"], z3.RealVal(Fraction(e1))),
+            (names["enter2"], z3.RealVal(Fraction(enter_far + 1.0))),
+            (names["D"], z3.RealVal(Fraction(D))),
+            (names["T_arr1"], z3.RealVal(Fraction(a1))),
+            (names["T_arr2"], z3.RealVal(Fraction(a2))),
+            (names["front_gap"], z3.RealVal(1)),
+            (names["has_front"], z3.BoolVal(False)),
+        ]
         want_leave = z3.is_true(z3.simplify(z3.substitute(design, *sub)))
         assert (got.jerk == cfg.j_emg) == want_leave
         assert not got.verified
@@ -377,7 +382,9 @@ def scenes(draw: st.DrawFn) -> tuple[Scene, Config]:
         zones.append(Zone(start, start + length, f"L{i}", 6.0))
         tracks = []
         if draw(st.booleans()):
-            tracks.append(Track(draw(fl(-5.0, 120.0)), draw(fl(0.0, 15.0)), draw(fl(0.0, 1.0)), draw(fl(0.0, 0.5)), 4.5))
+            tracks.append(
+                Track(draw(fl(-5.0, 120.0)), draw(fl(0.0, 15.0)), draw(fl(0.0, 1.0)), draw(fl(0.0, 0.5)), 4.5)
+            )
         vis = draw(st.one_of(st.just(INF), fl(0.0, 150.0)))
         lanes.append(Lane(f"L{i}", draw(fl(5.0, 15.0)), vis, tuple(tracks)))
         start = start + length + draw(fl(1.0, 30.0))
@@ -460,5 +467,7 @@ def test_front_shift(gap, vf, b, dt, tau):
     """step.front_shift: the worst front from its predicted state is the same worst case."""
     g1 = float(M.front_position(gap, vf, b, dt))
     v1 = max(vf - b * dt, 0.0)
-    assert close(float(M.front_position(g1, v1, b, tau)), float(M.front_position(gap, vf, b, dt + tau)), 1e-9, 1e-9)
+    assert close(
+        float(M.front_position(g1, v1, b, tau)), float(M.front_position(gap, vf, b, dt + tau)), 1e-9, 1e-9
+    )
     assert kinematics.front_position(g1, v1, b, tau) <= float(M.front_position(gap, vf, b, dt + tau)) + 1e-9

@@ -49,7 +49,9 @@ def test_stopping_distance_grid(cfg):
         assert (v1, a1) == (0.0, 0.0)
         assert abs(s - float(exact)) <= 1e-9 * (1 + float(exact)), (v, a)
         if a <= 0:
-            _tight_upper(kinematics._ramp_stop_distance(v, a, cfg), M.ramp_stop_distance(v, a, cfg.j_emg, cfg.a_min))
+            _tight_upper(
+                kinematics._ramp_stop_distance(v, a, cfg), M.ramp_stop_distance(v, a, cfg.j_emg, cfg.a_min)
+            )
 
 
 @pytest.mark.parametrize("Ao", [0.5, 1.0, 3.0])
@@ -88,7 +90,12 @@ def test_perception_box_and_left_zone_grid():
                 if v + k * sv < 0:
                     continue
                 d_lo, d_hi, v_lo, v_hi = kinematics.perception_box(d, v, sd, sv, k)
-                D, V, KD, KV = Fraction(d), Fraction(v), Fraction(k) * Fraction(sd), Fraction(k) * Fraction(sv)
+                D, V, KD, KV = (
+                    Fraction(d),
+                    Fraction(v),
+                    Fraction(k) * Fraction(sd),
+                    Fraction(k) * Fraction(sv),
+                )
                 tol = Fraction(1, 10**12)
                 assert D - KD - tol <= Fraction(d_lo) <= D - KD
                 assert D + KD <= Fraction(d_hi) <= D + KD + tol
@@ -99,7 +106,9 @@ def test_perception_box_and_left_zone_grid():
         assert kinematics.has_left_zone(thr - 1e-9, L, ln)
         assert not kinematics.has_left_zone(thr, L, ln)
         assert not kinematics.has_left_zone(thr + 1e-9, L, ln)
-        assert not kinematics.has_left_zone(-100.0, None, ln) and not kinematics.has_left_zone(-100.0, L, None)
+        assert not kinematics.has_left_zone(-100.0, None, ln) and not kinematics.has_left_zone(
+            -100.0, L, None
+        )
 
 
 def test_first_positive_root_grid():
@@ -151,8 +160,19 @@ def _reference(v: float, a: float, j: float, dur: float, cfg: Config, h: float =
 @pytest.mark.parametrize("cfg", CONFIGS[:2], ids=range(2))
 @pytest.mark.parametrize("jerk", [-5.0, -1.5, 0.0, 1.5, 5.0])
 def test_run_against_tiny_step_oracle(cfg, jerk):
-    for v, a in [(0.0, 0.0), (0.3, cfg.a_min), (5.0, -2.0), (cfg.v_max, 0.0), (cfg.v_max - 0.2, cfg.a_max), (2.0, 1.0)]:
+    for v, a in [
+        (0.0, 0.0),
+        (0.3, cfg.a_min),
+        (5.0, -2.0),
+        (cfg.v_max, 0.0),
+        (cfg.v_max - 0.2, cfg.a_max),
+        (2.0, 1.0),
+    ]:
         dur = 2.0
         s, v1, a1 = run(v, a, jerk, dur, cfg)
         rs, rv, ra = _reference(v, a, jerk, dur, cfg)
-        assert abs(s - rs) < 5e-3 and abs(v1 - rv) < 5e-3 and abs(a1 - ra) < 5e-3, ((v, a), (s, v1, a1), (rs, rv, ra))
+        assert abs(s - rs) < 5e-3 and abs(v1 - rv) < 5e-3 and abs(a1 - ra) < 5e-3, (
+            (v, a),
+            (s, v1, a1),
+            (rs, rv, ra),
+        )

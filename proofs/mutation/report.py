@@ -32,12 +32,15 @@ def main(argv: list[str]) -> int:
             c["survived"] += 1
             survivors.append((mod, row, col, op))
     tk = ts = 0
-    print(f"{'file':<24} {'killed':>7} {'survived':>9} {'incompetent':>12} {'filtered':>9} {'pending':>8}  rate")
+    print(
+        f"{'file':<24} {'killed':>7} {'survived':>9} {'incompetent':>12} {'filtered':>9} {'pending':>8}  rate"
+    )
     for mod, c in sorted(per.items()):
         k, s = c["killed"], c["survived"]
         tk, ts = tk + k, ts + s
         rate = 100.0 * k / (k + s) if k + s else 100.0
-        print(f"{mod:<24} {k:>7} {s:>9} {c['incompetent']:>12} {c['filtered']:>9} {c['pending']:>8}  {rate:5.1f}%")
+        cols = f"{k:>7} {s:>9} {c['incompetent']:>12} {c['filtered']:>9} {c['pending']:>8}"
+        print(f"{mod:<24} {cols}  {rate:5.1f}%")
     total = 100.0 * tk / (tk + ts) if tk + ts else 100.0
     print(f"{'total':<24} {tk:>7} {ts:>9}{'':>32}  {total:5.1f}% (target {target:.0f}%)")
     print("\nsurviving mutants (file:line:col operator):")
