@@ -685,6 +685,10 @@ def _as(x: Any, n: int) -> FArr:
     return arr
 
 
+def _sel(idx: Any, *xs: FArr) -> list[FArr]:
+    return [x[idx] for x in xs]
+
+
 def _run(
     v: FArr,
     a: FArr,
@@ -729,7 +733,9 @@ def _run(
                 if record and st.any():
                     m = int(st.sum())
                     slots.append(
-                        _Slot(rows[st], ts[st] + t[st], ts[st] + dur[st], s[st], zeros[:m], zeros[:m], zeros[:m])
+                        _Slot(
+                            rows[st], ts[st] + t[st], ts[st] + dur[st], s[st], zeros[:m], zeros[:m], zeros[:m]
+                        )
                     )
                 v = np.where(st, 0.0, v)
                 a = np.where(st, 0.0, a)
@@ -739,9 +745,8 @@ def _run(
                 out_v[rows[stop]] = v[stop]
                 out_a[rows[stop]] = a[stop]
                 keep = ~stop
-                rows, v, a, s, t, jerk, dur, ts = (
-                    x[keep] for x in (rows, v, a, s, t, jerk, dur, ts)
-                )
+                rows = rows[keep]
+                v, a, s, t, jerk, dur, ts = _sel(keep, v, a, s, t, jerk, dur, ts)
                 if rows.size == 0:
                     break
             rem = dur - t
@@ -761,17 +766,19 @@ def _run(
                 if record:
                     m = pi.size
                     slots.append(
-                        _Slot(rows[pi], pts + pt, pts + pt + step, ps, np.full(m, v_max), zeros[:m], zeros[:m])
+                        _Slot(
+                            rows[pi], pts + pt, pts + pt + step, ps, np.full(m, v_max), zeros[:m], zeros[:m]
+                        )
                     )
                 ps = ps + v_max * step
                 pt = pt + step
                 pa = np.where(
                     step == tau, target, np.minimum(np.maximum(pa + rate * step, a_min), a_max)
                 )
-                p_state = (rows[pi], np.full(pi.size, v_max), pa, ps, pt, pj, dur[pi], pts)
-                rows, v, a, s, t, jerk, dur, ts, rem = (
-                    x[fi] for x in (rows, v, a, s, t, jerk, dur, ts, rem)
-                )
+                p_rows = rows[pi]
+                p_state = [np.full(pi.size, v_max), pa, ps, pt, pj, dur[pi], pts]
+                rows = rows[fi]
+                v, a, s, t, jerk, dur, ts, rem = _sel(fi, v, a, s, t, jerk, dur, ts, rem)
             else:
                 p_state = None
             if rows.size:
@@ -803,9 +810,10 @@ def _run(
                     out_v[ri] = np.where(ve < _TINY, 0.0, ve)
                     out_a[ri] = np.where((ae > -_TINY) & (ae < _TINY), 0.0, ae)
                     ci = np.flatnonzero(~ended)
-                    rows, s, t, jerk, dur, ts = (x[ci] for x in (rows, s, t, jerk, dur, ts))
-                    v_new, a_new, jk, tau, tau_0, tau_m, tau_a = (
-                        x[ci] for x in (v_new, a_new, jk, tau, tau_0, tau_m, tau_a)
+                    rows = rows[ci]
+                    s, t, jerk, dur, ts = _sel(ci, s, t, jerk, dur, ts)
+                    v_new, a_new, jk, tau, tau_0, tau_m, tau_a = _sel(
+                        ci, v_new, a_new, jk, tau, tau_0, tau_m, tau_a
                     )
                 if rows.size:
                     e0 = tau == tau_0
@@ -826,9 +834,11 @@ def _run(
                     v = v_new
                     a = a_new
             if p_state is not None:
-                rows, v, a, s, t, jerk, dur, ts = (
-                    np.concatenate((p, q)) for p, q in zip(p_state, (rows, v, a, s, t, jerk, dur, ts), strict=True)
-                )
+                rows = np.concatenate((p_rows, rows))
+                v, a, s, t, jerk, dur, ts = [
+                    np.concatenate((p, q))
+                    for p, q in zip(p_state, (v, a, s, t, jerk, dur, ts), strict=True)
+                ]
         else:
             if rows.size:
                 raise AssertionError("ego dynamics: too many phases (a logic error, please report)")
@@ -875,39 +885,6 @@ def _ramp_stop(v: FArr, a: FArr, cfg: Config) -> FArr:
     ramp = apr * apr * (2.0 * r - a) / (6.0 * J * J)
     out: FArr = np.where(v <= 0.0, 0.0, np.where(v1 > 0.0, hold, ramp))
     return out
-
-
-class _Rows(NamedTuple):
-    """Views of a range of rows of a :class:`BatchScenes` (track arrays always present)."""
-
-    ego_v: FArr
-    ego_a: FArr
-    zone_enter: FArr
-    zone_exit: FArr
-    zone_length_on_lane: FArr
-    zone_mask: BArr
-    lane_v_max: FArr
-    lane_visible_until: FArr
-    track_d: FArr
-    track_v: FArr
-    track_sigma_d: FArr
-    track_sigma_v: FArr
-    track_length: FArr
-    track_mask: BArr
-    track_bounds: FArr | None
-    front_gap: FArr
-    front_v: FArr
-    front_sigma_d: FArr
-    front_sigma_v: FArr
-    front_mask: BArr
-
-
-def _rows(b: BatchScenes, lo: int, hi: int) -> _Rows:
-    vals = []
-    for name in _Rows._fields:
-        x = getattr(b, name)
-        vals.append(None if x is None else x[lo:hi])
-    return _Rows(*vals)
 
 
 def _ghost_arrivals(b: BatchScenes, zm: BArr) -> FArr:

@@ -168,16 +168,18 @@ def test_edge_states() -> None:
     """Standstill, the limiter, accelerations at their bounds, the zone at the bumper,
     ghosts at the zone, vehicles inside zones, fronts at zero gap."""
     rows = []
+    tracks = (Track(-1.0, 3.0, 0.1, 0.1, 4.0),)
+    fronts = (None, FrontVehicle(0.0, 0.0), FrontVehicle(4.0, 2.0), FrontVehicle(20.0, 8.0, 0.3, 0.2))
     for v in (0.0, 1e-9, 0.3, 5.0, 14.0 - 1e-12, 14.0):
         for a in (-8.0, -3.0, -1e-12, 0.0, 1e-12, 1.0, 2.0):
             for enter in (-3.0, 0.0, 0.4, 3.0, 12.0, 30.0):
-                for front in (None, FrontVehicle(0.0, 0.0), FrontVehicle(4.0, 2.0), FrontVehicle(20.0, 8.0, 0.3, 0.2)):
+                for front in fronts:
                     for vis in (0.0, 15.0, math.inf):
                         rows.append(
                             Scene(
                                 Ego(v, a),
                                 (Zone(enter, enter + 6.0, "x", 5.0),),
-                                (Lane("x", 12.0, vis, (Track(-1.0, 3.0, 0.1, 0.1, 4.0),) if vis == 15.0 else ()),),
+                                (Lane("x", 12.0, vis, tracks if vis == 15.0 else ()),),
                                 front,
                             )
                         )
@@ -217,7 +219,8 @@ def scene_st(draw: Any, cfg: Config = DEFAULT) -> Scene:
     front = None
     if draw(st.booleans()):
         sv = draw(st.floats(0.0, 1.0))
-        front = FrontVehicle(draw(st.floats(-2.0, 60.0)), draw(st.floats(-cfg.k * sv, 18.0)), draw(st.floats(0.0, 1.0)), sv)
+        gap, fv = draw(st.floats(-2.0, 60.0)), draw(st.floats(-cfg.k * sv, 18.0))
+        front = FrontVehicle(gap, fv, draw(st.floats(0.0, 1.0)), sv)
     return Scene(Ego(v, a), tuple(zones), tuple(lanes), front)
 
 
@@ -254,7 +257,7 @@ def _knobs(scene: Scene) -> list[tuple[str, Any, float, float]]:
     if scene.front is not None:
         f = scene.front
         out.append(
-            ("front.gap", lambda x: dataclasses.replace(scene, front=dataclasses.replace(f, gap=x)), -2.0, 80.0)
+            ("front.gap", lambda x: dataclasses.replace(scene, front=dataclasses.replace(f, gap=x)), -2, 80)
         )
         out.append(
             ("front.v", lambda x: dataclasses.replace(scene, front=dataclasses.replace(f, v=x)), 0.0, 18.0)
@@ -283,7 +286,7 @@ def _knobs(scene: Scene) -> list[tuple[str, Any, float, float]]:
             return dataclasses.replace(scene, lanes=tuple(lns))
 
         out.append((f"lanes[{lane_i}].visible_until", vis, -2.0, 120.0))
-        for ti, t in enumerate(lane.tracks):
+        for ti in range(len(lane.tracks)):
 
             def dist(x: float, lane_i: int = lane_i, lane: Lane = lane, ti: int = ti) -> Scene:
                 lns = list(scene.lanes)
@@ -400,7 +403,8 @@ def test_round_trip() -> None:
 
     def content(s: Scene) -> Any:  # everything but lane ids (slot indices, holes closed)
         zones = [(z.enter, z.exit, z.length_on_lane) for z in s.zones]
-        lanes = [(ln.v_max, ln.visible_until, ln.tracks) for ln in (s.lane_of(i) for i in range(len(s.zones)))]
+        fed = (s.lane_of(i) for i in range(len(s.zones)))
+        lanes = [(ln.v_max, ln.visible_until, ln.tracks) for ln in fed]
         return s.ego, zones, lanes, s.front
 
     for i in range(b.n):
@@ -408,7 +412,8 @@ def test_round_trip() -> None:
     scenes2 = b2.scenes()
     assert BatchScenes.from_scenes(scenes2).scenes() == scenes2
     for f in dataclasses.fields(b2):
-        x, y = getattr(b2, f.name), getattr(BatchScenes.from_scenes(scenes2, b.max_tracks, b.max_zones), f.name)
+        b3 = BatchScenes.from_scenes(scenes2, b.max_tracks, b.max_zones)
+        x, y = getattr(b2, f.name), getattr(b3, f.name)
         assert (x is None and y is None) or np.array_equal(x, y, equal_nan=True), f.name
     # from_scenes keeps everything a verdict reads (lanes reordered, ids replaced)
     s = Scene(
@@ -453,7 +458,11 @@ def test_too_many_tracks_raise() -> None:
 
 
 def _arrays(b: BatchScenes) -> dict[str, Any]:
-    return {f.name: (None if getattr(b, f.name) is None else np.array(getattr(b, f.name))) for f in dataclasses.fields(b)}
+    out = {}
+    for f in dataclasses.fields(b):
+        x = getattr(b, f.name)
+        out[f.name] = None if x is None else np.array(x)
+    return out
 
 
 def _base() -> dict[str, Any]:
@@ -627,7 +636,8 @@ def _adversarial_states(rng: np.random.Generator, n: int, cfg: Config) -> tuple[
     """States whose events (standstill, limiter, acceleration bound) fall close to the end of
     the step, or exactly on it."""
     dt = cfg.dt
-    j = rng.choice([-cfg.j_emg, cfg.j_emg, 0.0, *cfg.actions], n) * np.where(rng.random(n) < 0.2, rng.uniform(0.1, 2, n), 1)
+    j = rng.choice([-cfg.j_emg, cfg.j_emg, 0.0, *cfg.actions], n)
+    j = j * np.where(rng.random(n) < 0.2, rng.uniform(0.1, 2, n), 1)
     a = rng.uniform(cfg.a_min, cfg.a_max, n)
     v = rng.uniform(0, cfg.v_max, n)
     kind = rng.integers(0, 7, n)
@@ -638,7 +648,8 @@ def _adversarial_states(rng: np.random.Generator, n: int, cfg: Config) -> tuple[
     v = np.where(kind == 6, rng.choice([5e-324, 1e-300, 1e-17, 3e-308], n), v)
     a = np.where(kind == 6, rng.choice([-1e-310, 1e-310, -1e-17, -8.0, 1e-300], n), a)
     # acceleration reaches its bound at ~dt
-    a = np.where(kind == 2, np.where(j > 0, cfg.a_max - j * dt * (1 + eps), cfg.a_min - j * dt * (1 + eps)), a)
+    bound = np.where(j > 0, cfg.a_max, cfg.a_min)
+    a = np.where(kind == 2, bound - j * dt * (1 + eps), a)
     a = np.clip(a, cfg.a_min, cfg.a_max)
     # speed reaches v_max at ~dt
     v = np.where(kind == 3, cfg.v_max - a * dt * (1 + eps) - 0.5 * j * dt * dt, v)
