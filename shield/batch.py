@@ -623,13 +623,54 @@ def _speed_events(v: FArr, a: FArr, jk: FArr, horizon: FArr, v_max: float) -> tu
     return t0, tm
 
 
+def _free_step(v: FArr, a: FArr, jk: float, cfg: Config) -> tuple[BArr, FArr, FArr, FArr]:
+    """One free phase of ``run`` over the whole step with the Python-float jerk ``jk``: the
+    rows where no event can come first (``ok``), and ``s, v, a`` after the step (the scalar
+    code's operations; only meaningful where ``ok``)."""
+    dt, v_max, a_max, a_min = cfg.dt, cfg.v_max, cfg.a_max, cfg.a_min
+    h = dt * 1.001 + 1e-9
+    if jk > 0.0:
+        ok = (a_max - a) / jk > dt  # the acceleration bound is not reached
+    elif jk < 0.0:
+        ok = (a_min - a) / jk > dt
+    else:
+        ok = np.ones(v.shape, dtype=bool)
+    # no speed event (0 or v_max) within 1.001 dt, by a margin (see _speed_events)
+    v_end = v + h * (a + 0.5 * jk * h)
+    lo = np.minimum(v, v_end)
+    hi = np.maximum(v, v_end)
+    if jk != 0.0:
+        tv = -a / jk
+        inner = (tv > 0.0) & (tv < h)
+        if inner.any():
+            v_vert = np.where(inner, v - a * a / (2.0 * jk), v)
+            lo = np.minimum(lo, v_vert)
+            hi = np.maximum(hi, v_vert)
+    margin = 1e-6 * (1.0 + v + np.abs(a) * h + abs(jk) * h * h)
+    # at v = 0 (resp. v_max) run's root is first_positive_root's p0 == 0 branch, -a / (jk/2):
+    # computed exactly here instead of by the margin
+    if jk != 0.0:
+        r_edge = -a / (0.5 * jk)
+        edge_ok = ~(r_edge > 0.0) | (r_edge > dt)
+    else:
+        edge_ok = np.ones(v.shape, dtype=bool)
+    ok &= np.where(v <= 0.0, edge_ok, lo > margin)
+    ok &= np.where(v >= v_max, edge_ok, hi < v_max - margin)
+    s = 0.0 + dt * (v + dt * (0.5 * a + dt * jk / 6.0))
+    v_new = np.minimum(np.maximum(v + dt * (a + 0.5 * jk * dt), 0.0), v_max)
+    a_new = np.minimum(np.maximum(a + jk * dt, a_min), a_max)
+    a_new = np.where((a_new > -_TINY) & (a_new < _TINY), 0.0, a_new)
+    return ok, s, v_new, a_new
+
+
 def _step(v: FArr, a: FArr, acts: Sequence[float], cfg: Config) -> tuple[FArr, FArr, FArr]:
     """``run(v, a, j, cfg.dt, cfg)`` for every row and every action ``j``: (n, A) arrays of
     ``s, v, a``, bit for bit.
 
-    Rows strictly inside the limits whose step meets no event (the acceleration bound, or a
-    speed event by the test of :func:`_speed_events`) take one free phase of length ``dt``:
-    the scalar code's operations with the jerk a Python float. The others go through
+    With the jerk a Python float, the one-phase steps are computed directly with the scalar
+    code's operations: standing (``v = 0``, ``a <= 0``, ``j <= 0``); pinned at ``v_max``
+    with the acceleration bound not reached in the step; a free phase (or a hold at an
+    acceleration bound) that meets no event in the step. The other rows go through
     :func:`_run`."""
     dt, v_max, a_max, a_min = cfg.dt, cfg.v_max, cfg.a_max, cfg.a_min
     n = v.shape[0]
@@ -637,40 +678,56 @@ def _step(v: FArr, a: FArr, acts: Sequence[float], cfg: Config) -> tuple[FArr, F
     s1 = np.empty((n, na))
     v1 = np.empty((n, na))
     a1 = np.empty((n, na))
-    h = dt * 1.001 + 1e-9
     with np.errstate(all="ignore"):
         # run's input normalisation: subnormal speeds and accelerations read as 0
         low = v < _TINY
         v = np.where(low, 0.0, v)
         a = np.where((low & (a < 0.0)) | ((a > -_TINY) & (a < _TINY)), 0.0, a)
         v = np.minimum(v, v_max)
-        interior = (v > 0.0) & (v < v_max) & (a > a_min) & (a < a_max)
-        base_margin = 1e-6 * (1.0 + v + np.abs(a) * h)
+        at_zero = (v <= 0.0) & (a <= 0.0)
+        at_vmax = v >= v_max
         slow: list[IArr] = []
         for c, j in enumerate(acts):
             j = float(j)
-            ok = interior.copy()
-            if j > 0.0:
-                ok &= (a_max - a) / j > dt
-            elif j < 0.0:
-                ok &= (a_min - a) / j > dt
-            v_end = v + h * (a + 0.5 * j * h)
-            lo = np.minimum(v, v_end)
-            hi = np.maximum(v, v_end)
-            if j != 0.0:
-                tv = -a / j
-                inner = (tv > 0.0) & (tv < h)
-                if inner.any():
-                    v_vert = np.where(inner, v - a * a / (2.0 * j), v)
-                    lo = np.minimum(lo, v_vert)
-                    hi = np.maximum(hi, v_vert)
-            margin = base_margin + 1e-6 * abs(j) * h * h
-            ok &= (lo > margin) & (hi < v_max - margin)
-            c6 = dt * j / 6.0
-            s1[:, c] = 0.0 + dt * (v + dt * (0.5 * a + c6))
-            v1[:, c] = np.minimum(np.maximum(v + dt * (a + 0.5 * j * dt), 0.0), v_max)
-            a_new = np.minimum(np.maximum(a + j * dt, a_min), a_max)
-            a1[:, c] = np.where((a_new > -_TINY) & (a_new < _TINY), 0.0, a_new)
+            ok, s1[:, c], v1[:, c], a1[:, c] = _free_step(v, a, j, cfg)
+            # standing
+            standing = at_zero if j <= 0.0 else np.zeros(n, dtype=bool)
+            # pinned at v_max: v held, a follows the jerk (run's pinned phase over the step)
+            pinned = at_vmax & ((a > 0.0) | ((a == 0.0) & (j > 0.0)))
+            # free with a held at the bound it reached: jerk 0 from the bound
+            held = (a >= a_max) if j > 0.0 else ((a <= a_min) if j < 0.0 else np.zeros(n, dtype=bool))
+            held &= ~standing & ~pinned
+            ok &= ~standing & ~pinned & ~held
+            if standing.any():
+                i = np.flatnonzero(standing)
+                s1[i, c] = 0.0
+                v1[i, c] = 0.0
+                a1[i, c] = 0.0
+            if pinned.any():
+                i = np.flatnonzero(pinned)
+                pa = a[i]
+                if j > 0.0:
+                    below = pa < a_max
+                    tau = np.where(below, (a_max - pa) / j, _INF)
+                    rate = np.where(below, j, 0.0)
+                elif j < 0.0:
+                    tau = pa / -j
+                    rate = np.full(i.size, j)
+                else:
+                    tau = np.full(i.size, _INF)
+                    rate = np.zeros(i.size)
+                quiet = tau > dt  # the phase outlasts the step
+                s1[i, c] = 0.0 + v_max * dt
+                v1[i, c] = v_max
+                a1[i, c] = np.minimum(np.maximum(pa + rate * dt, a_min), a_max)
+                ok[i[quiet]] = True
+            if held.any():
+                i = np.flatnonzero(held)
+                bound = a_max if j > 0.0 else a_min
+                hok, hs, hv, ha = _free_step(v[i], np.full(i.size, bound), 0.0, cfg)
+                s1[i, c], v1[i, c], a1[i, c] = hs, hv, ha
+                ok[i[hok]] = True
+            ok |= standing
             slow.append(np.flatnonzero(~ok))
         rows = np.concatenate(slow)
         if rows.size:
@@ -914,12 +971,16 @@ def _track_arrivals(b: BatchScenes, cfg: Config, idx: IArr) -> tuple[IArr, FArr,
         d_hi = d + kd
         v_hi = b.track_v.reshape(-1)[idx] + k * b.track_sigma_v.reshape(-1)[idx]
         if b.track_bounds is not None:
-            tb = b.track_bounds.reshape(-1, 4)[idx]
-            box = ~np.isnan(tb).all(axis=1)
+            # a valid row's box is present iff its first bound is not NaN
+            flat = b.track_bounds.reshape(-1)
+            box_lo = flat[idx * 4]
+            box = ~np.isnan(box_lo)
             if box.any():
-                d_lo = np.where(box, tb[:, 0], d_lo)
-                d_hi = np.where(box, tb[:, 1], d_hi)
-                v_hi = np.where(box, tb[:, 3], v_hi)
+                bi = np.flatnonzero(box)
+                fb = idx[bi] * 4
+                d_lo[bi] = box_lo[bi]
+                d_hi[bi] = flat[fb + 1]
+                v_hi[bi] = flat[fb + 3]
         reach = -(b.zone_length_on_lane.reshape(-1)[zi] + b.track_length.reshape(-1)[idx])
         left = d_hi < reach  # "surely left the zone": ignored (False when a length is None)
         close = np.abs(d_hi - reach) <= _REL * (1.0 + np.abs(d_hi) + np.abs(reach))
