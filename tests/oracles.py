@@ -113,10 +113,25 @@ def _smallest_positive_root(c0: Any, c1: Any, c2: Any) -> Any:
 class MpTrajectory:
     """Result of :func:`mp_run`: pieces in time order and the final state."""
 
-    def __init__(self, pieces: list[Piece], s: Any, v: Any, a: Any, t_end: Any) -> None:
+    def __init__(
+        self, pieces: list[Piece], s: Any, v: Any, a: Any, t_end: Any, stops: list[tuple[Any, Any]]
+    ) -> None:
         self.pieces = pieces
         self.s, self.v, self.a = s, v, a
         self.t_end = t_end
+        # (time, acceleration just before) of every instant the speed reaches 0 while moving
+        self.stops = stops
+
+    def first_stop(self) -> tuple[Any, Any]:
+        """(time, position) the car first reaches v = 0 (``(inf, inf)`` if never)."""
+        if not self.stops:
+            return mpmath.inf, mpmath.inf
+        t = self.stops[0][0]
+        return t, self.piece_at(t).at(t)[0]
+
+    def resets(self) -> int:
+        """How often the standstill rule reset a negative acceleration to 0."""
+        return sum(1 for _, a in self.stops if a < 0)
 
     def piece_at(self, t: Any) -> Piece:
         for p in self.pieces:
@@ -158,7 +173,7 @@ class MpTrajectory:
                     hi = mid
                 else:
                     lo = mid
-                if hi - lo < mpmath.mpf(10) ** (-(mpmath.mp.dps - 5)):
+                if hi - lo < mpmath.mpf(10) ** (-min(30, mpmath.mp.dps - 5)):
                     break
             return hi
         return mpmath.inf
@@ -191,6 +206,7 @@ def mp_run(
         S = zero
         t = zero
         pieces: list[Piece] = []
+        stops: list[tuple[Any, Any]] = []
         for jerk, dur in plan:
             J = mpf(jerk)
             t_end = t + (inf if dur == INF else mpf(dur))
@@ -252,6 +268,7 @@ def mp_run(
                     V, A = Vn, An
                     break
                 if tau == tau_0:
+                    stops.append((t, An))
                     V, A = zero, zero
                 elif tau == tau_m:
                     V = vmax
@@ -261,7 +278,7 @@ def mp_run(
                     A = amax if je > 0 else amin
             else:
                 raise AssertionError("mp_run: too many phases")
-        return MpTrajectory(pieces, S, V, A, t)
+        return MpTrajectory(pieces, S, V, A, t, stops)
 
 
 def mp_state(v: float, a: float, plan: list[tuple[float, float]], lim: Limits) -> tuple[float, float, float]:
