@@ -489,9 +489,14 @@ def _bad_rows(b: BatchScenes, config: Config | None) -> BArr:
         return out
 
     has_box = None
+    cols: list[FArr] = []
     if b.track_bounds is not None and idx.size:
-        tb = b.track_bounds.reshape(-1, 4)[idx]
-        has_box = ~np.isnan(tb).all(axis=1)
+        flat = b.track_bounds.reshape(-1)
+        if config is not None:  # valid rows: a box is present iff its first bound is not NaN
+            has_box = ~np.isnan(flat[idx * 4])
+        else:
+            cols = [flat[idx * 4 + c] for c in range(4)]
+            has_box = ~(np.isnan(cols[0]) & np.isnan(cols[1]) & np.isnan(cols[2]) & np.isnan(cols[3]))
     with np.errstate(invalid="ignore", over="ignore"):
         if config is not None:
             k = config.k
@@ -531,14 +536,8 @@ def _bad_rows(b: BatchScenes, config: Config | None) -> BArr:
                 | (~np.isnan(ln) & (~fin(ln) | (ln <= 0)))
             )
             if has_box is not None:
-                assert b.track_bounds is not None
-                tb = b.track_bounds.reshape(-1, 4)[idx]
-                box_bad = (
-                    ~fin(tb).all(axis=1)
-                    | (tb[:, 1] < tb[:, 0])
-                    | (tb[:, 3] < tb[:, 2])
-                    | (tb[:, 3] < 0)
-                )
+                c0, c1, c2, c3 = cols
+                box_bad = ~(fin(c0) & fin(c1) & fin(c2) & fin(c3)) | (c1 < c0) | (c3 < c2) | (c3 < 0)
                 tbad |= has_box & box_bad
             if tbad.any():
                 bad[row_of[tbad]] = True
