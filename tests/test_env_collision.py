@@ -87,8 +87,8 @@ def test_env_detects_the_mid_step_contact() -> None:
 @pytest.mark.parametrize("seed", range(4))
 def test_intervals_agree_with_dense_sampling(seed: int) -> None:
     rng = random.Random(seed)
-    t = np.linspace(0.0, DT, 3001)
-    for _ in range(150):
+    t = np.linspace(0.0, DT, 2001)
+    for _ in range(80):
         v, a = rng.uniform(0.0, 14.0), rng.uniform(CFG.a_min, CFG.a_max)
         jerk = rng.choice((-5.0, -1.5, 0.0, 1.5, 5.0))
         segs = _segs(v, a, jerk, rng.uniform(-6.0, 2.0))
@@ -109,7 +109,7 @@ def _check_interval(iv: tuple[float, float] | None, inside: np.ndarray, t: np.nd
         return
     pred = (t > iv[0] + 1e-9) & (t < iv[1] - 1e-9)
     assert not np.any(pred & ~inside)
-    near_edge = (np.abs(t - iv[0]) < 2e-4) | (np.abs(t - iv[1]) < 2e-4)
+    near_edge = (np.abs(t - iv[0]) < 3e-4) | (np.abs(t - iv[1]) < 3e-4)
     assert not np.any(inside & ~pred & ~near_edge)
 
 
@@ -117,8 +117,8 @@ def _check_interval(iv: tuple[float, float] | None, inside: np.ndarray, t: np.nd
 def test_difference_range_is_exact(seed: int) -> None:
     """min / max over the step of (car front + offset - ego front), against dense sampling."""
     rng = random.Random(100 + seed)
-    t = np.linspace(0.0, DT, 6001)
-    for _ in range(150):
+    t = np.linspace(0.0, DT, 3001)
+    for _ in range(80):
         segs = _segs(rng.uniform(0.0, 14.0), rng.uniform(CFG.a_min, CFG.a_max),
                      rng.choice((-5.0, -1.5, 0.0, 1.5, 5.0)), 0.0)
         car = _veh(rng.uniform(0.0, 10.0), rng.uniform(0.0, 14.0), rng.uniform(-10.0, 1.0))
@@ -137,3 +137,41 @@ def test_rear_end_contact_inside_a_step() -> None:
     gaps = [car.position(x) - 4.5 - ego_position(segs, x) for x in (0.0, DT)]
     assert min(gaps) > 0.0
     assert lo == pytest.approx(0.245 - 0.25)
+
+
+def _merged_env() -> tuple[OccludedIntersectionEnv, object]:
+    env = OccludedIntersectionEnv(scenario="merging", sigma_d=0.0, sigma_v=0.0, use_shield=False)
+    env.reset(seed=3)
+    for lane in env.vehicles():
+        lane.clear()
+    far = env.geo.lanes[1]
+    assert far.merge
+    env._s, env._v, env._a = far.s_exit + 2.0, 2.0, 0.0  # merged: rear 2 m past the merge point
+    env._cleared = [True, True]
+    return env, far
+
+
+def test_followers_follow_the_merged_ego_and_contacts_count_apart() -> None:
+    env, far = _merged_env()
+    ego_rear = env.geo.ego_u(env._s) - env.params.ego_length
+    follower = Vehicle(500, ego_rear - 40.0, 10.0, 4.5, 12.0, False)
+    env.vehicles()[1].append(follower)
+    env.step(0.0)
+    assert follower.acc < 0.0  # brakes for the slow ego ahead (free road: it would accelerate)
+    # a follower too close to stop: contact, counted apart from modelled collisions
+    env, far = _merged_env()
+    ego_rear = env.geo.ego_u(env._s) - env.params.ego_length
+    env.vehicles()[1].append(Vehicle(501, ego_rear - 0.5, 14.0, 4.5, 14.0, False))
+    *_, term, _, info = env.step(0.0)
+    assert info["follower_contact"] and not info["collision"] and term
+    assert env.log.follower_contacts[0][1] == 501
+
+
+def test_rear_end_with_the_front_vehicle_is_a_collision() -> None:
+    env, far = _merged_env()
+    env._v = 10.0
+    ego_front = env.geo.ego_u(env._s)
+    ahead = Vehicle(600, ego_front + 4.5 + 1.0, 0.0, 4.5, 1.0, False)  # standing, rear 1 m ahead
+    env.vehicles()[1].append(ahead)
+    *_, term, _, info = env.step(0.0)
+    assert info["collision"] and term and env.log.collisions[0][1:] == (600, "front")

@@ -47,13 +47,29 @@ halved until :func:`shield.is_safe_state` holds (standing before the stop line a
 Randomness: ``reset(seed=...)`` seeds independent streams for the episode parameters, the
 geometry, the traffic, the perception noise and the start state, so the same seed gives the same
 traffic whatever the noise level (the traffic still reacts to the ego: yielding, following).
+
+What the shield is handed (choices where the paper and the issue are silent):
+
+* Sensor: one point, the ego's front centre, 360 degrees, ``sensor_range`` (80 m); only the
+  corner boxes occlude. ``visible_until`` is the ray-cast value, raised by a sound one-step
+  occlusion memory (``occlusion_memory``): a vehicle hidden now was hidden beyond last step's
+  bound or tracked last step, and moved at most ``v_max dt`` since. Without it, a box beside the
+  ego's front (a far corner, once the front is past the road) would suddenly hide the lane behind
+  and void the shield's last prediction ("visibility lost").
+* Tracks: every observed vehicle (its front is seen) of a lane whose zone the ego has not yet
+  cleared, with its effective sigmas and length; the shield decides from its box when it has
+  surely left. Vehicles that no measurement could place in the zone any more are dropped.
+* Front vehicle (merging): the true closest target-lane vehicle ahead of the ego front whose rear
+  has passed the merge point, observed whenever its rear is within ``sensor_range`` (the ego's
+  own lane ahead is not occluded: the shield has no "front ghost", so a hidden front vehicle
+  would void its guarantee; beyond 80 m it is harmless). Its noise scales like the others'.
+* Zones the ego has cleared are left out of the scene (with their lanes).
 """
 
 from __future__ import annotations
 
 import math
 import random
-import warnings
 from typing import Any
 
 import gymnasium as gym
@@ -219,7 +235,8 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         self._slot_of: dict[int, int] = {}
         self._slot_free_since = [-(10**9)] * MAX_VEHICLES
         self._populate()
-        # Ego start: distance to the stop line and speed drawn; the speed is halved until PSS.
+        # Ego start: distance to the stop line and speed drawn; the speed is halved until the
+        # state is a PSS (standing before the stop line always is one).
         d0 = r_start.uniform(*p.start_distance)
         v0 = r_start.uniform(*p.start_speed)
         self._s, self._a = -d0, 0.0
@@ -228,21 +245,16 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
             # no occlusion memory before the first observation
             self._vis_memory: list[tuple[float, dict[int, float]] | None] = [None for _ in geo.lanes]
             self._perceive()
-            if self._is_pss(self._scene):
+            if shield.is_safe_state(self._scene, self.shield_config):
                 break
+        else:  # pragma: no cover - a standing ego before the stop line is always a PSS
+            raise RuntimeError("no proactively safe start state found")
         self.log = EpisodeLog(len(geo.lanes))
         self._done = False
         self._compute_mask()
         self._init_stack()
         info = self._info(collision=False, follower=False, goal=False, timeout=False, verified=True, jerk=0.0)
         return self._obs, info
-
-    def _is_pss(self, scene: shield.Scene) -> bool:
-        fn = getattr(shield, "is_safe_state", None)
-        if fn is None:  # pragma: no cover - only while shield/verifier.py does not exist
-            warnings.warn("shield.is_safe_state unavailable: start state not checked", stacklevel=3)
-            return True
-        return bool(fn(scene, self.shield_config))
 
     def _populate(self) -> None:
         """Initial traffic: a free-flow snapshot of each lane from its downstream end back to its
