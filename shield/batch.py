@@ -1463,8 +1463,12 @@ def _vectorised(b: BatchScenes, cfg: Config) -> tuple[BArr, BArr]:
             fin = s1[rf] + sd[rf]
             tolf = _REL * (1.0 + np.abs(gl) + np.abs(fin) + vl * vl / cfg.front_b_max)
             qy, _ = _decide(gl - fin - POSITION_SLACK, sg_d, tolf)
+            # the node at the end of the maneuver: at most the front vehicle's stopping point
+            # minus the ego's final position; below sg_d it decides "not front-safe"
+            _, qn = _decide(gl + vl * vl / (2.0 * cfg.front_b_max) - fin - POSITION_SLACK, sg_d, tolf)
             sf_y[rf] = qy
-            full = np.flatnonzero(~qy)
+            sf_n[rf] = qn & ~qy
+            full = np.flatnonzero(~qy & ~qn)
             if full.size:
                 rs = rf[full]
                 _, _, _, pre = _run(v0[rs], a0[rs], jerk[rs], dt, cfg, record=True)
@@ -1517,9 +1521,10 @@ def _vectorised(b: BatchScenes, cfg: Config) -> tuple[BArr, BArr]:
             fin = sn + _stop_distance(vn, an, cfg)
             tolf = _REL * (1.0 + np.abs(gl) + np.abs(fin) + vl * vl / cfg.front_b_max)
             qy, _ = _decide(gl - fin - POSITION_SLACK, sg_d, tolf)
+            _, qn = _decide(gl + vl * vl / (2.0 * cfg.front_b_max) - fin - POSITION_SLACK, sg_d, tolf)
             fy = qy.copy()
-            fn = np.zeros(rs.size, dtype=bool)
-            full = np.flatnonzero(~qy)
+            fn = qn & ~qy
+            full = np.flatnonzero(~qy & ~qn)
             if full.size:
                 rs2 = rs[full]
                 _, _, _, pre = _run(v0[rs2], a0[rs2], jerk[rs2], dt, cfg, record=True)
