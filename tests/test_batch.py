@@ -694,3 +694,41 @@ def test_vectorised_step_is_bit_exact(cfg: Config) -> None:
             ref = run(float(v[i]), float(a[i]), float(j), cfg.dt, cfg)
             got = (s3[i, c], v3[i, c], a3[i, c])
             assert ref == got, (v[i], a[i], j, ref, got)
+
+
+@pytest.mark.parametrize("scale", [1e-7, 1e-3, 1e3, 1e7, 1e12, 1e200])
+def test_extreme_magnitudes(scale: float) -> None:
+    """Distances and lengths scaled far from the usual range: decided right or handed over."""
+    b = random_batch(np.random.default_rng(21), 400)
+    kw = _arrays(b)
+    for name in (
+        "zone_enter", "zone_exit", "track_d", "front_gap", "lane_visible_until", "track_sigma_d",
+        "front_sigma_d", "zone_length_on_lane", "track_length",
+    ):  # fmt: skip
+        kw[name] = kw[name] * scale
+    kw["track_bounds"][..., :2] *= scale
+    assert_same(BatchScenes(**kw), DEFAULT)
+
+
+def test_simulator_scenes() -> None:
+    """Scenes of the project's occluded-intersection simulator (crossing and merging), driven
+    mostly by shielded random actions."""
+    pytest.importorskip("gymnasium")
+    try:
+        from examples.sim.env import OccludedIntersectionEnv
+    except ImportError as exc:  # pragma: no cover - depends on the checkout
+        pytest.skip(f"simulator not available: {exc}")
+    scenes: list[Scene] = []
+    for seed in range(30):
+        env = OccludedIntersectionEnv()
+        _, info = env.reset(seed=seed)
+        rng = np.random.default_rng(seed)
+        for _ in range(300):
+            scenes.append(info["scene"])
+            safe = np.flatnonzero(info["safe_actions"])
+            act = int(rng.choice(safe)) if safe.size and rng.random() < 0.9 else int(rng.integers(3))
+            _, _, term, trunc, info = env.step(act)
+            if term or trunc:
+                break
+    assert len(scenes) > 200
+    assert_same(BatchScenes.from_scenes(scenes), DEFAULT)
