@@ -114,11 +114,16 @@ def _progress_bar(enabled: bool, budget: float) -> Any:
     if not enabled:
         return None
     try:
-        from tqdm import tqdm
+        from tqdm import tqdm  # type: ignore[import-untyped,unused-ignore]
     except ImportError:  # tqdm is optional: no bar
         return None
-    return tqdm(total=round(budget, 1), unit="s", desc="fuzz", file=sys.stderr,
-                bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} s {postfix}")
+    return tqdm(
+        total=round(budget, 1),
+        unit="s",
+        desc="fuzz",
+        file=sys.stderr,
+        bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} s {postfix}",
+    )
 
 
 def _cmd_fuzz(args: argparse.Namespace) -> int:
@@ -126,8 +131,13 @@ def _cmd_fuzz(args: argparse.Namespace) -> int:
     if args.budget <= 0:
         raise ShieldInputError("--budget", "must be > 0 seconds")
     bar = _progress_bar(not args.no_progress, args.budget)
-    base: dict[str, Any] = {"seed": args.seed, "budget": args.budget, "config": config,
-                            "max_scenes": args.max_scenes, "stop_at_first": args.stop_at_first}
+    base: dict[str, Any] = {
+        "seed": args.seed,
+        "budget": args.budget,
+        "config": config,
+        "max_scenes": args.max_scenes,
+        "stop_at_first": args.stop_at_first,
+    }
     t0 = time.monotonic()
 
     def advance() -> None:
@@ -136,8 +146,9 @@ def _cmd_fuzz(args: argparse.Namespace) -> int:
 
     def tick(stats: falsify.CampaignStats) -> None:
         if bar is not None:
-            bar.set_postfix(scenes=stats.scenes, decisions=stats.decisions, failed=stats.failed_runs,
-                            refresh=False)
+            bar.set_postfix(
+                scenes=stats.scenes, decisions=stats.decisions, failed=stats.failed_runs, refresh=False
+            )
             advance()
 
     jobs = max(1, args.jobs)
@@ -146,7 +157,10 @@ def _cmd_fuzz(args: argparse.Namespace) -> int:
     else:
         ctx = mp.get_context("spawn")
         with ctx.Pool(jobs) as pool:
-            pending = [pool.apply_async(falsify.campaign_worker, ({**base, "start": w, "stride": jobs},)) for w in range(jobs)]
+            pending = [
+                pool.apply_async(falsify.campaign_worker, ({**base, "start": w, "stride": jobs},))
+                for w in range(jobs)
+            ]
             while not all(p.ready() for p in pending):
                 time.sleep(0.2)
                 advance()
@@ -156,7 +170,7 @@ def _cmd_fuzz(args: argparse.Namespace) -> int:
         for part in parts:
             stats.merge(part.stats)
             found.extend(part.counterexamples)
-        found.sort(key=lambda c: (c.index if c.index is not None else 0))
+        found.sort(key=lambda c: c.index if c.index is not None else 0)
         result = falsify.CampaignResult(stats, found)
     if bar is not None:
         bar.update(bar.total - bar.n)
@@ -170,9 +184,14 @@ def _cmd_fuzz(args: argparse.Namespace) -> int:
     if first is None:
         print("no counterexample found")
         return 0
-    print(f"first counterexample (scene {first.index} of seed {first.seed}, {first.mode} observations): "
-          f"{first.kind}: {first.detail}")
-    print(f"the ego took jerk {first.jerk!r} at step {first.step} ({'PSA' if first.verified else 'not PSA'}) in:")
+    print(
+        f"first counterexample (scene {first.index} of seed {first.seed}, {first.mode} observations): "
+        f"{first.kind}: {first.detail}"
+    )
+    print(
+        f"the ego took jerk {first.jerk!r} at step {first.step} "
+        f"({'PSA' if first.verified else 'not PSA'}) in:"
+    )
     print(_dump(first.scene.to_dict()))
     return 1
 
@@ -183,10 +202,14 @@ def _parser() -> argparse.ArgumentParser:
     c = sub.add_parser("check", help="verdicts on one scene, as JSON")
     c.add_argument("scene", metavar="SCENE.json", help="a scene (Scene.to_dict JSON), or - for stdin")
     c.add_argument("--config", metavar="CONFIG.json", help="a config (Config.to_dict JSON)")
-    c.add_argument("--jerk", type=float, metavar="J", help="check this jerk [m/s^3] instead of config.actions")
+    c.add_argument(
+        "--jerk", type=float, metavar="J", help="check this jerk [m/s^3] instead of config.actions"
+    )
     c.set_defaults(func=_cmd_check)
     f = sub.add_parser("fuzz", help="closed-loop falsification campaign against this shield")
-    f.add_argument("--budget", type=float, default=60.0, metavar="SECONDS", help="wall-clock budget (default 60)")
+    f.add_argument(
+        "--budget", type=float, default=60.0, metavar="SECONDS", help="wall-clock budget (default 60)"
+    )
     f.add_argument("--seed", type=int, default=0, metavar="S", help="campaign seed (default 0)")
     f.add_argument("--config", metavar="CONFIG.json", help="a fixed world config (default: random configs)")
     f.add_argument("--jobs", type=int, default=1, metavar="N", help="worker processes (default 1)")

@@ -99,9 +99,7 @@ class World(Protocol):
     """What the engine needs from a world integration (:class:`ExactWorld` is the default;
     ``tests/world.py`` has an independent one). Positions increase along each vehicle's path."""
 
-    def drive(
-        self, x0: float, v0: float, v_cap: float, profile: Profile, t0: float, t1: float
-    ) -> Motion:
+    def drive(self, x0: float, v0: float, v_cap: float, profile: Profile, t0: float, t1: float) -> Motion:
         """Integrate ``profile`` from position ``x0`` [m], speed ``v0`` [m/s] over ``[t0, t1]``,
         the speed saturated in ``[0, v_cap]``."""
         ...
@@ -364,8 +362,14 @@ class StopAndGo:
     the maximum acceleration at ``release`` [s] or as soon as the ego front is within
     ``trigger`` [m] of the zone entry (whichever comes first)."""
 
-    def __init__(self, stop_at: float, brake: float, release: float = INF, trigger: float | None = None,
-                 delay: float = 0.0) -> None:
+    def __init__(
+        self,
+        stop_at: float,
+        brake: float,
+        release: float = INF,
+        trigger: float | None = None,
+        delay: float = 0.0,
+    ) -> None:
         self.stop_at = stop_at
         self.brake = brake
         self.release = release
@@ -382,6 +386,7 @@ class StopAndGo:
             return [(ctx.t0, A)]
         out: list[tuple[float, float]]
         if self.phase == "approach":
+
             def reach(tau: float) -> float:  # stopping point if braking starts after tau under A
                 xt, vt = _drive_plain(x, v, A, ctx.v_cap, tau)
                 return xt + vt * vt / (2.0 * B)
@@ -409,8 +414,14 @@ class StopAndGo:
         return out
 
     def describe(self) -> dict[str, Any]:
-        return {"kind": "stop_and_go", "stop_at": self.stop_at, "brake": self.brake,
-                "release": _json_num(self.release), "trigger": self.trigger, "delay": self.delay}
+        return {
+            "kind": "stop_and_go",
+            "stop_at": self.stop_at,
+            "brake": self.brake,
+            "release": _json_num(self.release),
+            "trigger": self.trigger,
+            "delay": self.delay,
+        }
 
 
 class FrontBrake:
@@ -418,8 +429,14 @@ class FrontBrake:
     ``brake`` to a standstill, optionally move off with ``FRONT_MAX_ACCEL`` at ``t_resume``;
     with ``trigger`` it also brakes as soon as the true gap falls below ``trigger`` [m]."""
 
-    def __init__(self, t_brake: float, brake: float, t_resume: float = INF,
-                 trigger: float | None = None, seed: int | None = None) -> None:
+    def __init__(
+        self,
+        t_brake: float,
+        brake: float,
+        t_resume: float = INF,
+        trigger: float | None = None,
+        seed: int | None = None,
+    ) -> None:
         self.t_brake = t_brake
         self.brake = brake
         self.t_resume = t_resume
@@ -443,8 +460,14 @@ class FrontBrake:
         return out
 
     def describe(self) -> dict[str, Any]:
-        return {"kind": "front_brake", "t_brake": _json_num(self.t_brake), "brake": self.brake,
-                "t_resume": _json_num(self.t_resume), "trigger": self.trigger, "random_seed": self.seed}
+        return {
+            "kind": "front_brake",
+            "t_brake": _json_num(self.t_brake),
+            "brake": self.brake,
+            "t_resume": _json_num(self.t_resume),
+            "trigger": self.trigger,
+            "random_seed": self.seed,
+        }
 
 
 def _drive_plain(x: float, v: float, a: float, v_cap: float, tau: float) -> tuple[float, float]:
@@ -493,9 +516,18 @@ class VehicleTruth:
     box: tuple[float, float, float, float] | None = None  # (d_lo, d_hi, v_lo, v_hi) at step 0
 
     def describe(self) -> dict[str, Any]:
-        return {"lane": self.lane, "d": -self.x, "v": self.v, "length": self.length,
-                "length_known": self.length_known, "v_cap": self.v_cap, "spawn": self.spawn,
-                "ghost": self.ghost, "track": self.track, "behaviour": self.behaviour.describe()}
+        return {
+            "lane": self.lane,
+            "d": -self.x,
+            "v": self.v,
+            "length": self.length,
+            "length_known": self.length_known,
+            "v_cap": self.v_cap,
+            "spawn": self.spawn,
+            "ghost": self.ghost,
+            "track": self.track,
+            "behaviour": self.behaviour.describe(),
+        }
 
 
 @dataclass
@@ -534,8 +566,10 @@ class WorldSetup:
         return {
             "note": self.note,
             "first_jerk": self.first_jerk,
-            "zones": [{"length": z.length, "length_known": z.length_known, "vis_gain": z.vis_gain}
-                      for z in self.zones],
+            "zones": [
+                {"length": z.length, "length_known": z.length_known, "vis_gain": z.vis_gain}
+                for z in self.zones
+            ],
             "vehicles": [v.describe() for v in self.vehicles],
             "front": None if self.front is None else self.front.describe(),
         }
@@ -593,11 +627,21 @@ def setup_from_scene(
             v = _in_box(rng, v_lo, v_hi, v_hi, corner)
             v_cap = max(lane.v_max, v)
             length = t.length if t.length is not None else float(rng.uniform(3.5, 5.5))
-            vehicles.append(VehicleTruth(
-                lane.id, -d, v, length, t.length is not None,
-                _cross_behaviour(rng, config, L, worst), v_cap, track=m,
-                sigma_d=t.sigma_d, sigma_v=t.sigma_v, box=(d_lo, d_hi, v_lo, v_hi),
-            ))
+            vehicles.append(
+                VehicleTruth(
+                    lane.id,
+                    -d,
+                    v,
+                    length,
+                    t.length is not None,
+                    _cross_behaviour(rng, config, L, worst),
+                    v_cap,
+                    track=m,
+                    sigma_d=t.sigma_d,
+                    sigma_v=t.sigma_v,
+                    box=(d_lo, d_hi, v_lo, v_hi),
+                )
+            )
         if math.isfinite(lane.visible_until):
             spawns: list[float] = []
             if worst or rng.random() < 0.5:
@@ -611,11 +655,21 @@ def setup_from_scene(
             sd = float(rng.choice([0.0, rng.uniform(0.0, 1.0)]))
             sv = float(rng.choice([0.0, rng.uniform(0.0, 0.6)]))
             for t_s in spawns:
-                vehicles.append(VehicleTruth(
-                    lane.id, 0.0, lane.v_max, float(rng.uniform(3.5, 5.5)), rng.random() < 0.7,
-                    _cross_behaviour(rng, config, L, worst), lane.v_max, spawn=t_s, ghost=True,
-                    sigma_d=sd, sigma_v=sv,
-                ))
+                vehicles.append(
+                    VehicleTruth(
+                        lane.id,
+                        0.0,
+                        lane.v_max,
+                        float(rng.uniform(3.5, 5.5)),
+                        rng.random() < 0.7,
+                        _cross_behaviour(rng, config, L, worst),
+                        lane.v_max,
+                        spawn=t_s,
+                        ghost=True,
+                        sigma_d=sd,
+                        sigma_v=sv,
+                    )
+                )
     front = None
     f = scene.front
     if f is not None:
@@ -623,8 +677,9 @@ def setup_from_scene(
         corner = worst or rng.random() < corner_prob
         gap = _in_box(rng, g_lo, g_hi, g_lo, corner)
         v = _in_box(rng, u_lo, u_hi, u_lo, corner)
-        front = FrontTruth(gap, v, _front_behaviour(rng, config, worst), f.sigma_d, f.sigma_v,
-                           (g_lo, g_hi, u_lo, u_hi))
+        front = FrontTruth(
+            gap, v, _front_behaviour(rng, config, worst), f.sigma_d, f.sigma_v, (g_lo, g_hi, u_lo, u_hi)
+        )
     return WorldSetup(scene, config, zones, vehicles, front, note="worst" if worst else "random")
 
 
@@ -634,23 +689,37 @@ def _cross_behaviour(rng: np.random.Generator, config: Config, zone_length: floa
     if worst:
         if r < 0.7:
             return MaxAccel()
-        return StopAndGo(float(rng.uniform(0.05, 0.95)) * zone_length, brake,
-                         release=INF if rng.random() < 0.6 else float(rng.uniform(0.5, 8.0)))
+        return StopAndGo(
+            float(rng.uniform(0.05, 0.95)) * zone_length,
+            brake,
+            release=INF if rng.random() < 0.6 else float(rng.uniform(0.5, 8.0)),
+        )
     if r < 0.35:
         return MaxAccel()
     if r < 0.6:
         return RandomAccel(int(rng.integers(2**31)))
     if r < 0.8:  # stop inside the zone: it stays blocked for a while
-        return StopAndGo(float(rng.uniform(0.05, 0.95)) * zone_length, brake,
-                         release=INF if rng.random() < 0.3 else float(rng.uniform(0.5, 8.0)))
+        return StopAndGo(
+            float(rng.uniform(0.05, 0.95)) * zone_length,
+            brake,
+            release=INF if rng.random() < 0.3 else float(rng.uniform(0.5, 8.0)),
+        )
     # wait at the entry, go when the ego comes
-    return StopAndGo(-float(rng.uniform(0.0, 4.0)), brake,
-                     release=float(rng.uniform(1.0, 12.0)) if rng.random() < 0.5 else INF,
-                     trigger=float(rng.uniform(0.0, 25.0)), delay=float(rng.uniform(0.0, 0.3)))
+    return StopAndGo(
+        -float(rng.uniform(0.0, 4.0)),
+        brake,
+        release=float(rng.uniform(1.0, 12.0)) if rng.random() < 0.5 else INF,
+        trigger=float(rng.uniform(0.0, 25.0)),
+        delay=float(rng.uniform(0.0, 0.3)),
+    )
 
 
 def _front_behaviour(rng: np.random.Generator, config: Config, worst: bool) -> Behaviour:
-    b = config.front_b_max if (worst or rng.random() < 0.7) else float(rng.uniform(0.3, 1.0)) * config.front_b_max
+    b = (
+        config.front_b_max
+        if (worst or rng.random() < 0.7)
+        else float(rng.uniform(0.3, 1.0)) * config.front_b_max
+    )
     if worst:
         t_brake = 0.0 if rng.random() < 0.7 else float(rng.uniform(0.0, 4.0))
         return FrontBrake(t_brake, b)
@@ -673,8 +742,10 @@ def random_config(rng: np.random.Generator) -> Config:
     if rng.random() < 0.5:
         return DEFAULT_CONFIG
     j_emg = float(rng.choice([5.0, round(float(rng.uniform(1.5, 8.0)), 1)]))
-    acts = sorted({round(float(x) * 2) / 2 for x in rng.uniform(-1.3 * j_emg, 1.3 * j_emg, int(rng.integers(1, 5)))}
-                  | ({0.0} if rng.random() < 0.7 else set()))
+    acts = sorted(
+        {round(float(x) * 2) / 2 for x in rng.uniform(-1.3 * j_emg, 1.3 * j_emg, int(rng.integers(1, 5)))}
+        | ({0.0} if rng.random() < 0.7 else set())
+    )
     pick = rng.random
     return Config(
         dt=float(rng.choice([0.1, 0.2, 0.25, 0.3, 0.4, 0.5])),
@@ -691,16 +762,25 @@ def random_config(rng: np.random.Generator) -> Config:
     )
 
 
-def random_scene(rng: np.random.Generator, config: Config = DEFAULT_CONFIG) -> Scene:
-    """A random valid scene: 0-3 zones with their lanes (tracks with sigmas, occlusions,
-    known and unknown lengths), sometimes a front vehicle."""
+def random_scene(
+    rng: np.random.Generator, config: Config = DEFAULT_CONFIG, *, front_prob: float = 0.4, max_zones: int = 3
+) -> Scene:
+    """A random valid scene: 0-``max_zones`` zones with their lanes (tracks with sigmas,
+    occlusions, known and unknown lengths), a front vehicle with probability ``front_prob``."""
     k = config.k
     r = rng.random()
-    ego_v = (0.0 if r < 0.15 else config.v_max if r < 0.25 else float(rng.uniform(0.0, config.v_max)))
+    ego_v = 0.0 if r < 0.15 else config.v_max if r < 0.25 else float(rng.uniform(0.0, config.v_max))
     r = rng.random()
-    ego_a = (0.0 if r < 0.35 else config.a_min if r < 0.45 else config.a_max if r < 0.6
-             else float(rng.uniform(config.a_min, config.a_max)))
-    n_zones = int(rng.choice(4, p=[0.05, 0.45, 0.35, 0.15]))
+    ego_a = (
+        0.0
+        if r < 0.35
+        else config.a_min
+        if r < 0.45
+        else config.a_max
+        if r < 0.6
+        else float(rng.uniform(config.a_min, config.a_max))
+    )
+    n_zones = min(int(rng.choice(4, p=[0.05, 0.45, 0.35, 0.15])), max_zones)
     zones: list[Zone] = []
     lanes: list[Lane] = []
     enter = float(rng.uniform(-6.0, 45.0))
@@ -723,13 +803,15 @@ def random_scene(rng: np.random.Generator, config: Config = DEFAULT_CONFIG) -> S
                 v = 0.0
             length = float(rng.uniform(3.5, 5.5)) if rng.random() < 0.7 else None
             if rng.random() < 0.1:
-                tracks.append(Track.from_bounds(d - k * sd, d + k * sd, max(0.0, v - k * sv), v + k * sv, length))
+                tracks.append(
+                    Track.from_bounds(d - k * sd, d + k * sd, max(0.0, v - k * sv), v + k * sv, length)
+                )
             else:
                 tracks.append(Track(d, v, sd, sv, length))
         lanes.append(Lane(lane_id, v_max, vis, tuple(tracks)))
         enter += float(rng.uniform(-3.0, 20.0))
     front = None
-    if rng.random() < 0.4:
+    if rng.random() < front_prob:
         sd = 0.0 if rng.random() < 0.4 else float(rng.uniform(0.0, 1.0))
         sv = 0.0 if rng.random() < 0.4 else float(rng.uniform(0.0, 0.6))
         front = FrontVehicle(float(rng.uniform(0.5, 50.0)), float(rng.uniform(0.0, 16.0)), sd, sv)
@@ -757,11 +839,16 @@ def knobs_of(scene: Scene, config: Config) -> list[tuple[str, int | None]]:
 
 
 def apply_knob(scene: Scene, knob: tuple[str, int | None], lam: float, config: Config) -> Scene:
-    """``scene`` with the knob turned by ``lam`` [m] (see :func:`knobs_of`)."""
+    """``scene`` with the knob turned by ``lam`` [m] (see :func:`knobs_of`); ``lam < 0`` turns it
+    the other way (traffic pulled closer, but no track beyond its zone entry; visibility
+    narrowed; the gap shrunk, but not below 0). The verdicts are monotone in ``lam``."""
     kind, i = knob
     if kind == "front":
-        assert scene.front is not None
-        return replace(scene, front=replace(scene.front, gap=scene.front.gap + lam))
+        f = scene.front
+        assert f is not None
+        g_lo = f.gap - config.k * f.sigma_d
+        delta = lam if lam >= 0.0 else max(lam, -max(g_lo, 0.0))  # never overlapping the ego
+        return replace(scene, front=replace(f, gap=f.gap + delta))
     assert i is not None
     zone = scene.zones[i]
     lane = scene.lane_of(i)
@@ -771,15 +858,20 @@ def apply_knob(scene: Scene, knob: tuple[str, int | None], lam: float, config: C
         moved = []
         for t in tracks:
             d_lo, d_hi, _, _ = track_box(t, config.k)
-            gone = (zone.length_on_lane is not None and t.length is not None
-                    and d_hi < -(zone.length_on_lane + t.length))
+            gone = (
+                zone.length_on_lane is not None
+                and t.length is not None
+                and d_hi < -(zone.length_on_lane + t.length)
+            )
+            # pulled closer (lam < 0) a track stops at the zone entry: it must never look gone
+            delta = lam if lam >= 0.0 else max(lam, -max(d_lo, 0.0))
             if gone:
                 moved.append(t)
             elif t.bounds is not None:
                 b = t.bounds
-                moved.append(Track.from_bounds(b[0] + lam, b[1] + lam, b[2], b[3], t.length))
+                moved.append(Track.from_bounds(b[0] + delta, b[1] + delta, b[2], b[3], t.length))
             else:
-                moved.append(replace(t, d=t.d + lam))
+                moved.append(replace(t, d=t.d + delta))
         tracks = tuple(moved)
     new_lane = replace(lane, visible_until=vis, tracks=tracks)
     return replace(scene, lanes=tuple(new_lane if ln.id == lane.id else ln for ln in scene.lanes))
@@ -790,14 +882,21 @@ def _psa(scene: Scene, jerk: float, config: Config) -> bool:
 
 
 def bisect_boundary(
-    scene: Scene, knob: tuple[str, int | None], jerk: float, config: Config,
-    lam_max: float = 400.0, tol: float = 1e-4,
+    scene: Scene,
+    knob: tuple[str, int | None],
+    jerk: float,
+    config: Config,
+    lam_max: float = 400.0,
+    tol: float = 1e-4,
+    lam_min: float = -150.0,
 ) -> float | None:
-    """The smallest knob setting (within ``tol`` [m]) at which ``jerk`` is PSA, or ``None`` when
-    it is PSA already at 0 or still not at ``lam_max``."""
-    if _psa(scene, jerk, config) or not _psa(apply_knob(scene, knob, lam_max, config), jerk, config):
+    """The smallest knob setting in ``[lam_min, lam_max]`` (within ``tol`` [m]) at which ``jerk``
+    is PSA, or ``None`` when it is PSA already at ``lam_min`` or still not at ``lam_max``."""
+    lo, hi = lam_min, lam_max
+    if _psa(apply_knob(scene, knob, lo, config), jerk, config):
         return None
-    lo, hi = 0.0, lam_max
+    if not _psa(apply_knob(scene, knob, hi, config), jerk, config):
+        return None
     while hi - lo > tol:
         mid = 0.5 * (lo + hi)
         if _psa(apply_knob(scene, knob, mid, config), jerk, config):
@@ -808,8 +907,12 @@ def bisect_boundary(
 
 
 def boundary_setup(
-    rng: np.random.Generator, config: Config, shield_config: Config | None = None,
-    attempts: int = 12, horizon: float = 12.0, scene_fn: Callable[[np.random.Generator, Config], Scene] | None = None,
+    rng: np.random.Generator,
+    config: Config,
+    shield_config: Config | None = None,
+    attempts: int = 12,
+    horizon: float = 12.0,
+    scene_fn: Callable[[np.random.Generator, Config], Scene] | None = None,
 ) -> WorldSetup | None:
     """A scene on the shield's own decision boundary and the worst-case world there: a random
     knob of a random scene is bisected until a random action just becomes PSA, 1 cm of slack
@@ -949,7 +1052,7 @@ def run_setup(
     shield_config: Config | None = None,
     horizon: float = 12.0,
     max_steps: int = 120,
-    emergency_check: float = 0.3,
+    emergency_check: float = 1.0,
 ) -> RunResult:
     """Run the closed loop from ``setup`` and check the soundness promises (module docstring).
 
@@ -1047,9 +1150,14 @@ def run_setup(
             if must_check and not em.verified:
                 result.unverified_after_psa += 1
                 what = "after a PSA step" if k > 0 else "in the initial PSS state"
-                result.violations.append(Violation(
-                    "unverified_emergency", t, k,
-                    f"emergency_action not verified {what} (safe_actions={list(safe)})"))
+                result.violations.append(
+                    Violation(
+                        "unverified_emergency",
+                        t,
+                        k,
+                        f"emergency_action not verified {what} (safe_actions={list(safe)})",
+                    )
+                )
         if k == 0 and setup.first_jerk is not None:
             jerk, verified = setup.first_jerk, True
         elif not use_emergency:
@@ -1095,8 +1203,19 @@ def run_setup(
                 t_from = t
             zi = zone_of_lane[spec.lane]
             zt = setup.zones[zi]
-            ctx = StepContext(t_from, t1, S, ego.v, zones[zi].enter, zones[zi].exit, zt.length,
-                              cfg.other_a_max, 30.0, spec.v_cap, rng=rng)
+            ctx = StepContext(
+                t_from,
+                t1,
+                S,
+                ego.v,
+                zones[zi].enter,
+                zones[zi].exit,
+                zt.length,
+                cfg.other_a_max,
+                30.0,
+                spec.v_cap,
+                rng=rng,
+            )
             plan = spec.behaviour.plan(vh.x, vh.v, ctx)
             mot = world.drive(vh.x, vh.v, spec.v_cap, plan, t_from, t1)
             if vh.t_arr == INF:
@@ -1107,8 +1226,20 @@ def run_setup(
                     vh.t_left = tl
             vh.x, vh.v = mot.position(t1), mot.speed(t1)
         if front is not None:
-            ctx = StepContext(t, t1, S, ego.v, math.nan, math.nan, math.nan, FRONT_MAX_ACCEL,
-                              cfg.front_b_max, INF, front_gap=fx - S, rng=rng)
+            ctx = StepContext(
+                t,
+                t1,
+                S,
+                ego.v,
+                math.nan,
+                math.nan,
+                math.nan,
+                FRONT_MAX_ACCEL,
+                cfg.front_b_max,
+                INF,
+                front_gap=fx - S,
+                rng=rng,
+            )
             plan = front.behaviour.plan(fx, fv, ctx)
             plan = [(ts, max(a, -cfg.front_b_max)) for ts, a in plan]  # H: braking <= front_b_max
             fm = world.drive(fx, fv, INF, plan, t, t1)
@@ -1147,8 +1278,12 @@ def _advance_track_box(
     the truth (and always containing it)."""
     d_lo, d_hi, v_lo, v_hi = box
     cap = max(lane_v_max, v_hi)
-    reach = (d_lo - _max_distance(v_hi, cfg.other_a_max, cap, cfg.dt), d_hi, 0.0,
-             min(cap, v_hi + cfg.other_a_max * cfg.dt))
+    reach = (
+        d_lo - _max_distance(v_hi, cfg.other_a_max, cap, cfg.dt),
+        d_hi,
+        0.0,
+        min(cap, v_hi + cfg.other_a_max * cfg.dt),
+    )
     return _shrink(reach, -vh.x, vh.v, rng, (1.5, 1.5, 1.0, 1.0))
 
 
@@ -1162,7 +1297,10 @@ def _advance_front_box(
 
 
 def _shrink(
-    reach: tuple[float, float, float, float], x: float, v: float, rng: np.random.Generator,
+    reach: tuple[float, float, float, float],
+    x: float,
+    v: float,
+    rng: np.random.Generator,
     widths: tuple[float, float, float, float],
 ) -> tuple[float, float, float, float]:
     def w(i: int) -> float:
@@ -1195,17 +1333,25 @@ def _trunc_normal(rng: np.random.Generator, sigma: float, k: float) -> float:
 
 
 def _observe(
-    setup: WorldSetup, mode: str, vehs: list[_Veh], S: float, ego: Ego, fx: float, fv: float,
-    fbox: tuple[float, float, float, float] | None, front: FrontTruth | None,
-    vis_at: Callable[[LaneId], float], vis_prev: dict[LaneId, float], rng: np.random.Generator,
-    kw: float, cfg: Config,
+    setup: WorldSetup,
+    mode: str,
+    vehs: list[_Veh],
+    S: float,
+    ego: Ego,
+    fx: float,
+    fv: float,
+    fbox: tuple[float, float, float, float] | None,
+    front: FrontTruth | None,
+    vis_at: Callable[[LaneId], float],
+    vis_prev: dict[LaneId, float],
+    rng: np.random.Generator,
+    kw: float,
+    cfg: Config,
 ) -> Scene:
     scene0 = setup.scene
-    zones = tuple(
-        Zone(z.enter - S, z.exit - S, z.lane, z.length_on_lane) for z in scene0.zones
-    )
+    zones = tuple(Zone(z.enter - S, z.exit - S, z.lane, z.length_on_lane) for z in scene0.zones)
     lanes = []
-    for zi, z in enumerate(scene0.zones):
+    for zi in range(len(scene0.zones)):
         ln = scene0.lane_of(zi)
         zt = setup.zones[zi]
         vis = vis_at(ln.id)
@@ -1239,27 +1385,44 @@ def _observe(
     if front is not None:
         if mode == "box" and fbox is not None and kw > 0.0:
             x_lo, x_hi, u_lo, u_hi = fbox
-            fo = FrontVehicle(0.5 * (x_lo + x_hi) - S, 0.5 * (u_lo + u_hi),
-                              (x_hi - x_lo) / (2.0 * kw), (u_hi - u_lo) / (2.0 * kw))
+            fo = FrontVehicle(
+                0.5 * (x_lo + x_hi) - S,
+                0.5 * (u_lo + u_hi),
+                (x_hi - x_lo) / (2.0 * kw),
+                (u_hi - u_lo) / (2.0 * kw),
+            )
         elif mode == "noisy" and (front.sigma_d > 0.0 or front.sigma_v > 0.0):
-            fo = FrontVehicle(fx - S + _trunc_normal(rng, front.sigma_d, kw),
-                              fv + _trunc_normal(rng, front.sigma_v, kw), front.sigma_d, front.sigma_v)
+            fo = FrontVehicle(
+                fx - S + _trunc_normal(rng, front.sigma_d, kw),
+                fv + _trunc_normal(rng, front.sigma_v, kw),
+                front.sigma_d,
+                front.sigma_v,
+            )
         else:
             fo = FrontVehicle(fx - S, fv, 0.0, 0.0)
     return Scene(ego, zones, tuple(lanes), fo)
 
 
-def _new_box(vh: _Veh, vis_prev: float, v_max: float, cfg: Config, rng: np.random.Generator
-             ) -> tuple[float, float, float, float]:
+def _new_box(
+    vh: _Veh, vis_prev: float, v_max: float, cfg: Config, rng: np.random.Generator
+) -> tuple[float, float, float, float]:
     """A first box for a newly seen vehicle: it was hidden (beyond ``vis_prev``) a step ago."""
     reach = (vis_prev - v_max * cfg.dt, INF, 0.0, v_max)
     return _shrink(reach, -vh.x, vh.v, rng, (1.0, 1.0, 0.5, 0.5))
 
 
 def _check_run(
-    result: RunResult, setup: WorldSetup, vehs: list[_Veh], zones: Sequence[Zone],
-    t_enter: list[float], t_exit: list[float], ego_steps: list[EgoStep],
-    front_min: list[tuple[float, float]], cfg: Config, world: World, t_end: float,
+    result: RunResult,
+    setup: WorldSetup,
+    vehs: list[_Veh],
+    zones: Sequence[Zone],
+    t_enter: list[float],
+    t_exit: list[float],
+    ego_steps: list[EgoStep],
+    front_min: list[tuple[float, float]],
+    cfg: Config,
+    world: World,
+    t_end: float,
 ) -> None:
     dt = cfg.dt
     noisy = result.mode == "noisy"
@@ -1309,33 +1472,57 @@ def _check_run(
         who = f"{'ghost' if spec.ghost else 'track ' + str(spec.track)} on lane {spec.lane!r}"
         on = max(te, ta)
         if on < min(tx, tl) and on <= t_end:
-            collision("collision_zone", max(on, 0.0),
-                      f"{who} and the ego are both in zone {zi} from t={max(on, 0.0):.4f} s")
+            collision(
+                "collision_zone",
+                max(on, 0.0),
+                f"{who} and the ego are both in zone {zi} from t={max(on, 0.0):.4f} s",
+            )
             continue
         if noisy:
             continue
         if te <= ta:
             if not ta > tx + cfg.sg_t:
-                result.violations.append(Violation(
-                    "headway", ta, step_of(ta),
-                    f"{who} reaches zone {zi} at t={ta:.4f} s, {ta - tx:+.4f} s after the ego left it "
-                    f"(needs more than sg_t={cfg.sg_t})"))
+                result.violations.append(
+                    Violation(
+                        "headway",
+                        ta,
+                        step_of(ta),
+                        f"{who} reaches zone {zi} at t={ta:.4f} s, {ta - tx:+.4f} s after the ego left it "
+                        f"(needs more than sg_t={cfg.sg_t})",
+                    )
+                )
         else:
             limit = z.enter - cfg.sg_d
             t_close = max(ego_reach(limit), ta, 0.0)
             if t_close < min(tl, t_end + dt) and ego_at(min(tl, t_end)) >= limit:
-                result.violations.append(Violation(
-                    "blocked_zone", t_close, step_of(t_close),
-                    f"{who} is in zone {zi} (since t={ta:.4f} s) while the ego front comes within "
-                    f"{z.enter - ego_at(min(tl, t_end)):.4f} m of its entry (needs more than sg_d={cfg.sg_d})"))
+                result.violations.append(
+                    Violation(
+                        "blocked_zone",
+                        t_close,
+                        step_of(t_close),
+                        f"{who} is in zone {zi} (since t={ta:.4f} s) while the ego front comes within "
+                        f"{z.enter - ego_at(min(tl, t_end)):.4f} m of its entry "
+                        f"(needs more than sg_d={cfg.sg_d})",
+                    )
+                )
     for k, (g, when) in enumerate(front_min):
         if g <= 0.0:
-            collision("collision_front", when,
-                      f"the ego touches the front vehicle at t={when:.4f} s (gap {g:.4f} m)", k)
+            collision(
+                "collision_front",
+                when,
+                f"the ego touches the front vehicle at t={when:.4f} s (gap {g:.4f} m)",
+                k,
+            )
             break
         if not noisy and not g > cfg.sg_d:
-            result.violations.append(Violation(
-                "front_gap", when, k, f"the front gap falls to {g:.4f} m at t={when:.4f} s (needs more than sg_d={cfg.sg_d})"))
+            result.violations.append(
+                Violation(
+                    "front_gap",
+                    when,
+                    k,
+                    f"the front gap falls to {g:.4f} m at t={when:.4f} s (needs more than sg_d={cfg.sg_d})",
+                )
+            )
             break
 
 
@@ -1374,8 +1561,9 @@ class Counterexample:
             "jerk": self.jerk,
             "verified": self.verified,
             "scene": self.scene.to_dict(),
-            "previous": None if self.previous is None else
-            {"scene": self.previous[0].to_dict(), "jerk": self.previous[1]},
+            "previous": None
+            if self.previous is None
+            else {"scene": self.previous[0].to_dict(), "jerk": self.previous[1]},
             "initial_scene": self.initial.to_dict(),
             "config": self.config.to_dict(),
             "shield_config": self.shield_config.to_dict(),
@@ -1388,8 +1576,14 @@ class Counterexample:
         }
 
 
-def counterexample_of(result: RunResult, setup: WorldSetup, shield_config: Config, policy: EgoPolicy,
-                      seed: int | None = None, index: int | None = None) -> Counterexample | None:
+def counterexample_of(
+    result: RunResult,
+    setup: WorldSetup,
+    shield_config: Config,
+    policy: EgoPolicy,
+    seed: int | None = None,
+    index: int | None = None,
+) -> Counterexample | None:
     if not result.violations:
         return None
     v = min(result.violations, key=lambda x: (x.step, x.time))
@@ -1397,9 +1591,23 @@ def counterexample_of(result: RunResult, setup: WorldSetup, shield_config: Confi
     rec = result.steps[k]
     prev = (result.steps[k - 1].scene, result.steps[k - 1].jerk) if k > 0 else None
     return Counterexample(
-        v.kind, v.detail, v.time, k, rec.scene, rec.jerk, rec.verified, prev, setup.scene,
-        setup.config, shield_config, result.mode, policy.describe(), setup.describe(),
-        [s.jerk for s in result.steps], seed, index,
+        v.kind,
+        v.detail,
+        v.time,
+        k,
+        rec.scene,
+        rec.jerk,
+        rec.verified,
+        prev,
+        setup.scene,
+        setup.config,
+        shield_config,
+        result.mode,
+        policy.describe(),
+        setup.describe(),
+        [s.jerk for s in result.steps],
+        seed,
+        index,
     )
 
 
@@ -1440,7 +1648,8 @@ class CampaignStats:
             self.collisions += r.collisions
             self.unverified_emergencies += r.unverified_after_psa
             self.margin_violations += sum(
-                v.kind in ("headway", "blocked_zone", "front_gap") for v in r.violations)
+                v.kind in ("headway", "blocked_zone", "front_gap") for v in r.violations
+            )
         for v in r.violations:
             self.by_kind[v.kind] = self.by_kind.get(v.kind, 0) + 1
         self.failed_runs += int(r.failed)
@@ -1507,11 +1716,18 @@ class Case:
 
 
 def make_case(
-    seed: int, index: int, *, kinds: Sequence[tuple[str, float]] = (("random", 0.45), ("boundary", 0.4), ("noisy", 0.15)),
-    config: Config | None = None, shield_config: Callable[[Config], Config] | None = None,
-    horizon: float = 12.0, modes: Sequence[str] = ("exact", "box"),
+    seed: int,
+    index: int,
+    *,
+    kinds: Sequence[tuple[str, float]] = (("random", 0.45), ("boundary", 0.4), ("noisy", 0.15)),
+    config: Config | None = None,
+    shield_config: Callable[[Config], Config] | None = None,
+    horizon: float = 12.0,
+    modes: Sequence[str] = ("exact", "box"),
+    scene_fn: Callable[[np.random.Generator, Config], Scene] | None = None,
 ) -> Case:
-    """Scene ``index`` of the campaign with ``seed`` (deterministic)."""
+    """Scene ``index`` of the campaign with ``seed`` (deterministic). ``scene_fn(rng,
+    config)`` replaces :func:`random_scene` as the source of scenes."""
     rng = np.random.default_rng([seed, index])
     names = [k for k, _ in kinds]
     weights = np.array([w for _, w in kinds], dtype=float)
@@ -1521,10 +1737,10 @@ def make_case(
     n_steps = math.ceil(horizon / cfg.dt)
     policy = random_policy(rng, n_steps)
     if kind == "boundary":
-        setup = boundary_setup(rng, cfg, scfg, horizon=horizon)
+        setup = boundary_setup(rng, cfg, scfg, horizon=horizon, scene_fn=scene_fn)
         mode = modes[int(rng.integers(len(modes)))]
     else:
-        scene = random_scene(rng, cfg)
+        scene = (scene_fn or random_scene)(rng, cfg)
         setup = setup_from_scene(scene, cfg, rng, horizon=horizon)
         mode = "noisy" if kind == "noisy" else modes[int(rng.integers(len(modes)))]
     return Case(setup, mode, policy, kind, scfg, rng, horizon)
@@ -1535,8 +1751,16 @@ def run_case(case: Case, world: World | None = None, shield: ShieldAPI | None = 
         r = RunResult(case.mode)
         r.discarded = True
         return r
-    return run_setup(case.setup, mode=case.mode, policy=case.policy, rng=case.rng, world=world,
-                     shield=shield, shield_config=case.shield_config, horizon=case.horizon)
+    return run_setup(
+        case.setup,
+        mode=case.mode,
+        policy=case.policy,
+        rng=case.rng,
+        world=world,
+        shield=shield,
+        shield_config=case.shield_config,
+        horizon=case.horizon,
+    )
 
 
 def replay(seed: int, index: int, **kwargs: Any) -> tuple[Case, RunResult]:
@@ -1561,6 +1785,7 @@ def run_campaign(
     horizon: float = 12.0,
     modes: Sequence[str] = ("exact", "box"),
     progress: Callable[[CampaignStats], None] | None = None,
+    scene_fn: Callable[[np.random.Generator, Config], Scene] | None = None,
     start: int = 0,
     stride: int = 1,
 ) -> CampaignResult:
@@ -1584,8 +1809,16 @@ def run_campaign(
             break
         if budget is not None and time.monotonic() - t_start >= budget:
             break
-        case = make_case(seed, index, kinds=kinds, config=config, shield_config=shield_config,
-                         horizon=horizon, modes=modes)
+        case = make_case(
+            seed,
+            index,
+            kinds=kinds,
+            config=config,
+            shield_config=shield_config,
+            horizon=horizon,
+            modes=modes,
+            scene_fn=scene_fn,
+        )
         r = run_case(case, world, shield)
         stats.add(r, case.kind == "boundary")
         if r.failed and case.setup is not None:

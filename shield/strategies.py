@@ -111,7 +111,9 @@ def configs(
     return st.builds(
         Config,
         dt=_knob(dt, _reals(0.05, 0.6)),
-        actions=_knob(actions, st.lists(jerk, min_size=1, max_size=5, unique=True).map(lambda xs: tuple(sorted(xs)))),
+        actions=_knob(
+            actions, st.lists(jerk, min_size=1, max_size=5, unique=True).map(lambda xs: tuple(sorted(xs)))
+        ),
         j_emg=_knob(j_emg, _reals(0.5, 10.0)),
         sg_d=_knob(sg_d, _reals(0.0, 2.0)),
         sg_t=_knob(sg_t, _reals(0.0, 1.5)),
@@ -223,7 +225,9 @@ def lanes(
     )
 
 
-def zones(lane: Any, *, enter: Any = None, width: Any = None, length_on_lane: Any = None) -> SearchStrategy[Zone]:
+def zones(
+    lane: Any, *, enter: Any = None, width: Any = None, length_on_lane: Any = None
+) -> SearchStrategy[Zone]:
     """Conflict zones fed by ``lane`` (a lane id): ``enter`` in [-10, 80] m (<= 0: the ego
     is already in it), ``exit = enter + width`` with ``width`` in [0.05, 25] m (it includes the
     ego length), ``length_on_lane`` ``None`` or in [1, 10] m.
@@ -241,13 +245,23 @@ def zones(lane: Any, *, enter: Any = None, width: Any = None, length_on_lane: An
         x = e + w
         if not x > e:  # tiny width lost to rounding
             x = math.nextafter(e, math.inf)
-        return Zone(e, x, draw(_knob(lane, lane_ids())), draw(_knob(length_on_lane, st.one_of(st.none(), _reals(1.0, 10.0)))))
+        return Zone(
+            e,
+            x,
+            draw(_knob(lane, lane_ids())),
+            draw(_knob(length_on_lane, st.one_of(st.none(), _reals(1.0, 10.0)))),
+        )
 
     return build()
 
 
 def front_vehicles(
-    config: Config = DEFAULT_CONFIG, *, gap: Any = None, v: Any = None, sigma_d: Any = None, sigma_v: Any = None
+    config: Config = DEFAULT_CONFIG,
+    *,
+    gap: Any = None,
+    v: Any = None,
+    sigma_d: Any = None,
+    sigma_v: Any = None,
 ) -> SearchStrategy[FrontVehicle]:
     """Front vehicles: ``gap`` in [-1, 80] m (a gap below ``sg_d`` is valid input, and unsafe),
     ``v`` drawn after ``sigma_v`` in [-k sigma_v, 25] m/s, sigmas 0 or in [0, 1.5] / [0, 1].
@@ -330,7 +344,9 @@ def scenes(
                 tracks(config, sigma_d=zero, sigma_v=zero, length=length_knob(3.0, 6.0)),
                 max_size=max_tracks,
             )
-            ls.append(draw(lanes(lane_id, config=config, tracks=tr, visible_until=visible_until, v_max=v_max)))
+            ls.append(
+                draw(lanes(lane_id, config=config, tracks=tr, visible_until=visible_until, v_max=v_max))
+            )
             zs.append(draw(zones(lane_id, enter=enter, length_on_lane=length_knob(1.0, 10.0))))
         if front is None:
             fr = draw(st.one_of(st.none(), front_vehicles(config, sigma_d=zero, sigma_v=zero)))
