@@ -45,7 +45,12 @@ import torch
 
 import shield
 from examples.agents import AGENTS
-from examples.agents.checkpoint import CheckpointError, hyperparams_from_meta, load_checkpoint, save_checkpoint
+from examples.agents.checkpoint import (
+    CheckpointError,
+    hyperparams_from_meta,
+    load_checkpoint,
+    save_checkpoint,
+)
 from examples.agents.encoder import obs_signature
 from examples.agents.evaluate import evaluate
 from examples.agents.replay import ReplayBuffer
@@ -55,11 +60,35 @@ from rl_adapters import ShieldWrapper
 ENV_ID = "shield/OccludedIntersection-v0"
 EVAL_SEED_BASE = 1_000_000  # evaluation scenarios: seeds EVAL_SEED_BASE + i, disjoint from training
 
-EPISODE_FIELDS = ["step", "episode", "seed", "return", "length", "goal", "collision", "timeout",
-                  "interference", "alpha", "epsilon"]
+EPISODE_FIELDS = [
+    "step",
+    "episode",
+    "seed",
+    "return",
+    "length",
+    "goal",
+    "collision",
+    "timeout",
+    "interference",
+    "alpha",
+    "epsilon",
+]
 UPDATE_FIELDS = ["step", "updates", "loss", "q_mean"]
-EVAL_FIELDS = ["step", "policy", "alpha", "episodes", "success_rate", "collision_rate", "timeout_rate",
-               "mean_time", "j_interference", "interferences", "unverified", "mean_abs_jerk", "follower_contacts"]
+EVAL_FIELDS = [
+    "step",
+    "policy",
+    "alpha",
+    "episodes",
+    "success_rate",
+    "collision_rate",
+    "timeout_rate",
+    "mean_time",
+    "j_interference",
+    "interferences",
+    "unverified",
+    "mean_abs_jerk",
+    "follower_contacts",
+]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -93,9 +122,14 @@ def shield_config_of(env: gym.Env) -> shield.Config:
     return cfg if isinstance(cfg, shield.Config) else shield.Config()
 
 
-def make_env(env_id: str, env_kwargs: dict[str, Any], *, mode: str, lam: float, j_emg: float | None = None) -> ShieldWrapper:
+def make_env(
+    env_id: str, env_kwargs: dict[str, Any], *, mode: str, lam: float, j_emg: float | None = None
+) -> ShieldWrapper:
     if env_id == ENV_ID:
         import examples.sim  # noqa: F401  (registers the simulator)
+
+        # the wrapper queries the shield itself (with its own j_emg): the env need not do it too
+        env_kwargs = {"use_shield": False, **env_kwargs}
     env = gym.make(env_id, **env_kwargs)
     config = shield_config_of(env)
     if j_emg is not None:
@@ -148,7 +182,9 @@ def _tensorboard(out: Path) -> Any:
     return SummaryWriter(str(out / "tensorboard"))
 
 
-def run_evaluation(agent: Any, env: ShieldWrapper, spec: RunSpec, step: int, log: CsvLog | None, tb: Any) -> list[dict[str, Any]]:
+def run_evaluation(
+    agent: Any, env: ShieldWrapper, spec: RunSpec, step: int, log: CsvLog | None, tb: Any
+) -> list[dict[str, Any]]:
     """Greedy evaluation on the fixed seeds (one row per alpha for IQN, one for DQN)."""
     seeds = [EVAL_SEED_BASE + i for i in range(spec.eval_episodes)]
     alphas = spec.eval_alphas if agent.risk_sensitive else (1.0,)
@@ -167,7 +203,10 @@ def run_evaluation(agent: Any, env: ShieldWrapper, spec: RunSpec, step: int, log
 
 def evaluate_baselines(env: ShieldWrapper, spec: RunSpec, log: CsvLog) -> None:
     seeds = [EVAL_SEED_BASE + i for i in range(spec.eval_episodes)]
-    for name, policy in (("rule_based", RuleBasedPolicy(env.config)), ("random_safe", RandomSafePolicy(spec.seed))):
+    for name, policy in (
+        ("rule_based", RuleBasedPolicy(env.config)),
+        ("random_safe", RandomSafePolicy(spec.seed)),
+    ):
         log.write({"step": 0, "policy": name, "alpha": "", **evaluate(policy, env, seeds).as_dict()})
 
 
@@ -186,10 +225,15 @@ def train(
     """Train until ``steps`` env steps in total; return a summary (speed, last evaluation)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    env = make_env(spec.env_id, spec.env_kwargs, mode="train", lam=AGENTS[spec.agent][1](**spec.overrides).lam)
+    env = make_env(
+        spec.env_id, spec.env_kwargs, mode="train", lam=AGENTS[spec.agent][1](**spec.overrides).lam
+    )
     eval_env = make_env(
-        spec.env_id, spec.eval_env_kwargs if spec.eval_env_kwargs is not None else spec.env_kwargs,
-        mode="eval", lam=env.lam, j_emg=spec.eval_j_emg,
+        spec.env_id,
+        spec.eval_env_kwargs if spec.eval_env_kwargs is not None else spec.env_kwargs,
+        mode="eval",
+        lam=env.lam,
+        j_emg=spec.eval_j_emg,
     )
     signature = obs_signature(env.observation_space)
     n_actions = int(env.action_space.n)
@@ -204,9 +248,13 @@ def train(
     if resume:
         ckpt_dir = out / "checkpoint"
         _, cfg_cls = AGENTS[spec.agent]
-        ckpt = load_checkpoint(ckpt_dir, agent=spec.agent, config_cls=cfg_cls, obs_signature=signature, with_resume=True)
+        ckpt = load_checkpoint(
+            ckpt_dir, agent=spec.agent, config_cls=cfg_cls, obs_signature=signature, with_resume=True
+        )
         if ckpt.meta.get("run") != spec_meta:
-            raise CheckpointError(f"{ckpt_dir}: made by another run configuration: {ckpt.meta.get('run')} != {spec_meta}")
+            raise CheckpointError(
+                f"{ckpt_dir}: made by another run configuration: {ckpt.meta.get('run')} != {spec_meta}"
+            )
         agent = make_agent(spec, env.observation_space, n_actions, hyperparams_from_meta(ckpt.meta, cfg_cls))
         restored = ckpt
     else:
@@ -219,7 +267,12 @@ def train(
         torch.set_rng_state(r["torch_rng"])
         rng.bit_generator.state = r["numpy_rng"]
         buffer.load_state_dict(restored.replay)
-        start, episode, ep_actions, ep_alpha = r["step"], r["episode"], list(r["episode_actions"]), r["episode_alpha"]
+        start, episode, ep_actions, ep_alpha = (
+            r["step"],
+            r["episode"],
+            list(r["episode_actions"]),
+            r["episode_alpha"],
+        )
 
     resume_step = start if resume else None
     ep_log = CsvLog(out / "episodes.csv", EPISODE_FIELDS, resume_step=resume_step)
@@ -236,9 +289,13 @@ def train(
         obs, reward, terminated, truncated, info = env.step(a)
         ep_return, ep_len = ep_return + float(reward), ep_len + 1
         if terminated or truncated:
-            raise CheckpointError("replaying the interrupted episode ended it early: the env is not deterministic")
+            raise CheckpointError(
+                "replaying the interrupted episode ended it early: the env is not deterministic"
+            )
     if restored is not None and obs_digest(obs) != restored.resume["obs_digest"]:
-        raise CheckpointError("replaying the interrupted episode gave another observation: env or its version changed")
+        raise CheckpointError(
+            "replaying the interrupted episode gave another observation: env or its version changed"
+        )
     if restored is None:  # a restored run has the interrupted episode's alpha (already drawn)
         ep_alpha = float(rng.uniform(0.0, 1.0)) if agent.risk_sensitive else 1.0
 
@@ -246,19 +303,36 @@ def train(
         resume_state = replay_state = None
         if with_resume:
             resume_state = {
-                "agent": agent.state_dict(), "torch_rng": torch.get_rng_state(), "numpy_rng": rng.bit_generator.state,
-                "step": step, "episode": episode, "episode_actions": list(ep_actions), "episode_alpha": ep_alpha,
-                "obs_digest": obs_digest(obs), "losses": list(losses),
+                "agent": agent.state_dict(),
+                "torch_rng": torch.get_rng_state(),
+                "numpy_rng": rng.bit_generator.state,
+                "step": step,
+                "episode": episode,
+                "episode_actions": list(ep_actions),
+                "episode_alpha": ep_alpha,
+                "obs_digest": obs_digest(obs),
+                "losses": list(losses),
             }
             replay_state = buffer.state_dict()
         save_checkpoint(
-            directory, agent=agent.name, hyperparams=cfg, obs_signature=signature, seed=spec.seed, step=step,
-            model_state=agent.online.state_dict(), env=env_meta, command=command, resume_state=resume_state,
-            replay_state=replay_state, extra={"run": spec_meta},
+            directory,
+            agent=agent.name,
+            hyperparams=cfg,
+            obs_signature=signature,
+            seed=spec.seed,
+            step=step,
+            model_state=agent.online.state_dict(),
+            env=env_meta,
+            command=command,
+            resume_state=resume_state,
+            replay_state=replay_state,
+            extra={"run": spec_meta},
         )
 
     # ---- the loop ----------------------------------------------------------------------------
-    losses: list[tuple[float, float]] = [] if restored is None else [tuple(x) for x in restored.resume["losses"]]
+    losses: list[tuple[float, float]] = (
+        [] if restored is None else [tuple(x) for x in restored.resume["losses"]]
+    )
     t0, env_time, update_time, updates0 = time.perf_counter(), 0.0, 0.0, agent.updates
     recent_goals: list[bool] = []
     bar = None
@@ -294,12 +368,21 @@ def train(
 
         if terminated or truncated:
             goal = bool(info.get("goal", False))
-            ep_log.write({
-                "step": step, "episode": episode, "seed": episode_seed(spec.seed, episode), "return": ep_return,
-                "length": ep_len, "goal": int(goal), "collision": int(bool(info.get("collision", False))),
-                "timeout": int(bool(info.get("timeout", False)) or (truncated and not terminated)),
-                "interference": int(bool(info.get("interference", False))), "alpha": ep_alpha, "epsilon": epsilon,
-            })
+            ep_log.write(
+                {
+                    "step": step,
+                    "episode": episode,
+                    "seed": episode_seed(spec.seed, episode),
+                    "return": ep_return,
+                    "length": ep_len,
+                    "goal": int(goal),
+                    "collision": int(bool(info.get("collision", False))),
+                    "timeout": int(bool(info.get("timeout", False)) or (truncated and not terminated)),
+                    "interference": int(bool(info.get("interference", False))),
+                    "alpha": ep_alpha,
+                    "epsilon": epsilon,
+                }
+            )
             if tb is not None:
                 tb.add_scalar("train/return", ep_return, step)
             recent_goals = (recent_goals + [goal])[-100:]
@@ -311,15 +394,24 @@ def train(
         if step % spec.eval_every == 0 or step == steps:
             rows = run_evaluation(agent, eval_env, spec, step, ev_log, tb)
             if bar is not None:
-                bar.write(f"step {step}: " + ", ".join(
-                    f"alpha={r['alpha']:g} success={r['success_rate']:.2f} time={r['mean_time']:.1f}s "
-                    f"J={r['j_interference']:.1f}" for r in rows))
+                bar.write(
+                    f"step {step}: "
+                    + ", ".join(
+                        f"alpha={r['alpha']:g} success={r['success_rate']:.2f} time={r['mean_time']:.1f}s "
+                        f"J={r['j_interference']:.1f}"
+                        for r in rows
+                    )
+                )
         if step % checkpoint_every == 0 or step == steps:
             save(out / "checkpoint", with_resume=True)
         if bar is not None:
             bar.update(1)
             if step % 200 == 0:
-                bar.set_postfix(ep=episode, eps=f"{epsilon:.2f}", goal100=f"{np.mean(recent_goals) if recent_goals else 0:.2f}")
+                bar.set_postfix(
+                    ep=episode,
+                    eps=f"{epsilon:.2f}",
+                    goal100=f"{np.mean(recent_goals) if recent_goals else 0:.2f}",
+                )
     if bar is not None:
         bar.close()
     save(out / "final", with_resume=False)
@@ -327,7 +419,9 @@ def train(
     wall = time.perf_counter() - t0
     done_steps, done_updates = step - start, agent.updates - updates0
     speed = {
-        "steps": done_steps, "updates": done_updates, "wall_s": wall,
+        "steps": done_steps,
+        "updates": done_updates,
+        "wall_s": wall,
         "steps_per_s": done_steps / wall if wall else math.nan,
         "env_steps_per_s": done_steps / env_time if env_time else math.nan,
         "updates_per_s": done_updates / update_time if update_time else math.nan,
@@ -341,7 +435,9 @@ def train(
     final_eval = []
     if ev_log.path.exists():
         with ev_log.path.open() as f:
-            final_eval = [r for r in csv.DictReader(f) if int(r["step"]) == step and r["policy"] == agent.name]
+            final_eval = [
+                r for r in csv.DictReader(f) if int(r["step"]) == step and r["policy"] == agent.name
+            ]
     return {"speed": speed, "eval": final_eval, "step": step, "episodes": episode}
 
 
@@ -365,15 +461,21 @@ def _parse_overrides(items: list[str], cfg_cls: type) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m examples.train", description=__doc__.split("\n\n")[0])
     p.add_argument("--agent", choices=sorted(AGENTS), required=True)
-    p.add_argument("--steps", type=int, required=True, help="total env steps (a resumed run continues to this)")
+    p.add_argument(
+        "--steps", type=int, required=True, help="total env steps (a resumed run continues to this)"
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint")
     p.add_argument("--env-kwargs", type=json.loads, default={}, help="JSON kwargs for the simulator")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a hyperparameter")
+    p.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="override a hyperparameter"
+    )
     p.add_argument("--eval-every", type=int, default=10_000)
     p.add_argument("--eval-episodes", type=int, default=30)
-    p.add_argument("--eval-alphas", type=lambda s: tuple(float(x) for x in s.split(",")), default=(0.1, 0.5, 1.0))
+    p.add_argument(
+        "--eval-alphas", type=lambda s: tuple(float(x) for x in s.split(",")), default=(0.1, 0.5, 1.0)
+    )
     p.add_argument("--eval-j-emg", type=float, default=5.0, help="emergency jerk limit at evaluation")
     p.add_argument("--checkpoint-every", type=int, default=25_000)
     p.add_argument("--threads", type=int, default=1, help="torch threads (the machine has 2 cores)")
@@ -382,15 +484,29 @@ def main(argv: list[str] | None = None) -> int:
 
     torch.set_num_threads(args.threads)
     spec = RunSpec(
-        agent=args.agent, seed=args.seed, env_kwargs=args.env_kwargs,
-        overrides=_parse_overrides(args.set, AGENTS[args.agent][1]), eval_every=args.eval_every,
-        eval_episodes=args.eval_episodes, eval_alphas=args.eval_alphas, eval_j_emg=args.eval_j_emg,
+        agent=args.agent,
+        seed=args.seed,
+        env_kwargs=args.env_kwargs,
+        overrides=_parse_overrides(args.set, AGENTS[args.agent][1]),
+        eval_every=args.eval_every,
+        eval_episodes=args.eval_episodes,
+        eval_alphas=args.eval_alphas,
+        eval_j_emg=args.eval_j_emg,
     )
     if not args.resume and (args.out / "checkpoint").exists():
-        raise SystemExit(f"{args.out} already holds a run; pass --resume to continue it or choose another --out")
+        raise SystemExit(
+            f"{args.out} already holds a run; pass --resume to continue it or choose another --out"
+        )
     try:
-        summary = train(spec, args.steps, args.out, resume=args.resume, checkpoint_every=args.checkpoint_every,
-                        progress=not args.no_progress, command=[sys.executable, "-m", "examples.train", *(argv or sys.argv[1:])])
+        summary = train(
+            spec,
+            args.steps,
+            args.out,
+            resume=args.resume,
+            checkpoint_every=args.checkpoint_every,
+            progress=not args.no_progress,
+            command=[sys.executable, "-m", "examples.train", *(argv or sys.argv[1:])],
+        )
     except CheckpointError as exc:
         raise SystemExit(f"cannot resume: {exc}") from None
     print(json.dumps(summary, indent=2))

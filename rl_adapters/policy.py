@@ -53,7 +53,7 @@ class SafePolicy:
         self.policy = policy
         self.config = shield.Config() if config is None else config
         self.uses_mask = uses_mask
-        self.verifier: Verifier = shield if verifier is None else verifier  # type: ignore[assignment]
+        self.verifier: Verifier = shield if verifier is None else verifier
 
     def mask(self, scene: Any) -> np.ndarray:
         """The PSA mask over ``config.actions`` in ``scene``."""

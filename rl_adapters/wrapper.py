@@ -120,7 +120,7 @@ class ShieldWrapper(gym.Wrapper):
         self.mode: Mode = mode
         self.lam = float(lam)
         self.scene_key = scene_key
-        self.verifier: Verifier = shield if verifier is None else verifier  # type: ignore[assignment]
+        self.verifier: Verifier = shield if verifier is None else verifier
         self.to_env_action = to_env_action
         n = len(self.config.actions)
         space = env.action_space

@@ -48,10 +48,18 @@ def make(tmp_path: Path, *, resume: bool = False):
         replay.add(o, i % 3, float(i), o, i == 6, 0.5)
     replay.sample(4)  # advance its generator
     path = save_checkpoint(
-        tmp_path / "ck", agent="iqn", hyperparams=cfg, obs_signature=obs_signature(SPACE), seed=11, step=1234,
-        model_state=agent.online.state_dict(), env={"id": "x", "kwargs": {"p_coop": 0.4}},
+        tmp_path / "ck",
+        agent="iqn",
+        hyperparams=cfg,
+        obs_signature=obs_signature(SPACE),
+        seed=11,
+        step=1234,
+        model_state=agent.online.state_dict(),
+        env={"id": "x", "kwargs": {"p_coop": 0.4}},
         command=["python", "-m", "examples.train", "--seed", "11"],
-        resume_state={"agent": agent.state_dict(), "numpy_rng": rng.bit_generator.state, "step": 1234} if resume else None,
+        resume_state={"agent": agent.state_dict(), "numpy_rng": rng.bit_generator.state, "step": 1234}
+        if resume
+        else None,
         replay_state=replay.state_dict() if resume else None,
     )
     return path, agent, replay, cfg
@@ -59,13 +67,17 @@ def make(tmp_path: Path, *, resume: bool = False):
 
 def test_round_trip_and_metadata(tmp_path):
     path, agent, replay, cfg = make(tmp_path, resume=True)
-    ck = load_checkpoint(path, agent="iqn", config_cls=IQNConfig, obs_signature=obs_signature(SPACE), with_resume=True)
+    ck = load_checkpoint(
+        path, agent="iqn", config_cls=IQNConfig, obs_signature=obs_signature(SPACE), with_resume=True
+    )
     for k, v in agent.online.state_dict().items():
         torch.testing.assert_close(ck.model[k], v, rtol=0, atol=0)
     meta = ck.meta
     assert meta["seed"] == 11 and meta["step"] == 1234 and meta["agent"] == "iqn"
     assert meta["command"] == ["python", "-m", "examples.train", "--seed", "11"]
-    head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True).stdout.strip()
+    head = subprocess.run(
+        ["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True
+    ).stdout.strip()
     assert meta["git_revision"].split("+")[0] == head
     assert hyperparams_from_meta(meta, IQNConfig) == cfg
     assert meta["obs_signature"]["vehicles"] == {"shape": [5, 12, 3], "dtype": "float32"}
@@ -93,8 +105,10 @@ def test_load_without_resume_state_is_a_clear_error(tmp_path):
         load_checkpoint(path, with_resume=True)
 
 
-@pytest.mark.parametrize("damage", ["flip_model", "truncate_model", "delete_model", "bad_json", "no_meta",
-                                    "wrong_format", "flip_replay"])
+@pytest.mark.parametrize(
+    "damage",
+    ["flip_model", "truncate_model", "delete_model", "bad_json", "no_meta", "wrong_format", "flip_replay"],
+)
 def test_corrupt_checkpoint_raises_checkpoint_error(tmp_path, damage):
     path, *_ = make(tmp_path, resume=True)
     model, meta = path / "model.pt", path / "meta.json"
@@ -126,7 +140,9 @@ def test_corrupt_checkpoint_raises_checkpoint_error(tmp_path, damage):
 
 def test_mismatched_checkpoint_raises_checkpoint_error(tmp_path):
     path, *_ = make(tmp_path)
-    other = gym.spaces.Dict({**SPACE.spaces, "vehicles": gym.spaces.Box(-np.inf, np.inf, (5, 16, 3), np.float32)})
+    other = gym.spaces.Dict(
+        {**SPACE.spaces, "vehicles": gym.spaces.Box(-np.inf, np.inf, (5, 16, 3), np.float32)}
+    )
     with pytest.raises(CheckpointError, match="observation space mismatch.*vehicles"):
         load_checkpoint(path, obs_signature=obs_signature(other))
     with pytest.raises(CheckpointError, match="agent 'iqn', not 'dqn'"):
@@ -145,7 +161,14 @@ def test_save_is_atomic_over_a_previous_checkpoint(tmp_path):
     first = read_meta(path)["files"]["model.pt"]["sha256"]
     torch.manual_seed(5)
     agent = IQNAgent(5, 3, IQNConfig(hidden=32))
-    save_checkpoint(path, agent="iqn", hyperparams=IQNConfig(hidden=32), obs_signature=obs_signature(SPACE), seed=1,
-                    step=2, model_state=agent.online.state_dict())
+    save_checkpoint(
+        path,
+        agent="iqn",
+        hyperparams=IQNConfig(hidden=32),
+        obs_signature=obs_signature(SPACE),
+        seed=1,
+        step=2,
+        model_state=agent.online.state_dict(),
+    )
     assert read_meta(path)["files"]["model.pt"]["sha256"] != first
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ck"]  # no .tmp / .old left behind

@@ -116,6 +116,45 @@ def test_risk_sensitive_action_selection():
     assert {safe_only.act(obs, epsilon=1.0, alpha=1.0, rng=rng, mask=mask) for _ in range(20)} == {1}
 
 
+class KnownTarget(nn.Module):
+    """Target network, in every state: action 0: Z = 0 surely; action 1: Z = -1 w.p. 0.1, else +1
+    (mean 0.8: far ahead with any K = 32 sampled taus; CVaR_0.1 = -1)."""
+
+    def __init__(self):
+        super().__init__()
+        self.encoder = lambda obs: torch.zeros(obs["ego"].shape[0], 1)
+
+    def quantiles(self, psi, taus):
+        z1 = torch.where(taus < 0.1, -1.0, 1.0)
+        return torch.stack([torch.zeros_like(taus), z1, torch.full_like(taus, -5.0)], dim=-1)
+
+
+@pytest.mark.parametrize("rule", ["neutral", "episode"])
+def test_target_action_rule(rule):
+    """neutral: a* = argmax of the mean (action 1) for every stored alpha; episode: a* by the
+    transition's own CVaR_alpha (alpha = 0.1 -> the sure action 0, alpha = 1 -> action 1)."""
+    torch.manual_seed(0)
+    agent = IQNAgent(5, 3, IQNConfig(target_alpha=rule, gamma=0.5))
+    agent.target = KnownTarget()
+    obs = {k: torch.zeros((4, *s.shape)) for k, s in OBS_SPACE.spaces.items()}
+    batch = {
+        "obs": obs,
+        "next_obs": obs,
+        "actions": torch.zeros(4, dtype=torch.long),
+        "rewards": torch.tensor([1.0, 1.0, 1.0, 1.0]),
+        "dones": torch.tensor([0.0, 0.0, 0.0, 1.0]),
+        "alphas": torch.tensor([0.1, 1.0, 0.1, 0.1]),
+    }
+    target = agent.td_target(batch)  # (4, N')
+    assert target.shape == (4, 64)
+    risky = {0.5, 1.5}  # 1 + 0.5 * {-1, +1}: Z(s', 1)
+    sure = {1.0}  # 1 + 0.5 * 0: Z(s', 0)
+    expect = [risky, risky, risky] if rule == "neutral" else [sure, risky, sure]
+    for row, values in zip(target[:3], expect, strict=True):
+        assert {round(float(x), 4) for x in row} <= values
+    assert torch.equal(target[3], torch.ones(64))  # done: no bootstrap
+
+
 def test_iqn_update_learns_a_one_step_return_distribution():
     """Terminal transitions with a two-point reward (-10 w.p. 1/4, else +10): Z(s, a) -> its
     distribution. (With kappa = 1 the learned values are Huber quantiles: the tail converges to
@@ -125,11 +164,19 @@ def test_iqn_update_learns_a_one_step_return_distribution():
     cfg = IQNConfig(hidden=16, rho_hidden=32, features=16, lr=1e-2, adam_eps=1e-8)
     agent = IQNAgent(5, 3, cfg)
     obs = {k: torch.zeros((32, *s.shape)) for k, s in OBS_SPACE.spaces.items()}
-    for _ in range(400):
+    for i in range(400):
         reward = torch.from_numpy(np.where(rng.random(32) < 0.25, -10.0, 10.0).astype(np.float32))
-        batch = {"obs": obs, "next_obs": obs, "actions": torch.ones(32, dtype=torch.long), "rewards": reward,
-                 "dones": torch.ones(32), "alphas": torch.ones(32)}
+        batch = {
+            "obs": obs,
+            "next_obs": obs,
+            "actions": torch.ones(32, dtype=torch.long),
+            "rewards": reward,
+            "dones": torch.ones(32),
+            "alphas": torch.ones(32),
+        }
         agent.update(batch)
+        if i % 50 == 49:
+            agent.sync_target()  # a bootstrap through "done" would now show (next_obs = obs)
     o = zero_obs()
     assert agent.risk_values(o, 1.0)[1] == pytest.approx(5.0, abs=0.6)  # mean
     assert agent.risk_values(o, 0.2)[1] == pytest.approx(-9.7, abs=0.6)  # lower tail
@@ -140,12 +187,17 @@ def test_deep_sets_encoder_is_permutation_invariant_and_ignores_masked():
     rng = np.random.default_rng(0)
     for history in ("element", "frame"):
         enc = DeepSetsEncoder(5, history=history)
-        obs = {k: torch.from_numpy(rng.normal(10, 10, (2, *s.shape)).astype(np.float32)) for k, s in OBS_SPACE.spaces.items()}
+        obs = {
+            k: torch.from_numpy(rng.normal(10, 10, (2, *s.shape)).astype(np.float32))
+            for k, s in OBS_SPACE.spaces.items()
+        }
         obs["vehicles_mask"] = torch.from_numpy((rng.random((2, 5, 12)) < 0.5).astype(np.float32))
         obs["ghosts_mask"] = torch.ones(2, 5, 2)
         base = enc(obs)
         perm = torch.randperm(12)
-        permuted = dict(obs, vehicles=obs["vehicles"][:, :, perm], vehicles_mask=obs["vehicles_mask"][:, :, perm])
+        permuted = dict(
+            obs, vehicles=obs["vehicles"][:, :, perm], vehicles_mask=obs["vehicles_mask"][:, :, perm]
+        )
         torch.testing.assert_close(enc(permuted), base)
         garbage = dict(obs, vehicles=torch.where(obs["vehicles_mask"][..., None] > 0, obs["vehicles"], 1e6))
         torch.testing.assert_close(enc(garbage), base)  # masked entries never matter
@@ -159,9 +211,17 @@ def test_dqn_update_fits_terminal_rewards():
     torch.manual_seed(0)
     agent = DQNAgent(5, 3, DQNConfig(hidden=16, rho_hidden=32, features=16, lr=3e-3))
     obs = {k: torch.zeros((32, *s.shape)) for k, s in OBS_SPACE.spaces.items()}
-    for _ in range(300):
-        batch = {"obs": obs, "next_obs": obs, "actions": torch.arange(32) % 3, "rewards": (torch.arange(32) % 3).float() - 1,
-                 "dones": torch.ones(32), "alphas": torch.ones(32)}
+    for i in range(300):
+        batch = {
+            "obs": obs,
+            "next_obs": obs,
+            "actions": torch.arange(32) % 3,
+            "rewards": (torch.arange(32) % 3).float() - 1,
+            "dones": torch.ones(32),
+            "alphas": torch.ones(32),
+        }
         agent.update(batch)
+        if i % 50 == 49:
+            agent.sync_target()
     np.testing.assert_allclose(agent.risk_values(zero_obs()), [-1.0, 0.0, 1.0], atol=0.05)
     assert agent.greedy(zero_obs()) == 2

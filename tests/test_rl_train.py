@@ -24,8 +24,14 @@ REPO = Path(__file__).resolve().parents[1]
 # dithering does not (the random safe policy: 3 to 7 of 30), so success needs a learned,
 # speed-seeking policy. A discount of 0.95 and a fast target sync make the tiny run learn it.
 EASY = {
-    "scenario": "crossing", "p_new": 0.0, "p_coop": 0.0, "sigma_d": 0.0,
-    "occluder_p_near": 0.0, "occluder_p_far": 0.0, "time_limit": 7.0, "start_speed": [0.0, 4.0],
+    "scenario": "crossing",
+    "p_new": 0.0,
+    "p_coop": 0.0,
+    "sigma_d": 0.0,
+    "occluder_p_near": 0.0,
+    "occluder_p_far": 0.0,
+    "time_limit": 7.0,
+    "start_speed": [0.0, 4.0],
 }
 TINY = {"learning_starts": 300, "eps_decay_steps": 1200, "target_every": 100, "lr": 1e-3, "gamma": 0.95}
 
@@ -40,8 +46,15 @@ def eval_rows(out: Path) -> list[dict[str, str]]:
 # DQN uses seed 1 (0 of 30 untrained).
 @pytest.mark.parametrize(("agent", "seed", "steps"), [("iqn", 0, 2500), ("dqn", 1, 2500)])
 def test_tiny_training_run_beats_random_safe_policy(tmp_path, agent, seed, steps):
-    spec = RunSpec(agent=agent, seed=seed, env_kwargs=EASY, overrides=TINY, eval_every=10**9, eval_episodes=30,
-                   eval_alphas=(1.0,))
+    spec = RunSpec(
+        agent=agent,
+        seed=seed,
+        env_kwargs=EASY,
+        overrides=TINY,
+        eval_every=10**9,
+        eval_episodes=30,
+        eval_alphas=(1.0,),
+    )
     # before training: the initial network is no better than the reference (learning is measured)
     env = make_env(spec.env_id, EASY, mode="eval", lam=1.0, j_emg=spec.eval_j_emg)
     torch.manual_seed(spec.seed)
@@ -63,13 +76,22 @@ SHORT = {"learning_starts": 100, "eps_decay_steps": 300, "target_every": 50, "bu
 
 
 def test_same_seed_same_numbers_and_exact_resume(tmp_path):
-    spec = RunSpec(agent="iqn", seed=7, env_kwargs=EASY, overrides=SHORT, eval_every=200, eval_episodes=1,
-                   eval_alphas=(0.5,))
+    spec = RunSpec(
+        agent="iqn",
+        seed=7,
+        env_kwargs=EASY,
+        overrides=SHORT,
+        eval_every=200,
+        eval_episodes=1,
+        eval_alphas=(0.5,),
+    )
     a, b, c = tmp_path / "a", tmp_path / "b", tmp_path / "c"
     train(spec, 400, a, progress=False, baselines=False)
     train(spec, 400, c, progress=False, baselines=False)
     train(spec, 237, b, progress=False, baselines=False, checkpoint_every=10**9)  # stops mid-episode
-    assert load_checkpoint(b / "checkpoint", with_resume=True).resume["episode_actions"], "test needs a mid-episode stop"
+    assert load_checkpoint(b / "checkpoint", with_resume=True).resume["episode_actions"], (
+        "test needs a mid-episode stop"
+    )
     train(spec, 400, b, progress=False, baselines=False, resume=True)
     ma, mb, mc = (load_checkpoint(d / "final").model for d in (a, b, c))
     for k in ma:
@@ -83,7 +105,9 @@ def test_same_seed_same_numbers_and_exact_resume(tmp_path):
     # another seed gives other numbers (the comparison above can fail)
     d = tmp_path / "d"
     train(RunSpec(**{**spec.__dict__, "seed": 8}), 200, d, progress=False, baselines=False)
-    assert (d / "episodes.csv").read_text() != (a / "episodes.csv").read_text()[: len((d / "episodes.csv").read_text())]
+    assert (d / "episodes.csv").read_text() != (a / "episodes.csv").read_text()[
+        : len((d / "episodes.csv").read_text())
+    ]
 
 
 def test_resume_refuses_a_different_run_configuration(tmp_path):
@@ -101,18 +125,49 @@ def test_resume_refuses_a_different_run_configuration(tmp_path):
 
 def test_command_line(tmp_path, capsys):
     out = tmp_path / "run"
-    args = ["--agent", "iqn", "--steps", "120", "--seed", "3", "--out", str(out), "--no-progress",
-            "--env-kwargs", json.dumps(EASY), "--eval-every", "60", "--eval-episodes", "1", "--eval-alphas", "0.5,1",
-            "--set", "learning_starts=50", "--set", "buffer_size=500", "--checkpoint-every", "60"]
+    args = [
+        "--agent",
+        "iqn",
+        "--steps",
+        "120",
+        "--seed",
+        "3",
+        "--out",
+        str(out),
+        "--no-progress",
+        "--env-kwargs",
+        json.dumps(EASY),
+        "--eval-every",
+        "60",
+        "--eval-episodes",
+        "1",
+        "--eval-alphas",
+        "0.5,1",
+        "--set",
+        "learning_starts=50",
+        "--set",
+        "buffer_size=500",
+        "--checkpoint-every",
+        "60",
+    ]
     assert main(args) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["step"] == 120 and summary["speed"]["steps"] == 120
-    for name in ("episodes.csv", "updates.csv", "eval.csv", "speed.json", "checkpoint/meta.json", "final/model.pt"):
+    for name in (
+        "episodes.csv",
+        "updates.csv",
+        "eval.csv",
+        "speed.json",
+        "checkpoint/meta.json",
+        "final/model.pt",
+    ):
         assert (out / name).exists(), name
     meta = json.loads((out / "checkpoint" / "meta.json").read_text())
-    assert meta["command"][-len(args):] == args and meta["seed"] == 3 and meta["step"] == 120
+    assert meta["command"][-len(args) :] == args and meta["seed"] == 3 and meta["step"] == 120
     assert meta["hyperparameters"]["learning_starts"] == 50 and meta["hyperparameters"]["n_tau"] == 64
-    head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True).stdout.strip()
+    head = subprocess.run(
+        ["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True
+    ).stdout.strip()
     assert meta["git_revision"].startswith(head)
     assert {r["alpha"] for r in eval_rows(out) if r["policy"] == "iqn"} == {"0.5", "1"}
     with pytest.raises(SystemExit, match="already holds a run"):
@@ -126,7 +181,12 @@ def test_command_line(tmp_path, capsys):
 
 
 def test_module_entry_point_help():
-    res = subprocess.run([sys.executable, "-m", "examples.train", "--help"], cwd=REPO, capture_output=True, text=True,
-                         timeout=120)
+    res = subprocess.run(
+        [sys.executable, "-m", "examples.train", "--help"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert res.returncode == 0 and "--resume" in res.stdout and "--agent" in res.stdout
     assert np.isfinite(1.0)

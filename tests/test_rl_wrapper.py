@@ -18,7 +18,9 @@ torch.set_num_threads(1)
 ACTIONS = (-1.5, 0.0, 1.5)
 
 
-def scene_at(v: float = 8.0, a: float = 0.0, d_vehicle: float = 60.0, v_vehicle: float = 10.0) -> shield.Scene:
+def scene_at(
+    v: float = 8.0, a: float = 0.0, d_vehicle: float = 60.0, v_vehicle: float = 10.0
+) -> shield.Scene:
     """Ego 20 m before a crossing zone, one observed vehicle on the crossing lane."""
     return shield.Scene(
         ego=shield.Ego(v, a),
@@ -148,8 +150,13 @@ def test_wrapper_rejects_mismatched_action_space_and_bad_action():
 def test_real_shield_mask_and_emergency_limit():
     """With the real verifier: the mask is shield.safe_actions, the emergency jerk obeys j_emg."""
     # ego fast and close, vehicle about to arrive: some actions unsafe.
-    scenes = [scene_at(v, a, d, vv) for v in (4.0, 8.0, 12.0) for a in (-1.0, 0.0, 1.5) for d in (8.0, 25.0, 60.0)
-              for vv in (5.0, 11.0)]
+    scenes = [
+        scene_at(v, a, d, vv)
+        for v in (4.0, 8.0, 12.0)
+        for a in (-1.0, 0.0, 1.5)
+        for d in (8.0, 25.0, 60.0)
+        for vv in (5.0, 11.0)
+    ]
     saw_partial = False
     for j_emg in (1.0, 5.0):
         cfg = shield.Config(j_emg=j_emg)

@@ -59,7 +59,11 @@ def git_revision(cwd: str | Path | None = None) -> str:
             ["git", "rev-parse", "HEAD"], cwd=cwd, capture_output=True, text=True, check=True, timeout=10
         ).stdout.strip()
         dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"], cwd=cwd, capture_output=True, text=True, timeout=10
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=cwd,
+            capture_output=True,
+            text=True,
+            timeout=10,
         ).stdout.strip()
         return rev + ("+dirty" if dirty else "")
     except (OSError, subprocess.SubprocessError):
@@ -110,7 +114,10 @@ def save_checkpoint(
         scalars = {k: v for k, v in replay_state.items() if k != "arrays"}
         arrays["scalars_json"] = np.frombuffer(json.dumps(scalars).encode(), dtype=np.uint8)
         np.savez_compressed(tmp / REPLAY, **arrays)
-    payload = {name: {"sha256": _sha256(tmp / name), "bytes": (tmp / name).stat().st_size} for name in sorted(os.listdir(tmp))}
+    payload = {
+        name: {"sha256": _sha256(tmp / name), "bytes": (tmp / name).stat().st_size}
+        for name in sorted(os.listdir(tmp))
+    }
     meta = {
         "format": FORMAT,
         "agent": agent,
@@ -161,7 +168,9 @@ def _verified(directory: Path, meta: dict[str, Any], name: str) -> Path | None:
     if not path.is_file():
         raise CheckpointError(f"{path}: missing (listed in {META})")
     if path.stat().st_size != entry.get("bytes") or _sha256(path) != entry.get("sha256"):
-        raise CheckpointError(f"{path}: corrupt (size or sha256 differs from {META}); the file was truncated or altered")
+        raise CheckpointError(
+            f"{path}: corrupt (size or sha256 differs from {META}); the file was truncated or altered"
+        )
     return path
 
 
@@ -172,7 +181,9 @@ def _load_torch(path: Path) -> Any:
         raise CheckpointError(f"{path}: cannot be read ({type(exc).__name__}: {exc})") from None
 
 
-def check_compatible(meta: dict[str, Any], *, agent: str | None, config_cls: type | None, obs_signature: dict[str, Any] | None) -> None:
+def check_compatible(
+    meta: dict[str, Any], *, agent: str | None, config_cls: type | None, obs_signature: dict[str, Any] | None
+) -> None:
     """Raise :class:`CheckpointError` when the checkpoint was made for another setup."""
     if agent is not None and meta["agent"] != agent:
         raise CheckpointError(f"checkpoint is for agent {meta['agent']!r}, not {agent!r}")

@@ -62,7 +62,9 @@ class QNetwork(nn.Module):
             n_stack, hidden=cfg.hidden, rho_hidden=cfg.rho_hidden, features=cfg.features, history=cfg.history
         )
         d = self.encoder.out_dim
-        self.head = nn.Sequential(nn.Linear(d, cfg.rho_hidden), nn.ReLU(), nn.Linear(cfg.rho_hidden, n_actions))
+        self.head = nn.Sequential(
+            nn.Linear(d, cfg.rho_hidden), nn.ReLU(), nn.Linear(cfg.rho_hidden, n_actions)
+        )
 
     def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
         return self.head(self.encoder(obs))
@@ -88,7 +90,13 @@ class DQNAgent:
         return int(np.argmax(self.risk_values(obs)))
 
     def act(
-        self, obs: dict[str, Any], *, epsilon: float, alpha: float, rng: np.random.Generator, mask: np.ndarray | None = None
+        self,
+        obs: dict[str, Any],
+        *,
+        epsilon: float,
+        alpha: float,
+        rng: np.random.Generator,
+        mask: np.ndarray | None = None,
     ) -> int:
         if rng.random() < epsilon:
             if self.cfg.explore_safe_only and mask is not None and mask.any():

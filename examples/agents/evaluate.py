@@ -38,7 +38,9 @@ class EvalResult:
         return asdict(self)
 
 
-def evaluate(policy: Callable[[Any, np.ndarray], int], env: Any, seeds: Sequence[int], dt: float | None = None) -> EvalResult:
+def evaluate(
+    policy: Callable[[Any, np.ndarray], int], env: Any, seeds: Sequence[int], dt: float | None = None
+) -> EvalResult:
     """Run one episode per seed with ``policy(obs, mask) -> index`` on a shielded eval env."""
     if getattr(env, "mode", None) != "eval":
         raise ValueError("evaluate() needs a ShieldWrapper in 'eval' mode")

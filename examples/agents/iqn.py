@@ -82,7 +82,9 @@ class IQNConfig:
     explore_safe_only: bool = False  # random actions from A (paper) or from A_PSA only
 
 
-def quantile_huber_loss(pred: torch.Tensor, target: torch.Tensor, taus: torch.Tensor, kappa: float) -> torch.Tensor:
+def quantile_huber_loss(
+    pred: torch.Tensor, target: torch.Tensor, taus: torch.Tensor, kappa: float
+) -> torch.Tensor:
     """IQN loss: pred (B, N) quantile values at taus (B, N); target (B, N') samples.
 
     ``rho_tau(u) = |tau - 1{u < 0}| * Huber_kappa(u) / kappa`` with ``u = target - pred``;
@@ -117,7 +119,9 @@ class IQNNetwork(nn.Module):
         d = self.encoder.out_dim
         self.register_buffer("i_pi", torch.arange(1, cfg.n_cos + 1, dtype=torch.float32) * math.pi)
         self.tau_embedding = nn.Linear(cfg.n_cos, d)
-        self.head = nn.Sequential(nn.Linear(d, cfg.rho_hidden), nn.ReLU(), nn.Linear(cfg.rho_hidden, n_actions))
+        self.head = nn.Sequential(
+            nn.Linear(d, cfg.rho_hidden), nn.ReLU(), nn.Linear(cfg.rho_hidden, n_actions)
+        )
 
     def quantiles(self, psi: torch.Tensor, taus: torch.Tensor) -> torch.Tensor:
         """psi (B, d), taus (B, T) -> quantile values (B, T, n_actions)."""
@@ -153,7 +157,13 @@ class IQNAgent:
         return int(np.argmax(self.risk_values(obs, alpha, sample=False)))
 
     def act(
-        self, obs: dict[str, Any], *, epsilon: float, alpha: float, rng: np.random.Generator, mask: np.ndarray | None = None
+        self,
+        obs: dict[str, Any],
+        *,
+        epsilon: float,
+        alpha: float,
+        rng: np.random.Generator,
+        mask: np.ndarray | None = None,
     ) -> int:
         """Training policy: epsilon-greedy around argmax_a CVaR_alpha with U(0, alpha) taus."""
         if rng.random() < epsilon:
@@ -163,16 +173,21 @@ class IQNAgent:
         return int(np.argmax(self.risk_values(obs, alpha, sample=True)))
 
     # ---- learning ------------------------------------------------------------------------
+    @torch.no_grad()
+    def td_target(self, batch: dict[str, Any]) -> torch.Tensor:
+        """(B, N') samples of ``r + gamma (1 - done) Z_target(s', a*)``, a* as in the docstring."""
+        cfg, b = self.cfg, batch["actions"].shape[0]
+        psi_next = self.target.encoder(batch["next_obs"])
+        alpha = torch.ones(b) if cfg.target_alpha == "neutral" else batch["alphas"]
+        z_policy = self.target.quantiles(psi_next, cvar_taus(alpha, cfg.n_tau_policy, b))  # (B, K, A)
+        a_star = z_policy.mean(dim=1).argmax(dim=1)
+        z_next = self.target.quantiles(psi_next, torch.rand(b, cfg.n_tau_target))  # (B, N', A)
+        z_next = z_next.gather(2, a_star[:, None, None].expand(b, cfg.n_tau_target, 1)).squeeze(2)
+        return batch["rewards"][:, None] + cfg.gamma * (1.0 - batch["dones"][:, None]) * z_next
+
     def update(self, batch: dict[str, Any]) -> dict[str, float]:
         cfg, b = self.cfg, batch["actions"].shape[0]
-        with torch.no_grad():
-            psi_next = self.target.encoder(batch["next_obs"])
-            alpha = torch.ones(b) if cfg.target_alpha == "neutral" else batch["alphas"]
-            z_policy = self.target.quantiles(psi_next, cvar_taus(alpha, cfg.n_tau_policy, b))  # (B, K, A)
-            a_star = z_policy.mean(dim=1).argmax(dim=1)  # target action (module docstring)
-            z_next = self.target.quantiles(psi_next, torch.rand(b, cfg.n_tau_target))  # (B, N', A)
-            z_next = z_next.gather(2, a_star[:, None, None].expand(b, cfg.n_tau_target, 1)).squeeze(2)
-            target = batch["rewards"][:, None] + cfg.gamma * (1.0 - batch["dones"][:, None]) * z_next
+        target = self.td_target(batch)
         taus = torch.rand(b, cfg.n_tau)
         z = self.online(batch["obs"], taus)  # (B, N, A)
         z = z.gather(2, batch["actions"][:, None, None].expand(b, cfg.n_tau, 1)).squeeze(2)

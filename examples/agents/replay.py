@@ -68,8 +68,16 @@ class ReplayBuffer:
         for k in self.obs:
             arrays[f"obs.{k}"] = self.obs[k][:n]
             arrays[f"next_obs.{k}"] = self.next_obs[k][:n]
-        arrays.update(actions=self.actions[:n], rewards=self.rewards[:n], dones=self.dones[:n], alphas=self.alphas[:n])
-        return {"arrays": arrays, "pos": self.pos, "size": n, "capacity": self.capacity, "rng": self.rng.bit_generator.state}
+        arrays.update(
+            actions=self.actions[:n], rewards=self.rewards[:n], dones=self.dones[:n], alphas=self.alphas[:n]
+        )
+        return {
+            "arrays": arrays,
+            "pos": self.pos,
+            "size": n,
+            "capacity": self.capacity,
+            "rng": self.rng.bit_generator.state,
+        }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         if int(state["capacity"]) != self.capacity:
