@@ -732,3 +732,17 @@ def test_simulator_scenes() -> None:
                 break
     assert len(scenes) > 200
     assert_same(BatchScenes.from_scenes(scenes), DEFAULT)
+
+
+@pytest.mark.parametrize("budget", [2, 8, 40])
+def test_front_budget_bound(monkeypatch: pytest.MonkeyPatch, budget: int) -> None:
+    """The vectorised front check calls a maneuver front-safe only when the scalar branch and
+    bound cannot run out of nodes; with a tiny scalar budget that bound binds often (without
+    it these batches disagree with the scalar API)."""
+    import shield.batch as batch_mod
+    import shield.verifier as verifier_mod
+
+    monkeypatch.setattr(verifier_mod, "_MAX_FRONT_NODES", budget)
+    monkeypatch.setattr(batch_mod, "_FRONT_BUDGET", budget - 1)
+    stats = assert_same(random_batch(np.random.default_rng(budget), 3000), DEFAULT)
+    assert stats["fallback_rows"] > 0 or budget > 8
