@@ -127,7 +127,8 @@ class MpTrajectory:
         if not self.stops:
             return mpmath.inf, mpmath.inf
         t = self.stops[0][0]
-        return t, self.piece_at(t).at(t)[0]
+        with mpmath.workdps(50):
+            return t, self.piece_at(t).at(t)[0]
 
     def resets(self) -> int:
         """How often the standstill rule reset a negative acceleration to 0."""
@@ -154,7 +155,10 @@ class MpTrajectory:
 
     def time_to_reach(self, target: Any) -> Any:
         """First time the position reaches ``target`` (bisection; positions never decrease)."""
-        target = mpmath.mpf(target)
+        with mpmath.workdps(50):
+            return self._time_to_reach(mpmath.mpf(target))
+
+    def _time_to_reach(self, target: Any) -> Any:
         for p in self.pieces:
             end = p.at(p.t1)[0] if p.t1 != mpmath.inf else (mpmath.inf if _moving(p) else p.s0)
             if end < target:
@@ -173,7 +177,7 @@ class MpTrajectory:
                     hi = mid
                 else:
                     lo = mid
-                if hi - lo < mpmath.mpf(10) ** (-min(30, mpmath.mp.dps - 5)):
+                if hi - lo < mpmath.mpf(10) ** -30:
                     break
             return hi
         return mpmath.inf

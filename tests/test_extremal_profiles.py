@@ -98,13 +98,13 @@ def test_no_non_standing_history_covers_a_distance_sooner_than_the_leave(state, 
     tr = O.mp_run(v0, a0, pieces, LIM)
     assume(not tr.stops)  # histories that never stand still on the way
     assume(tr.s > 0.01)
-    leave = _maneuver(v0, a0, ((J, math.inf),), CFG, 0.0, 0.0)
+    leave = O.mp_run(v0, a0, [(J, math.inf)], LIM)
     with mpmath.workdps(50):
         for f in fracs:
             D = float(tr.s) * f
             t_hist = tr.time_to_reach(D)
-            t_leave = _time_to_reach(leave, D)
-            assert t_hist >= mpmath.mpf(t_leave) - 1e-9 * (1 + t_leave), (D, t_hist, t_leave)
+            t_leave = leave.time_to_reach(D)
+            assert t_hist >= t_leave - mpmath.mpf(10) ** -20, (D, t_hist, t_leave)
 
 
 def test_non_standing_class_is_not_empty_for_hard_braking_at_speed():
@@ -139,9 +139,13 @@ def test_braking_to_a_stop_then_leaving_is_0p7_s_sooner_from_6p4_m8():
     # shield's leave is the +j_emg ramp, i.e. the slower one: its check is conservative here
     t_shield = _time_to_reach(_maneuver(v0, a0, ((J, math.inf),), CFG, 0.0, 0.0), D)
     assert abs(t_shield - float(t_leave)) < 1e-9
-    # holding a_min to the stop is the best way to brake first (other brake jerks are slower)
-    for bj in (-2.0, 0.0, 2.0):
-        assert _brake_then_leave_time(v0, a0, D, bj) > t_stop_leave
+    # holding a_min to the stop is the best way to brake first: any jerk <= 0 holds a_min
+    # here, a positive one releases the brake and is slower
+    with mpmath.workdps(50):
+        for bj in (-2.0, 0.0):
+            assert abs(_brake_then_leave_time(v0, a0, D, bj) - t_stop_leave) < 1e-12
+        for bj in (1.0, 2.0):
+            assert _brake_then_leave_time(v0, a0, D, bj) > t_stop_leave + 0.01
 
 
 def test_how_much_sooner_stopping_first_is_from_hard_braking_states():

@@ -39,9 +39,6 @@ REL = 1e-9
 ABS = 1e-12
 CFG = Config()
 
-mp = mpmath.mp
-mp.dps = 50
-
 
 def _nz(x: float) -> float:
     return 0.0 if abs(x) < 1e-300 else x  # denormals: see test_dynamics.test_denormal_*
@@ -65,14 +62,15 @@ def ego_in_limits(draw, cfg):
         st.one_of(
             st.just(0.0),
             st.just(cfg.v_max),
-            st.floats(0.0, cfg.v_max).map(_nz),
+            st.floats(0.0, cfg.v_max),
             st.floats(max(0.0, cfg.v_max - 1.0), cfg.v_max),
-            st.floats(0.0, 1.0).map(_nz),
+            st.floats(0.0, 1.0),
+            st.floats(0.0, 1e-300),
         )
     )
     a = draw(
         st.one_of(
-            st.just(cfg.a_min), st.just(cfg.a_max), st.just(0.0), st.floats(cfg.a_min, cfg.a_max).map(_nz)
+            st.just(cfg.a_min), st.just(cfg.a_max), st.just(0.0), st.floats(cfg.a_min, cfg.a_max)
         )
     )
     return v, a
@@ -182,7 +180,7 @@ def test_stopping_distance_is_what_step_ego_does():
 )
 def test_earliest_arrival_lower_bound_and_tight(d, v, extra, acc):
     cap = v + extra
-    assume(cap > 0)
+    assume(cap > 1e-6)  # beyond that the exact arrival is not a float (1.8e308 is still sound)
     got = earliest_arrival(d, v, cap, acc)
     exact = O.mp_arrival(d, v, cap, acc)
     _assert_lower_tight(got, exact, f"earliest_arrival({d}, {v}, {cap}, {acc})")
