@@ -1,43 +1,62 @@
 """Vectorised batch API: PSA masks of N scenes of one shape at once (for RL training).
 
 ``safe_action_masks(batch, config)[i, j]`` is **exactly** ``safe_action_mask(batch.scene(i),
-config)[j]`` of :mod:`shield.verifier`, for every row: the batch API is an accelerator of the
-scalar verifier, never a second opinion.
+config)[j]`` of :mod:`shield.verifier`, on every row: the batch API accelerates the scalar
+verifier, it is never a second opinion. Only numpy is used.
 
 How exactness is kept (DESIGN.md, "Soundness", item 4):
 
 * The ego dynamics are :func:`shield.dynamics.run` vectorised operation by operation (same
-  IEEE operations in the same order), so predicted states and maneuver segments are those of
-  the scalar code bit for bit (up to the sign of a zero speed, which no verdict reads).
-* Every other quantity (arrival bounds, stopping distances, clearing times, the smallest front
-  gap) is computed vectorised in plain floating point. The scalar code computes the same
-  real-valued formula with outward rounding, so both agree to ~1e-13 relative. A row's verdict
-  is decided in the vectorised path only where every margin it depends on clears its
-  threshold by a band (``_REL = 1e-9`` relative to the magnitudes involved, plus the
-  conditioning of roots); a (row, action) whose margin falls inside a band, or whose front
-  check could exhaust the scalar branch-and-bound budget, is re-decided by the scalar
-  ``safe_action_mask`` of ``batch.scene(i)``. The verdicts are therefore identical by
-  construction; the scalar path is taken rarely (``stats["fallback_rows"]``).
-* The front check: the scalar lower-bounds the gap ``g = x_front - x_ego`` by branch and bound
-  and calls the maneuver front-safe when a quick bound (the front vehicle never goes back, the
-  ego never passes its final position) or the branch and bound certifies ``g > sg_d``. Here the
-  quick bound is computed in closed form, and the exact minimum of ``g`` on each polynomial
-  piece (ends and roots of ``g'``) replaces the branch and bound; from the piece minima the
-  number of nodes the scalar branch and bound can need is bounded (``g'' <= -a_min``), and
-  rows that might exhaust its budget go to the scalar path.
+  IEEE operations in the same order, including the reading of subnormal values as 0), so the
+  predicted states and the maneuver segments are the scalar code's, bit for bit; one-phase
+  steps (no event in the step, standing, pinned at ``v_max``, held at an acceleration bound)
+  take a direct path with the same operations.
+* Everything else (arrival bounds, stopping distances, clearing times, the smallest front
+  gap) is computed in plain floating point from the formulas the scalar code evaluates with
+  outward rounding; both agree to ~1e-13 relative. A verdict is taken from the vectorised path
+  only where every margin it depends on clears its threshold by a band (``_REL = 1e-9``
+  relative to the magnitudes involved, plus the conditioning of the roots); a (row, action)
+  whose margin falls inside a band, whose arrival bound hinges on a "surely left the zone"
+  decision too close to call, whose leave step count ``ceil((t_last - dt) / dt)`` is too close
+  to an integer, or whose front check could exhaust the scalar branch-and-bound budget is
+  re-decided by the scalar ``safe_action_mask`` of ``batch.scene(i)`` (for the undecided
+  actions only). The verdicts are therefore the scalar ones by construction; on random
+  batches the scalar path is taken for well under 1% of the rows (``stats``).
+* The front check. The scalar calls a maneuver front-safe when a lower bound of the gap
+  ``g = x_front - x_ego`` exceeds ``sg_d``: a quick bound (the front vehicle never goes back,
+  the ego never passes its final position) or a branch and bound over the maneuver's pieces.
+  Here: the quick bound in closed form; "not front-safe" is certified by the gap node at the
+  end of the maneuver (at most the front vehicle's stopping point minus the ego's final
+  position); otherwise the exact minimum of ``g`` on each polynomial piece (ends and roots of
+  ``g'``) decides, and from the piece minima the number of nodes the scalar branch and bound
+  can need is bounded (``g'' <= -a_min``): rows that might exhaust its budget take the scalar
+  path.
 
 Layout of :class:`BatchScenes` (``N`` rows, ``Z`` zone slots, ``T`` track slots per zone):
 zone slot ``z`` of a row is present iff ``zone_mask[i, z]``; the lane that feeds it is lane
 slot ``z`` (``lane_v_max``, ``lane_visible_until``). The ghost of a lane is present iff its
-``lane_visible_until`` is finite (``+inf``: the lane is fully visible; NaN is an error, so a
-forgotten value cannot silently remove the ghost). Track slot ``(z, m)`` is present iff
-``track_mask[i, z, m]`` (and its zone is present). ``NaN`` in ``zone_length_on_lane`` and
-``track_length`` means ``None``; ``track_bounds[..., :]`` (optional) holds an exact box
-``(d_lo, d_hi, v_lo, v_hi)`` or all NaN (no box, the k-sigma box of ``d, v, sigma`` applies).
-Values in absent slots are never read (they may be anything, NaN included).
-``batch.scene(i)`` builds the row's :class:`~shield.types.Scene` with the present zones in
-slot order, lane id = zone slot index ``z`` and lanes in zone order; errors name fields of that
-scene (``"lanes[1].tracks[0].v"``) and the row (``ShieldInputError.row``).
+``lane_visible_until`` is finite (``+inf``: the lane is fully visible, no ghost; a value
+``<= 0`` puts the ghost at the zone; NaN is an error, so a forgotten value cannot silently
+remove the ghost). Track slot ``(z, m)`` is present iff ``track_mask[i, z, m]`` and its zone
+is present. NaN in ``zone_length_on_lane`` and ``track_length`` means ``None``;
+``track_bounds[i, z, m]`` (optional) holds an exact box ``(d_lo, d_hi, v_lo, v_hi)`` or all
+NaN (no box: the k-sigma box of ``d, v, sigma`` applies). The front vehicle is present iff
+``front_mask[i]``. Values in absent slots are never read (they may be anything, NaN included).
+
+``batch.scene(i)`` builds the row's :class:`~shield.types.Scene`: the present zones in slot
+order, lane id = zone slot index ``z``, lanes in zone order. Input errors are
+``ShieldInputError(field, message, row=i)`` with the field named as in that scene
+(``"lanes[1].tracks[0].v"``; slot holes close up, so with zone slot 0 absent slot 1 is
+``zones[0]``). As with a list of scenes built and then checked in order, the constructor
+raises for the first row a scalar constructor rejects (NaN, inf, negative sigma, ``exit <=
+enter``, ...), and :func:`safe_action_masks` for the first row ``validate_scene`` rejects
+under its config (``ego.v > v_max``, ``v + k sigma_v < 0``, ...). The arrays are copied and
+made read-only on construction, so a batch stays valid.
+
+Work is organised for numpy: dense stages over all (row, action) pairs, zone-major layouts so
+that reductions over zones are whole-array operations, arrival bounds only for the scenes whose
+verdict reads them, and the rare paths (zones left during the step, the full front analysis)
+once over the rows that need them.
 """
 
 from __future__ import annotations
