@@ -1191,34 +1191,40 @@ def _leave_times(
         hold_len = np.where(hold, np.maximum(vm - v_h, 0.0) / am, 0.0)
         s_hold = s_ramp + hold_len * (v_h + 0.5 * am * hold_len)
         t_lin = tr + ramp + hold_len
-        # the linear piece by default; then the goals inside an earlier piece
-        res = t_lin + (g - s_hold) / vm
-        scale = 1.0 + np.abs(g) + np.abs(s1)
-        err = 1e-11 * (1.0 + np.abs(res)) + 1e-14 * scale / vm
-        want = ~np.isnan(g)
-        in_dip = want & dip & (g <= s_dip)
-        in_ramp = want & ~in_dip & (ramp > 0.0) & (g <= s_ramp)
-        in_hold = want & ~in_dip & ~in_ramp & hold & (g <= s_hold)
+        # per wanted (zone, row) pair: the linear piece by default, else an earlier piece
+        res = np.full(g.shape, _INF)
+        err = np.zeros(g.shape)
+        c, r = np.nonzero(~np.isnan(g))
+        gp = g[c, r]
+        tp = t_lin[r] + (gp - s_hold[r]) / vm
+        ep = 1e-11 * (1.0 + np.abs(tp)) + 1e-14 * (1.0 + np.abs(gp) + np.abs(s1[r])) / vm
+        in_dip = dip[r] & (gp <= s_dip[r])
+        in_ramp = ~in_dip & (ramp[r] > 0.0) & (gp <= s_ramp[r])
+        in_hold = ~in_dip & ~in_ramp & hold[r] & (gp <= s_hold[r])
         for sel, kind in ((in_dip, 0), (in_ramp, 1)):
             if sel.any():
-                c, r = np.nonzero(sel)
+                q = np.flatnonzero(sel)
+                rq = r[q]
                 if kind == 0:
-                    ss, vv, aa, ll, t0 = s1[r], v[r], a[r], tau0[r], np.full(r.size, t1)
+                    ss, vv, aa, ll, t0 = s1[rq], v[rq], a[rq], tau0[rq], np.full(q.size, t1)
                 else:
-                    ss, vv, aa, ll, t0 = sr[r], vr[r], ar[r], ramp[r], tr[r]
-                tau, e = _solve_segment(ss, vv, aa, np.full(r.size, J), ll, g[c, r])
-                res[c, r] = t0 + tau
-                err[c, r] = e
+                    ss, vv, aa, ll, t0 = sr[rq], vr[rq], ar[rq], ramp[rq], tr[rq]
+                tau, e = _solve_segment(ss, vv, aa, np.full(q.size, J), ll, gp[q])
+                tp[q] = t0 + tau
+                ep[q] = e
         if in_hold.any():
-            c, r = np.nonzero(in_hold)
-            d = g[c, r] - s_ramp[r]
-            vh = v_h[r]
+            q = np.flatnonzero(in_hold)
+            rq = r[q]
+            d = gp[q] - s_ramp[rq]
+            vh = v_h[rq]
             tau = 2.0 * d / (vh + np.sqrt(vh * vh + 2.0 * am * d))
-            t = tr[r] + ramp[r] + tau
-            res[c, r] = t
-            err[c, r] = 1e-11 * (1.0 + np.abs(t)) + 1e-14 * scale[c, r] / (vh + am * tau)
-        res = np.where(want, res, _INF)
-        err = np.where(np.isnan(err), _INF, err)
+            t = tr[rq] + ramp[rq] + tau
+            tp[q] = t
+            ep[q] = 1e-11 * (1.0 + np.abs(t)) + 1e-14 * (1.0 + np.abs(gp[q]) + np.abs(s1[rq])) / (
+                vh + am * tau
+            )
+        res[c, r] = tp
+        err[c, r] = np.where(np.isnan(ep), _INF, ep)
     return res, err
 
 
