@@ -65,15 +65,60 @@ def test_segments_are_the_proved_phase(cs, jerk, dur):
     cfg, v, a = cs
     segs: list[dynamics.Segment] = []
     run(v, a, jerk, dur, cfg, segs)
+    if dur == 0.0:
+        assert segs == []
+        return
+    assert segs[0].t0 == 0.0 and segs[0].s0 == 0.0
+    assert abs(segs[-1].t1 - dur) <= 1e-12 * (1 + dur)
+    for s1, s2 in zip(segs, segs[1:], strict=False):
+        assert s1.t1 == s2.t0 and abs(s1.position(s1.t1) - s2.s0) <= 1e-9 * (1 + abs(s2.s0))
     for seg in segs:
         if seg.t1 == INF or seg.t1 <= seg.t0:
             continue
+        mid = 0.5 * (seg.t0 + seg.t1)
+        acc = seg.acceleration(mid)
+        assert acc == seg.acc0 + seg.acc_rate * (mid - seg.t0)
+        assert cfg.a_min - 1e-9 <= acc <= cfg.a_max + 1e-9
+        if seg.v0 == 0.0 and seg.a0 == 0.0 and seg.j == 0.0 and jerk <= 0:
+            assert seg.acc0 == 0.0 and seg.acc_rate == 0.0  # standing: a = 0
+        if seg.acc_rate == seg.j and seg.acc0 == seg.a0:  # free motion: the proved a(t)
+            assert close(acc, seg.a0 + seg.j * (mid - seg.t0), 1e-12, 1e-12)
         for frac in (0.0, 0.37, 1.0):
             tau = frac * (seg.t1 - seg.t0)
             exact_s = seg.s0 + M.ev("phase_s", seg.v0, seg.a0, seg.j, tau)
             exact_v = M.ev("phase_v", seg.v0, seg.a0, seg.j, tau)
             assert close(seg.position(seg.t0 + tau), float(exact_s), 1e-12, 1e-9)
             assert close(seg.speed(seg.t0 + tau), float(exact_v), 1e-12, 1e-9)
+
+
+@SET
+@given(cfg_state(), st.lists(fl(-10.0, 10.0), min_size=1, max_size=6))
+def test_trajectory_matches_steps(cs, jerks):
+    """ego_trajectory is step_ego chained (positions, speeds, accelerations at step ends)."""
+    cfg, v, a = cs
+    traj = dynamics.ego_trajectory(Ego(v, a), jerks, cfg.dt, cfg)
+    assert traj.position(0.0) == 0.0 and traj.speed(0.0) == (v if v >= 1e-300 else 0.0)
+    assert traj.duration == pytest.approx(len(jerks) * cfg.dt)
+    ego, s = Ego(v, a), 0.0
+    for i, j in enumerate(jerks):
+        d, nxt = dynamics.advance_ego(ego, j, cfg.dt, cfg)
+        s += d
+        end = (i + 1) * cfg.dt
+        assert abs(traj.position(end) - s) <= 1e-9 * (1 + s)
+        assert abs(traj.speed(end) - nxt.v) <= 1e-9 * (1 + cfg.v_max)
+        if nxt.v > 0.0:  # (a reset at standstill is a jump of the state, not of the segment)
+            assert abs(traj.acceleration(end) - nxt.a) <= 1e-9 * (1 + cfg.a_max - cfg.a_min)
+        assert dynamics.step_ego(ego, j, cfg.dt, cfg) == nxt
+        ego = nxt
+    late = traj.duration + 1.0
+    assert traj.position(late) == traj.segments[-1].position(late)
+
+
+@SET
+@given(cfg_state(), fl(-25.0, 25.0), fl(1e-6, 0.5))
+def test_speed_above_vmax_reads_as_vmax(cs, jerk, excess):
+    cfg, _, a = cs
+    assert run(cfg.v_max * (1 + excess), a, jerk, cfg.dt, cfg) == run(cfg.v_max, a, jerk, cfg.dt, cfg)
 
 
 @SET

@@ -1,51 +1,65 @@
-"""Summarise a cosmic-ray session: killed / surviving mutants per file, the survivors, and an
-exit status against a target kill rate: ``python -m proofs.mutation.report SESSION [TARGET]``."""
+"""Summarise a mutmut 3 run (its ``mutants/**/*.meta`` files): killed / surviving mutants per
+file, the survivors, and an exit status against a target kill rate:
+``python -m proofs.mutation.report MUTANTS_DIR [TARGET]``. Timeouts count as killed; mutants
+in code no selected test reaches ("no tests") count as surviving."""
 
 from __future__ import annotations
 
-import sqlite3
+import json
 import sys
 from collections import Counter
+from pathlib import Path
+
+STATUS = {
+    1: "killed",
+    3: "killed",
+    0: "survived",
+    5: "no tests",
+    33: "no tests",
+    34: "skipped",
+    36: "timeout",
+    24: "timeout",
+    -24: "timeout",
+    152: "timeout",
+    255: "timeout",
+    None: "not checked",
+}
 
 
 def main(argv: list[str]) -> int:
-    path = argv[0]
+    root = Path(argv[0])
     target = float(argv[1]) if len(argv) > 1 else 90.0
-    db = sqlite3.connect(path)
-    rows = db.execute(
-        "select s.module_path, s.operator_name, s.start_pos_row, s.start_pos_col, r.worker_outcome, "
-        "r.test_outcome from mutation_specs s left join work_results r on s.job_id = r.job_id"
-    ).fetchall()
     per: dict[str, Counter[str]] = {}
-    survivors = []
-    for mod, op, row, col, worker, test in rows:
-        c = per.setdefault(mod, Counter())
-        if worker is None:
-            c["pending"] += 1
-        elif worker.lower() == "skipped":
-            c["filtered"] += 1
-        elif worker.lower() != "normal" or (test or "").lower() == "incompetent":
-            c["incompetent"] += 1
-        elif (test or "").lower() == "killed":
-            c["killed"] += 1
-        else:
-            c["survived"] += 1
-            survivors.append((mod, row, col, op))
+    survivors: list[str] = []
+    for meta in sorted(root.rglob("*.py.meta")):
+        codes = json.loads(meta.read_text())["exit_code_by_key"]
+        name = str(meta.relative_to(root))[: -len(".meta")]
+        c = per.setdefault(name, Counter())
+        for key, code in codes.items():
+            status = STATUS.get(code, "suspicious")
+            c[status] += 1
+            if status in ("survived", "no tests", "suspicious"):
+                survivors.append(f"{key} ({status})")
     tk = ts = 0
     print(
-        f"{'file':<24} {'killed':>7} {'survived':>9} {'incompetent':>12} {'filtered':>9} {'pending':>8}  rate"
+        f"{'file':<24} {'killed':>7} {'timeout':>8} {'survived':>9} {'no tests':>9} {'unchecked':>10}  rate"
     )
-    for mod, c in sorted(per.items()):
-        k, s = c["killed"], c["survived"]
+    for name, c in per.items():
+        k = c["killed"] + c["timeout"]
+        s = c["survived"] + c["no tests"] + c["suspicious"]
+        if k + s == 0 and not c["not checked"]:
+            continue
         tk, ts = tk + k, ts + s
         rate = 100.0 * k / (k + s) if k + s else 100.0
-        cols = f"{k:>7} {s:>9} {c['incompetent']:>12} {c['filtered']:>9} {c['pending']:>8}"
-        print(f"{mod:<24} {cols}  {rate:5.1f}%")
-    total = 100.0 * tk / (tk + ts) if tk + ts else 100.0
-    print(f"{'total':<24} {tk:>7} {ts:>9}{'':>32}  {total:5.1f}% (target {target:.0f}%)")
-    print("\nsurviving mutants (file:line:col operator):")
-    for mod, row, col, op in sorted(survivors):
-        print(f"  {mod}:{row}:{col} {op.split('/')[-1]}")
+        cols = (
+            f"{c['killed']:>7} {c['timeout']:>8} {c['survived']:>9} {c['no tests']:>9} {c['not checked']:>10}"
+        )
+        print(f"{name:<24} {cols}  {rate:5.1f}%")
+    total = 100.0 * tk / (tk + ts) if tk + ts else 0.0
+    print(f"{'total':<24} killed {tk}, surviving {ts}: {total:5.1f}% killed (target {target:.0f}%)")
+    print("\nsurviving mutants (see them with `mutmut show NAME` in the scratch copy):")
+    for s in survivors:
+        print(f"  {s}")
     return 0 if total >= target else 1
 
 
