@@ -11,10 +11,11 @@ Evaluation (``--eval-every``) uses a separate env in ``"eval"`` mode (unsafe act
 action with ``--eval-j-emg``) on fixed seeds, greedy, for every ``--eval-alphas`` (IQN); the
 rule-based and random-safe baselines are evaluated once on the same seeds for reference.
 
-Outputs in ``--out``: ``episodes.csv`` (one row per training episode), ``updates.csv`` (loss every
-``--log-every`` updates), ``eval.csv``, ``speed.json`` (env steps/s, updates/s), ``checkpoint/``
-(latest, see ``examples/agents/checkpoint.py``), ``final/`` (the model at the end), and
-TensorBoard events when ``tensorboard`` is installed.
+Outputs in ``--out``: ``episodes.csv`` (one row per training episode), ``updates.csv`` (mean loss
+per ``log_every`` updates), ``eval.csv``, ``speed.json`` (steps/s overall and without evaluation
+and checkpoints, env steps/s, updates/s), ``checkpoint/`` (the latest, with resume state; see
+``examples/agents/checkpoint.py``), ``final/`` (the model at the end), and TensorBoard events
+when ``tensorboard`` is installed.
 
 Reproducibility: with the same arguments and thread count a run gives the same numbers. Every
 random draw comes from three seeded generators (torch: initialisation and tau samples; numpy:
@@ -333,7 +334,7 @@ def train(
     losses: list[tuple[float, float]] = (
         [] if restored is None else [tuple(x) for x in restored.resume["losses"]]
     )
-    t0, env_time, update_time, updates0 = time.perf_counter(), 0.0, 0.0, agent.updates
+    t0, env_time, update_time, eval_time, updates0 = time.perf_counter(), 0.0, 0.0, 0.0, agent.updates
     recent_goals: list[bool] = []
     bar = None
     if progress:
@@ -392,7 +393,9 @@ def train(
             ep_alpha = float(rng.uniform(0.0, 1.0)) if agent.risk_sensitive else 1.0
 
         if step % spec.eval_every == 0 or step == steps:
+            tv = time.perf_counter()
             rows = run_evaluation(agent, eval_env, spec, step, ev_log, tb)
+            eval_time += time.perf_counter() - tv
             if bar is not None:
                 bar.write(
                     f"step {step}: "
@@ -403,7 +406,9 @@ def train(
                     )
                 )
         if step % checkpoint_every == 0 or step == steps:
+            tv = time.perf_counter()
             save(out / "checkpoint", with_resume=True)
+            eval_time += time.perf_counter() - tv
         if bar is not None:
             bar.update(1)
             if step % 200 == 0:
@@ -422,7 +427,9 @@ def train(
         "steps": done_steps,
         "updates": done_updates,
         "wall_s": wall,
+        "eval_and_checkpoint_s": eval_time,
         "steps_per_s": done_steps / wall if wall else math.nan,
+        "train_steps_per_s": done_steps / (wall - eval_time) if wall > eval_time else math.nan,
         "env_steps_per_s": done_steps / env_time if env_time else math.nan,
         "updates_per_s": done_updates / update_time if update_time else math.nan,
         "threads": torch.get_num_threads(),

@@ -168,9 +168,17 @@ class ShieldWrapper(gym.Wrapper):
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         if self._mask is None:
             raise RuntimeError("step() before reset() or after the episode ended")
+        if isinstance(action, np.ndarray) and action.size == 1:
+            action = action.reshape(()).item()  # e.g. a policy's array([2])
+        n = len(self.config.actions)
+        if (
+            isinstance(action, bool | np.bool_)
+            or not isinstance(action, int | np.integer)
+            or not 0 <= action < n
+        ):
+            # a float would be ambiguous: the env reads floats as jerks, this wrapper takes indices
+            raise ValueError(f"action must be an integer index in 0..{n - 1}, got {action!r}")
         index = int(action)
-        if not (0 <= index < len(self.config.actions)) or index != action:
-            raise ValueError(f"action must be an index in 0..{len(self.config.actions) - 1}, got {action!r}")
         safe = bool(self._mask[index])
         if safe:
             obs, reward, terminated, truncated, info = self.env.step(index)

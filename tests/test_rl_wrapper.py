@@ -143,8 +143,11 @@ def test_wrapper_rejects_mismatched_action_space_and_bad_action():
     w.reset()
     with pytest.raises(ValueError):
         w.step(3)
-    with pytest.raises(ValueError):
-        w.step(0.5)
+    for bad in (0.5, 1.0, True, np.float64(2.0)):
+        with pytest.raises(ValueError):
+            w.step(bad)
+    w.step(np.array([1]))  # a size-1 integer array is an index
+    assert env.executed == [0.0]
 
 
 def test_real_shield_mask_and_emergency_limit():
