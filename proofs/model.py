@@ -90,3 +90,43 @@ def front_position(gap: float, vf: float, b: float, t: float) -> mpmath.mpf:
     if mpf(t) >= mpf(vf) / mpf(b):
         return ev("f_stand", gap, vf, b)
     return ev("f_para", gap, vf, b, t)
+
+
+def leave_time(v: float, a: float, x: float, J: float, amax: float, vmax: float) -> mpmath.mpf:
+    """Exact first time the leave profile (jerk +J to a_max, hold, pinned at v_max; the
+    reset at standstill included) from (v, a) covers ``x`` >= 0, from the proved phase terms."""
+    V, Aa, X, JJ, AM, VM = (mpf(q) for q in (v, a, x, J, amax, vmax))
+    t_off, s_off = mpf(0), mpf(0)
+    if Aa < 0 and V <= Aa * Aa / (2 * JJ):  # stands on the way: restart from rest
+        t0 = (-Aa - mpmath.sqrt(Aa * Aa - 2 * JJ * V)) / JJ
+        t_off, s_off = t0, _f("phase_s")(V, Aa, JJ, t0)
+        V, Aa = mpf(0), mpf(0)
+    if X <= s_off:
+        raise ValueError("target reached before the standstill")
+
+    def solve(f, lo, hi):  # f increasing on [lo, hi], f(lo) < 0 <= f(hi)
+        for _ in range(200):
+            mid = (lo + hi) / 2
+            if f(mid) >= 0:
+                hi = mid
+            else:
+                lo = mid
+        return hi
+
+    s_of = lambda tt: s_off + _f("phase_s")(V, Aa, JJ, tt)  # noqa: E731
+    v_of = lambda tt: _f("phase_v")(V, Aa, JJ, tt)  # noqa: E731
+    t1 = (AM - Aa) / JJ  # the ramp to a_max
+    tm = mpf("inf")
+    if v_of(t1) >= VM:  # the limiter engages within the ramp
+        tm = solve(lambda tt: v_of(tt) - VM, mpf(0), t1)
+    t_ramp_end = min(t1, tm)
+    if s_of(t_ramp_end) >= X:
+        return t_off + solve(lambda tt: s_of(tt) - X, mpf(0), t_ramp_end)
+    s1, v1 = s_of(t_ramp_end), v_of(t_ramp_end)
+    if tm < mpf("inf"):  # pinned at v_max from tm on
+        return t_off + tm + (X - s1) / VM
+    t2 = (VM - v1) / AM  # hold a_max until v_max
+    s2 = s1 + v1 * t2 + AM * t2 * t2 / 2
+    if s2 >= X:
+        return t_off + t1 + solve(lambda tt: s1 + v1 * tt + AM * tt * tt / 2 - X, mpf(0), t2)
+    return t_off + t1 + t2 + (X - s2) / VM

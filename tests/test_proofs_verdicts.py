@@ -1,0 +1,216 @@
+"""Verdicts at their boundaries, against the proved closed forms (proofs.model at 50 digits):
+a scene built a hair (delta) inside or outside each condition of PSS / PSA must get the verdict
+the exact numbers give. This is where the verifier's comparisons, margins and phase handling
+are pinned down (and what kills its mutants in ``make mutation``)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import mpmath
+import pytest
+
+from proofs import model as M
+from shield import verifier
+from shield.types import Config, Ego, FrontVehicle, Lane, Scene, Track, Zone
+
+INF = math.inf
+DELTA = 1e-6
+CONFIGS = [Config(), Config(j_emg=2.0, a_min=-4.0, a_max=1.0, v_max=11.0, front_b_max=3.0, dt=0.5)]
+STATES = [(0.0, 0.0), (3.0, -1.0), (8.0, 0.0), (10.0, 1.0), (6.0, -3.0)]
+
+
+def psa(scene: Scene, jerk: float, cfg: Config) -> bool:
+    """PSA as safe_actions decides it (the fast path)."""
+    return verifier.safe_action_mask(scene, dataclasses.replace(cfg, actions=(jerk,)))[0]
+
+
+def _blocked_lane(lane: str = "L") -> Lane:
+    return Lane(lane, 10.0, INF, (Track(-1.0, 3.0),))  # a vehicle in the zone: leave infeasible
+
+
+@pytest.mark.parametrize("cfg", CONFIGS, ids=range(len(CONFIGS)))
+@pytest.mark.parametrize(("v", "a"), STATES)
+@pytest.mark.parametrize("side", [1, -1])
+def test_stop_boundary(cfg, v, a, side):
+    """PSS by the stop iff enter - stopping distance > sg_d (stop.*)."""
+    a = max(min(a, cfg.a_max), cfg.a_min)
+    D = float(M.stopping_distance(v, a, cfg.j_emg, cfg.a_min, cfg.v_max))
+    enter = D + cfg.sg_d + side * DELTA
+    scene = Scene(Ego(v, a), (Zone(enter, enter + 5.0, "L"),), (_blocked_lane(),))
+    verdict = verifier.explain_state(scene, cfg)
+    assert verdict.safe == (side > 0)
+    assert verdict.stop.feasible == (side > 0) and not verdict.leave.feasible
+    assert verdict.stop.zone_margin == pytest.approx(cfg.sg_d + side * DELTA, abs=1e-9)
+    assert verifier.is_safe_state(scene, cfg) == (side > 0)
+    if side > 0:  # recursive feasibility: the first step of the stop is PSA
+        assert verifier.check(scene, -cfg.j_emg, cfg).safe and psa(scene, -cfg.j_emg, cfg)
+
+
+@pytest.mark.parametrize("cfg", CONFIGS, ids=range(len(CONFIGS)))
+@pytest.mark.parametrize(("v", "a"), STATES)
+@pytest.mark.parametrize("side", [1, -1])
+def test_leave_boundary(cfg, v, a, side):
+    """PSS by the leave iff T_arr - T_clear > sg_t, T_clear the exact leave time (leave.*)."""
+    a = max(min(a, cfg.a_max), cfg.a_min)
+    exit_ = 6.0
+    t_clear = float(M.leave_time(v, a, exit_, cfg.j_emg, cfg.a_max, cfg.v_max))
+    vl = 10.0
+    vis = (t_clear + cfg.sg_t + side * 1e-5) * vl
+    scene = Scene(Ego(v, a), (Zone(0.01, exit_, "L"),), (Lane("L", vl, vis),))
+    verdict = verifier.explain_state(scene, cfg)
+    assert not verdict.stop.feasible
+    assert verdict.leave.feasible == (side > 0) == verdict.safe
+    ((_, headway),) = verdict.leave.headways
+    assert headway == pytest.approx(cfg.sg_t + side * 1e-5, abs=1e-8)
+    assert verifier.is_safe_state(scene, cfg) == (side > 0)
+    if side > 0:
+        assert verifier.check(scene, cfg.j_emg, cfg).safe and psa(scene, cfg.j_emg, cfg)
+
+
+@pytest.mark.parametrize("cfg", CONFIGS, ids=range(len(CONFIGS)))
+@pytest.mark.parametrize(("v", "a"), STATES)
+@pytest.mark.parametrize("side", [1, -1])
+def test_front_standing_boundary(cfg, v, a, side):
+    """Standing front vehicle: front-safe iff gap - stopping distance > sg_d (front.*)."""
+    a = max(min(a, cfg.a_max), cfg.a_min)
+    D = float(M.stopping_distance(v, a, cfg.j_emg, cfg.a_min, cfg.v_max))
+    gap = D + cfg.sg_d + side * DELTA
+    scene = Scene(Ego(v, a), (), (), FrontVehicle(gap, 0.0))
+    assert verifier.is_safe_state(scene, cfg) == (side > 0)
+    # explain_state's gap is a certified bound within FRONT_TOLERANCE below the true minimum
+    verdict = verifier.explain_state(scene, cfg)
+    assert cfg.sg_d + side * DELTA - 2 * verifier.FRONT_TOLERANCE <= verdict.stop.front_gap
+    assert verdict.stop.front_gap <= cfg.sg_d + side * DELTA
+
+
+def _exact_min_gap(v: float, a: float, gap: float, vf: float, cfg: Config) -> float:
+    """Minimum over t of the exact worst front position minus the exact stop profile."""
+    segs = verifier._maneuver(v, a, ((-cfg.j_emg, INF),), cfg, 0.0, 0.0)
+    best = mpmath.mpf("inf")
+    for seg in segs:
+        if seg.t1 == INF:
+            t = mpmath.mpf(seg.t0)
+            best = min(best, M.front_position(gap, vf, cfg.front_b_max, seg.t0) - seg.s0)
+            continue
+
+        def g(t, seg=seg):
+            return M.front_position(gap, vf, cfg.front_b_max, float(t)) - (
+                seg.s0 + M.ev("phase_s", seg.v0, seg.a0, seg.j, float(t) - seg.t0)
+            )
+
+        n = 400
+        ts = [seg.t0 + (seg.t1 - seg.t0) * i / n for i in range(n + 1)]
+        vals = [g(t) for t in ts]
+        i = min(range(n + 1), key=lambda k: vals[k])
+        lo, hi = ts[max(i - 1, 0)], ts[min(i + 1, n)]
+        for _ in range(60):  # golden-section refinement around the best sample
+            m1, m2 = lo + (hi - lo) * 0.382, lo + (hi - lo) * 0.618
+            if g(m1) < g(m2):
+                hi = m2
+            else:
+                lo = m1
+        best = min(best, vals[i], g(lo))
+        t = None
+    return float(best)
+
+
+@pytest.mark.parametrize("cfg", CONFIGS, ids=range(len(CONFIGS)))
+@pytest.mark.parametrize(("v", "vf"), [(12.0, 8.0), (10.0, 2.0), (6.0, 5.5)])
+@pytest.mark.parametrize("side", [1, -1])
+def test_front_moving_boundary(cfg, v, vf, side):
+    """Moving front vehicle braking more gently than the ego can (front_b_max < |a_min|): the
+    smallest gap comes before standstill (front.min_before_standstill); the verdict follows
+    the exact minimum over time."""
+    v = min(v, cfg.v_max)
+    probe = _exact_min_gap(v, 0.0, 0.0, vf, cfg)  # the min gap for gap 0 (linear in gap)
+    gap = cfg.sg_d - probe + side * 1e-4
+    assert verifier.is_safe_state(Scene(Ego(v, 0.0), (), (), FrontVehicle(gap, vf)), cfg) == (side > 0)
+
+
+@pytest.mark.parametrize("cfg", CONFIGS, ids=range(len(CONFIGS)))
+@pytest.mark.parametrize("v", [2.0, 7.0, 10.0])
+@pytest.mark.parametrize("side", [1, -1])
+def test_in_step_zone_boundary(cfg, v, side):
+    """A zone left during a step of jerk 0 from a = 0 at t_out = exit / v: PSA iff
+    T_arr - t_out > sg_t (step.in_step_zone)."""
+    exit_ = 0.5 * v * cfg.dt
+    t_out = exit_ / v
+    vl = 10.0
+    vis = (t_out + cfg.sg_t + side * 1e-6) * vl
+    scene = Scene(Ego(v, 0.0), (Zone(-3.0, exit_, "L"),), (Lane("L", vl, vis),))
+    verdict = verifier.check(scene, 0.0, cfg)
+    assert verdict.safe == (side > 0) == psa(scene, 0.0, cfg)
+    assert bool(verdict.step_witnesses) == (side < 0)
+
+
+@pytest.mark.parametrize("side", [1, -1])
+def test_left_zone_rule_in_arrivals(side):
+    """others.left_zone inside zone_arrival: a track just past -(length_on_lane + length) is
+    ignored (the ghost decides), one just before it blocks the zone (arrival 0)."""
+    cfg = Config()
+    L, ln = 6.0, 4.5
+    d = -(L + ln) - side * 1e-6
+    lane = Lane("L", 10.0, 50.0, (Track(d, 5.0, 0.0, 0.0, ln),))
+    scene = Scene(Ego(5.0, 0.0), (Zone(10.0, 20.0, "L", L),), (lane,))
+    t_arr, who = verifier.zone_arrival(scene, 0, cfg)
+    if side > 0:
+        assert who == "ghost" and t_arr == pytest.approx(5.0)
+    else:
+        assert who == "track 0" and t_arr == 0.0
+
+
+def test_zone_arrival_is_the_minimum_of_the_proved_bounds():
+    """zone_arrival = min over the ghost and every track's k-sigma box corner (H1, H2)."""
+    cfg = Config()
+    tracks = (Track(40.0, 8.0, 0.5, 0.2), Track(25.0, 3.0, 1.0, 0.5), Track(60.0, 16.0, 0.2, 0.1))
+    for vis in (15.0, 80.0, INF):
+        lane = Lane("L", 12.0, vis, tracks)
+        scene = Scene(Ego(5.0, 0.0), (Zone(10.0, 20.0, "L"),), (lane,))
+        got, _ = verifier.zone_arrival(scene, 0, cfg)
+        exact = [M.ev("t_ghost", vis, 12.0)] if vis < INF else []
+        for t in tracks:
+            d_lo = t.d - cfg.k * t.sigma_d
+            v_hi = t.v + cfg.k * t.sigma_v
+            exact.append(M.earliest_arrival(d_lo, v_hi, max(12.0, v_hi), cfg.other_a_max))
+        want = min(exact)
+        assert mpmath.mpf(got) <= want and got >= float(want) * (1 - 1e-12)
+
+
+@pytest.mark.parametrize("cfg", CONFIGS, ids=range(len(CONFIGS)))
+def test_emergency_action_is_the_smallest_psa_jerk(cfg):
+    """emergency_action returns the PSA jerk of smallest magnitude on the 0.01 grid (ties: the
+    negative), checked against a brute-force scan of check()."""
+    scenes = [
+        Scene(Ego(8.0, 0.0), (Zone(12.0, 18.0, "L"),), (_blocked_lane(),)),
+        Scene(Ego(8.0, 1.0), (Zone(float(M.stopping_distance(8.0, 1.0, cfg.j_emg, cfg.a_min, cfg.v_max)) + 0.6,
+                                    30.0, "L"),), (_blocked_lane(),)),
+        Scene(Ego(5.0, 0.0), (), (), FrontVehicle(9.0, 0.0)),
+    ]
+    for scene in scenes:
+        ea = verifier.emergency_action(scene, cfg)
+        cands = verifier.emergency_candidates(cfg)
+        safe = [j for j in cands if psa(scene, j, cfg)]
+        if safe:
+            assert ea.verified and ea.jerk == safe[0]
+            assert abs(ea.jerk) == min(abs(j) for j in safe)
+        else:
+            assert not ea.verified
+
+
+@pytest.mark.xfail(reason="shield: check()/explain_state() decide the front check on a bound up to "
+                   "FRONT_TOLERANCE below the true minimum; is_safe_state()/safe_actions() do not", strict=False)
+def test_explained_verdict_equals_fast_verdict_near_the_front_margin():
+    """The same scene must get the same verdict from every entry point."""
+    cfg = Config()
+    D = float(M.stopping_distance(8.0, 0.0, cfg.j_emg, cfg.a_min, cfg.v_max))
+    scene = Scene(Ego(8.0, 0.0), (), (), FrontVehicle(D + cfg.sg_d + 1e-6, 0.0))
+    assert verifier.explain_state(scene, cfg).safe == verifier.is_safe_state(scene, cfg)
+    assert verifier.check(scene, -cfg.j_emg, cfg).safe == psa(scene, -cfg.j_emg, cfg)
+    # emergency_action (fast path) picks -1.06 here; check() calls -1.06 unsafe
+    cfg1 = CONFIGS[1]
+    d1 = float(M.stopping_distance(8.0, 1.0, cfg1.j_emg, cfg1.a_min, cfg1.v_max)) + 0.6
+    scene1 = Scene(Ego(8.0, 1.0), (Zone(d1, 30.0, "L"),), (_blocked_lane(),))
+    ea = verifier.emergency_action(scene1, cfg1)
+    assert verifier.check(scene1, ea.jerk, cfg1).safe == ea.verified
