@@ -208,9 +208,9 @@ def test_explained_verdict_equals_fast_verdict_near_the_front_margin():
     scene = Scene(Ego(8.0, 0.0), (), (), FrontVehicle(D + cfg.sg_d + 1e-6, 0.0))
     assert verifier.explain_state(scene, cfg).safe == verifier.is_safe_state(scene, cfg)
     assert verifier.check(scene, -cfg.j_emg, cfg).safe == psa(scene, -cfg.j_emg, cfg)
-    # emergency_action (fast path) picks -1.06 here; check() calls -1.06 unsafe
+    # emergency_action (fast path) picks -1.06 here, verified; check(-1.06) calls it unsafe
+    # (its front bound 0.4988 m < sg_d)
     cfg1 = CONFIGS[1]
-    d1 = float(M.stopping_distance(8.0, 1.0, cfg1.j_emg, cfg1.a_min, cfg1.v_max)) + 0.6
-    scene1 = Scene(Ego(8.0, 1.0), (Zone(d1, 30.0, "L"),), (_blocked_lane(),))
+    scene1 = Scene(Ego(5.0, 0.0), (), (), FrontVehicle(9.0, 0.0))
     ea = verifier.emergency_action(scene1, cfg1)
     assert verifier.check(scene1, ea.jerk, cfg1).safe == ea.verified
