@@ -2,25 +2,26 @@
 # make mutation: mutmut over shield/ against the proofs' grid, drift and regression tests.
 # Runs in a scratch copy (mutmut needs a [mutmut] config, which lives there, not in the
 # repo), prints killed / surviving mutants per file and the survivors, writes the report to
-# $REPORT (default: mutation-report.txt in the repo root) and exits non-zero when fewer than
+# $REPORT (default: runs/mutation-report.txt, git-ignored) and exits non-zero when fewer than
 # $TARGET percent (default 90) of the mutants are killed.
 #   MUTATE="shield/kinematics.py shield/dynamics.py"   files to mutate (default: the three)
 #   PROOFS_EXAMPLES=20                                  hypothesis examples per test per mutant
 #   JOBS=2                                              parallel mutant runs
+#   KEEP=1                                              keep the scratch copy (mutmut show NAME there)
 set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/../.." && pwd)
 PY=${PY:-$ROOT/.venv/bin/python}
 BIN=$(dirname "$PY")
 MUTATE=${MUTATE:-shield/kinematics.py shield/dynamics.py shield/verifier.py}
 TARGET=${TARGET:-90}
-REPORT=${REPORT:-$ROOT/mutation-report.txt}
+REPORT=${REPORT:-$ROOT/runs/mutation-report.txt}
 JOBS=${JOBS:-2}
 test -x "$BIN/mutmut" || "$PY" -m pip install --quiet "mutmut==3.8.1"
 WORK=$(mktemp -d /tmp/shield-mutation.XXXXXX)
-trap 'rm -rf "$WORK"' EXIT
+trap 'test -n "${KEEP:-}" || rm -rf "$WORK"' EXIT
 cp -r "$ROOT/shield" "$ROOT/proofs" "$WORK/"
 mkdir "$WORK/tests"
-TESTS="tests/test_proofs_grid.py tests/test_proofs_drift.py tests/test_proofs_bugs.py"
+TESTS="tests/test_proofs_grid.py tests/test_proofs_verdicts.py tests/test_proofs_drift.py tests/test_proofs_bugs.py"
 for t in $TESTS; do cp "$ROOT/$t" "$WORK/tests/"; done
 cd "$WORK"
 {
@@ -35,4 +36,5 @@ cd "$WORK"
 } > setup.cfg
 export PROOFS_EXAMPLES=${PROOFS_EXAMPLES:-20}
 "$BIN/mutmut" run --max-children "$JOBS" > mutmut.log 2>&1 || true
+mkdir -p "$(dirname "$REPORT")"
 "$PY" -m proofs.mutation.report mutants "$TARGET" | tee "$REPORT"
