@@ -650,7 +650,8 @@ def setup_from_scene(
                 mean_gap = float(rng.uniform(1.0, 6.0))
                 t_s = float(rng.exponential(mean_gap))
                 while t_s < horizon:
-                    spawns.append(t_s)
+                    # half of them exactly at a decision instant: the worst case of that step
+                    spawns.append(t_s if rng.random() < 0.5 else config.dt * math.floor(t_s / config.dt))
                     t_s += float(rng.exponential(mean_gap)) + 0.3
             sd = float(rng.choice([0.0, rng.uniform(0.0, 1.0)]))
             sv = float(rng.choice([0.0, rng.uniform(0.0, 0.6)]))
@@ -1466,9 +1467,9 @@ def _check_run(
         zi = zone_of_lane[spec.lane]
         z = zones[zi]
         ta, tl = vh.t_arr, vh.t_left
-        if ta == INF or tl == -INF:
-            continue
         te, tx = t_enter[zi], t_exit[zi]
+        if ta == INF or tl == -INF or tx == -INF:
+            continue  # never arrived, gone before t = 0, or a zone the ego cleared before t = 0
         who = f"{'ghost' if spec.ghost else 'track ' + str(spec.track)} on lane {spec.lane!r}"
         on = max(te, ta)
         if on < min(tx, tl) and on <= t_end:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from dataclasses import replace
 
 import numpy as np
@@ -30,6 +31,11 @@ from shield.strategies import configs, configured_scenes, scenes
 
 WORLD = ReferenceWorld()
 HORIZON = 8.0  # [s] per run (the CLI's campaign runs 12 s)
+SCALE = float(os.environ.get("SHIELD_FUZZ_SCALE", "1"))  # > 1: deeper campaigns
+
+
+def scaled(n: int) -> int:
+    return max(1, int(n * SCALE))
 
 
 def _report(name: str, result: F.CampaignResult) -> None:
@@ -149,7 +155,9 @@ def test_closed_loop_random_scenes() -> None:
     """Random scenes, true states in the k-sigma boxes (often at the worst corner), adversarial
     traffic, exact and consistent-box re-observations: no collision, every margin kept, a
     verified emergency action after every PSA step."""
-    result = F.run_campaign(2021, max_scenes=90, kinds=(("random", 1.0),), world=WORLD, horizon=HORIZON)
+    result = F.run_campaign(
+        2021, max_scenes=scaled(90), kinds=(("random", 1.0),), world=WORLD, horizon=HORIZON
+    )
     _report("random scenes", result)
     assert result.stats.scenes >= 50 and result.stats.decisions >= 1000
     _assert_clean(result)
@@ -159,7 +167,7 @@ def test_closed_loop_default_config() -> None:
     """The paper's configuration, exact and box observations."""
     result = F.run_campaign(
         7,
-        max_scenes=50,
+        max_scenes=scaled(50),
         kinds=(("random", 0.5), ("boundary", 0.5)),
         config=shield.DEFAULT_CONFIG,
         world=WORLD,
@@ -173,7 +181,9 @@ def test_closed_loop_default_config() -> None:
 def test_closed_loop_on_the_decision_boundary() -> None:
     """Scenes bisected onto the shield's own decision boundary (+1 cm), the world at the worst
     case there, vehicles driven from the corners of their boxes."""
-    result = F.run_campaign(4242, max_scenes=70, kinds=(("boundary", 1.0),), world=WORLD, horizon=HORIZON)
+    result = F.run_campaign(
+        4242, max_scenes=scaled(70), kinds=(("boundary", 1.0),), world=WORLD, horizon=HORIZON
+    )
     _report("boundary scenes", result)
     assert result.stats.boundary_scenes >= 55
     _assert_clean(result)
@@ -206,7 +216,12 @@ def test_noisy_reobservation() -> None:
     not lie inside what the last one could reach): collisions may only begin during unverified
     steps, never during a verified one. The interference is counted."""
     result = F.run_campaign(
-        77, max_scenes=60, kinds=(("noisy", 1.0),), config=shield.DEFAULT_CONFIG, world=WORLD, horizon=HORIZON
+        77,
+        max_scenes=scaled(60),
+        kinds=(("noisy", 1.0),),
+        config=shield.DEFAULT_CONFIG,
+        world=WORLD,
+        horizon=HORIZON,
     )
     s = result.stats
     _report("noisy re-observation", result)
@@ -219,7 +234,12 @@ def test_noisy_reobservation() -> None:
     _assert_clean(result)
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(
+    max_examples=scaled(40),
+    deadline=None,
+    derandomize=SCALE == 1,
+    suppress_health_check=[HealthCheck.too_slow],
+)
 @given(
     cs=configured_scenes(
         configs(dt=st.sampled_from([0.1, 0.3]), k=st.sampled_from([0.0, 1.0, 3.0])), max_zones=2
@@ -238,7 +258,26 @@ def test_closed_loop_from_hypothesis_scenes(
     assert not r.violations, [v.to_dict() for v in r.violations]
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+def test_zones_cleared_before_the_run_are_not_checked() -> None:
+    """Harness regression (found by the Hypothesis closed loop): a zone the ego has cleared
+    (exit <= 0) with a vehicle standing at its entry is no violation."""
+    scene = shield.Scene(
+        shield.Ego(0.0, 0.0),
+        (shield.Zone(-1.0, 0.0, 0),),
+        (shield.Lane(0, 1.0, math.inf, (shield.Track(0.0, 0.0),)),),
+    )
+    for sg_t in (0.0, 0.5):
+        cfg = replace(shield.DEFAULT_CONFIG, sg_t=sg_t)
+        r = F.run_setup(F.setup_from_scene(scene, cfg, np.random.default_rng(0)), world=WORLD, horizon=3.0)
+        assert not r.discarded and not r.violations
+
+
+@settings(
+    max_examples=scaled(60),
+    deadline=None,
+    derandomize=SCALE == 1,
+    suppress_health_check=[HealthCheck.too_slow],
+)
 @given(scenes(max_zones=2))
 def test_pss_states_have_a_verified_emergency_action(scene: shield.Scene) -> None:
     """Soundness item 2 directly: from any PSS state the emergency action is verified."""
@@ -250,7 +289,7 @@ def test_counterexample_record_round_trips() -> None:
     """A counterexample is a loadable scene plus everything needed to replay it."""
     drop_sg_t = lambda c: replace(c, sg_t=0.0)  # noqa: E731
     kw = {"kinds": (("boundary", 1.0),), "shield_config": drop_sg_t}
-    res = F.run_campaign(1, max_scenes=60, world=WORLD, stop_at_first=True, **kw)  # type: ignore[arg-type]
+    res = F.run_campaign(1, max_scenes=scaled(60), world=WORLD, stop_at_first=True, **kw)  # type: ignore[arg-type]
     cex = res.first
     assert cex is not None
     data = json.loads(json.dumps(cex.to_dict()))

@@ -19,7 +19,19 @@ from shield import strategies as S
 from shield.types import validate_scene
 
 ROOT = Path(__file__).resolve().parents[1]
-FAST = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+SCALE = float(os.environ.get("SHIELD_FUZZ_SCALE", "1"))  # > 1: deeper runs
+
+
+def examples(n: int) -> settings:
+    return settings(
+        max_examples=max(1, int(n * SCALE)),
+        deadline=None,
+        derandomize=SCALE == 1,  # the default run is deterministic; deeper runs explore
+        suppress_health_check=[HealthCheck.too_slow],
+    )
+
+
+FAST = examples(60)
 
 
 def test_import_shield_does_not_import_hypothesis() -> None:
@@ -127,7 +139,7 @@ def test_fast_verdicts_equal_the_explained_ones(cs: tuple[shield.Config, shield.
     assert shield.safe_action_mask(scene, config) == tuple(j in fast for j in config.actions)
 
 
-@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@examples(80)
 @given(S.configured_scenes(max_zones=2), st.floats(0.0, 50.0), st.data())
 def test_safer_scenes_keep_safe_actions(
     cs: tuple[shield.Config, shield.Scene], lam: float, data: st.DataObject
