@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 from fractions import Fraction
 
 import mpmath
@@ -97,7 +98,7 @@ def test_trajectory_matches_steps(cs, jerks):
     """ego_trajectory is step_ego chained (positions, speeds, accelerations at step ends)."""
     cfg, v, a = cs
     traj = dynamics.ego_trajectory(Ego(v, a), jerks, cfg.dt, cfg)
-    assert traj.position(0.0) == 0.0 and traj.speed(0.0) == (v if v >= 1e-300 else 0.0)
+    assert traj.position(0.0) == 0.0 and traj.speed(0.0) == (v if v >= sys.float_info.min else 0.0)
     assert traj.duration == pytest.approx(len(jerks) * cfg.dt)
     ego, s = Ego(v, a), 0.0
     for i, j in enumerate(jerks):
