@@ -51,3 +51,17 @@ def test_python_m_proofs_exits_zero():
     )
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     assert "0 failed" in r.stdout
+
+
+def test_obligations_md_is_current():
+    import contextlib
+    import io
+    from pathlib import Path
+
+    from proofs.__main__ import main
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        main(["--markdown"])
+    text = Path(__file__).resolve().parents[1].joinpath("proofs", "OBLIGATIONS.md").read_text()
+    assert text == buf.getvalue(), "regenerate: python -m proofs --markdown > proofs/OBLIGATIONS.md"
