@@ -95,13 +95,13 @@ def front_position(gap: float, vf: float, b: float, t: float) -> mpmath.mpf:
 def leave_time(v: float, a: float, x: float, J: float, amax: float, vmax: float) -> mpmath.mpf:
     """Exact first time the leave profile (jerk +J to a_max, hold, pinned at v_max; the
     reset at standstill included) from (v, a) covers ``x`` >= 0, from the proved phase terms."""
-    V, Aa, X, JJ, AM, VM = (mpf(q) for q in (v, a, x, J, amax, vmax))
+    v0_, a0_, x0_, jj_, am_, vm_ = (mpf(q) for q in (v, a, x, J, amax, vmax))
     t_off, s_off = mpf(0), mpf(0)
-    if Aa < 0 and V <= Aa * Aa / (2 * JJ):  # stands on the way: restart from rest
-        t0 = (-Aa - mpmath.sqrt(Aa * Aa - 2 * JJ * V)) / JJ
-        t_off, s_off = t0, _f("phase_s")(V, Aa, JJ, t0)
-        V, Aa = mpf(0), mpf(0)
-    if X <= s_off:
+    if a0_ < 0 and v0_ <= a0_ * a0_ / (2 * jj_):  # stands on the way: restart from rest
+        t0 = (-a0_ - mpmath.sqrt(a0_ * a0_ - 2 * jj_ * v0_)) / jj_
+        t_off, s_off = t0, _f("phase_s")(v0_, a0_, jj_, t0)
+        v0_, a0_ = mpf(0), mpf(0)
+    if x0_ <= s_off:
         raise ValueError("target reached before the standstill")
 
     def solve(f, lo, hi):  # f increasing on [lo, hi], f(lo) < 0 <= f(hi)
@@ -113,20 +113,20 @@ def leave_time(v: float, a: float, x: float, J: float, amax: float, vmax: float)
                 lo = mid
         return hi
 
-    s_of = lambda tt: s_off + _f("phase_s")(V, Aa, JJ, tt)  # noqa: E731
-    v_of = lambda tt: _f("phase_v")(V, Aa, JJ, tt)  # noqa: E731
-    t1 = (AM - Aa) / JJ  # the ramp to a_max
+    s_of = lambda tt: s_off + _f("phase_s")(v0_, a0_, jj_, tt)  # noqa: E731
+    v_of = lambda tt: _f("phase_v")(v0_, a0_, jj_, tt)  # noqa: E731
+    t1 = (am_ - a0_) / jj_  # the ramp to a_max
     tm = mpf("inf")
-    if v_of(t1) >= VM:  # the limiter engages within the ramp
-        tm = solve(lambda tt: v_of(tt) - VM, mpf(0), t1)
+    if v_of(t1) >= vm_:  # the limiter engages within the ramp
+        tm = solve(lambda tt: v_of(tt) - vm_, mpf(0), t1)
     t_ramp_end = min(t1, tm)
-    if s_of(t_ramp_end) >= X:
-        return t_off + solve(lambda tt: s_of(tt) - X, mpf(0), t_ramp_end)
+    if s_of(t_ramp_end) >= x0_:
+        return t_off + solve(lambda tt: s_of(tt) - x0_, mpf(0), t_ramp_end)
     s1, v1 = s_of(t_ramp_end), v_of(t_ramp_end)
     if tm < mpf("inf"):  # pinned at v_max from tm on
-        return t_off + tm + (X - s1) / VM
-    t2 = (VM - v1) / AM  # hold a_max until v_max
-    s2 = s1 + v1 * t2 + AM * t2 * t2 / 2
-    if s2 >= X:
-        return t_off + t1 + solve(lambda tt: s1 + v1 * tt + AM * tt * tt / 2 - X, mpf(0), t2)
-    return t_off + t1 + t2 + (X - s2) / VM
+        return t_off + tm + (x0_ - s1) / vm_
+    t2 = (vm_ - v1) / am_  # hold a_max until v_max
+    s2 = s1 + v1 * t2 + am_ * t2 * t2 / 2
+    if s2 >= x0_:
+        return t_off + t1 + solve(lambda tt: s1 + v1 * tt + am_ * tt * tt / 2 - x0_, mpf(0), t2)
+    return t_off + t1 + t2 + (x0_ - s2) / vm_
