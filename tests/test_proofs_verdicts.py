@@ -91,7 +91,6 @@ def _exact_min_gap(v: float, a: float, gap: float, vf: float, cfg: Config) -> fl
     best = mpmath.mpf("inf")
     for seg in segs:
         if seg.t1 == INF:
-            t = mpmath.mpf(seg.t0)
             best = min(best, M.front_position(gap, vf, cfg.front_b_max, seg.t0) - seg.s0)
             continue
 
@@ -112,7 +111,6 @@ def _exact_min_gap(v: float, a: float, gap: float, vf: float, cfg: Config) -> fl
             else:
                 lo = m1
         best = min(best, vals[i], g(lo))
-        t = None
     return float(best)
 
 
@@ -184,8 +182,11 @@ def test_emergency_action_is_the_smallest_psa_jerk(cfg):
     negative), checked against a brute-force scan of check()."""
     scenes = [
         Scene(Ego(8.0, 0.0), (Zone(12.0, 18.0, "L"),), (_blocked_lane(),)),
-        Scene(Ego(8.0, 1.0), (Zone(float(M.stopping_distance(8.0, 1.0, cfg.j_emg, cfg.a_min, cfg.v_max)) + 0.6,
-                                    30.0, "L"),), (_blocked_lane(),)),
+        Scene(
+            Ego(8.0, 1.0),
+            (Zone(float(M.stopping_distance(8.0, 1.0, cfg.j_emg, cfg.a_min, cfg.v_max)) + 0.6, 30.0, "L"),),
+            (_blocked_lane(),),
+        ),
         Scene(Ego(5.0, 0.0), (), (), FrontVehicle(9.0, 0.0)),
     ]
     for scene in scenes:
@@ -199,8 +200,11 @@ def test_emergency_action_is_the_smallest_psa_jerk(cfg):
             assert not ea.verified
 
 
-@pytest.mark.xfail(reason="shield: check()/explain_state() decide the front check on a bound up to "
-                   "FRONT_TOLERANCE below the true minimum; is_safe_state()/safe_actions() do not", strict=False)
+@pytest.mark.xfail(
+    reason="shield: check()/explain_state() decide the front check on a bound up to "
+    "FRONT_TOLERANCE below the true minimum; is_safe_state()/safe_actions() do not",
+    strict=False,
+)
 def test_explained_verdict_equals_fast_verdict_near_the_front_margin():
     """The same scene must get the same verdict from every entry point."""
     cfg = Config()
