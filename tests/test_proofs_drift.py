@@ -77,6 +77,8 @@ def test_segments_are_the_proved_phase(cs, jerk, dur):
         if seg.t1 == INF or seg.t1 <= seg.t0:
             continue
         mid = 0.5 * (seg.t0 + seg.t1)
+        # ego.events_first_root: admissible until the first event
+        assert -1e-9 <= seg.speed(mid) <= cfg.v_max + 1e-9
         acc = seg.acceleration(mid)
         assert acc == seg.acc0 + seg.acc_rate * (mid - seg.t0)
         assert cfg.a_min - 1e-9 <= acc <= cfg.a_max + 1e-9
@@ -517,3 +519,88 @@ def test_front_shift(gap, vf, b, dt, tau):
         float(M.front_position(g1, v1, b, tau)), float(M.front_position(gap, vf, b, dt + tau)), 1e-9, 1e-9
     )
     assert kinematics.front_position(g1, v1, b, tau) <= float(M.front_position(gap, vf, b, dt + tau)) + 1e-9
+
+
+# ------------------------------------------- optimality oracles (semi-formal obligations)
+def _stop_time(v: float, a: float, cfg: Config) -> float:
+    segs: list[dynamics.Segment] = []
+    run(v, a, -cfg.j_emg, INF, cfg, segs)
+    return segs[-1].t0 if segs[-1].v0 == 0.0 and segs[-1].j == 0.0 else 0.0
+
+
+@SET_SLOW
+@given(cfg_state(), st.lists(fl(-1.0, 1.0), min_size=5, max_size=200), fl(0.02, 0.2))
+def test_no_admissible_history_stops_sooner_or_shorter(cs, fracs, h):
+    """stop.optimal: random admissible jerk histories (|j| <= j_emg, through run, which keeps
+    a in its bounds, the limiter and the standstill rule) first stand no sooner and no shorter
+    than the stop profile."""
+    cfg, v, a = cs
+    assume(v > 0.0)
+    d_stop = kinematics.stopping_distance(v, a, cfg)
+    t_stop = _stop_time(v, a, cfg)
+    s, vv, aa, t = 0.0, v, a, 0.0
+    for f in fracs * 20:
+        segs: list[dynamics.Segment] = []
+        s, vv, aa = run(vv, aa, f * cfg.j_emg, h, cfg, segs, s_start=s)
+        stood = [sg for sg in segs if sg.v0 == 0.0 and sg.j == 0.0 and sg.a0 == 0.0] or [
+            sg for sg in segs if sg.t1 < h and sg.speed(sg.t1) <= 1e-12 and sg.v0 > 0
+        ]
+        if vv == 0.0 or stood:
+            t_first = t + (stood[0].t0 if stood and stood[0].v0 == 0.0 else (stood[0].t1 if stood else h))
+            assert s >= d_stop * (1 - 1e-9) - 1e-9
+            assert t_first >= t_stop - 1e-9
+            return
+        t += h
+
+
+@SET_SLOW
+@given(cfg_state(), st.lists(fl(-1.0, 1.0), min_size=5, max_size=100), fl(0.05, 0.3), fl(0.5, 60.0))
+def test_no_admissible_history_leaves_sooner(cs, fracs, h, x):
+    """leave.optimal_nonstanding and leave.stop_first_bound: a random admissible history covers
+    x no sooner than the exact leave time, less max(0, T_m - T_s) if it stood on the way."""
+    cfg, v, a = cs
+    t_leave = float(M.leave_time(v, a, x, cfg.j_emg, cfg.a_max, cfg.v_max))
+    t_m = max(0.0, -a / cfg.j_emg)
+    slack = max(0.0, t_m - _stop_time(v, a, cfg)) if v > 0 else t_m
+    s, vv, aa, t, stood = 0.0, v, a, 0.0, v == 0.0
+    for f in (fracs * 50)[:2000]:
+        segs: list[dynamics.Segment] = []
+        s_new, vv, aa = run(vv, aa, f * cfg.j_emg, h, cfg, segs, s_start=s)
+        if any(sg.v0 == 0.0 for sg in segs) or vv == 0.0:
+            stood = True
+        if s_new >= x:
+            seg = next(sg for sg in segs if sg.t1 == INF or sg.position(sg.t1) >= x)
+            lo, hi = seg.t0, seg.t1
+            for _ in range(80):
+                mid = 0.5 * (lo + hi)
+                lo, hi = (lo, mid) if seg.position(mid) >= x else (mid, hi)
+            t_x = t + hi
+            assert t_x >= t_leave - (slack if stood else 0.0) - 1e-6, (stood, t_x, t_leave, slack)
+            return
+        s, t = s_new, t + h
+
+
+@SET
+@given(fl(-10.0, 50.0), fl(0.0, 30.0), fl(0.5, 12.0), st.lists(fl(-1.0, 0.5), min_size=1, max_size=60))
+def test_no_admissible_front_vehicle_is_further_back(gap, vf, b, fracs):
+    """others.front_worst: a front vehicle braking no harder than b (and not reversing) is never
+    behind front_position's worst case."""
+    x, v, t, h = gap, vf, 0.0, 0.1
+    for f in fracs:
+        acc = f * b
+        if v + acc * h < 0:
+            tau = v / -acc
+            x, v = x + v * tau + acc * tau * tau / 2, 0.0
+        else:
+            x, v = x + v * h + acc * h * h / 2, v + acc * h
+        t += h
+        assert x >= kinematics.front_position(gap, vf, b, t) - 1e-9
+
+
+@SET
+@given(cfg_state(), fl(0.0, 1.0), fl(0.0, 1.0))
+def test_stopping_distance_monotone(cs, f1, f2):
+    """stop.distance_monotone / stop.uncapped_bounds_capped on shield's function."""
+    cfg, _, a = cs
+    w1, w2 = sorted((f1 * cfg.v_max, f2 * cfg.v_max))
+    assert kinematics.stopping_distance(w1, a, cfg) <= kinematics.stopping_distance(w2, a, cfg) + 1e-9
