@@ -153,12 +153,13 @@ class MpTrajectory:
                 return p.t0
         return mpmath.inf
 
-    def time_to_reach(self, target: Any) -> Any:
-        """First time the position reaches ``target`` (bisection; positions never decrease)."""
+    def time_to_reach(self, target: Any, tol: float = 1e-30) -> Any:
+        """First time the position reaches ``target`` (bisection to ``tol`` s; positions
+        never decrease)."""
         with mpmath.workdps(50):
-            return self._time_to_reach(mpmath.mpf(target))
+            return self._time_to_reach(mpmath.mpf(target), mpmath.mpf(tol))
 
-    def _time_to_reach(self, target: Any) -> Any:
+    def _time_to_reach(self, target: Any, tol: Any) -> Any:
         for p in self.pieces:
             end = p.at(p.t1)[0] if p.t1 != mpmath.inf else (mpmath.inf if _moving(p) else p.s0)
             if end < target:
@@ -177,7 +178,7 @@ class MpTrajectory:
                     hi = mid
                 else:
                     lo = mid
-                if hi - lo < mpmath.mpf(10) ** -30:
+                if hi - lo < tol:
                     break
             return hi
         return mpmath.inf

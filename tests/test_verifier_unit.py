@@ -1,0 +1,642 @@
+"""Verifier unit tests (DESIGN.md "Maneuvers, PSS, PSA"): the traps as concrete regression
+scenes, the emergency action against a brute-force grid, the fallback rules, and the
+explanations (witnesses, margins, times) against the independent oracles.
+
+The naive checkers that the traps defeat are written here, on the independent oracle
+(``oracles.mp_run``), not on shield's code.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import random
+import sys
+
+import mpmath
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+sys.path.insert(0, os.path.dirname(__file__))
+import oracles as O  # noqa: E402
+
+import shield  # noqa: E402
+from shield import Config, Ego, FrontVehicle, Lane, Scene, Track, Zone  # noqa: E402
+from shield.kinematics import earliest_arrival, front_position, ghost_arrival, stopping_distance  # noqa: E402
+from shield.verifier import _maneuver, _time_to_reach, zone_arrival  # noqa: E402
+
+CFG = Config()
+LIM = O.Limits.of(CFG)
+J = CFG.j_emg
+INF = math.inf
+
+
+def _grid(j_emg: float) -> list[float]:
+    """Brute force: every multiple of 0.01 in [-j_emg, j_emg], plus +-j_emg themselves."""
+    n = int(math.floor(round(j_emg * 100, 6)))
+    out = {k / 100 for k in range(-n, n + 1)} | {-j_emg, j_emg}
+    return sorted(x for x in out if abs(x) <= j_emg)
+
+
+def oracle_min_gap(v, a, plan, gap_lo, v_lo, b, lim=LIM, n=3000):
+    """Smallest gap [m] between the worst-case front vehicle and the ego on ``plan`` (which
+    ends standing), and its time: dense sampling of the exact 50-digit trajectory, then a
+    golden-section refinement around the best sample."""
+    tr = O.mp_run(v, a, plan, lim)
+    t_stand = tr.time_standing()
+    t_front = v_lo / b
+    T = float(max(t_stand if t_stand < mpmath.inf else 0, t_front)) + 1.0
+
+    def g(t):
+        with mpmath.workdps(50):
+            tt = mpmath.mpf(t)
+            return float(O.mp_front_position(gap_lo, v_lo, b, t) - tr.piece_at(tt).at(tt)[0])
+
+    ts = [T * i / n for i in range(n + 1)]
+    vals = [g(t) for t in ts]
+    k = min(range(len(ts)), key=vals.__getitem__)
+    lo, hi = ts[max(0, k - 1)], ts[min(n, k + 1)]
+    phi = (math.sqrt(5) - 1) / 2
+    for _ in range(60):
+        m1, m2 = hi - phi * (hi - lo), lo + phi * (hi - lo)
+        if g(m1) < g(m2):
+            hi = m2
+        else:
+            lo = m1
+    t_best = 0.5 * (lo + hi)
+    best = min(vals[k], g(t_best))
+    return best, (t_best if g(t_best) <= vals[k] else ts[k]), float(t_stand)
+
+
+# ------------------------------------------------------------------------------------------
+# Trap 1: a leave maneuver that switches to braking in the middle of a step
+
+
+def trap1_scene():
+    """The ego stands (v = 0) inside a zone, a ghost arrives, a car stands ahead.
+
+    Leaving with +j_emg clears the zone at t_c = 0.45 s, 3 ms of headway to spare. Braking
+    at t_c would stop the ego 0.51 m short of the car ahead; braking only at the end of the
+    step that contains t_c (0.6 s, all the shield can command) stops it 0.10 m short."""
+    t_c = 0.45
+    leave = O.mp_run(0.0, 0.0, [(J, INF)], LIM)
+    with mpmath.workdps(50):
+        X = float(leave.piece_at(mpmath.mpf(t_c)).at(mpmath.mpf(t_c))[0])
+    s_naive = float(O.mp_run(0.0, 0.0, [(J, t_c), (-J, INF)], LIM).s)
+    gap = s_naive + CFG.sg_d + 0.01
+    vis = 10.0 * (t_c + CFG.sg_t + 0.003)  # ghost at lane v_max 10
+    scene = Scene(Ego(0.0, 0.0), (Zone(-1.0, X, "A"),), (Lane("A", 10.0, vis),), FrontVehicle(gap, 0.0))
+    return scene, X, gap, vis
+
+
+def naive_pss(ego: Ego, exit_: float, t_arr: float, gap: float) -> bool:
+    """A checker that brakes at the very instant the last zone is cleared (the trap).
+    The ego is inside the zone (no stop); the car ahead stands at ``gap``."""
+    tr = O.mp_run(ego.v, ego.a, [(J, INF)], LIM)
+    t_c = float(tr.time_to_reach(exit_))
+    if not t_arr - t_c > CFG.sg_t:
+        return False
+    end = float(O.mp_run(ego.v, ego.a, [(J, t_c), (-J, INF)], LIM).s)
+    return gap - end > CFG.sg_d
+
+
+def test_trap1_leave_must_brake_at_a_step_boundary():
+    scene, X, gap, vis = trap1_scene()
+    t_arr = vis / 10.0
+    # the naive checker accepts the state, and the +j_emg step (its leave's first step)
+    assert naive_pss(scene.ego, X, t_arr, gap)
+    e1 = shield.step_ego(scene.ego, J, CFG.dt, CFG)
+    s1 = float(O.mp_run(0.0, 0.0, [(J, CFG.dt)], LIM).s)
+    assert naive_pss(e1, X - s1, t_arr - CFG.dt, gap - s1)
+    # shield does not: its leave brakes at 0.6 s, 0.10 m short of the car
+    v = shield.explain_state(scene, CFG)
+    assert not v.safe
+    assert not v.stop.feasible and v.stop.witnesses[0].cause == "inside_zone"
+    assert v.leave.headways and v.leave.headways[0][1] > CFG.sg_t  # the zone itself is fine
+    (w,) = [w for w in v.leave.witnesses if w.cause == "front"]
+    s_whole = float(O.mp_run(0.0, 0.0, [(J, 0.6), (-J, INF)], LIM).s)
+    true_gap = gap - s_whole  # the car ahead stands: the gap is smallest at the end
+    assert true_gap - 0.011 <= w.value <= true_gap + 1e-9 and true_gap < CFG.sg_d
+    assert not shield.check(scene, J, CFG).safe
+    # ... and rightly so: after the naive +j_emg step no constant jerk is safe any more. For
+    # every jerk of the grid, step it, then brake: either the zone is cleared too late for
+    # the ghost, or the ego ends within sg_d of the car ahead (checked on the oracle).
+    safe_next = []
+    for j in _grid(J):
+        tr = O.mp_run(e1.v, e1.a, [(j, CFG.dt), (-J, INF)], LIM)
+        ok_front = (gap - s1) - float(tr.s) > CFG.sg_d
+        if not ok_front:
+            continue
+        t_out = float(tr.time_to_reach(X - s1, tol=1e-14))
+        ok_zone = t_out <= CFG.dt and (t_arr - CFG.dt) - t_out > CFG.sg_t
+        if ok_zone:
+            safe_next.append(j)
+    assert safe_next == [], safe_next
+    # shield agrees at the next state: no PSA jerk, the fallback brakes or commits
+    nxt = Scene(e1, (Zone(-1.0 - s1, X - s1, "A"),), (Lane("A", 10.0, vis - 10.0 * CFG.dt),), FrontVehicle(gap - s1, 0.0))
+    assert not shield.emergency_action(nxt, CFG).verified
+
+
+# ------------------------------------------------------------------------------------------
+# Trap 2: a zone the ego leaves during the step while a vehicle arrives in it
+
+
+def trap2_scene():
+    """Ego at 3 m/s with its rear 0.8 m from leaving a zone. +j_emg leaves at 0.2617 s,
+    -j_emg at 0.2713 s; the ghost arrives 0.5 s after 0.2665 s."""
+    t_plus = float(O.mp_run(3.0, 0.0, [(J, 1.0)], LIM).time_to_reach(0.8))
+    t_minus = float(O.mp_run(3.0, 0.0, [(-J, 1.0)], LIM).time_to_reach(0.8))
+    t_arr = 0.5 * (t_plus + t_minus) + CFG.sg_t
+    scene = Scene(Ego(3.0, 0.0), (Zone(-2.0, 0.8, "A"),), (Lane("A", 10.0, 10.0 * t_arr),))
+    return scene, t_plus, t_minus, t_arr
+
+
+def test_trap2_zone_left_during_the_step():
+    scene, t_plus, t_minus, t_arr = trap2_scene()
+    assert t_plus < t_minus < CFG.dt
+    v = shield.check(scene, -J, CFG)
+    assert not v.safe
+    (w,) = v.step_witnesses
+    assert (w.maneuver, w.cause, w.zone, w.lane, w.vehicle) == ("step", "headway", 0, "A", "ghost")
+    assert abs(w.time - t_minus) < 1e-9
+    assert abs(w.value - (ghost_arrival(10.0 * t_arr, 10.0) - t_minus)) < 1e-9
+    assert w.value < CFG.sg_t and w.required == CFG.sg_t
+    assert "step" in w.reason() and "zone 0" in w.reason()
+    # PSS of the predicted state alone would accept it: the zone is behind the ego then
+    s1, e1 = shield.advance_ego(scene.ego, -J, CFG.dt, CFG)
+    assert s1 > 0.8
+    assert shield.is_safe_state(Scene(e1), CFG)
+    assert v.stop.feasible  # the stop from dt holds: only the step check rejects it
+    # the faster exit is fine
+    assert shield.check(scene, J, CFG).safe
+    assert J in shield.safe_actions(scene, Config(actions=(-J, 0.0, J)))
+    assert -J not in shield.safe_actions(scene, Config(actions=(-J, 0.0, J)))
+
+
+# ------------------------------------------------------------------------------------------
+# Front vehicle: the smallest gap comes before standstill
+
+
+FRONT_CFG = Config(front_b_max=4.0, a_min=-8.0)
+
+
+def front_scene(gap=2.0):
+    """Ego and car ahead at 14 m/s. The ego's stop ramps its braking up over 1.6 s while the
+    car ahead brakes at 4 m/s^2 at once: the gap shrinks by 1.71 m until 1.6 s, then grows
+    (the ego stops in 22.60 m, the car in 24.50 m): 0.29 m at 1.6 s, 3.90 m at standstill."""
+    return Scene(Ego(14.0, 0.0), front=FrontVehicle(gap, 14.0))
+
+
+def standstill_gap_checker(scene: Scene, jerk: float, cfg: Config) -> bool:
+    """BROKEN: checks the front gap only once both have stopped."""
+    f = scene.front
+    s1, e1 = shield.advance_ego(scene.ego, jerk, cfg.dt, cfg)
+    ego_end = s1 + float(O.mp_stop(e1.v, e1.a, cfg.j_emg, O.Limits.of(cfg))[0])
+    front_end = f.gap + f.v * f.v / (2 * cfg.front_b_max)
+    return front_end - ego_end > cfg.sg_d
+
+
+def test_front_gap_smallest_before_standstill_is_caught():
+    scene = front_scene()
+    lim = O.Limits.of(FRONT_CFG)
+    for j in (-J, -1.5):
+        assert standstill_gap_checker(scene, j, FRONT_CFG)  # the broken checker accepts
+        v = shield.check(scene, j, FRONT_CFG)
+        assert not v.safe
+        w = next(w for w in v.stop.witnesses if w.cause == "front")
+        true_min, t_min, t_stand = oracle_min_gap(14.0, 0.0, [(j, FRONT_CFG.dt), (-J, INF)], 2.0, 14.0, 4.0, lim)
+        assert true_min < FRONT_CFG.sg_d
+        assert w.time < t_stand - 0.5, (w.time, t_stand)  # before the ego's standstill
+        assert w.value <= true_min + 1e-9  # a sound bound on the smallest gap...
+        assert w.value >= true_min - 0.011  # ...and within the shield's 1 cm tolerance
+        assert abs(w.time - t_min) < 0.05
+    # from now, -j_emg: exactly 2 - 1.7067 = 0.2933 m at 1.6 s
+    w = next(w for w in shield.check(scene, -J, FRONT_CFG).stop.witnesses if w.cause == "front")
+    assert abs(w.value - (2.0 - (0.5 * 4 * 1.6**2 - 5 * 1.6**3 / 6 + 4 * 1.6**2 / 2 - 4 * 1.6**2 / 2)) + 0) < 0.02
+    assert abs(w.time - 1.6) < 0.02
+    # with room enough the same maneuver is accepted, and the reported gap is tight
+    ok = front_scene(gap=2.5)
+    v = shield.check(ok, -J, FRONT_CFG)
+    assert v.safe and v.maneuver == "stop"
+    true_min, _, _ = oracle_min_gap(14.0, 0.0, [(-J, INF)], 2.5, 14.0, 4.0, lim)
+    assert true_min - 0.011 <= v.stop.front_gap <= true_min + 1e-9
+
+
+@pytest.mark.parametrize(
+    "b,gap,v_front,ego",
+    [(5.0, 3.6, 14.0, (14.0, 0.0)), (5.0, 3.0, 14.0, (14.0, 0.0)), (6.0, 1.0, 12.0, (12.0, 1.0)), (3.0, 4.0, 8.0, (10.0, -2.0))],
+)
+def test_front_witness_value_and_time_match_the_oracle(b, gap, v_front, ego):
+    """Interior minima (not at a segment boundary) must be reported as such: the witness gap
+    is a certified lower bound within 1 cm of the true minimum, at the right time."""
+    cfg = Config(front_b_max=b)
+    sc = Scene(Ego(*ego), front=FrontVehicle(gap, v_front))
+    v = shield.explain_state(sc, cfg)
+    true_min, t_min, _ = oracle_min_gap(ego[0], ego[1], [(-J, INF)], gap, v_front, b, O.Limits.of(cfg))
+    fg = v.stop.front_gap
+    assert fg <= true_min + 1e-9, (fg, true_min)
+    assert fg >= true_min - 0.011, (fg, true_min)
+    if not v.stop.feasible:
+        w = next(w for w in v.stop.witnesses if w.cause == "front")
+        assert w.value == fg
+        assert abs(w.time - t_min) < 0.05, (w.time, t_min)
+
+
+# ------------------------------------------------------------------------------------------
+# Trap 3: the speed-bound traps, as verifier scenes
+
+
+def test_trap3_stopped_hard_leaves_at_once():
+    """A car that stopped at -8 m/s^2 inside a zone leaves at once under +j_emg: the headway
+    is the reset-at-standstill one (a world that kept a = -8 would need 1.6 s more)."""
+    E = 2.0
+    t_clear = float(O.mp_run(0.0, 0.0, [(J, INF)], LIM).time_to_reach(E))
+    t_arr = t_clear + CFG.sg_t + 0.2
+    sc = Scene(Ego(0.0, -8.0), (Zone(-1.0, E, "A"),), (Lane("A", 10.0, 10.0 * t_arr),))
+    v = shield.explain_state(sc, CFG)
+    assert v.safe and v.maneuver == "leave"
+    ((z, h),) = v.leave.headways
+    assert abs(h - 0.7) < 1e-6, h
+    broken_clear = t_clear + 8.0 / J  # a climbs from -8 to 0 first
+    assert t_arr - broken_clear < 0  # the broken world would be hit
+    assert shield.check(sc, J, CFG).safe
+
+
+def test_trap3_pinned_at_vmax_stops_long():
+    """Pinned at v_max with a = 2 the stop needs 28.20 m (0.4 s at 14 m/s before braking
+    starts); a world that reset a at v_max would need 22.60 m and accept a zone at 26 m."""
+    sc = Scene(Ego(14.0, 2.0), (Zone(26.0, 30.0, "A"),), (Lane("A", 10.0, 0.0),))
+    v = shield.explain_state(sc, CFG)
+    assert not v.stop.feasible
+    (w,) = v.stop.witnesses
+    exact, _ = O.mp_stop(14.0, 2.0, J, LIM)
+    assert w.cause == "zone_ahead" and w.zone == 0 and w.lane == "A"
+    assert abs(w.value - (26.0 - float(exact))) < 1e-9 and w.value < -2.19
+    assert 26.0 - float(O.mp_stop(14.0, 0.0, J, LIM)[0]) > CFG.sg_d  # what the broken world says
+    assert not v.safe  # the ghost sits in the zone: no leave either
+
+
+# ------------------------------------------------------------------------------------------
+# Emergency action against a brute-force grid
+
+
+def _psa_set(scene: Scene, cfg: Config) -> list[float]:
+    grid = _grid(cfg.j_emg)
+    cfg_grid = Config(**{**cfg.to_dict(), "actions": tuple(grid)})
+    return list(shield.safe_actions(scene, cfg_grid))
+
+
+def _expected_emergency(psa: list[float]):
+    return min(psa, key=lambda j: (abs(j), j)) if psa else None  # ties: the negative
+
+
+def _pieces(psa: list[float], grid: list[float]) -> int:
+    idx = sorted(grid.index(j) for j in psa)
+    return 1 + sum(1 for a, b in zip(idx, idx[1:], strict=False) if b != a + 1) if idx else 0
+
+
+NON_INTERVAL = dict(v=9.534495845106353, a=1.4643230494930215, enter=19.921954695372747, exit=26.603619264626296, vm=7.366862861691138)
+
+
+def _non_interval_scene(vis: float) -> Scene:
+    p = NON_INTERVAL
+    return Scene(Ego(p["v"], p["a"]), (Zone(p["enter"], p["exit"], 0),), (Lane(0, p["vm"], vis),))
+
+
+@pytest.mark.parametrize(
+    "vis,expected,pieces",
+    [(20.478515989373683, -0.28, 2), (20.5, 0.18, 2), (20.49213425699162, -0.28, 2), (20.3, -0.28, 1)],
+    ids=["negative_nearer", "positive_nearer", "tie_goes_negative", "interval"],
+)
+def test_emergency_action_on_non_interval_psa_sets(vis, expected, pieces):
+    """Stop-feasible jerks and leave-feasible jerks are two pieces: [-5, -0.28] and [x, 5]."""
+    sc = _non_interval_scene(vis)
+    psa = _psa_set(sc, CFG)
+    assert _pieces(psa, _grid(J)) == pieces
+    ea = shield.emergency_action(sc, CFG)
+    assert ea.verified and ea.jerk == _expected_emergency(psa) == expected
+    if vis == 20.49213425699162:
+        assert 0.28 in psa and -0.28 in psa and not any(abs(j) < 0.28 for j in psa)
+
+
+@st.composite
+def emergency_scenes(draw):
+    cfg = draw(st.sampled_from([CFG, Config(j_emg=2.345), Config(j_emg=0.755), Config(j_emg=1.0, dt=0.2)]))
+    ego = Ego(draw(st.floats(0.0, 14.0)), draw(st.floats(-8.0, 2.0)))
+    zones, lanes = [], []
+    pos = draw(st.floats(-3.0, 25.0))
+    for i in range(draw(st.integers(1, 2))):
+        length = draw(st.floats(1.0, 8.0))
+        zones.append(Zone(pos, pos + length, i))
+        tr = ()
+        if draw(st.booleans()):
+            tr = (Track(draw(st.floats(-2.0, 60.0)), draw(st.floats(0.0, 14.0)), 0.3, 0.3),)
+        lanes.append(Lane(i, draw(st.floats(5.0, 15.0)), draw(st.floats(5.0, 80.0)), tr))
+        pos += length + draw(st.floats(0.0, 10.0))
+    front = draw(st.none() | st.builds(FrontVehicle, st.floats(5.0, 60.0), st.floats(0.0, 14.0)))
+    return Scene(ego, tuple(zones), tuple(lanes), front), cfg
+
+
+@settings(max_examples=O.n_examples(40), deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(emergency_scenes())
+def test_emergency_action_equals_the_brute_force_grid(sc_cfg):
+    scene, cfg = sc_cfg
+    psa = _psa_set(scene, cfg)
+    ea = shield.emergency_action(scene, cfg)
+    exp = _expected_emergency(psa)
+    if exp is None:
+        assert not ea.verified and ea.jerk in (-cfg.j_emg, cfg.j_emg)
+    else:
+        assert ea.verified and ea.jerk == exp, (ea, exp)
+        assert shield.check(scene, ea.jerk, cfg).safe
+
+
+def test_emergency_grid_includes_pm_j_emg_when_not_a_multiple():
+    """With j_emg = 2.345 only +-2.345 themselves may be PSA: the search must try them."""
+    cfg = Config(j_emg=2.345)
+    cands = set(shield.emergency_candidates(cfg))
+    assert {-2.345, 2.345, -2.34, 2.34, 0.0} <= cands and 2.35 not in cands
+    assert cands == set(_grid(2.345))
+    tiny = Config(j_emg=0.005)
+    assert set(shield.emergency_candidates(tiny)) == {0.0, -0.005, 0.005}
+    order = list(shield.emergency_candidates(cfg))
+    assert order[:5] == [0.0, -0.01, 0.01, -0.02, 0.02]
+    assert sorted(order, key=lambda j: (abs(j), j)) == order
+
+
+def test_emergency_action_picks_pm_j_emg_off_grid():
+    """A scene where only the strongest braking works: with j_emg = 2.345 that is -2.345,
+    which is not a multiple of 0.01 (the zone entry is placed between the stopping points of
+    -2.345 and -2.34 by bisection; the ghost sits in the zone, so only the stop can hold)."""
+    cfg = Config(j_emg=2.345)
+
+    def scene(enter):
+        return Scene(Ego(12.0, 0.0), (Zone(enter, enter + 5.0, "A"),), (Lane("A", 10.0, 0.0),))
+
+    def boundary(j):
+        lo, hi = 10.0, 60.0  # infeasible at lo, feasible at hi
+        for _ in range(80):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (lo, mid) if shield.check(scene(mid), j, cfg).safe else (mid, hi)
+        return hi
+
+    b_max, b_grid = boundary(-2.345), boundary(-2.34)
+    assert b_max < b_grid
+    sc = scene(0.5 * (b_max + b_grid))
+    assert _psa_set(sc, cfg) == [-2.345]
+    ea = shield.emergency_action(sc, cfg)
+    assert ea.verified and ea.jerk == -2.345
+
+
+# ------------------------------------------------------------------------------------------
+# Fallback rules (no jerk is PSA)
+
+
+def _no_psa(sc: Scene, cfg: Config = CFG) -> bool:
+    return _psa_set(sc, cfg) == []
+
+
+@pytest.mark.parametrize(
+    "name,scene,jerk",
+    [
+        # cannot stop before the zone (22.6 m > 5 m), the ghost is not in it yet: commit to leave
+        ("commit_leave", Scene(Ego(14.0, 0.0), (Zone(5.0, 15.0, "A"),), (Lane("A", 10.0, 12.0),)), J),
+        # ... unless a worst-case vehicle is in the zone now: brake
+        ("zone_occupied", Scene(Ego(14.0, 0.0), (Zone(5.0, 15.0, "A"),), (Lane("A", 10.0, 12.0, (Track(-1.0, 0.0),)),)), -J),
+        # ... or the leave would run into the car ahead
+        ("front_blocks", Scene(Ego(14.0, 0.0), (Zone(5.0, 15.0, "A"),), (Lane("A", 10.0, 12.0),), FrontVehicle(10.0, 0.0)), -J),
+        ("front_far", Scene(Ego(14.0, 0.0), (Zone(5.0, 15.0, "A"),), (Lane("A", 10.0, 12.0),), FrontVehicle(60.0, 0.0)), J),
+        # inside the zone, the ghost not yet in it
+        ("inside_zone", Scene(Ego(5.0, 0.0), (Zone(-1.0, 4.0, "A"),), (Lane("A", 10.0, 5.0),)), J),
+        # inside the zone, a ghost at the zone (visible_until <= 0)
+        ("inside_zone_ghost_there", Scene(Ego(5.0, 0.0), (Zone(-1.0, 4.0, "A"),), (Lane("A", 10.0, -1.0),)), -J),
+        # the stop still ends 0.3 m short of the zone (< sg_d but > 0): brake
+        (
+            "can_still_stop",
+            Scene(Ego(10.0, 0.0), (Zone(stopping_distance(10.0, 0.0, CFG) + 0.3, 30.0, "A"),), (Lane("A", 10.0, 12.0),)),
+            -J,
+        ),
+        # a car stopped right ahead, no zone: brake
+        ("front_only", Scene(Ego(10.0, 0.0), front=FrontVehicle(3.0, 0.0)), -J),
+    ],
+)
+def test_fallback_rules(name, scene, jerk):
+    assert _no_psa(scene), f"{name}: the scene must have no PSA jerk"
+    ea = shield.emergency_action(scene, CFG)
+    assert not ea.verified
+    assert ea.jerk == jerk, (name, ea)
+    assert ("leav" in ea.reason) == (jerk > 0) and "no PSA" in ea.reason
+
+
+# ------------------------------------------------------------------------------------------
+# Explanations
+
+
+def _explained_scene():
+    """Three zones: 0 already behind the ego, 1 on lane "A" (ghost at 60 m, track 0 far,
+    track 1 near), 2 on lane 7 (only a ghost)."""
+    lane_a = Lane("A", 12.0, 60.0, (Track(80.0, 5.0, 0.5, 0.2), Track(25.0, 8.0, 0.5, 0.3)))
+    lane_7 = Lane(7, 10.0, 55.0)
+    lane_b = Lane("B", 10.0, 0.0)  # feeds the zone behind: ignored
+    zones = (Zone(-12.0, -0.5, "B"), Zone(8.0, 14.0, "A"), Zone(20.0, 26.0, 7))
+    return Scene(Ego(9.0, 0.5), zones, (lane_a, lane_7, lane_b))
+
+
+def test_explanations_name_zone_lane_vehicle_with_correct_times_and_margins():
+    sc = _explained_scene()
+    jerk = 1.5
+    v = shield.check(sc, jerk, CFG)
+    s1, e1 = shield.advance_ego(sc.ego, jerk, CFG.dt, CFG)
+    # oracle: arrivals (independent bisection) and clearing times (50-digit trajectory)
+    with mpmath.workdps(50):
+        a_track1 = O.mp_arrival(25.0 - 1.5, 8.0 + 0.9, 12.0, 1.0)
+        a_ghost7 = mpmath.mpf(55.0) / 10
+    assert zone_arrival(sc, 1, CFG)[1] == "track 1"
+    traj = O.mp_run(sc.ego.v, sc.ego.a, [(jerk, CFG.dt), (J, INF)], LIM)
+    t1 = traj.time_to_reach(14.0)
+    t2 = traj.time_to_reach(26.0)
+    hw = {z: h for z, h in v.leave.headways}
+    assert set(hw) == {1, 2}  # zone 0 is behind the ego
+    assert abs(hw[1] - float(a_track1 - t1)) < 1e-8 and hw[1] <= float(a_track1 - t1)
+    assert abs(hw[2] - float(a_ghost7 - t2)) < 1e-8 and hw[2] <= float(a_ghost7 - t2)
+    # stop: from the state after the step, the nearest zone not yet cleared is zone 1
+    d_stop, _ = O.mp_stop(e1.v, e1.a, J, LIM)
+    exp_margin = 8.0 - s1 - float(d_stop)
+    assert abs(v.stop_margin - exp_margin) < 1e-9 and v.stop_margin <= exp_margin
+    if not v.stop.feasible:
+        (w,) = v.stop.witnesses
+        assert (w.cause, w.zone, w.lane, w.time) == ("zone_ahead", 1, "A", CFG.dt)
+        assert w.margin == w.value - CFG.sg_d
+    for w in v.leave.witnesses:
+        assert w.cause == "headway" and w.zone in (1, 2)
+        assert w.lane == ("A" if w.zone == 1 else 7)
+        assert w.vehicle == ("track 1" if w.zone == 1 else "ghost")
+        assert abs(w.time - float(t1 if w.zone == 1 else t2)) < 1e-8
+        assert w.value == hw[w.zone] and w.required == CFG.sg_t
+        assert f"zone {w.zone}" in w.reason() and w.vehicle in w.reason()
+    assert v.safe == (v.stop.feasible or v.leave.feasible)
+
+
+def test_headway_witness_for_a_track_inside_the_zone():
+    sc = Scene(Ego(6.0, 0.0), (Zone(3.0, 9.0, "X", 6.0),), (Lane("X", 10.0, INF, (Track(-2.0, 1.0, 0.1, 0.1, 4.0),)),))
+    v = shield.explain_state(sc, CFG)
+    assert not v.safe
+    (w,) = v.leave.witnesses
+    t_clear = float(O.mp_run(6.0, 0.0, [(J, INF)], LIM).time_to_reach(9.0))
+    assert (w.zone, w.lane, w.vehicle) == (0, "X", "track 0")
+    assert abs(w.value - (0.0 - t_clear)) < 1e-8  # arrives at 0: it is in the zone
+    assert "before" in w.reason()
+
+
+def test_inside_zone_witness():
+    sc = Scene(Ego(6.0, 0.0), (Zone(-1.0, 9.0, "X"),), (Lane("X", 10.0, 0.0),))
+    v = shield.check(sc, 0.0, CFG)
+    (w,) = v.stop.witnesses
+    assert (w.maneuver, w.cause, w.zone, w.lane, w.time) == ("stop", "inside_zone", 0, "X", CFG.dt)
+    assert "inside zone 0" in w.reason()
+
+
+def test_stop_is_reported_first_when_both_maneuvers_hold():
+    sc = Scene(Ego(8.0, 0.0), (Zone(30.0, 36.0, "A"),), (Lane("A", 10.0, 200.0),))
+    for j in (-J, 0.0, 1.5):
+        v = shield.check(sc, j, CFG)
+        assert v.stop.feasible and v.leave.feasible
+        assert v.safe and v.maneuver == "stop" and v.reasons == ()
+    st_ = shield.explain_state(sc, CFG)
+    assert st_.maneuver == "stop" and st_.stop.feasible and st_.leave.feasible
+    # only the leave holds once the stop would end inside the zone
+    sc2 = Scene(Ego(8.0, 0.0), (Zone(5.0, 11.0, "A"),), (Lane("A", 10.0, 200.0),))
+    v2 = shield.check(sc2, 0.0, CFG)
+    assert v2.safe and v2.maneuver == "leave" and not v2.stop.feasible
+
+
+def test_front_witness_of_the_leave_names_the_front_vehicle():
+    scene, X, gap, vis = trap1_scene()
+    v = shield.check(scene, J, CFG)
+    ws = [w for w in v.witnesses if w.cause == "front"]
+    assert ws and all(w.vehicle == "front vehicle" and w.lane is None for w in ws)
+    assert all("front vehicle" in w.reason() for w in ws)
+
+
+# ------------------------------------------------------------------------------------------
+# Consistency, recursive feasibility and one-step soundness on random scenes
+
+
+@st.composite
+def random_scenes(draw):
+    ego = Ego(draw(st.floats(0.0, 14.0)), draw(st.sampled_from([-8.0, 0.0, 2.0]) | st.floats(-8.0, 2.0)))
+    zones, lanes = [], []
+    pos = draw(st.floats(-8.0, 30.0))
+    for i in range(draw(st.integers(0, 3))):
+        length = draw(st.floats(1.0, 10.0))
+        zones.append(Zone(pos, pos + length, i, draw(st.none() | st.just(5.0))))
+        tracks = []
+        for _ in range(draw(st.integers(0, 2))):
+            tracks.append(Track(draw(st.floats(-12.0, 80.0)), draw(st.floats(0.0, 15.0)), draw(st.floats(0.0, 1.0)), draw(st.floats(0.0, 1.0)), draw(st.none() | st.just(4.5))))
+        lanes.append(Lane(i, draw(st.floats(5.0, 15.0)), draw(st.just(INF) | st.floats(-5.0, 120.0)), tuple(tracks)))
+        pos += length + draw(st.floats(0.0, 15.0))
+    front = draw(st.none() | st.builds(FrontVehicle, st.floats(0.0, 60.0), st.floats(0.0, 15.0), st.floats(0.0, 0.5), st.floats(0.0, 0.5)))
+    return Scene(ego, tuple(zones), tuple(lanes), front)
+
+
+@settings(max_examples=O.n_examples(150), deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(random_scenes())
+def test_check_safe_actions_mask_and_state_agree(scene):
+    cfg = Config(actions=(-J, -1.5, 0.0, 1.5, J, 7.0))
+    acts = shield.safe_actions(scene, cfg)
+    mask = shield.safe_action_mask(scene, cfg)
+    assert tuple(j for j, m in zip(cfg.actions, mask, strict=True) if m) == acts
+    for j in cfg.actions:
+        v = shield.check(scene, j, cfg)
+        assert v.safe == (j in acts), (j, v)
+        assert v.safe == (v.maneuver is not None) and (v.reasons == ()) == v.safe
+    st_ = shield.explain_state(scene, cfg)
+    assert st_.safe == shield.is_safe_state(scene, cfg)
+
+
+@settings(max_examples=O.n_examples(150), deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(random_scenes())
+def test_recursive_feasibility_first_step_of_the_held_maneuver(scene):
+    """DESIGN.md soundness 2: if PSS(s), the first step of the maneuver that held is PSA."""
+    st_ = shield.explain_state(scene, CFG)
+    if not st_.safe:
+        return
+    jerks = ([-J] if st_.stop.feasible else []) + ([J] if st_.leave.feasible else [])
+    assert any(shield.check(scene, j, CFG).safe for j in jerks), (st_, jerks)
+    assert shield.emergency_action(scene, CFG).verified
+
+
+def _predicted_scene(scene: Scene, jerk: float, cfg: Config) -> Scene:
+    """The worst cases of H advanced by dt, as exact boxes (DESIGN.md PSA)."""
+    dt = cfg.dt
+    s1, e1 = shield.advance_ego(scene.ego, jerk, dt, cfg)
+    zones = tuple(Zone(z.enter - s1, z.exit - s1, z.lane, z.length_on_lane) for z in scene.zones)
+    lanes = []
+    for lane in scene.lanes:
+        tracks = []
+        for t in lane.tracks:
+            d_lo, d_hi, v_lo, v_hi = shield.kinematics.perception_box(t.d, t.v, t.sigma_d, t.sigma_v, cfg.k)
+            cap = max(lane.v_max, v_hi)
+            t_cap = (cap - v_hi) / cfg.other_a_max
+            if dt <= t_cap:
+                far, v_hi2 = v_hi * dt + 0.5 * cfg.other_a_max * dt * dt, v_hi + cfg.other_a_max * dt
+            else:
+                far, v_hi2 = v_hi * t_cap + 0.5 * cfg.other_a_max * t_cap**2 + cap * (dt - t_cap), cap
+            tb = max(0.0, v_lo / cfg.other_a_max)
+            near = v_lo * min(dt, tb) - 0.5 * cfg.other_a_max * min(dt, tb) ** 2
+            # outward margins cover the float rounding of this prediction
+            tracks.append(
+                Track.from_bounds(d_lo - far - 1e-9, d_hi - near + 1e-9, max(0.0, v_lo - cfg.other_a_max * dt), min(v_hi2, cap) + 1e-12, t.length)
+            )
+        lanes.append(Lane(lane.id, lane.v_max, lane.visible_until - lane.v_max * dt - 1e-9, tuple(tracks)))
+    front = None
+    if scene.front is not None:
+        f = scene.front
+        gap_lo, _, v_lo, _ = shield.kinematics.perception_box(f.gap, f.v, f.sigma_d, f.sigma_v, cfg.k)
+        g = front_position(gap_lo, v_lo, cfg.front_b_max, dt) - s1 - 1e-9
+        front = FrontVehicle(g, max(0.0, v_lo - cfg.front_b_max * dt))
+    return Scene(e1, zones, tuple(lanes), front)
+
+
+@settings(max_examples=O.n_examples(100), deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(random_scenes(), st.sampled_from([-J, -1.5, 0.0, 1.5, J]))
+def test_psa_means_the_predicted_worst_case_state_is_pss(scene, jerk):
+    """DESIGN.md soundness 1: PSA(s, j) implies PSS of the state the worst cases reach after
+    dt (ego by step_ego, each box advanced to the set it can reach, ghosts at v_max)."""
+    if not shield.check(scene, jerk, CFG).safe:
+        return
+    pred = _predicted_scene(scene, jerk, CFG)
+    assert shield.is_safe_state(pred, CFG), shield.explain_state(pred, CFG)
+
+
+def test_recursive_feasibility_at_tight_leave_margins():
+    """Near the headway boundary (margin 1e-12 s .. 1e-9 s), PSS via the leave must still
+    make the +j_emg step PSA. Seeded random states; failures printed with the scene."""
+    rng = random.Random(3)
+    fails = []
+    for _ in range(400):
+        v, a = rng.uniform(0, 14), rng.uniform(-8, 2)
+        exit_ = rng.uniform(0.5, 40)
+        tc = _time_to_reach(_maneuver(v, a, ((J, INF),), CFG, 0.0, 0.0), exit_)
+        for delta in (1e-9, 1e-10, 1e-11):
+            sc = Scene(Ego(v, a), (Zone(-1.0, exit_, 0),), (Lane(0, 10.0, (tc + CFG.sg_t + delta) * 10.0),))
+            if shield.is_safe_state(sc, CFG) and not shield.check(sc, J, CFG).safe:
+                fails.append((v, a, exit_, delta))
+    assert not fails, fails[:5]
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="recursive feasibility fails at headway margins below ~1e-11 s: the clearing time "
+    "recomputed from the stepped state differs by a few 1e-12 s from the one at s",
+)
+def test_recursive_feasibility_at_a_1e12_s_headway_margin():
+    # PSS holds via the leave with 1e-12 s to spare; +j_emg (its first step) is not PSA
+    sc = Scene(
+        Ego(7.057645336297728, -6.5900442057198765),
+        (Zone(-1.0, 23.023890792708404, 0),),
+        (Lane(0, 10.0, 49.99286679467141),),
+    )
+    assert shield.is_safe_state(sc, CFG)
+    assert shield.check(sc, J, CFG).safe
