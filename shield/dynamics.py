@@ -25,6 +25,7 @@ from .types import Config, Ego
 
 INF = math.inf
 _TINY = sys.float_info.min  # smallest normal float
+_SMALL_DISC = 1e-250  # below this a discriminant may have lost digits to underflow
 _MAX_PHASES = 16  # a step has at most ~5 phases; the bound only guards against a logic error
 
 
@@ -74,6 +75,12 @@ def first_positive_root(p0: float, p1: float, p2: float) -> float:
         r = -p1 / p2
         return r if r > 0.0 else INF
     disc = p1 * p1 - 4.0 * p2 * p0
+    if disc < _SMALL_DISC:
+        # Tiny coefficients can underflow the discriminant (and lose a real root): rescale
+        # by a power of two, which changes no root and rounds nothing.
+        e = math.frexp(max(abs(p0), abs(p1), abs(p2)))[1]
+        p0, p1, p2 = math.ldexp(p0, -e), math.ldexp(p1, -e), math.ldexp(p2, -e)
+        disc = p1 * p1 - 4.0 * p2 * p0
     if disc < 0.0:
         return INF
     q = -0.5 * (p1 + math.copysign(math.sqrt(disc), p1))
@@ -124,25 +131,19 @@ def run(
         # Standing: a = 0 while the jerk does not push forward.
         if v <= 0.0 and a <= 0.0 and jerk <= 0.0:
             if segments is not None:
-                segments.append(
-                    Segment(t_start + t, t_start + duration, s, 0.0, 0.0, 0.0, 0.0, 0.0)
-                )
+                segments.append(Segment(t_start + t, t_start + duration, s, 0.0, 0.0, 0.0, 0.0, 0.0))
             return s, 0.0, 0.0
         # Pinned at v_max: v held, the acceleration state follows the jerk.
         if v >= v_max and (a > 0.0 or (a == 0.0 and jerk > 0.0)):
             if jerk > 0.0:
-                tau, rate, target = (
-                    ((a_max - a) / jerk, jerk, a_max) if a < a_max else (INF, 0.0, a)
-                )
+                tau, rate, target = ((a_max - a) / jerk, jerk, a_max) if a < a_max else (INF, 0.0, a)
             elif jerk < 0.0:
                 tau, rate, target = a / -jerk, jerk, 0.0
             else:
                 tau, rate, target = INF, 0.0, a
             step = tau if tau < rem else rem
             if segments is not None:
-                segments.append(
-                    Segment(t_start + t, t_start + t + step, s, v_max, 0.0, 0.0, a, rate)
-                )
+                segments.append(Segment(t_start + t, t_start + t + step, s, v_max, 0.0, 0.0, a, rate))
             s += v_max * step
             t += step
             v = v_max
@@ -180,6 +181,9 @@ def run(
             break
         if tau == tau_0:  # standstill: the acceleration resets to 0
             v, a = 0.0, 0.0
+            if t >= duration and segments is not None:
+                # record the reset: a zero-length standing piece carries the final state
+                segments.append(Segment(t_start + t, t_start + t, s, 0.0, 0.0, 0.0, 0.0, 0.0))
         elif tau == tau_m:  # the limiter engages
             v = v_max
             a = a_max if tau == tau_a else max(a_new, 0.0)
@@ -216,10 +220,11 @@ class Trajectory:
         return self.segments[-1].t1 if self.segments else 0.0
 
     def segment_at(self, t: float) -> Segment:
-        """The segment that holds time ``t`` [s] (clamped to the trajectory's span)."""
+        """The segment that holds time ``t`` [s] (clamped to the trajectory's span); at a
+        boundary the later one, so an event's jump (the reset at standstill) has happened."""
         segs = self.segments
         for seg in segs:
-            if t <= seg.t1:
+            if t < seg.t1:
                 return seg
         return segs[-1]
 

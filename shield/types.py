@@ -22,7 +22,10 @@ def _real(value: Any, name: str, *, allow_inf: bool = False) -> float:
     """Return ``value`` as a float, or raise: bools, strings and NaN are not numbers here."""
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ShieldInputError(name, f"expected a real number, got {type(value).__name__}")
-    x = float(value)
+    try:
+        x = float(value)
+    except OverflowError:
+        raise ShieldInputError(name, "too large for a float") from None
     if math.isnan(x):
         raise ShieldInputError(name, "is NaN")
     if math.isinf(x) and not (allow_inf and x > 0):
@@ -160,14 +163,12 @@ class Lane:
         _set(self, "id", _lane_id(self.id, "lane.id"))
         _set(self, "v_max", _pos(self.v_max, "lane.v_max"))
         _set(self, "visible_until", _real(self.visible_until, "lane.visible_until", allow_inf=True))
-        if isinstance(self.tracks, Track) or not isinstance(self.tracks, Sequence):
+        if isinstance(self.tracks, Track | str | bytes | bytearray) or not isinstance(self.tracks, Sequence):
             raise ShieldInputError("lane.tracks", "must be a sequence of Track")
         tracks = tuple(self.tracks)
         for i, t in enumerate(tracks):
             if not isinstance(t, Track):
-                raise ShieldInputError(
-                    f"lane.tracks[{i}]", f"expected Track, got {type(t).__name__}"
-                )
+                raise ShieldInputError(f"lane.tracks[{i}]", f"expected Track, got {type(t).__name__}")
         _set(self, "tracks", tracks)
 
 
@@ -189,14 +190,12 @@ class FrontVehicle:
 
 
 def _tuple_of(value: Any, kind: type, name: str) -> tuple[Any, ...]:
-    if isinstance(value, kind) or not isinstance(value, Sequence) or isinstance(value, str):
+    if isinstance(value, kind | str | bytes | bytearray) or not isinstance(value, Sequence):
         raise ShieldInputError(name, f"must be a sequence of {kind.__name__}")
     items = tuple(value)
     for i, x in enumerate(items):
         if not isinstance(x, kind):
-            raise ShieldInputError(
-                f"{name}[{i}]", f"expected {kind.__name__}, got {type(x).__name__}"
-            )
+            raise ShieldInputError(f"{name}[{i}]", f"expected {kind.__name__}, got {type(x).__name__}")
     return items
 
 
@@ -216,9 +215,7 @@ class Scene:
         zones = _tuple_of(self.zones, Zone, "zones")
         lanes = _tuple_of(self.lanes, Lane, "lanes")
         if self.front is not None and not isinstance(self.front, FrontVehicle):
-            raise ShieldInputError(
-                "front", f"expected FrontVehicle or None, got {type(self.front).__name__}"
-            )
+            raise ShieldInputError("front", f"expected FrontVehicle or None, got {type(self.front).__name__}")
         ids: dict[LaneId, int] = {}
         for i, lane in enumerate(lanes):
             if lane.id in ids:
@@ -356,6 +353,9 @@ class Scene:
         return cls(ego, tuple(zones), tuple(lanes), front)
 
 
+_DT_RANGE = (1e-3, 10.0)  # [s] decision periods the shield accepts
+
+
 @dataclass(frozen=True)
 class Config:
     """Shield parameters, SI units. Signs are part of the contract.
@@ -380,8 +380,11 @@ class Config:
     front_b_max: float = 10.0
 
     def __post_init__(self) -> None:
-        _set(self, "dt", _pos(self.dt, "config.dt"))
-        if isinstance(self.actions, str) or not isinstance(self.actions, Sequence):
+        dt = _pos(self.dt, "config.dt")
+        if not _DT_RANGE[0] <= dt <= _DT_RANGE[1]:
+            raise ShieldInputError("config.dt", f"must lie in [{_DT_RANGE[0]}, {_DT_RANGE[1]}] s, got {dt}")
+        _set(self, "dt", dt)
+        if isinstance(self.actions, str | bytes | bytearray) or not isinstance(self.actions, Sequence):
             raise ShieldInputError("config.actions", "must be a sequence of jerks")
         acts = tuple(_real(x, f"config.actions[{i}]") for i, x in enumerate(self.actions))
         if not acts:
@@ -430,9 +433,7 @@ def validate_scene(scene: Any, config: Config) -> None:
     if ego.v > config.v_max:
         raise ShieldInputError("ego.v", f"{ego.v} exceeds config.v_max = {config.v_max}")
     if not config.a_min <= ego.a <= config.a_max:
-        raise ShieldInputError(
-            "ego.a", f"{ego.a} outside [a_min, a_max] = [{config.a_min}, {config.a_max}]"
-        )
+        raise ShieldInputError("ego.a", f"{ego.a} outside [a_min, a_max] = [{config.a_min}, {config.a_max}]")
     k = config.k
     for i, lane in enumerate(scene.lanes):
         for m, t in enumerate(lane.tracks):

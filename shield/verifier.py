@@ -26,6 +26,7 @@ Soundness notes (the contract's item 4):
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -48,6 +49,7 @@ POSITION_SLACK = 1e-9  # [m] allowance for float error of ego positions along a 
 _MAX_FRONT_NODES = 2000  # branch-and-bound budget; exhausting it fails closed
 _MIN_FRONT_WIDTH = 1e-7  # [s] narrowest interval the branch and bound splits
 FRONT_TOLERANCE = 1e-2  # [m] how close to the true minimum gap ``check`` reports it
+_MAX_HORIZON = 1e6  # [s] longer maneuvers fail closed (and would overflow the step count)
 EMERGENCY_GRID = 0.01  # [m/s^3] resolution of the emergency jerk search
 
 
@@ -479,8 +481,8 @@ def _leave_check(
                     return ManeuverCheck(False, margin, tuple(headways), None, tuple(witnesses))
     front_gap = None
     if prep.front is not None:
-        if t_last == INF:
-            feasible = False
+        if not t_last - t1 < _MAX_HORIZON:
+            feasible = False  # a leave that takes this long is not a maneuver: fail closed
         else:
             # One constant jerk per decision step: +j_emg for whole steps until the step in
             # which the last zone is cleared ends, then -j_emg to standstill (DESIGN.md).
@@ -530,9 +532,15 @@ def _evaluate(prep: _Prepared, jerk: float | None, explain: bool) -> Verdict:
 
 
 def _jerk(value: object, name: str = "jerk") -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise ShieldInputError(name, f"expected a finite real jerk, got {value!r}")
-    return float(value)
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ShieldInputError(name, f"expected a finite real jerk, got {type(value).__name__}")
+    try:
+        x = float(value)
+    except OverflowError:
+        raise ShieldInputError(name, "too large for a float") from None
+    if not math.isfinite(x):
+        raise ShieldInputError(name, f"expected a finite real jerk, got {x}")
+    return x
 
 
 # ----------------------------------------------------------------------------------------
@@ -572,6 +580,7 @@ def safe_action_mask(scene: Scene, config: Config | None = None) -> tuple[bool, 
     return tuple(_evaluate(prep, j, explain=False).safe for j in cfg.actions)
 
 
+@functools.lru_cache(maxsize=16)
 def emergency_candidates(config: Config) -> tuple[float, ...]:
     """The emergency jerks in search order: multiples of 0.01 m/s^3 in ``[-j_emg, j_emg]`` by
     increasing magnitude (the negative first on ties), then ``-j_emg`` and ``+j_emg``."""
@@ -605,6 +614,7 @@ def emergency_action(scene: Scene, config: Config | None = None) -> EmergencyAct
     return _fallback(prep)
 
 
+
 def _fallback(prep: _Prepared) -> EmergencyAction:
     cfg = prep.config
     ego = prep.ego
@@ -614,7 +624,7 @@ def _fallback(prep: _Prepared) -> EmergencyAction:
         cannot_stop = nxt.enter <= 0.0 or stopping_distance(ego.v, ego.a, cfg) >= nxt.enter
         zone_free = nxt.t_arr > 0.0
         if cannot_stop and zone_free and _leave_front_positive(prep):
-                return EmergencyAction(cfg.j_emg, False, "no PSA jerk: committed to leaving the zone")
+            return EmergencyAction(cfg.j_emg, False, "no PSA jerk: committed to leaving the zone")
     return EmergencyAction(-cfg.j_emg, False, "no PSA jerk: braking")
 
 
@@ -626,7 +636,7 @@ def _leave_front_positive(prep: _Prepared) -> bool:
     ego = prep.ego
     leave = _maneuver(ego.v, ego.a, ((cfg.j_emg, INF),), cfg, 0.0, 0.0)
     t_last = max((_time_to_reach(leave, z.exit) for z in prep.zones), default=0.0)
-    if t_last == INF:
+    if not t_last < _MAX_HORIZON:
         return False
     if prep.front is None:
         return True

@@ -541,12 +541,6 @@ def test_denormal_acceleration_at_rest_never_reverses():
     assert e == Ego(0.0, 0.0), e
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="dynamics.first_positive_root: the discriminant a^2 - 2 j v underflows to 0 for "
-    "tiny v and tiny j (both normal floats); the standstill is missed and the car reverses "
-    "by ~1e-274 m. Cosmetic (the reversal is ~|j| dt^3), but positions must not decrease.",
-)
 def test_underflowing_discriminant_reverses_by_a_hair():
     cfg = Config(v_max=1.0, a_max=1.0, a_min=-1.0)
     d, e = shield.advance_ego(Ego(2.5079800497671827e-301, 0.0), -6.529417523540845e-272, 0.3, cfg)
