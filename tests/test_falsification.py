@@ -156,10 +156,10 @@ def test_closed_loop_random_scenes() -> None:
     traffic, exact and consistent-box re-observations: no collision, every margin kept, a
     verified emergency action after every PSA step."""
     result = F.run_campaign(
-        2021, max_scenes=scaled(90), kinds=(("random", 1.0),), world=WORLD, horizon=HORIZON
+        2021, max_scenes=scaled(150), kinds=(("random", 1.0),), world=WORLD, horizon=HORIZON
     )
     _report("random scenes", result)
-    assert result.stats.scenes >= 50 and result.stats.decisions >= 1000
+    assert result.stats.scenes >= 90 and result.stats.decisions >= 2000
     _assert_clean(result)
 
 
@@ -167,14 +167,14 @@ def test_closed_loop_default_config() -> None:
     """The paper's configuration, exact and box observations."""
     result = F.run_campaign(
         7,
-        max_scenes=scaled(50),
+        max_scenes=scaled(80),
         kinds=(("random", 0.5), ("boundary", 0.5)),
         config=shield.DEFAULT_CONFIG,
         world=WORLD,
         horizon=HORIZON,
     )
     _report("default config", result)
-    assert result.stats.scenes >= 30
+    assert result.stats.scenes >= 50
     _assert_clean(result)
 
 
@@ -182,10 +182,10 @@ def test_closed_loop_on_the_decision_boundary() -> None:
     """Scenes bisected onto the shield's own decision boundary (+1 cm), the world at the worst
     case there, vehicles driven from the corners of their boxes."""
     result = F.run_campaign(
-        4242, max_scenes=scaled(70), kinds=(("boundary", 1.0),), world=WORLD, horizon=HORIZON
+        4242, max_scenes=scaled(120), kinds=(("boundary", 1.0),), world=WORLD, horizon=HORIZON
     )
     _report("boundary scenes", result)
-    assert result.stats.boundary_scenes >= 55
+    assert result.stats.boundary_scenes >= 100
     _assert_clean(result)
 
 
@@ -217,7 +217,7 @@ def test_noisy_reobservation() -> None:
     steps, never during a verified one. The interference is counted."""
     result = F.run_campaign(
         77,
-        max_scenes=scaled(60),
+        max_scenes=scaled(90),
         kinds=(("noisy", 1.0),),
         config=shield.DEFAULT_CONFIG,
         world=WORLD,
@@ -229,7 +229,7 @@ def test_noisy_reobservation() -> None:
         f"interference: {s.noisy_unverified_steps} unverified steps of {s.noisy_decisions}; "
         f"collisions {s.noisy_collisions}, after verified steps {s.noisy_collisions_after_verified}"
     )
-    assert s.noisy_runs >= 35
+    assert s.noisy_runs >= 55
     assert s.noisy_collisions_after_verified == 0
     _assert_clean(result)
 
