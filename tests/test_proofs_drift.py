@@ -165,7 +165,7 @@ def test_phase_orders_are_paths_of_the_graph(cs, jerk, dur):
     sign = "+" if jerk > 0 else "-" if jerk < 0 else "0"
     # slivers: t += step can land an ulp short of the duration, leaving a 1-ulp extra piece
     modes = [_mode(s, cfg, jerk) for s in segs if s.t1 - s.t0 > 1e-12 * (1 + abs(s.t1))]
-    assert len(segs) <= 5
+    assert len(modes) <= 5
     for m1, m2 in zip(modes, modes[1:], strict=False):
         key = (m1, sign)
         if key not in PHASE_GRAPH:  # initial modes named by how they start
