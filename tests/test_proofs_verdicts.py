@@ -218,3 +218,108 @@ def test_explained_verdict_equals_fast_verdict_near_the_front_margin():
     scene1 = Scene(Ego(5.0, 0.0), (), (), FrontVehicle(9.0, 0.0))
     ea = verifier.emergency_action(scene1, cfg1)
     assert verifier.check(scene1, ea.jerk, cfg1).safe == ea.verified
+
+
+# ---------------------------------------------------------------- emergency search and fallback
+@pytest.mark.parametrize("j_emg", [5.0, 2.345, 0.005, 0.01, 1.0])
+def test_emergency_candidates_are_the_grid_by_magnitude(j_emg):
+    cands = verifier.emergency_candidates(Config(j_emg=j_emg))
+    grid = [0.0]
+    i = 1
+    while round(i * 0.01, 10) <= j_emg:
+        x = round(i * 0.01, 10)
+        grid += [-x, x]
+        i += 1
+    if grid[-1] != j_emg:
+        grid += [-j_emg, j_emg]
+    assert list(cands) == grid
+    mags = [abs(x) for x in cands]
+    assert mags == sorted(mags) and len(set(cands)) == len(cands)
+
+
+def test_jerk_input_is_validated():
+    from shield.errors import ShieldInputError
+
+    scene = Scene(Ego(5.0, 0.0))
+    for bad in (True, math.nan, math.inf, -math.inf, "1.0", None, 10**400):
+        with pytest.raises(ShieldInputError):
+            verifier.check(scene, bad)  # type: ignore[arg-type]
+    assert verifier.check(scene, 1).jerk == 1.0 and isinstance(verifier.check(scene, 1).jerk, float)
+
+
+def test_default_config_entry_points():
+    cfg = Config()
+    scene = Scene(Ego(8.0, 0.0), (Zone(30.0, 40.0, "L"),), (_blocked_lane(),), FrontVehicle(40.0, 3.0))
+    assert verifier.safe_actions(scene) == verifier.safe_actions(scene, cfg)
+    assert verifier.safe_action_mask(scene) == verifier.safe_action_mask(scene, cfg)
+    assert verifier.is_safe_state(scene) == verifier.is_safe_state(scene, cfg)
+    assert verifier.explain_state(scene) == verifier.explain_state(scene, cfg)
+    assert verifier.check(scene, 0.0) == verifier.check(scene, 0.0, cfg)
+    assert verifier.emergency_action(scene) == verifier.emergency_action(scene, cfg)
+    mask = verifier.safe_action_mask(scene, cfg)
+    assert tuple(j for j, ok in zip(cfg.actions, mask, strict=True) if ok) == verifier.safe_actions(
+        scene, cfg
+    )
+
+
+def _leave_plan_min_gap(v: float, a: float, exit_: float, gap: float, vf: float, cfg: Config) -> float:
+    """Exact smallest gap under the fallback's leave plan (+j_emg whole steps until the zone is
+    cleared, then -j_emg), from the proved terms (dense scan, golden-section refinement)."""
+    t_clear = float(M.leave_time(v, a, exit_, cfg.j_emg, cfg.a_max, cfg.v_max))
+    n = math.ceil(t_clear / cfg.dt)
+    segs = verifier._maneuver(v, a, ((cfg.j_emg, n * cfg.dt), (-cfg.j_emg, INF)), cfg, 0.0, 0.0)
+    best = INF
+    for seg in segs:
+        if seg.t1 == INF or seg.t1 <= seg.t0:
+            continue
+
+        def g(t, seg=seg):
+            return float(
+                M.front_position(gap, vf, cfg.front_b_max, t)
+                - (seg.s0 + M.ev("phase_s", seg.v0, seg.a0, seg.j, t - seg.t0))
+            )
+
+        ts = [seg.t0 + (seg.t1 - seg.t0) * i / 300 for i in range(301)]
+        vals = [g(t) for t in ts]
+        i = min(range(301), key=lambda k: vals[k])
+        lo, hi = ts[max(i - 1, 0)], ts[min(i + 1, 300)]
+        for _ in range(50):
+            m1, m2 = lo + (hi - lo) * 0.382, lo + (hi - lo) * 0.618
+            lo, hi = (lo, m2) if g(m1) < g(m2) else (m1, hi)
+        best = min(best, vals[i], g(lo))
+    return best
+
+
+@pytest.mark.parametrize(("v", "a", "vf"), [(9.59, -2.26, 8.07), (6.0, 0.0, 3.0), (10.0, 1.0, 9.0)])
+@pytest.mark.parametrize("side", [1, -1])
+def test_fallback_front_boundary(v, a, vf, side):
+    """step.fallback_rule with a front vehicle: inside a zone a vehicle reaches before the ego
+    can clear it (no PSA jerk), the fallback commits to +j_emg iff the exact smallest gap under
+    the leave plan is positive."""
+    cfg = Config(front_b_max=1.0)
+    exit_ = 1.73
+    lane = Lane("L", 10.0, INF, (Track(2.0, 8.0),))
+    probe = _leave_plan_min_gap(v, a, exit_, 0.0, vf, cfg)  # linear in the gap
+    gap = -probe + side * 1e-3
+    scene = Scene(Ego(v, a), (Zone(-1.0, exit_, "L"),), (lane,), FrontVehicle(gap, vf))
+    ea = verifier.emergency_action(scene, cfg)
+    assert not ea.verified
+    assert ea.jerk == (cfg.j_emg if side > 0 else -cfg.j_emg)
+
+
+@pytest.mark.parametrize(
+    ("enter", "track_d", "want_leave"),
+    [
+        (-1.0, 2.0, True),  # inside the zone, the vehicle not yet in it: commit to leaving
+        (-1.0, -0.5, False),  # a vehicle in the zone: brake
+        (0.3, 2.0, True),  # the stop cannot end short of the zone (v = 8): leave
+    ],
+)
+def test_fallback_zone_conditions(enter, track_d, want_leave):
+    cfg = Config()
+    lane = Lane("L", 10.0, INF, (Track(track_d, 8.0),))
+    scene = Scene(Ego(8.0, 0.0), (Zone(enter, enter + 3.0, "L"),), (lane,))
+    ea = verifier.emergency_action(scene, cfg)
+    assert not ea.verified
+    assert (ea.jerk == cfg.j_emg) == want_leave and abs(ea.jerk) == cfg.j_emg
+    assert ("leav" in ea.reason) == want_leave
