@@ -50,7 +50,7 @@ def phase_ode(variant: str | None) -> Outcome:
 
 @obligation(
     "ego.phase_flow",
-    solver="sympy",
+    solver="z3+sympy",
     statement="flow property of one phase: advancing t1 then t2 from the state reached at t1 "
     "equals advancing t1 + t2 (position, speed and acceleration); since the event "
     "polynomials (v, v - v_max, a - bound) from the intermediate state are the shifted ones, "
@@ -67,8 +67,22 @@ def phase_flow(variant: str | None) -> Outcome:
     if variant == "stale_a":
         a1 = T.a
     smp = lambda r: _rand_point(r, T.v, T.a, T.j, t1, t2)  # noqa: E731
+    # events shift: if tau is the first positive root of p0 + p1 x + (j/2) x^2 and
+    # 0 < t1 < tau, then tau - t1 is the first positive root of the polynomial from t1
+    p0, p1, jz, tau, s1 = z3.Reals("p0 p1 j tau t1")
+    q0 = p0 + p1 * s1 + jz * s1 * s1 / 2
+    q1 = p1 + jz * s1 if variant != "stale_a" else p1
+    root_p = [jz != 0, p0 + p1 * tau + jz * tau * tau / 2 == 0, s1 > 0, s1 < tau]
+    other_p = -2 * p1 / jz - tau
+    other_q = -2 * q1 / jz - (tau - s1)
+    first_p = z3.Or(other_p <= 0, other_p >= tau)
+    shifted_root = q0 + q1 * (tau - s1) + jz * (tau - s1) * (tau - s1) / 2 == 0
     return prove_all(
         [
+            lambda: prove(root_p + [first_p], z3.And(shifted_root, z3.Or(other_q <= 0, other_q >= tau - s1))),
+            lambda: prove(
+                [jz == 0, p1 != 0, p0 + p1 * tau == 0, s1 > 0, s1 < tau], q0 + q1 * (tau - s1) == 0
+            ),
             lambda: sym_identity(
                 T.phase_s(T.v, T.a, T.j, t1) + T.phase_s(v1, a1, T.j, t2),
                 T.phase_s(T.v, T.a, T.j, t1 + t2),
