@@ -193,6 +193,8 @@ def _cmd_fuzz(args: argparse.Namespace) -> int:
         f"({'PSA' if first.verified else 'not PSA'}) in:"
     )
     print(_dump(first.scene.to_dict()))
+    if first.after is not None:
+        print("(it led to a state with no PSA jerk; --out records it as 'after')")
     return 1
 
 

@@ -1533,16 +1533,20 @@ def _check_run(
 
 @dataclass
 class Counterexample:
-    """The first violation of a run, with everything needed to reproduce it."""
+    """The first violation of a run, with everything needed to reproduce it.
+
+    The decisive step is the one in which the violation happens; for an unverified emergency
+    it is the PSA step before (its jerk was declared PSA, yet the state it led to, ``after``,
+    has no PSA jerk)."""
 
     kind: str
     detail: str
     time: float
     step: int
-    scene: Scene  # the observation of the decision step the violation belongs to
-    jerk: float  # the jerk the ego took there
+    scene: Scene  # the observation of the decisive decision step
+    jerk: float  # the jerk the ego took there (PSA when ``verified``)
     verified: bool
-    previous: tuple[Scene, float] | None  # the step before (the PSA step behind an unverified one)
+    previous: tuple[Scene, float] | None  # the step before it, (scene, jerk)
     initial: Scene
     config: Config
     shield_config: Config
@@ -1552,9 +1556,11 @@ class Counterexample:
     jerks: list[float]
     seed: int | None = None
     index: int | None = None
+    after: Scene | None = None  # unverified emergencies: the state without a PSA jerk
 
     def to_dict(self) -> dict[str, Any]:
         return {
+            "after": None if self.after is None else self.after.to_dict(),
             "kind": self.kind,
             "detail": self.detail,
             "time": _json_num(self.time),
@@ -1589,6 +1595,10 @@ def counterexample_of(
         return None
     v = min(result.violations, key=lambda x: (x.step, x.time))
     k = v.step
+    after = None
+    if v.kind == "unverified_emergency" and k > 0:
+        after = result.steps[k].scene
+        k -= 1
     rec = result.steps[k]
     prev = (result.steps[k - 1].scene, result.steps[k - 1].jerk) if k > 0 else None
     return Counterexample(
@@ -1609,6 +1619,7 @@ def counterexample_of(
         [s.jerk for s in result.steps],
         seed,
         index,
+        after,
     )
 
 

@@ -181,7 +181,7 @@ def test_fuzz_finds_a_broken_shield_and_prints_the_scene(
     assert code == 1, out
     assert "first counterexample" in out
     text = out[out.index("{", out.index("first counterexample")) :]
-    scene = shield.Scene.from_dict(json.loads(text))
+    scene = shield.Scene.from_dict(json.JSONDecoder().raw_decode(text)[0])
     records = json.loads(out_file.read_text())
     assert records and shield.Scene.from_dict(records[0]["scene"]) == scene
     # the record replays through `check` (its scene and the config the shield was told)

@@ -304,6 +304,22 @@ def test_counterexample_record_round_trips() -> None:
     assert again.violations[0].kind == data["kind"] or any(v.kind == data["kind"] for v in again.violations)
 
 
+def test_unverified_emergency_counterexample_points_at_the_psa_step(monkeypatch: pytest.MonkeyPatch) -> None:
+    """For an unverified emergency the counterexample is the PSA step that led there: its jerk
+    is PSA in its scene, and the state after has no PSA jerk."""
+    orig = verifier.stopping_distance
+    monkeypatch.setattr(verifier, "stopping_distance", lambda v, a, c: 0.8 * orig(v, a, c))
+    res = F.run_campaign(2029, max_scenes=60, kinds=(("boundary", 1.0),), world=WORLD, stop_at_first=True)
+    cex = next((c for c in res.counterexamples if c.kind == "unverified_emergency"), None)
+    if cex is None:
+        pytest.skip("this campaign found another kind of counterexample first")
+    assert cex.after is not None and cex.verified
+    cfg = cex.shield_config
+    assert cex.jerk in shield.safe_actions(cex.scene, replace(cfg, actions=(cex.jerk,)))
+    assert not shield.emergency_action(cex.after, cfg).verified
+    assert not shield.safe_actions(cex.after, cfg)
+
+
 # ---------------------------------------------------------------------------------------
 # Deliberately broken shields: the campaign must catch each one.
 
