@@ -11,14 +11,15 @@ from proofs.core import REGISTRY
 
 load_all()
 
-CASES = [(n, v) for n in REGISTRY for v in REGISTRY[n].variants]
+NAMES = sorted(REGISTRY)  # a fixed order: xdist workers must collect the same tests
+CASES = [(n, v) for n in NAMES for v in REGISTRY[n].variants]
 
 
 def test_every_obligation_has_a_wrong_variant():
     assert all(ob.variants for ob in REGISTRY.values()), [n for n, ob in REGISTRY.items() if not ob.variants]
 
 
-@pytest.mark.parametrize("name", list(REGISTRY))
+@pytest.mark.parametrize("name", NAMES)
 def test_obligation_is_proved(name):
     out = REGISTRY[name].check(None)
     assert out.status == "proved", out.detail
