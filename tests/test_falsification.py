@@ -147,6 +147,46 @@ def test_world_obeys_the_assumptions_H() -> None:
     assert seen["cross"] > 100 and seen["front"] > 20
 
 
+def test_box_observations_are_consistent() -> None:
+    """Mode "box": every new box contains the truth and lies inside the set the previous box
+    can reach in one step under H (computed here independently)."""
+    rng = np.random.default_rng(8)
+    cfg = shield.DEFAULT_CONFIG
+    dt, A, b = cfg.dt, cfg.other_a_max, cfg.front_b_max
+    for _ in range(300):
+        d_lo = float(rng.uniform(-5, 60))
+        box = (d_lo, d_lo + float(rng.uniform(0, 3)), float(rng.uniform(0, 5)), 0.0)
+        box = (box[0], box[1], box[2], box[2] + float(rng.uniform(0, 4)))
+        lane_v_max = float(rng.uniform(3, 15))
+        cap = max(lane_v_max, box[3])
+        # a true state reachable from the box: any admissible motion
+        v0 = float(rng.uniform(box[2], box[3]))
+        x0 = -float(rng.uniform(box[0], box[1]))
+        m = WORLD.drive(x0, v0, cap, [(0.0, float(rng.uniform(-20, A)))], 0.0, dt)
+        vh = F._Veh(
+            F.VehicleTruth(0, x0, v0, 4.0, True, F.MaxAccel(), cap), m.position(dt), m.speed(dt), True
+        )
+        new = F._advance_track_box(box, vh, lane_v_max, cfg, rng)
+        d_true, v_true = -m.position(dt), m.speed(dt)
+        assert new[0] <= d_true <= new[1] and new[2] <= v_true <= new[3]
+        # reach: d >= d_lo - (distance at full acceleration from v_hi), v <= min(cap, v_hi + A dt)
+        t_cap = min(dt, (cap - box[3]) / A)
+        far = box[3] * t_cap + 0.5 * A * t_cap**2 + cap * (dt - t_cap)
+        assert new[0] >= box[0] - far - 1e-9 and new[1] <= box[1] + 1e-9
+        assert new[3] <= min(cap, box[3] + A * dt) + 1e-9 or new[3] == v_true
+        # the front vehicle, absolute coordinates
+        fbox = (10.0, 10.0 + float(rng.uniform(0, 2)), float(rng.uniform(0, 10)), 0.0)
+        fbox = (fbox[0], fbox[1], fbox[2], fbox[2] + float(rng.uniform(0, 3)))
+        u0 = float(rng.uniform(fbox[2], fbox[3]))
+        fm = WORLD.drive(
+            float(rng.uniform(fbox[0], fbox[1])), u0, math.inf, [(0.0, float(rng.uniform(-b, 2)))], 0.0, dt
+        )
+        newf = F._advance_front_box(fbox, cfg, rng, fm.position(dt), fm.speed(dt))
+        assert newf[0] <= fm.position(dt) <= newf[1] and newf[2] <= fm.speed(dt) <= newf[3]
+        slowest = fbox[2] ** 2 / (2 * b) if fbox[2] < b * dt else fbox[2] * dt - 0.5 * b * dt * dt
+        assert newf[0] >= fbox[0] + slowest - 1e-9 and newf[2] >= max(0.0, fbox[2] - b * dt) - 1e-9
+
+
 # ---------------------------------------------------------------------------------------
 # Closed-loop campaigns on the real shield.
 
