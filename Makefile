@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 QUICK ?=
 
-.PHONY: venv test demo lint bench proofs mutation clean
+.PHONY: venv test demo lint bench bench-env proofs mutation clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -23,13 +23,23 @@ lint: $(STAMP)
 
 test: $(STAMP) lint
 	$(BIN)/python -m pytest -n 2 tests
-	@if [ -f proofs/__main__.py ]; then $(BIN)/python -m proofs; fi
+	$(BIN)/python -m proofs
 
 demo: $(STAMP)
 	$(BIN)/python -m examples.demo $(if $(QUICK),--quick,)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_shield.py
+
+bench-env: $(STAMP)
+	$(BIN)/python benchmarks/bench_env.py
+
+proofs: $(STAMP)
+	$(BIN)/python -m proofs
+
+# Mutation testing of shield/ against the property and drift tests (slow; not part of test).
+mutation: $(STAMP)
+	bash proofs/mutation/run.sh
 
 clean:
 	rm -rf $(VENV) .pytest_cache .hypothesis .mypy_cache .ruff_cache
