@@ -314,7 +314,8 @@ def fig_all_eval(res: dict[EvalSpec, dict[str, Any]], layout: dict[str, Any], pl
         ax.set_xlabel("alpha")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
     axes[0].set_title(f"crossing time ({name})")
     axes[1].set_title("mean |jerk| with 95% CI")
     ax = axes[2]
