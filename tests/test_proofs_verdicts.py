@@ -242,9 +242,34 @@ def test_jerk_input_is_validated():
 
     scene = Scene(Ego(5.0, 0.0))
     for bad in (True, math.nan, math.inf, -math.inf, "1.0", None, 10**400):
-        with pytest.raises(ShieldInputError):
+        with pytest.raises(ShieldInputError) as info:
             verifier.check(scene, bad)  # type: ignore[arg-type]
+        assert info.value.field == "jerk"
     assert verifier.check(scene, 1).jerk == 1.0 and isinstance(verifier.check(scene, 1).jerk, float)
+
+
+def test_entry_points_use_the_given_config():
+    """A scene safe under the defaults but not with a larger sg_d: every entry point must use
+    the configuration it is given (and PSA differs from PSS: +1.5 fails where -1.5 holds)."""
+    cfg = Config()
+    D = float(M.stopping_distance(8.0, 0.0, cfg.j_emg, cfg.a_min, cfg.v_max))
+    strict = dataclasses.replace(cfg, sg_d=cfg.sg_d + 0.1)
+    enter = D + cfg.sg_d + 0.05
+    scene = Scene(Ego(8.0, 0.0), (Zone(enter, enter + 5.0, "L"),), (_blocked_lane(),))
+    assert verifier.is_safe_state(scene, cfg) and not verifier.is_safe_state(scene, strict)
+    assert verifier.explain_state(scene, cfg).safe and not verifier.explain_state(scene, strict).safe
+    ea = verifier.emergency_action(scene, cfg)
+    assert ea.verified and ea.jerk == -4.88 and verifier.emergency_action(scene, strict).jerk == -cfg.j_emg
+    enter = D + cfg.sg_d + 2.45  # jerk 0 holds for one step under the defaults only
+    scene = Scene(Ego(8.0, 0.0), (Zone(enter, enter + 5.0, "L"),), (_blocked_lane(),))
+    assert verifier.safe_actions(scene, cfg) == (-1.5, 0.0) and verifier.safe_actions(scene, strict) == (
+        -1.5,
+    )
+    assert verifier.safe_action_mask(scene, cfg) == (True, True, False)
+    assert verifier.safe_action_mask(scene, strict) == (True, False, False)
+    assert verifier.check(scene, 0.0, cfg).safe and not verifier.check(scene, 0.0, strict).safe
+    ea, ea_strict = verifier.emergency_action(scene, cfg), verifier.emergency_action(scene, strict)
+    assert ea.verified and ea_strict.verified and ea.jerk == 0.0 and ea_strict.jerk == -0.09
 
 
 def test_default_config_entry_points():
