@@ -13,6 +13,7 @@ import pytest
 
 from proofs import model as M
 from shield import verifier
+from shield.dynamics import run
 from shield.types import Config, Ego, FrontVehicle, Lane, Scene, Track, Zone
 
 INF = math.inf
@@ -316,14 +317,16 @@ def _leave_plan_min_gap(v: float, a: float, exit_: float, gap: float, vf: float,
 
 
 @pytest.mark.parametrize(("v", "a", "vf"), [(9.59, -2.26, 8.07), (6.0, 0.0, 3.0), (10.0, 1.0, 9.0)])
+@pytest.mark.parametrize("t_clear", [None, 0.32, 0.61])
 @pytest.mark.parametrize("side", [1, -1])
-def test_fallback_front_boundary(v, a, vf, side):
+def test_fallback_front_boundary(v, a, vf, t_clear, side):
     """step.fallback_rule with a front vehicle: inside a zone a vehicle reaches before the ego
     can clear it (no PSA jerk), the fallback commits to +j_emg iff the exact smallest gap under
-    the leave plan is positive."""
+    the leave plan (+j_emg for ceil(T_clear / dt) whole steps, then -j_emg) is positive; zones
+    cleared just after a step boundary pin the number of steps."""
     cfg = Config(front_b_max=1.0)
-    exit_ = 1.73
-    lane = Lane("L", 10.0, INF, (Track(2.0, 8.0),))
+    exit_ = 1.73 if t_clear is None else run(v, a, cfg.j_emg, t_clear, cfg)[0]
+    lane = Lane("L", 10.0, INF, (Track(exit_ + 0.3, 8.0),))
     probe = _leave_plan_min_gap(v, a, exit_, 0.0, vf, cfg)  # linear in the gap
     gap = -probe + side * 1e-3
     scene = Scene(Ego(v, a), (Zone(-1.0, exit_, "L"),), (lane,), FrontVehicle(gap, vf))
@@ -344,6 +347,10 @@ def test_fallback_zone_conditions(enter, track_d, want_leave):
     cfg = Config()
     lane = Lane("L", 10.0, INF, (Track(track_d, 8.0),))
     scene = Scene(Ego(8.0, 0.0), (Zone(enter, enter + 3.0, "L"),), (lane,))
+    if track_d > 0 and enter > 0:  # standing 0.5 m before the zone: the stop still ends short
+        standing = Scene(Ego(0.0, 0.0), (Zone(0.4, 3.4, "L"),), (lane,))
+        ea0 = verifier.emergency_action(standing, cfg)
+        assert not ea0.verified and ea0.jerk == -cfg.j_emg
     ea = verifier.emergency_action(scene, cfg)
     assert not ea.verified
     assert (ea.jerk == cfg.j_emg) == want_leave and abs(ea.jerk) == cfg.j_emg
