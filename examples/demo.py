@@ -40,8 +40,14 @@ def main(argv: list[str] | None = None) -> int:
     sys.stdout.flush()
     preface = "## Preface: the shield on one scripted scene\n\n```\n" + tour + "\n```"
     budget = report.budget_from_env(report.QUICK if args.quick else report.FULL)
-    report.make_report(args.checkpoints, args.out, budget=budget, workers=args.workers,
-                       progress=not args.no_progress, preface=preface)
+    report.make_report(
+        args.checkpoints,
+        args.out,
+        budget=budget,
+        workers=args.workers,
+        progress=not args.no_progress,
+        preface=preface,
+    )
     return 0
 
 

@@ -166,8 +166,11 @@ def checkpoint_info(policy: str, checkpoint: str | Path | None) -> tuple[bool, s
     except Exception as exc:  # noqa: BLE001 - reported, not raised
         return False, f"{type(exc).__name__}: {exc}"
     m = agent.meta
-    return True, f"{resolve_checkpoint(checkpoint)} (step {m.get('step')}, seed {m.get('seed')}, " \
-                 f"git {str(m.get('git_revision', '?'))[:12]})"
+    return (
+        True,
+        f"{resolve_checkpoint(checkpoint)} (step {m.get('step')}, seed {m.get('seed')}, "
+        f"git {str(m.get('git_revision', '?'))[:12]})",
+    )
 
 
 def make_policy(policy: str, agent: Any, alpha: float) -> Callable[[Any, np.ndarray], int]:
@@ -220,7 +223,9 @@ class Runner:
         return run_episode(env, policy, episode_seed(spec.seed, index), index)
 
 
-def run_episode(env: Any, policy: Callable[[Any, np.ndarray], int], seed: int, index: int = 0) -> dict[str, Any]:
+def run_episode(
+    env: Any, policy: Callable[[Any, np.ndarray], int], seed: int, index: int = 0
+) -> dict[str, Any]:
     """One shielded episode; returns its record (JSON-able)."""
     obs, info = env.reset(seed=seed)
     ep = info["params"]
@@ -422,8 +427,17 @@ def main(argv: list[str] | None = None) -> int:
     res = evaluate(spec, workers=args.workers, progress=not args.no_progress)
     res["wall_s"] = time.perf_counter() - t0
     to_json(res, args.json)
-    keys = ("episodes", "success_rate", "crossing_time", "j_interference", "mean_abs_jerk", "timeouts",
-            "collisions", "follower_contacts", "unverified_steps")
+    keys = (
+        "episodes",
+        "success_rate",
+        "crossing_time",
+        "j_interference",
+        "mean_abs_jerk",
+        "timeouts",
+        "collisions",
+        "follower_contacts",
+        "unverified_steps",
+    )
     print(json.dumps({k: res[k] for k in keys}, indent=1))
     return 0
 

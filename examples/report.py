@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 import os
 import platform
@@ -59,8 +58,15 @@ PAPER_TABLE = {
     "Rule-based": ((7.69, 83.59), (7.75, 92.29), (7.74, 103.05)),
 }
 # Figure time_jerk of the paper: j_emg -> (crossing time [s], mean |jerk| [m/s^3]).
-PAPER_TIME_JERK = {1: (15.1, 0.62), 2: (14.2, 0.88), 3: (11.3, 1.18), 4: (10.0, 1.55), 5: (9.1, 1.78),
-                   6: (9.3, 1.85), 7: (8.4, 1.92)}
+PAPER_TIME_JERK = {
+    1: (15.1, 0.62),
+    2: (14.2, 0.88),
+    3: (11.3, 1.18),
+    4: (10.0, 1.55),
+    5: (9.1, 1.78),
+    6: (9.3, 1.85),
+    7: (8.4, 1.92),
+}
 
 
 @dataclass(frozen=True)
@@ -122,12 +128,27 @@ class Plan:
     ckpt: dict[str, str]  # usable agent -> checkpoint dir
     specs: list[EvalSpec] = field(default_factory=list)
 
-    def spec(self, policy: str, sigma_d: float | None, p_coop: float | None, *, alpha: float = 1.0,
-             j_emg: float | None = None) -> EvalSpec:
+    def spec(
+        self,
+        policy: str,
+        sigma_d: float | None,
+        p_coop: float | None,
+        *,
+        alpha: float = 1.0,
+        j_emg: float | None = None,
+    ) -> EvalSpec:
         b = self.budget
-        s = EvalSpec(policy=policy, episodes=b.episodes, seed=b.seed, checkpoint=self.ckpt.get(policy),
-                     alpha=alpha if policy == "iqn" else 1.0, j_emg=b.j_emg if j_emg is None else j_emg,
-                     sigma_d=sigma_d, p_coop=p_coop, env=b.env)
+        s = EvalSpec(
+            policy=policy,
+            episodes=b.episodes,
+            seed=b.seed,
+            checkpoint=self.ckpt.get(policy),
+            alpha=alpha if policy == "iqn" else 1.0,
+            j_emg=b.j_emg if j_emg is None else j_emg,
+            sigma_d=sigma_d,
+            p_coop=p_coop,
+            env=b.env,
+        )
         if s not in self.specs:
             self.specs.append(s)
         return s
@@ -143,10 +164,13 @@ def build_plan(budget: Budget, ckpt: dict[str, str]) -> tuple[Plan, dict[str, An
     plan = Plan(budget, ckpt)
     layout: dict[str, Any] = {"table": {}, "noise": {}, "jerk": {}}
     for name, sd, pc in budget.configs:
-        layout["table"][name] = {(pol, a): plan.spec(pol, sd, pc, alpha=a) for pol, a in plan.policies(budget.alphas)}
+        layout["table"][name] = {
+            (pol, a): plan.spec(pol, sd, pc, alpha=a) for pol, a in plan.policies(budget.alphas)
+        }
     for sd in budget.noise_levels:
         layout["noise"][sd] = {
-            (pol, a): plan.spec(pol, sd, budget.noise_p_coop, alpha=a) for pol, a in plan.policies(budget.noise_alphas)
+            (pol, a): plan.spec(pol, sd, budget.noise_p_coop, alpha=a)
+            for pol, a in plan.policies(budget.noise_alphas)
         }
     for j in budget.jerk_limits:
         layout["jerk"][j] = plan.spec("rule", None, None, j_emg=j)
@@ -190,8 +214,9 @@ def _spearman(x: list[float], y: list[float]) -> float | None:
     return float(np.corrcoef(rx, ry)[0, 1])
 
 
-def criteria(res: dict[EvalSpec, dict[str, Any]], rows: dict[str, Any], layout: dict[str, Any],
-             plan: Plan) -> list[dict[str, str]]:
+def criteria(
+    res: dict[EvalSpec, dict[str, Any]], rows: dict[str, Any], layout: dict[str, Any], plan: Plan
+) -> list[dict[str, str]]:
     """The paper's shape criteria: ``{"criterion", "status" (holds/fails/n/a), "detail"}``."""
     out: list[dict[str, str]] = []
 
@@ -203,10 +228,13 @@ def criteria(res: dict[EvalSpec, dict[str, Any]], rows: dict[str, Any], layout: 
 
     total = sum(r["collisions"] for r in res.values())
     eps = sum(r["episodes"] for r in res.values())
-    add("zero collisions with modelled vehicles", "holds" if total == 0 else "fails",
+    add(
+        "zero collisions with modelled vehicles",
+        "holds" if total == 0 else "fails",
         f"{total} collisions in {eps} evaluated episodes; follower contacts (not modelled): "
         f"{sum(r['follower_contacts'] for r in res.values())}; unverified emergency steps: "
-        f"{sum(r['unverified_steps'] for r in res.values())}")
+        f"{sum(r['unverified_steps'] for r in res.values())}",
+    )
 
     have_iqn, have_dqn = "iqn" in plan.ckpt, "dqn" in plan.ckpt
     # rule-based fastest with the largest J_interference
@@ -224,12 +252,17 @@ def criteria(res: dict[EvalSpec, dict[str, Any]], rows: dict[str, Any], layout: 
             costlier = [k for k, v in others if v["j_interference"] > rb["j_interference"]]
             if faster or costlier:
                 bad.append(f"{name}: faster {faster or '-'}, larger J {costlier or '-'}")
-        add("rule-based fastest with the largest J_interference", "fails" if bad else "holds",
-            "; ".join(bad) if bad else f"in all {len(rows)} configurations")
+        add(
+            "rule-based fastest with the largest J_interference",
+            "fails" if bad else "holds",
+            "; ".join(bad) if bad else f"in all {len(rows)} configurations",
+        )
     if not have_iqn:
-        for name in ("IQN speed-alpha within 1.3x of rule-based time with >= 2x less J_interference",
-                     "IQN comfort-alpha >= 3.6x less J_interference than rule-based",
-                     "IQN faster and less comfortable as alpha grows"):
+        for name in (
+            "IQN speed-alpha within 1.3x of rule-based time with >= 2x less J_interference",
+            "IQN comfort-alpha >= 3.6x less J_interference than rule-based",
+            "IQN faster and less comfortable as alpha grows",
+        ):
             add(name, "n/a", "no IQN checkpoint")
     else:
         d1, d2, ok1, ok2 = [], [], True, True
@@ -237,7 +270,9 @@ def criteria(res: dict[EvalSpec, dict[str, Any]], rows: dict[str, Any], layout: 
             rb, (sp, a_sp), (cf, a_cf) = r["Rule-based"][0], r["IQN speed"], r["IQN comfort"]
             if rb["crossing_time"] is None or sp["crossing_time"] is None:
                 ok1 = False
-                d1.append(f"{name}: {'rule-based' if rb['crossing_time'] is None else 'IQN'} never reached the goal")
+                d1.append(
+                    f"{name}: {'rule-based' if rb['crossing_time'] is None else 'IQN'} never reached the goal"
+                )
             ratio_t = _time(sp) / _time(rb) if math.isfinite(_time(rb)) else math.nan
             ratio_j = rb["j_interference"] / sp["j_interference"] if sp["j_interference"] > 0 else math.inf
             ok1 &= bool(ratio_t <= 1.3 and ratio_j >= 2.0)
@@ -246,20 +281,36 @@ def criteria(res: dict[EvalSpec, dict[str, Any]], rows: dict[str, Any], layout: 
             ratio_c = rb["j_interference"] / cf["j_interference"] if cf["j_interference"] > 0 else math.inf
             ok2 &= ratio_c >= 3.6
             d2.append(f"{name}: alpha={a_cf:g} J /{ratio_c:.2f}")
-        add("IQN speed-alpha within 1.3x of rule-based time with >= 2x less J_interference",
-            "holds" if ok1 else "fails", "; ".join(d1))
-        add("IQN comfort-alpha >= 3.6x less J_interference than rule-based", "holds" if ok2 else "fails",
-            "; ".join(d2))
+        add(
+            "IQN speed-alpha within 1.3x of rule-based time with >= 2x less J_interference",
+            "holds" if ok1 else "fails",
+            "; ".join(d1),
+        )
+        add(
+            "IQN comfort-alpha >= 3.6x less J_interference than rule-based",
+            "holds" if ok2 else "fails",
+            "; ".join(d2),
+        )
     if not have_dqn:
         add("DQN slowest", "n/a", "no DQN checkpoint")
     else:
-        bad = [name for name, r in rows.items()
-               if any(_time(v[0]) > _time(r["DQN"][0]) or (v[0]["crossing_time"] is None
-                                                         and r["DQN"][0]["crossing_time"] is None)
-                      for k, v in r.items() if k != "DQN")]
-        add("DQN slowest", "fails" if bad else "holds",
-            ("slower policies than DQN in: " + ", ".join(bad)) if bad else
-            "; ".join(f"{n}: {fmt_t(r['DQN'][0])}" for n, r in rows.items()))
+        bad = [
+            name
+            for name, r in rows.items()
+            if any(
+                _time(v[0]) > _time(r["DQN"][0])
+                or (v[0]["crossing_time"] is None and r["DQN"][0]["crossing_time"] is None)
+                for k, v in r.items()
+                if k != "DQN"
+            )
+        ]
+        add(
+            "DQN slowest",
+            "fails" if bad else "holds",
+            ("slower policies than DQN in: " + ", ".join(bad))
+            if bad
+            else "; ".join(f"{n}: {fmt_t(r['DQN'][0])}" for n, r in rows.items()),
+        )
     if have_iqn:
         name = plan.budget.configs[-1][0]
         entries = layout["table"][name]
@@ -273,10 +324,12 @@ def criteria(res: dict[EvalSpec, dict[str, Any]], rows: dict[str, Any], layout: 
         def f(x: float | None) -> str:
             return "n/a" if x is None else f"{x:+.2f}"
 
-        add("IQN faster and less comfortable as alpha grows",
+        add(
+            "IQN faster and less comfortable as alpha grows",
             "holds" if ok else ("n/a" if rho_t is None or rho_j is None else "fails"),
             f"{name}: Spearman rho(alpha, crossing time) = {f(rho_t)} (want < 0), "
-            f"rho(alpha, mean |jerk|) = {f(rho_j)} (want > 0); rho(alpha, J_interference) = {f(rho_ji)}")
+            f"rho(alpha, mean |jerk|) = {f(rho_j)} (want > 0); rho(alpha, J_interference) = {f(rho_ji)}",
+        )
     return out
 
 
@@ -297,8 +350,10 @@ def fig_all_eval(res: dict[EvalSpec, dict[str, Any]], layout: dict[str, Any], pl
     alphas = sorted(a for (pol, a) in entries if pol == "iqn")
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
     base = {"dqn": ("DQN", "tab:green"), "rule": ("Rule-based", "tab:red")}
-    for ax, key, ci, label in ((axes[0], "crossing_time", "crossing_time_ci95", "avg. crossing time [s]"),
-                               (axes[1], "mean_abs_jerk", "mean_abs_jerk_ci95", "avg. |jerk| [m/s^3]")):
+    for ax, key, ci, label in (
+        (axes[0], "crossing_time", "crossing_time_ci95", "avg. crossing time [s]"),
+        (axes[1], "mean_abs_jerk", "mean_abs_jerk_ci95", "avg. |jerk| [m/s^3]"),
+    ):
         if alphas:
             y = [res[entries[("iqn", a)]][key] for a in alphas]
             e = [res[entries[("iqn", a)]][ci] or 0.0 for a in alphas]
@@ -380,7 +435,9 @@ def fig_time_jerk(res: dict[EvalSpec, dict[str, Any]], layout: dict[str, Any], p
     ax.set_ylabel("avg. crossing time [s]")
     ax2 = ax.twinx()
     ax2.plot(js, [r["mean_abs_jerk"] for r in rs], marker="+", color="tab:red", label="avg. |jerk|")
-    ax2.plot(pj, [PAPER_TIME_JERK[j][1] for j in pj], ls=":", color="tab:red", alpha=0.6, label="paper: |jerk|")
+    ax2.plot(
+        pj, [PAPER_TIME_JERK[j][1] for j in pj], ls=":", color="tab:red", alpha=0.6, label="paper: |jerk|"
+    )
     ax2.set_ylabel("avg. |jerk| [m/s^3]")
     h1, l1 = ax.get_legend_handles_labels()
     h2, l2 = ax2.get_legend_handles_labels()
@@ -472,8 +529,9 @@ def fig_scenarios_nice(agent: Any, alpha: float, budget: Budget, path: Path) -> 
     axes[0].set_title(f"situation (cooperative variant), seed {seed}, t={snap['time']:.1f}s", fontsize=9)
     out: dict[str, Any] = {"seed": seed, "steps": len(jerks), "alpha": alpha, "note": note.strip()}
     colors = ("tab:blue", "tab:orange", "tab:green")
-    for ax, (title, obs) in zip(axes[1:], (("non-cooperative driver", obs_nc), ("cooperative driver", obs_coop)),
-                                strict=True):
+    for ax, (title, obs) in zip(
+        axes[1:], (("non-cooperative driver", obs_nc), ("cooperative driver", obs_coop)), strict=True
+    ):
         q = _quantiles(agent, obs)
         k = max(1, int(round(alpha * q.shape[0])))
         cvar = np.sort(q, axis=0)[:k].mean(axis=0)
@@ -500,18 +558,32 @@ def fig_scenarios_nice(agent: Any, alpha: float, budget: Budget, path: Path) -> 
     return out
 
 
-def record_gif(budget: Budget, policy: str, checkpoint: str | None, alpha: float, path: Path) -> dict[str, Any]:
+def record_gif(
+    budget: Budget, policy: str, checkpoint: str | None, alpha: float, path: Path
+) -> dict[str, Any]:
     from examples.evaluate import Runner, make_policy
     from examples.sim.rendering import record_episode
 
-    spec = EvalSpec(policy=policy, episodes=1, seed=budget.seed, checkpoint=checkpoint, alpha=alpha,
-                    j_emg=budget.j_emg, env=budget.env)
+    spec = EvalSpec(
+        policy=policy,
+        episodes=1,
+        seed=budget.seed,
+        checkpoint=checkpoint,
+        alpha=alpha,
+        j_emg=budget.j_emg,
+        env=budget.env,
+    )
     runner = Runner()
     env = runner.env(spec, "crossing")
     pol = make_policy(policy, runner.agent(policy, checkpoint), alpha)
-    _, info = record_episode(env, lambda obs, info: pol(obs, env.action_masks()), path,
-                             seed=episode_seed(budget.seed, 0), max_steps=budget.gif_max_steps,
-                             every=budget.gif_every)
+    _, info = record_episode(
+        env,
+        lambda obs, info: pol(obs, env.action_masks()),
+        path,
+        seed=episode_seed(budget.seed, 0),
+        max_steps=budget.gif_max_steps,
+        every=budget.gif_every,
+    )
     return {"policy": policy, "alpha": alpha, "goal": bool(info.get("goal")), "time": float(info["time"])}
 
 
@@ -534,15 +606,20 @@ def table_markdown(rows: dict[str, Any], budget: Budget) -> str:
         for n in names:
             paper = PAPER_TABLE[lab][paper_idx[n]] if n in paper_idx else None
             if lab not in rows[n]:
-                cells += ["not evaluated" + (f" (paper {paper[0]:.2f})" if paper else ""),
-                          "not evaluated" + (f" (paper {paper[1]:.2f})" if paper else "")]
+                cells += [
+                    "not evaluated" + (f" (paper {paper[0]:.2f})" if paper else ""),
+                    "not evaluated" + (f" (paper {paper[1]:.2f})" if paper else ""),
+                ]
                 continue
             r, a = rows[n][lab]
             t = _f(r["crossing_time"])
             j = _f(r["j_interference"])
             if lab.startswith("IQN") and len(alphas) > 1:
                 t = f"{t} (a={a:g})"
-            cells += [t + (f" (paper {paper[0]:.2f})" if paper else ""), j + (f" (paper {paper[1]:.2f})" if paper else "")]
+            cells += [
+                t + (f" (paper {paper[0]:.2f})" if paper else ""),
+                j + (f" (paper {paper[1]:.2f})" if paper else ""),
+            ]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -551,29 +628,43 @@ def table_text(rows: dict[str, Any]) -> str:
     lines = []
     for n, r in rows.items():
         lines.append(f"== {n}")
-        lines.append(f"   {'policy':<12} {'alpha':>5} {'time[s]':>8} {'J_int':>8} {'|jerk|':>7} {'success':>7}")
+        lines.append(
+            f"   {'policy':<12} {'alpha':>5} {'time[s]':>8} {'J_int':>8} {'|jerk|':>7} {'success':>7}"
+        )
         for lab, (s, a) in r.items():
-            lines.append(f"   {lab:<12} {'' if a is None else f'{a:g}':>5} {_f(s['crossing_time']):>8} "
-                         f"{_f(s['j_interference']):>8} {_f(s['mean_abs_jerk']):>7} {s['success_rate']:>7.2f}")
+            lines.append(
+                f"   {lab:<12} {'' if a is None else f'{a:g}':>5} {_f(s['crossing_time']):>8} "
+                f"{_f(s['j_interference']):>8} {_f(s['mean_abs_jerk']):>7} {s['success_rate']:>7.2f}"
+            )
     return "\n".join(lines)
 
 
 def all_results_markdown(res: dict[EvalSpec, dict[str, Any]]) -> str:
-    lines = ["| policy | alpha | j_emg | sigma_d | p_coop | episodes | success | time [s] | J_int | mean abs jerk "
-             "| timeouts | collisions | follower contacts | unverified |", "|" + "---|" * 14]
+    lines = [
+        "| policy | alpha | j_emg | sigma_d | p_coop | episodes | success | time [s] | J_int | mean abs jerk "
+        "| timeouts | collisions | follower contacts | unverified |",
+        "|" + "---|" * 14,
+    ]
     for s, r in res.items():
         lines.append(
-            f"| {s.policy} | {s.alpha:g} | {s.j_emg:g} | {'random' if s.sigma_d is None else f'{s.sigma_d:g}'} | "
-            f"{'random' if s.p_coop is None else f'{s.p_coop:g}'} | {r['episodes']} | {r['success_rate']:.2f} | "
+            f"| {s.policy} | {s.alpha:g} | {s.j_emg:g} | {'random' if s.sigma_d is None else f'{s.sigma_d:g}'} | "  # noqa: E501
+            f"{'random' if s.p_coop is None else f'{s.p_coop:g}'} | {r['episodes']} | {r['success_rate']:.2f} | "  # noqa: E501
             f"{_f(r['crossing_time'])} | {_f(r['j_interference'])} | {_f(r['mean_abs_jerk'])} ± "
-            f"{_f(r['mean_abs_jerk_ci95'])} | {r['timeouts']} | {r['collisions']} | {r['follower_contacts']} | "
-            f"{r['unverified_steps']} |")
+            f"{_f(r['mean_abs_jerk_ci95'])} | {r['timeouts']} | {r['collisions']} | {r['follower_contacts']} | "  # noqa: E501
+            f"{r['unverified_steps']} |"
+        )
     return "\n".join(lines)
 
 
-def make_report(checkpoints: str | Path = "checkpoints", out: str | Path = "report", *,
-                budget: Budget = FULL, workers: int | None = None, progress: bool = True,
-                preface: str = "") -> dict[str, Any]:
+def make_report(
+    checkpoints: str | Path = "checkpoints",
+    out: str | Path = "report",
+    *,
+    budget: Budget = FULL,
+    workers: int | None = None,
+    progress: bool = True,
+    preface: str = "",
+) -> dict[str, Any]:
     import torch
 
     torch.set_num_threads(1)
@@ -631,52 +722,76 @@ def make_report(checkpoints: str | Path = "checkpoints", out: str | Path = "repo
         "evaluation_wall_s": t_eval,
         "main_process_cpu_s": time.process_time() - cpu0,
         "criteria": crit,
-        "table": {n: {lab: {"alpha": a, **{k: s[k] for k in ("crossing_time", "j_interference", "mean_abs_jerk",
-                                                             "success_rate")}}
-                      for lab, (s, a) in r.items()} for n, r in rows.items()},
+        "table": {
+            n: {
+                lab: {
+                    "alpha": a,
+                    **{k: s[k] for k in ("crossing_time", "j_interference", "mean_abs_jerk", "success_rate")},
+                }
+                for lab, (s, a) in r.items()
+            }
+            for n, r in rows.items()
+        },
         "scenarios_nice": nice,
         "gif": gif,
-        "evaluations": [{k: v for k, v in r.items() if k != "records"} | {"records": [
-            {k: v for k, v in e.items() if k != "jerk_hist"} for e in r["records"]]} for r in summaries],
+        "evaluations": [
+            {k: v for k, v in r.items() if k != "records"}
+            | {"records": [{k: v for k, v in e.items() if k != "jerk_hist"} for e in r["records"]]}
+            for r in summaries
+        ],
     }
     to_json(results, out / "results.json")
 
     quick = budget.label != "full"
     md = [f"# Evaluation report (paper section VI-B){' — QUICK RUN' if quick else ''}", ""]
     if quick:
-        md += [f"> **{budget.label.upper()} RUN**: {budget.episodes} episodes per configuration, alphas "
-               f"{', '.join(f'{a:g}' for a in budget.alphas)}, noise levels "
-               f"{', '.join(f'{x:g}' for x in budget.noise_levels)}, jerk limits "
-               f"{', '.join(f'{x:g}' for x in budget.jerk_limits)}"
-               + (f", env overrides {budget.env}" if budget.env else "")
-               + ". Numbers are indicative only; run `make demo` (without QUICK) for the full protocol.", ""]
+        md += [
+            f"> **{budget.label.upper()} RUN**: {budget.episodes} episodes per configuration, alphas "
+            f"{', '.join(f'{a:g}' for a in budget.alphas)}, noise levels "
+            f"{', '.join(f'{x:g}' for x in budget.noise_levels)}, jerk limits "
+            f"{', '.join(f'{x:g}' for x in budget.jerk_limits)}"
+            + (f", env overrides {budget.env}" if budget.env else "")
+            + ". Numbers are indicative only; run `make demo` (without QUICK) for the full protocol.",
+            "",
+        ]
     md += [preface, ""] if preface else []
-    md += ["## Setup", "",
-           f"* Benchmark: {budget.episodes} seeded scenarios per configuration (seed {budget.seed}; episode i: "
-           "crossing for even i, merging for odd i; traffic p_new and desired speeds, geometry, occluders and start "
-           "state drawn from the episode seed; the same scenarios for every policy). sigma_v = 2 sigma_d. "
-           "Random-configuration set: sigma_d in {0, 1, 2} m, p_coop in {0.1, 0.4, 0.7} drawn per episode.",
-           f"* Policies act behind `ShieldWrapper(mode=\"eval\")`; emergency jerk limit j_emg = {budget.j_emg:g} m/s^3 "
-           "(except in the jerk-limit sweep). IQN acts greedily on CVaR_alpha (midpoint taus), DQN on Q, the rule-based "
-           "policy takes the fastest PSA action.",
-           "* Time = mean crossing time of the episodes that reached the goal (— if none did); "
-           "J_int = sum of a_emg^2 / episodes; mean |jerk| over all executed steps (95% CI over episodes).",
-           *[f"* {a.upper()} checkpoint: {m}" for a, m in ckpt_notes.items()],
-           f"* Run: {len(plan.specs)} distinct evaluations, {sum(s.episodes for s in plan.specs)} episodes, "
-           f"{workers} worker processes, {wall:.0f} s wall ({t_eval:.0f} s evaluation), "
-           f"{platform.python_version()} on {os.cpu_count()} cores.", ""]
-    md += ["## Table I", "", "Best alpha per metric chosen among the evaluated alphas (speed: lowest time; comfort: "
-           "lowest J_int). Paper values in parentheses.", "", table_markdown(rows, budget), ""]
+    md += [
+        "## Setup",
+        "",
+        f"* Benchmark: {budget.episodes} seeded scenarios per configuration (seed {budget.seed}; episode i: "
+        "crossing for even i, merging for odd i; traffic p_new and desired speeds, geometry, occluders and start "  # noqa: E501
+        "state drawn from the episode seed; the same scenarios for every policy). sigma_v = 2 sigma_d. "
+        "Random-configuration set: sigma_d in {0, 1, 2} m, p_coop in {0.1, 0.4, 0.7} drawn per episode.",
+        f'* Policies act behind `ShieldWrapper(mode="eval")`; emergency jerk limit j_emg = {budget.j_emg:g} m/s^3 '  # noqa: E501
+        "(except in the jerk-limit sweep). IQN acts greedily on CVaR_alpha (midpoint taus), DQN on Q, the rule-based "  # noqa: E501
+        "policy takes the fastest PSA action.",
+        "* Time = mean crossing time of the episodes that reached the goal (— if none did); "
+        "J_int = sum of a_emg^2 / episodes; mean |jerk| over all executed steps (95% CI over episodes).",
+        *[f"* {a.upper()} checkpoint: {m}" for a, m in ckpt_notes.items()],
+        f"* Run: {len(plan.specs)} distinct evaluations, {sum(s.episodes for s in plan.specs)} episodes, "
+        f"{workers} worker processes, {wall:.0f} s wall ({t_eval:.0f} s evaluation), "
+        f"{platform.python_version()} on {os.cpu_count()} cores.",
+        "",
+    ]
+    md += [
+        "## Table I",
+        "",
+        "Best alpha per metric chosen among the evaluated alphas (speed: lowest time; comfort: "
+        "lowest J_int). Paper values in parentheses.",
+        "",
+        table_markdown(rows, budget),
+        "",
+    ]
     md += ["## Shape criteria of the paper", "", "| criterion | status | detail |", "|---|---|---|"]
     md += [f"| {c['criterion']} | **{c['status']}** | {c['detail']} |" for c in crit]
     md += ["", "## Figures", ""]
     captions = {
-        "all_eval": "Random-configuration set. Left: crossing time vs alpha; middle: mean |jerk| (95% CI) vs alpha; "
-                    "right: executed jerk distribution (green band: RL jerk range; outside: emergency interference).",
+        "all_eval": "Random-configuration set. Left: crossing time vs alpha; middle: mean |jerk| (95% CI) vs alpha; "  # noqa: E501
+        "right: executed jerk distribution (green band: RL jerk range; outside: emergency interference).",
         "alpha_noise_cost": f"J_interference vs sigma_d (p_coop = {budget.noise_p_coop:g}).",
         "time_jerk": "Rule-based policy vs emergency jerk limit (random-configuration set); dotted: paper.",
-        "scenarios_nice": "IQN return distributions (filled: the action with the highest CVaR) in one situation with a "
-                          "cooperative (yielding) and a non-cooperative driver (same seed and ego jerks).",
+        "scenarios_nice": "IQN return distributions (filled: the action with the highest CVaR) in one situation with a "  # noqa: E501
+        "cooperative (yielding) and a non-cooperative driver (same seed and ego jerks).",
     }
     for key in ("all_eval", "alpha_noise_cost", "time_jerk", "scenarios_nice"):
         md.append(f"### {key}")
@@ -685,17 +800,26 @@ def make_report(checkpoints: str | Path = "checkpoints", out: str | Path = "repo
             md += [f"![{key}]({figs[key]})", "", captions[key]]
             if key == "scenarios_nice" and nice:
                 md.append("")
-                md.append(f"Seed {nice['seed']}, after {nice['steps']} steps, alpha = {nice['alpha']:g}: chosen action "
-                          f"non-cooperative {nice['non-cooperative driver']['chosen']}, cooperative "
-                          f"{nice['cooperative driver']['chosen']}. {nice['note']}")
+                md.append(
+                    f"Seed {nice['seed']}, after {nice['steps']} steps, alpha = {nice['alpha']:g}: chosen action "  # noqa: E501
+                    f"non-cooperative {nice['non-cooperative driver']['chosen']}, cooperative "
+                    f"{nice['cooperative driver']['chosen']}. {nice['note']}"
+                )
         else:
             md.append(f"*{notes[key]}*")
         md.append("")
-    md += ["### Rendered episode", "", "![episode](episode.gif)", "",
-           f"Benchmark episode 0 (crossing), policy {gif['policy']}"
-           + (f" alpha={gif['alpha']:g}" if gif["policy"] == "iqn" else "")
-           + f": {'reached the goal' if gif['goal'] else 'did not reach the goal'} at t = {gif['time']:.1f} s"
-           + ("" if gif["goal"] else " (recording capped)") + ".", ""]
+    md += [
+        "### Rendered episode",
+        "",
+        "![episode](episode.gif)",
+        "",
+        f"Benchmark episode 0 (crossing), policy {gif['policy']}"
+        + (f" alpha={gif['alpha']:g}" if gif["policy"] == "iqn" else "")
+        + f": {'reached the goal' if gif['goal'] else 'did not reach the goal'} at t = {gif['time']:.1f} s"
+        + ("" if gif["goal"] else " (recording capped)")
+        + ".",
+        "",
+    ]
     md += ["## All evaluations", "", all_results_markdown(res), ""]
     (out / "REPORT.md").write_text("\n".join(md))
     print(table_text(rows))
@@ -724,12 +848,18 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     budget = budget_from_env(QUICK if args.quick else FULL)
     if args.episodes is not None:
-        budget = dataclasses.replace(budget, episodes=args.episodes,
-                                     label=budget.label if budget.label != "full" or args.episodes == 30
-                                     else f"custom ({args.episodes} episodes)")
+        budget = dataclasses.replace(
+            budget,
+            episodes=args.episodes,
+            label=budget.label
+            if budget.label != "full" or args.episodes == 30
+            else f"custom ({args.episodes} episodes)",
+        )
     if args.seed is not None:
         budget = dataclasses.replace(budget, seed=args.seed)
-    make_report(args.checkpoints, args.out, budget=budget, workers=args.workers, progress=not args.no_progress)
+    make_report(
+        args.checkpoints, args.out, budget=budget, workers=args.workers, progress=not args.no_progress
+    )
     return 0
 
 

@@ -25,8 +25,15 @@ def make_checkpoint(directory, agent="iqn"):
     torch.manual_seed(0)
     cfg = cfg_cls(hidden=16, rho_hidden=32, features=16)
     net = cls(5, 3, cfg)
-    return save_checkpoint(directory, agent=agent, hyperparams=cfg, obs_signature=obs_signature(space),
-                           seed=0, step=0, model_state=net.online.state_dict())
+    return save_checkpoint(
+        directory,
+        agent=agent,
+        hyperparams=cfg,
+        obs_signature=obs_signature(space),
+        seed=0,
+        step=0,
+        model_state=net.online.state_dict(),
+    )
 
 
 def strip(res):
@@ -42,7 +49,9 @@ def test_same_seed_same_numbers_across_workers_and_seeds_differ():
     assert strip(one) == strip(two)
     assert [r["seed"] for r in one["records"]] == [episode_seed(3, i) for i in range(4)]
     keys = ("p_new", "mu", "sigma", "p_coop", "sigma_d", "steps", "sum_abs_jerk")
-    assert [[r[k] for k in keys] for r in one["records"]] != [[r[k] for k in keys] for r in different["records"]]
+    assert [[r[k] for k in keys] for r in one["records"]] != [
+        [r[k] for k in keys] for r in different["records"]
+    ]
 
 
 def test_benchmark_layout_and_metrics():
@@ -52,8 +61,19 @@ def test_benchmark_layout_and_metrics():
     for r in recs:  # the random-configuration set of VI-B
         assert r["sigma_d"] in (0.0, 1.0, 2.0) and r["sigma_v"] == 2 * r["sigma_d"]
         assert r["p_coop"] in (0.1, 0.4, 0.7)
-    for key in ("crossing_time", "j_interference", "mean_abs_jerk", "success_rate", "timeouts", "collisions",
-                "follower_contacts", "unverified_steps", "episodes", "records", "jerk_histogram"):
+    for key in (
+        "crossing_time",
+        "j_interference",
+        "mean_abs_jerk",
+        "success_rate",
+        "timeouts",
+        "collisions",
+        "follower_contacts",
+        "unverified_steps",
+        "episodes",
+        "records",
+        "jerk_histogram",
+    ):
         assert key in res
     n = len(recs)
     assert res["episodes"] == n == 6
@@ -82,8 +102,27 @@ def test_fixed_noise_cooperation_and_jerk_limit():
 def test_command_line_with_a_learned_policy(tmp_path, capsys):
     ck = make_checkpoint(tmp_path / "iqn")
     out = tmp_path / "iqn.json"
-    argv = ["--policy", "iqn", "--checkpoint", str(ck), "--alpha", "0.3", "--sigma-d", "1", "--episodes", "2",
-            "--seed", "5", "--json", str(out), "--workers", "1", "--no-progress", "--env", json.dumps(SHORT)]
+    argv = [
+        "--policy",
+        "iqn",
+        "--checkpoint",
+        str(ck),
+        "--alpha",
+        "0.3",
+        "--sigma-d",
+        "1",
+        "--episodes",
+        "2",
+        "--seed",
+        "5",
+        "--json",
+        str(out),
+        "--workers",
+        "1",
+        "--no-progress",
+        "--env",
+        json.dumps(SHORT),
+    ]
     assert main(argv) == 0
     res = json.loads(out.read_text())
     assert res["spec"]["policy"] == "iqn" and res["spec"]["alpha"] == 0.3 and res["episodes"] == 2

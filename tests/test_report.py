@@ -25,9 +25,24 @@ def test_demo_quick_end_to_end_with_checkpoints(tmp_path):
     out = tmp_path / "report"
     env = {**os.environ, "SHIELD_REPORT_TINY": "1", "PYTHONPATH": str(REPO)}
     proc = subprocess.run(
-        [sys.executable, "-m", "examples.demo", "--quick", "--checkpoints", str(ckpts), "--out", str(out),
-         "--workers", "2", "--no-progress"],
-        cwd=REPO, env=env, capture_output=True, text=True, timeout=300,
+        [
+            sys.executable,
+            "-m",
+            "examples.demo",
+            "--quick",
+            "--checkpoints",
+            str(ckpts),
+            "--out",
+            str(out),
+            "--workers",
+            "2",
+            "--no-progress",
+        ],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
     for name in (*FILES, "scenarios_nice.png"):
@@ -36,7 +51,10 @@ def test_demo_quick_end_to_end_with_checkpoints(tmp_path):
     assert "QUICK" in md and "Table I" in md and "scripted scene" in md
     assert "IQN speed" in md and "not evaluated" not in md
     results = json.loads((out / "results.json").read_text())
-    assert {c["criterion"] for c in results["criteria"]} >= {"zero collisions with modelled vehicles", "DQN slowest"}
+    assert {c["criterion"] for c in results["criteria"]} >= {
+        "zero collisions with modelled vehicles",
+        "DQN slowest",
+    }
     policies = {e["spec"]["policy"] for e in results["evaluations"]}
     assert policies == {"iqn", "dqn", "rule"}
     assert "Rule-based" in proc.stdout and "report:" in proc.stdout
@@ -60,16 +78,25 @@ def test_missing_or_broken_checkpoints_fall_back_to_rule_based(tmp_path):
 
 
 def fake(time, j, jerk=1.0):
-    return {"crossing_time": time, "j_interference": j, "mean_abs_jerk": jerk, "collisions": 0, "episodes": 30,
-            "follower_contacts": 0, "unverified_steps": 0, "success_rate": 1.0}
+    return {
+        "crossing_time": time,
+        "j_interference": j,
+        "mean_abs_jerk": jerk,
+        "collisions": 0,
+        "episodes": 30,
+        "follower_contacts": 0,
+        "unverified_steps": 0,
+        "success_rate": 1.0,
+    }
 
 
 def test_the_paper_numbers_satisfy_the_criteria():
-    budget = report.Budget(alphas=(0.1, 0.5, 1.0), configs=report.TABLE_CONFIGS[:3], noise_levels=(),
-                           jerk_limits=())
+    budget = report.Budget(
+        alphas=(0.1, 0.5, 1.0), configs=report.TABLE_CONFIGS[:3], noise_levels=(), jerk_limits=()
+    )
     plan, layout = report.build_plan(budget, {"iqn": "x", "dqn": "y"})
     res = {}
-    for i, (name, entries) in enumerate(layout["table"].items()):
+    for i, (_name, entries) in enumerate(layout["table"].items()):
         p = {k: v[i] for k, v in report.PAPER_TABLE.items()}
         for (pol, a), spec in entries.items():
             if pol == "iqn":
@@ -78,13 +105,18 @@ def test_the_paper_numbers_satisfy_the_criteria():
             else:
                 res[spec] = fake(*p["DQN" if pol == "dqn" else "Rule-based"])
     rows = report.table_rows(res, layout, plan)
-    assert rows[budget.configs[0][0]]["IQN speed"][1] == 1.0 and rows[budget.configs[0][0]]["IQN comfort"][1] == 0.1
+    assert (
+        rows[budget.configs[0][0]]["IQN speed"][1] == 1.0
+        and rows[budget.configs[0][0]]["IQN comfort"][1] == 0.1
+    )
     crit = report.criteria(res, rows, layout, plan)
     assert all(c["status"] == "holds" for c in crit), crit
     # and a rule-based policy that is not the fastest is caught
     rule = layout["table"][budget.configs[0][0]][("rule", 1.0)]
     res[rule] = fake(30.0, 83.59)
-    status = {c["criterion"]: c["status"] for c in report.criteria(res, report.table_rows(res, layout, plan),
-                                                                   layout, plan)}
+    status = {
+        c["criterion"]: c["status"]
+        for c in report.criteria(res, report.table_rows(res, layout, plan), layout, plan)
+    }
     assert status["rule-based fastest with the largest J_interference"] == "fails"
     assert status["DQN slowest"] == "fails"
