@@ -7,6 +7,7 @@
 #   MUTATE="shield/kinematics.py shield/dynamics.py"   files to mutate (default: the three)
 #   PROOFS_EXAMPLES=20                                  hypothesis examples per test per mutant
 #   JOBS=2                                              parallel mutant runs
+#   TESTS="tests/test_proofs_verdicts.py ..."              the test files (default: the four below)
 #   KEEP=1                                              keep the scratch copy (mutmut show NAME there)
 set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/../.." && pwd)
@@ -21,7 +22,7 @@ WORK=$(mktemp -d /tmp/shield-mutation.XXXXXX)
 trap 'test -n "${KEEP:-}" || rm -rf "$WORK"' EXIT
 cp -r "$ROOT/shield" "$ROOT/proofs" "$WORK/"
 mkdir "$WORK/tests"
-TESTS="tests/test_proofs_grid.py tests/test_proofs_verdicts.py tests/test_proofs_drift.py tests/test_proofs_bugs.py"
+TESTS=${TESTS:-tests/test_proofs_grid.py tests/test_proofs_verdicts.py tests/test_proofs_drift.py tests/test_proofs_bugs.py}
 for t in $TESTS; do cp "$ROOT/$t" "$WORK/tests/"; done
 cd "$WORK"
 {
