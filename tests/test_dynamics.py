@@ -281,9 +281,7 @@ def test_outputs_respect_limits_and_positions_never_decrease(sc):
     e = Ego(v, a)
     for j in jerks:
         d, e = shield.advance_ego(e, j, dt, cfg)
-        # physically never backwards; 1e-12 m allows the 1e-274 m underflow of
-        # test_underflowing_discriminant_reverses_by_a_hair (a strict xfail)
-        assert d >= -1e-12
+        assert d >= 0.0  # (was -2.9e-274: test_underflowing_discriminant_reverses_by_a_hair)
         assert 0.0 <= e.v <= cfg.v_max
         assert cfg.a_min <= e.a <= cfg.a_max
         assert not (e.v == 0.0 and e.a < 0.0), "a standing car carries no negative acceleration"
@@ -292,7 +290,7 @@ def test_outputs_respect_limits_and_positions_never_decrease(sc):
     for i in range(41):
         t = T * i / 40
         s = tr.position(t)
-        assert s >= prev - 1e-9 and s >= -1e-12
+        assert s >= prev - 1e-9 and s >= 0.0
         prev = s
         assert -1e-9 <= tr.speed(t) <= cfg.v_max + 1e-9
 
@@ -542,6 +540,8 @@ def test_denormal_acceleration_at_rest_never_reverses():
 
 
 def test_underflowing_discriminant_reverses_by_a_hair():
+    """Regression (found at af7e3fd, fixed in 5a35c77): the discriminant a^2 - 2 j v
+    underflowed to 0 for tiny v and j, the stop was missed and the car reversed."""
     cfg = Config(v_max=1.0, a_max=1.0, a_min=-1.0)
     d, e = shield.advance_ego(Ego(2.5079800497671827e-301, 0.0), -6.529417523540845e-272, 0.3, cfg)
     assert d >= 0.0, d  # is -2.94e-274

@@ -115,8 +115,9 @@ OPT_POS = st.one_of(
 LANE_ID = st.one_of(
     st.none(), st.booleans(), st.floats(allow_nan=True), st.lists(st.integers(), max_size=2), st.binary(max_size=2), st.builds(object)
 )
-OBJ_SEQ = st.one_of(  # not a sequence of the right objects (empty str/bytes: see the xfail)
+OBJ_SEQ = st.one_of(  # not a sequence of the right objects
     st.none(),
+    st.sampled_from(["", b"", bytearray(b""), b"\x01"]),
     st.integers(),
     st.floats(),
     st.text(min_size=1, max_size=3),
@@ -342,7 +343,9 @@ def test_a_rejected_scene_never_leaves_a_partial_verdict():
 
 
 # ------------------------------------------------------------------------------------------
-# known gaps (strict xfails: they flip to failures once fixed, then drop the mark)
+# regressions: found by this file at b7b223e's parent (huge ints raised OverflowError,
+# Lane(tracks="") / Scene(zones=b"") were accepted as empty, Config(actions=b"\x01") as (1.0,),
+# Config(dt=5e-324) crashed check() with OverflowError); fixed in 5a35c77
 
 
 @pytest.mark.parametrize("part,key", [("ego", "v"), ("track", "d"), ("front", "gap"), ("config", "dt"), ("call", "jerk")])

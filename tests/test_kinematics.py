@@ -202,9 +202,9 @@ def test_earliest_arrival_around_the_cap_branch():
 def test_earliest_arrival_vs_fine_step(d, v, extra):
     """A second, crude oracle: 1e-4 s explicit steps of the accelerating worst case."""
     cap, acc, h = v + extra, 1.0, 1e-4
-    assume(cap > 0)
+    assume(cap >= 1.0)  # (a crawling cap would take forever to integrate)
     x, vv, t = 0.0, v, 0.0
-    while x < d:
+    while x < d and t < 200.0:
         vn = min(vv + acc * h, cap)
         x += 0.5 * (vv + vn) * h
         vv = vn
