@@ -70,6 +70,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import numpy.typing as npt
 
+from .dynamics import _SMALL_DISC
 from .errors import ShieldInputError
 from .types import (
     DEFAULT_CONFIG,
@@ -597,6 +598,14 @@ def _fpr(p0: FArr, p1: FArr, p2: FArr) -> FArr:
         r_zero = -p1 / p2
         r_zero = np.where(r_zero > 0.0, r_zero, _INF)
         disc = p1 * p1 - 4.0 * p2 * p0
+        # the scalar's rescue of underflowing discriminants, by the same power of two
+        e = np.frexp(np.maximum(np.maximum(np.abs(p0), np.abs(p1)), np.abs(p2)))[1]
+        rescue = (disc < _SMALL_DISC) & (e < 0)
+        if rescue.any():
+            p0 = np.where(rescue, np.ldexp(p0, -e), p0)
+            p1 = np.where(rescue, np.ldexp(p1, -e), p1)
+            p2 = np.where(rescue, np.ldexp(p2, -e), p2)
+            disc = np.where(rescue, p1 * p1 - 4.0 * p2 * p0, disc)
         q = -0.5 * (p1 + np.copysign(np.sqrt(disc), p1))
         r1 = q / p2
         best = np.where((r1 > 0.0) & (r1 < _INF), r1, _INF)
@@ -871,6 +880,19 @@ def _run(
                 step = np.where(tau < rem, tau, rem)
                 if record:
                     slots.append(_Slot(rows, ts + t, ts + t + step, s, v, a, jk))
+                forever = (tau == _INF) & (rem == _INF)  # no event ever (as in run)
+                if forever.any():
+                    fi2 = np.flatnonzero(forever)
+                    rf = rows[fi2]
+                    moving = (v[fi2] > 0.0) | (a[fi2] > 0.0) | (jk[fi2] > 0.0)
+                    out_s[rf] = np.where(moving, _INF, s[fi2])
+                    out_v[rf] = v[fi2]
+                    out_a[rf] = a[fi2]
+                    ci = np.flatnonzero(~forever)
+                    rows = rows[ci]
+                    v, a, s, t, jerk, dur, ts, jk, tau, tau_0, tau_m, tau_a, step, rem = _sel(
+                        ci, v, a, s, t, jerk, dur, ts, jk, tau, tau_0, tau_m, tau_a, step, rem
+                    )
                 s = s + step * (v + step * (0.5 * a + step * jk / 6.0))
                 v_new = v + step * (a + 0.5 * jk * step)
                 a_new = a + jk * step

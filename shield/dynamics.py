@@ -76,11 +76,12 @@ def first_positive_root(p0: float, p1: float, p2: float) -> float:
         return r if r > 0.0 else INF
     disc = p1 * p1 - 4.0 * p2 * p0
     if disc < _SMALL_DISC:
-        # Tiny coefficients can underflow the discriminant (and lose a real root): rescale
-        # by a power of two, which changes no root and rounds nothing.
+        # Small coefficients can underflow the discriminant (and lose a real root): scale
+        # them up by a power of two, which changes no root and rounds nothing.
         e = math.frexp(max(abs(p0), abs(p1), abs(p2)))[1]
-        p0, p1, p2 = math.ldexp(p0, -e), math.ldexp(p1, -e), math.ldexp(p2, -e)
-        disc = p1 * p1 - 4.0 * p2 * p0
+        if e < 0:
+            p0, p1, p2 = math.ldexp(p0, -e), math.ldexp(p1, -e), math.ldexp(p2, -e)
+            disc = p1 * p1 - 4.0 * p2 * p0
     if disc < 0.0:
         return INF
     q = -0.5 * (p1 + math.copysign(math.sqrt(disc), p1))
@@ -164,6 +165,10 @@ def run(
         tau_0 = first_positive_root(v, a, 0.5 * jk)
         tau_m = first_positive_root(v - v_max, a, 0.5 * jk)
         tau = min(tau_a, tau_0, tau_m)
+        if tau == INF and rem == INF:  # no event ever: this motion goes on forever
+            if segments is not None:
+                segments.append(Segment(t_start + t, INF, s, v, a, jk, a, jk))
+            return (INF if v > 0.0 or a > 0.0 or jk > 0.0 else s), v, a
         step = tau if tau < rem else rem
         if segments is not None:
             segments.append(Segment(t_start + t, t_start + t + step, s, v, a, jk, a, jk))
@@ -181,9 +186,6 @@ def run(
             break
         if tau == tau_0:  # standstill: the acceleration resets to 0
             v, a = 0.0, 0.0
-            if t >= duration and segments is not None:
-                # record the reset: a zero-length standing piece carries the final state
-                segments.append(Segment(t_start + t, t_start + t, s, 0.0, 0.0, 0.0, 0.0, 0.0))
         elif tau == tau_m:  # the limiter engages
             v = v_max
             a = a_max if tau == tau_a else max(a_new, 0.0)
@@ -207,12 +209,15 @@ def step_ego(ego: Ego, jerk: float, dt: float, config: Config) -> Ego:
 
 
 class Trajectory:
-    """Exact piecewise-polynomial ego trajectory (a tuple of :class:`Segment`)."""
+    """Exact piecewise-polynomial ego trajectory (a tuple of :class:`Segment`) and the state
+    ``(s, v, a)`` at its end (an event at the very end, such as the reset of ``a`` at
+    standstill, shows only there)."""
 
-    __slots__ = ("segments",)
+    __slots__ = ("end", "segments")
 
-    def __init__(self, segments: Sequence[Segment]) -> None:
+    def __init__(self, segments: Sequence[Segment], end: tuple[float, float, float] | None = None) -> None:
         self.segments = tuple(segments)
+        self.end = end
 
     @property
     def duration(self) -> float:
@@ -238,6 +243,8 @@ class Trajectory:
 
     def acceleration(self, t: float) -> float:
         """Acceleration state [m/s^2] at time ``t`` [s]."""
+        if self.end is not None and t >= self.duration:
+            return self.end[2]
         return self.segment_at(t).acceleration(t)
 
     def __repr__(self) -> str:
@@ -254,4 +261,4 @@ def ego_trajectory(ego: Ego, jerks: Sequence[float], dt: float, config: Config) 
     s, v, a = 0.0, ego.v, ego.a
     for i, j in enumerate(jerks):
         s, v, a = run(v, a, float(j), dt, config, segments, t_start=i * dt, s_start=s)
-    return Trajectory(segments)
+    return Trajectory(segments, (s, v, a))

@@ -49,7 +49,6 @@ POSITION_SLACK = 1e-9  # [m] allowance for float error of ego positions along a 
 _MAX_FRONT_NODES = 2000  # branch-and-bound budget; exhausting it fails closed
 _MIN_FRONT_WIDTH = 1e-7  # [s] narrowest interval the branch and bound splits
 FRONT_TOLERANCE = 1e-2  # [m] how close to the true minimum gap ``check`` reports it
-_MAX_HORIZON = 1e6  # [s] longer maneuvers fail closed (and would overflow the step count)
 EMERGENCY_GRID = 0.01  # [m/s^3] resolution of the emergency jerk search
 
 
@@ -481,8 +480,8 @@ def _leave_check(
                     return ManeuverCheck(False, margin, tuple(headways), None, tuple(witnesses))
     front_gap = None
     if prep.front is not None:
-        if not t_last - t1 < _MAX_HORIZON:
-            feasible = False  # a leave that takes this long is not a maneuver: fail closed
+        if t_last == INF:
+            feasible = False  # the leave never clears the last zone
         else:
             # One constant jerk per decision step: +j_emg for whole steps until the step in
             # which the last zone is cleared ends, then -j_emg to standstill (DESIGN.md).
@@ -636,7 +635,7 @@ def _leave_front_positive(prep: _Prepared) -> bool:
     ego = prep.ego
     leave = _maneuver(ego.v, ego.a, ((cfg.j_emg, INF),), cfg, 0.0, 0.0)
     t_last = max((_time_to_reach(leave, z.exit) for z in prep.zones), default=0.0)
-    if not t_last < _MAX_HORIZON:
+    if t_last == INF:
         return False
     if prep.front is None:
         return True
