@@ -65,8 +65,14 @@ def _check_step(env: OccludedIntersectionEnv, info: dict, known: set[int]) -> No
         tracked = set()
         for track, veh in zip(lane.tracks, tvs, strict=True):
             d_true = gl.u_in - veh.u
-            assert track.d - k * track.sigma_d <= d_true <= track.d + k * track.sigma_d
-            assert max(0.0, track.v - k * track.sigma_v) <= veh.v <= track.v + k * track.sigma_v
+            if track.bounds is not None:  # speed box cut to [0, lane v_max] (speed_box_clip)
+                d_lo, d_hi, v_lo, v_hi = track.bounds
+                assert v_hi <= p.lane_v_max
+            else:
+                d_lo, d_hi = track.d - k * track.sigma_d, track.d + k * track.sigma_d
+                v_lo, v_hi = max(0.0, track.v - k * track.sigma_v), track.v + k * track.sigma_v
+            assert d_lo <= d_true <= d_hi
+            assert v_lo <= veh.v <= v_hi
             assert track.length == veh.length
             tracked.add(veh.vid)
         for veh in env.vehicles()[i]:
@@ -115,10 +121,12 @@ def test_world_respects_the_shield_assumptions(chunk: int) -> None:
 
 
 def test_noise_boxes_are_tight_not_just_wide() -> None:
-    """The measurement noise is really there (sigma_eff = sigma r / 50 m) and uses its range."""
-    env = OccludedIntersectionEnv(sigma_d=2.0, sigma_v=4.0, scenario="crossing", p_new=0.7)
+    """The measurement noise is really there (sigma_eff = sigma r / r_ref) and uses its range."""
+    env = OccludedIntersectionEnv(sigma_d=2.0, sigma_v=4.0, scenario="crossing", p_new=0.7,
+                                  speed_box_clip=False)
+    r_ref = env.params.noise_ref_distance
     z_d: list[float] = []
-    for seed in range(4):
+    for seed in range(10):  # traffic is sparser since the calibration (docs/calibration.md)
         env.reset(seed=seed)
         for _ in range(60):
             *_, term, trunc, info = env.step(0)
@@ -128,8 +136,8 @@ def test_noise_boxes_are_tight_not_just_wide() -> None:
                 gl = next(g for g in env.geo.lanes if g.id == lane.id)
                 for track, veh in zip(lane.tracks, tvs, strict=True):
                     r = ((gl.u_to_x(veh.u) - sx) ** 2 + (gl.y - sy) ** 2) ** 0.5
-                    assert track.sigma_d == pytest.approx(2.0 * r / 50.0)
-                    assert track.sigma_v == pytest.approx(4.0 * r / 50.0)
+                    assert track.sigma_d == pytest.approx(2.0 * r / r_ref)
+                    assert track.sigma_v == pytest.approx(4.0 * r / r_ref)
                     z_d.append((track.d - (gl.u_in - veh.u)) / track.sigma_d)
             if term or trunc:
                 break

@@ -159,3 +159,34 @@ def test_yielding_cars_stand_at_least_yield_distance_before_their_zone() -> None
             if term or trunc:
                 break
     assert stood > 10
+
+
+def test_desired_speed_redrawn_has_no_point_masses() -> None:
+    rng = random.Random(0)
+    xs = [draw_desired_speed(rng, 6.0, 6.0, 1.0, 14.0, redraw=True) for _ in range(5000)]
+    assert 1.0 <= min(xs) and max(xs) <= 14.0
+    assert xs.count(1.0) == 0 and xs.count(14.0) == 0  # clipping would put ~20 % at 1.0
+
+
+def test_spawns_respect_the_minimum_spawn_headway() -> None:
+    from examples.sim import OccludedIntersectionEnv
+
+    env = OccludedIntersectionEnv(p_new=0.7, scenario="crossing", sigma_d=0.0, sigma_v=0.0, use_shield=False)
+    env.reset(seed=3)
+    h = env.params.spawn_headway
+    last: dict[int, float] = {}
+    known = {vh.vid for lane in env.vehicles() for vh in lane}
+    spawned = 0
+    for _ in range(120):
+        _, _, term, trunc, _ = env.step(1)
+        for i, lane in enumerate(env.vehicles()):
+            for vh in lane:
+                if vh.vid not in known:
+                    known.add(vh.vid)
+                    spawned += 1
+                    if i in last:
+                        assert env.time - last[i] >= h - 1e-6
+                    last[i] = env.time
+        if term or trunc:
+            break
+    assert spawned >= 2

@@ -72,7 +72,9 @@ class WorldParams:
 
     # --- other vehicles (IDM, paper VI-A) ---
     lane_v_max: float = 14.0  # [m/s] speed limit of the main road lanes
-    v_des_min: float = 1.0  # [m/s] lower clip of the desired speed
+    v_des_min: float = 1.0  # [m/s] lower bound of the desired speed
+    v_des_redraw: bool = True  # desired speed: truncated normal (redraw) instead of clipped
+    spawn_headway: float = 10.0  # [s] minimum time between two spawns on a lane (docs/calibration.md)
     idm_a_max: float = 1.0  # [m/s^2]
     idm_b_comf: float = 1.6  # [m/s^2]
     idm_b_max: float = 10.0  # [m/s^2] IDM deceleration is clipped here
@@ -82,13 +84,14 @@ class WorldParams:
     vehicle_length: tuple[float, float] = (4.0, 5.0)  # [m] uniform
     vehicle_width: float = 1.8  # [m]
     yield_trigger: float = 15.0  # [m] cooperative vehicles yield while ego d_stl <= this
-    yield_distance: float = 10.0  # [m] virtual obstacle this far before the zone entry
+    yield_distance: float = 25.0  # [m] virtual obstacle this far before the zone entry (>= 10 m; docs/calibration.md)
     yield_timeout: float = 10.0  # [s] a yielding vehicle drives on after this long
     yield_notice: float = 10.0  # [m] drivers decide this far before their comfortable braking point
 
     # --- perception ---
     sensor_range: float = 80.0  # [m] (>= 60 m: see ``validate``)
-    noise_ref_distance: float = 50.0  # [m] sigma_eff = sigma * r / noise_ref_distance
+    noise_ref_distance: float = 80.0  # [m] sigma_eff = sigma * r / noise_ref_distance (= sensor range: sigma is the noise at the range limit)
+    speed_box_clip: bool = True  # hand the shield the k-sigma speed box cut to [0, lane_v_max]
     noise_k: float = 3.0  # truncation of the Gaussian noise, in sigmas (= shield's k)
     occlusion_memory: bool = True  # visible_until also from last step's bound (see env._perceive)
 
@@ -126,6 +129,8 @@ class WorldParams:
             raise ValueError("sensor_range must be >= 60 m (front vehicles beyond it are unseen)")
         if self.v_des_min <= 0 or self.v_des_min > self.lane_v_max:
             raise ValueError("need 0 < v_des_min <= lane_v_max")
+        if not (math.isfinite(self.spawn_headway) and self.spawn_headway >= 0):
+            raise ValueError("spawn_headway must be finite and >= 0")
         if self.yield_distance < 0 or self.yield_timeout < 0:
             raise ValueError("yield_distance and yield_timeout must be >= 0")
         if self.n_stack < 1:

@@ -231,6 +231,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         self._next_vid = 0
         self._lanes: list[list[Vehicle]] = [[] for _ in geo.lanes]
         self._cleared = [False] * len(geo.lanes)
+        self._since_spawn = [INF] * len(geo.lanes)  # [s] since the last spawn on each lane
         self._merge_lane = next((i for i, lg in enumerate(geo.lanes) if lg.merge), -1)
         self._slot_of: dict[int, int] = {}
         self._slot_free_since = [-(10**9)] * MAX_VEHICLES
@@ -272,13 +273,13 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
             u = lg.u_remove
             v_ahead = None
             while True:
-                v = draw_desired_speed(rt, ep.mu, ep.sigma, p.v_des_min, p.lane_v_max)
+                v = draw_desired_speed(rt, ep.mu, ep.sigma, p.v_des_min, p.lane_v_max, p.v_des_redraw)
                 length = rt.uniform(*p.vehicle_length)
                 coop = rt.random() < ep.p_coop
                 k = 1
                 while k < 1000 and rt.random() >= ep.p_new:
                     k += 1
-                spacing = v * p.dt * k
+                spacing = v * (p.dt * k + p.spawn_headway)
                 if v_ahead is None:
                     u -= rt.random() * spacing
                 else:
@@ -289,6 +290,8 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
                 vehicles.append(self._new_vehicle(u, v, length, v, coop))
                 u -= length
                 v_ahead = v
+            # time since the upstream-most car of the snapshot passed the spawn point
+            self._since_spawn[i] = (vehicles[-1].u - lg.u_spawn) / vehicles[-1].v if vehicles else INF
         for _ in range(10):
             self._traffic_step(ego=None)
 
@@ -405,13 +408,16 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
                     veh.v = vn if vn > 0.0 else 0.0
             while vehicles and vehicles[0].u - vehicles[0].length > lg.u_remove:
                 vehicles.pop(0)
+            self._since_spawn[i] += dt
             if rt.random() < ep.p_new:
-                v_des = draw_desired_speed(rt, ep.mu, ep.sigma, p.v_des_min, p.lane_v_max)
+                v_des = draw_desired_speed(rt, ep.mu, ep.sigma, p.v_des_min, p.lane_v_max, p.v_des_redraw)
                 length = rt.uniform(*p.vehicle_length)
                 coop = rt.random() < ep.p_coop
-                v0 = spawn_speed(vehicles, lg.u_spawn, v_des, idm)
-                if v0 is not None:
-                    vehicles.append(self._new_vehicle(lg.u_spawn, v0, length, v_des, coop))
+                if self._since_spawn[i] >= p.spawn_headway - 1e-9:
+                    v0 = spawn_speed(vehicles, lg.u_spawn, v_des, idm)
+                    if v0 is not None:
+                        vehicles.append(self._new_vehicle(lg.u_spawn, v0, length, v_des, coop))
+                        self._since_spawn[i] = 0.0
         return collision, follower
 
     def _contacts(self, segs: list[Segment], merged: bool) -> tuple[bool, bool]:
@@ -517,6 +523,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         memory = self._vis_memory if p.occlusion_memory else None
         new_memory: list[tuple[float, dict[int, float]] | None] = [None for _ in geo.lanes]
         v_max_dt = p.lane_v_max * p.dt * (1.0 + 1e-12)
+        clip_box, v_lane = p.speed_box_clip, p.lane_v_max
         items: list[tuple[float, float, float, Vehicle]] = []
         truth: list[list[Vehicle]] = []
         ghosts: list[tuple[float, float, float] | None] = []
@@ -560,7 +567,13 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
                     continue
                 dm = d + sd * truncated_normal(rp, k) if sd > 0.0 else d
                 vm = veh.v + sv * truncated_normal(rp, k) if sv > 0.0 else veh.v
-                tracks.append(mk_track(dm, vm, sd, sv, veh.length))
+                if clip_box and vm + k * sv > v_lane:
+                    # the world's vehicles never exceed the lane limit (tested): the true speed
+                    # lies in the k-sigma box cut to [0, v_lane]
+                    tracks.append(shield.Track.from_bounds(
+                        dm - k * sd, dm + k * sd, min(max(0.0, vm - k * sv), v_lane), v_lane, veh.length))
+                else:
+                    tracks.append(mk_track(dm, vm, sd, sv, veh.length))
                 box_lo[veh.vid] = dm - k * sd
                 tv.append(veh)
                 items.append((dm, vm, enter, veh))

@@ -230,9 +230,20 @@ def update_yield(veh: Vehicle, active: bool, t: float, u_yield: float, p: IdmPar
         veh.yield_state = DONE
 
 
-def draw_desired_speed(rng: random.Random, mu: float, sigma: float, v_min: float, v_max: float) -> float:
-    """Desired speed ~ N(mu, sigma^2) clipped to ``[v_min, v_max]`` [m/s]."""
+def draw_desired_speed(rng: random.Random, mu: float, sigma: float, v_min: float, v_max: float,
+                       redraw: bool = False) -> float:
+    """Desired speed ~ N(mu, sigma^2) restricted to ``[v_min, v_max]`` [m/s].
+
+    ``redraw=False``: clipped (a draw outside is moved to the nearer bound, which puts point masses
+    at the bounds: 20 % of the cars at exactly ``v_min`` for mu = 6, sigma = 6). ``redraw=True``:
+    the normal truncated to the interval (a draw outside is redrawn; after 1000 rejections, which
+    needs a mean far outside the interval, the clipped value is used)."""
     v = rng.gauss(mu, sigma)
+    if redraw:
+        n = 1
+        while (v < v_min or v > v_max) and n < 1000:
+            v = rng.gauss(mu, sigma)
+            n += 1
     return v_min if v < v_min else (v_max if v > v_max else v)
 
 
