@@ -621,7 +621,7 @@ def test_recursive_feasibility_at_tight_leave_margins():
         tc = _time_to_reach(_maneuver(v, a, ((J, INF),), CFG, 0.0, 0.0), exit_)
         for delta in (1e-9, 1e-10, 1e-11):
             sc = Scene(Ego(v, a), (Zone(-1.0, exit_, 0),), (Lane(0, 10.0, (tc + CFG.sg_t + delta) * 10.0),))
-            if shield.is_safe_state(sc, CFG) and not shield.check(sc, J, CFG).safe:
+            if shield.is_safe_state(sc, CFG) and J not in shield.safe_actions(sc, Config(actions=(J,))):
                 fails.append((v, a, exit_, delta))
     assert not fails, fails[:5]
 
@@ -640,3 +640,28 @@ def test_recursive_feasibility_at_a_1e12_s_headway_margin():
     )
     assert shield.is_safe_state(sc, CFG)
     assert shield.check(sc, J, CFG).safe
+
+
+FRONT_TOL_BUG = pytest.mark.xfail(
+    strict=True,
+    reason="verifier._front_gap: in thorough mode (check/explain_state) the front gap verdict "
+    "is taken from the bound refined only to FRONT_TOLERANCE (1 cm), the fast mode "
+    "(safe_actions/is_safe_state) refines until the verdict is decided: within ~1 cm above "
+    "sg_d the two disagree",
+)
+
+
+@pytest.mark.parametrize(
+    "margin",
+    [pytest.param(m, marks=FRONT_TOL_BUG) for m in (0.5005, 0.501, 0.503)] + [0.505, 0.51, 0.6],
+)
+def test_check_and_safe_actions_agree_just_above_the_front_margin(margin):
+    """The car ahead stands; the emergency stop ends ``margin`` m behind it (the true
+    smallest gap, > sg_d = 0.5). At 0.501: safe_actions(..) = (-5.0,) and is_safe_state is
+    True, but check(.., -5.0).safe is False (front_gap 0.4978 m, a bound 3 mm low)."""
+    d = float(O.mp_stop(10.0, 0.0, J, LIM)[0])
+    sc = Scene(Ego(10.0, 0.0), front=FrontVehicle(d + margin, 0.0))
+    fast = -J in shield.safe_actions(sc, Config(actions=(-J,)))
+    assert fast, "the stop ends more than sg_d behind a standing car: PSA"
+    assert shield.check(sc, -J, CFG).safe == fast
+    assert shield.explain_state(sc, CFG).safe == shield.is_safe_state(sc, CFG)
