@@ -400,6 +400,19 @@ def _front_gap(
 # PSS and PSA.
 
 
+def _clearing_time_lower(distance: float, v: float, config: Config) -> float:
+    """Lower bound [s] on the time any admissible ego history from speed ``v`` [m/s] needs to
+    cover ``distance`` [m] (>= 0): speed never exceeds ``v_max`` and acceleration never
+    exceeds ``a_max``, so ``s(T) <= min(v_max T, v T + a_max T^2 / 2)``."""
+    if distance <= 0.0:
+        return 0.0
+    at_v_max = dn(distance / config.v_max)
+    # (sqrt(v^2 + 2 a d) - v) / a = 2 d / (v + sqrt(v^2 + 2 a d)), a form without cancellation
+    a2 = 2.0 * config.a_max
+    accelerating = dn(2.0 * distance / up(v + up(math.sqrt(up(up(v * v) + up(a2 * distance))))))
+    return at_v_max if at_v_max > accelerating else accelerating
+
+
 def _stop_check(
     prep: _Prepared,
     s1: float,
@@ -462,6 +475,12 @@ def _leave_check(
     margin = INF
     t_last = t1
     remaining = [z for z in prep.zones if z.exit > s1]
+    if not explain:
+        for z in remaining:
+            # No history covers the distance sooner than at v_max, or than from v1 at a_max:
+            # when even that is too late, the certified clearing time is too (same verdict).
+            if not up(z.t_arr - dn(t1 + _clearing_time_lower(dn(z.exit - s1), v1, cfg))) > cfg.sg_t:
+                return ManeuverCheck(False, -INF)
     if remaining:
         leave = _maneuver(v1, a1, ((cfg.j_emg, INF),), cfg, t1, s1)
         for z in remaining:
