@@ -237,20 +237,23 @@ def test_garbage_in_any_field_raises_shield_input_error_naming_it(idx, api, data
         ("config", "k", -3.0, "config.k"),
         ("config", "actions", (), "config.actions"),
         ("config", "actions", (0.0, float("nan")), "config.actions[1]"),
-        ("call", "jerk", float("nan"), "jerk"),
-        ("call", "jerk", True, "jerk"),
-        ("call", "jerk", "1.5", "jerk"),
     ],
 )
 def test_named_invalid_inputs(api, part, key, value, field):
-    if part == "call" and api != "check":
-        pytest.skip("the jerk is an argument of check only")
     parts = base_parts()
     parts[part][key] = value
     with pytest.raises(ShieldInputError) as ei:
         scene, cfg, jerk = build(parts)
         call(api, scene, cfg, jerk)
     assert ei.value.field == field, (ei.value.field, str(ei.value))
+
+
+@pytest.mark.parametrize("jerk", [float("nan"), math.inf, -math.inf, True, "1.5", None, [1.0], 1j])
+def test_invalid_jerk_for_check(jerk):
+    scene, cfg, _ = build(base_parts())
+    with pytest.raises(ShieldInputError) as ei:
+        shield.check(scene, jerk, cfg)
+    assert ei.value.field == "jerk"
 
 
 @pytest.mark.parametrize("api", APIS)

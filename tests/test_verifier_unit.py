@@ -429,6 +429,28 @@ def test_fallback_rules(name, scene, jerk):
     assert ("leav" in ea.reason) == (jerk > 0) and "no PSA" in ea.reason
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason="verifier._fallback checks only the zone it cannot stop short of (here the one the "
+    "ego is in) for occupancy; the committed leave then drives into a further zone a vehicle "
+    "stands in, which DESIGN.md ranks worse than braking inside a crossing",
+)
+def test_fallback_does_not_commit_into_an_occupied_zone_further_on():
+    # inside zone A (its ghost 0.5 s away), zone B 2 m beyond A's exit has a stopped car in
+    # it. Braking stops the ego in 4.71 m, before B (enter 6); the leave drives into B.
+    sc = Scene(
+        Ego(5.0, 0.0),
+        (Zone(-1.0, 4.0, "A"), Zone(6.0, 10.0, "B")),
+        (Lane("A", 10.0, 5.0), Lane("B", 10.0, 500.0, (Track(-1.0, 0.0),))),
+    )
+    assert _no_psa(sc)
+    assert stopping_distance(5.0, 0.0, CFG) < 6.0
+    assert zone_arrival(sc, 1, CFG)[0] == 0.0  # B is occupied now
+    ea = shield.emergency_action(sc, CFG)
+    assert not ea.verified
+    assert ea.jerk == -J, ea  # is +5.0: "committed to leaving the zone"
+
+
 # ------------------------------------------------------------------------------------------
 # Explanations
 
