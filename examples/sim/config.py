@@ -90,7 +90,7 @@ class WorldParams:
 
     # --- perception ---
     sensor_range: float = 80.0  # [m] (>= 60 m: see ``validate``)
-    noise_ref_distance: float = 80.0  # [m] sigma_eff = sigma * r / noise_ref_distance (= sensor range: sigma is the noise at the range limit)
+    noise_ref_distance: float = 50.0  # [m] sigma_eff = sigma * r / noise_ref_distance (issue #4: sigma is the value at 50 m)
     speed_box_clip: bool = True  # hand the shield the k-sigma speed box cut to [0, lane_v_max]
     noise_k: float = 3.0  # truncation of the Gaussian noise, in sigmas (= shield's k)
     occlusion_memory: bool = True  # visible_until also from last step's bound (see env._perceive)
