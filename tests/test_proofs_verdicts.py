@@ -44,6 +44,13 @@ def test_stop_boundary(cfg, v, a, side):
     assert verdict.safe == (side > 0)
     assert verdict.stop.feasible == (side > 0) and not verdict.leave.feasible
     assert verdict.stop.zone_margin == pytest.approx(cfg.sg_d + side * DELTA, abs=1e-9)
+    if side < 0:  # the witness names the zone, the margin and the requirement
+        (w,) = [w for w in verdict.stop.witnesses if w.cause == "zone_ahead"]
+        assert (w.maneuver, w.zone, w.lane, w.required) == ("stop", 0, "L", cfg.sg_d)
+        assert w.value == verdict.stop.zone_margin and w.margin == pytest.approx(-DELTA, abs=1e-9)
+        assert verdict.reasons and all(isinstance(r, str) and r for r in verdict.reasons)
+    else:
+        assert not verdict.stop.witnesses
     assert verifier.is_safe_state(scene, cfg) == (side > 0)
     if side > 0:  # recursive feasibility: the first step of the stop is PSA
         assert verifier.check(scene, -cfg.j_emg, cfg).safe and psa(scene, -cfg.j_emg, cfg)
@@ -63,8 +70,16 @@ def test_leave_boundary(cfg, v, a, side):
     verdict = verifier.explain_state(scene, cfg)
     assert not verdict.stop.feasible
     assert verdict.leave.feasible == (side > 0) == verdict.safe
-    ((_, headway),) = verdict.leave.headways
-    assert headway == pytest.approx(cfg.sg_t + side * 1e-5, abs=1e-8)
+    ((zi, headway),) = verdict.leave.headways
+    assert zi == 0 and headway == pytest.approx(cfg.sg_t + side * 1e-5, abs=1e-8)
+    assert verdict.leave.zone_margin == headway
+    if side < 0:
+        (w,) = verdict.leave.witnesses
+        assert (w.maneuver, w.cause, w.zone, w.lane, w.vehicle) == ("leave", "headway", 0, "L", "ghost")
+        assert w.value == headway and w.required == cfg.sg_t
+        assert w.time == pytest.approx(t_clear, abs=1e-8)
+    else:
+        assert not verdict.leave.witnesses
     assert verifier.is_safe_state(scene, cfg) == (side > 0)
     if side > 0:
         assert verifier.check(scene, cfg.j_emg, cfg).safe and psa(scene, cfg.j_emg, cfg)
@@ -84,6 +99,14 @@ def test_front_standing_boundary(cfg, v, a, side):
     verdict = verifier.explain_state(scene, cfg)
     assert cfg.sg_d + side * DELTA - 2 * verifier.FRONT_TOLERANCE <= verdict.stop.front_gap
     assert verdict.stop.front_gap <= cfg.sg_d + side * DELTA
+    if not verdict.stop.feasible:
+        (w,) = [w for w in verdict.stop.witnesses if w.cause == "front"]
+        assert (w.maneuver, w.vehicle, w.required, w.value) == (
+            "stop",
+            "front vehicle",
+            cfg.sg_d,
+            verdict.stop.front_gap,
+        )
 
 
 def _exact_min_gap(v: float, a: float, gap: float, vf: float, cfg: Config) -> float:
@@ -142,6 +165,12 @@ def test_in_step_zone_boundary(cfg, v, side):
     verdict = verifier.check(scene, 0.0, cfg)
     assert verdict.safe == (side > 0) == psa(scene, 0.0, cfg)
     assert bool(verdict.step_witnesses) == (side < 0)
+    if side < 0:
+        (w,) = verdict.step_witnesses
+        assert (w.maneuver, w.cause, w.zone, w.lane, w.vehicle) == ("step", "headway", 0, "L", "ghost")
+        assert w.time == pytest.approx(t_out, abs=1e-9) and w.required == cfg.sg_t
+        assert w.value == pytest.approx(cfg.sg_t - 1e-6, abs=1e-8)
+        assert verdict.maneuver is None
 
 
 @pytest.mark.parametrize("side", [1, -1])
@@ -355,3 +384,17 @@ def test_fallback_zone_conditions(enter, track_d, want_leave):
     assert not ea.verified
     assert (ea.jerk == cfg.j_emg) == want_leave and abs(ea.jerk) == cfg.j_emg
     assert ("leav" in ea.reason) == want_leave
+
+
+def test_leave_lists_every_zone_when_explaining():
+    """Two zones, both too close in time: explain lists both headways and both witnesses; the
+    fast path stops at the first."""
+    cfg = Config()
+    lanes = (Lane("A", 10.0, 5.0), Lane("B", 10.0, 8.0))
+    scene = Scene(Ego(6.0, 0.0), (Zone(0.01, 8.0, "A"), Zone(12.0, 20.0, "B")), lanes)
+    verdict = verifier.explain_state(scene, cfg)
+    assert not verdict.safe and not verdict.leave.feasible
+    assert [z for z, _ in verdict.leave.headways] == [0, 1]
+    assert [w.zone for w in verdict.leave.witnesses] == [0, 1]
+    assert verdict.leave.zone_margin == min(h for _, h in verdict.leave.headways)
+    assert not verifier.is_safe_state(scene, cfg)
