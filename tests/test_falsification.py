@@ -251,6 +251,44 @@ def test_boundary_scenes_are_on_the_boundary() -> None:
     assert found >= 25
 
 
+def _front_boundaries(seed: int, n: int) -> list[tuple[shield.Scene, tuple[str, int | None], float, float]]:
+    rng = np.random.default_rng(seed)
+    cfg = shield.DEFAULT_CONFIG
+    out = []
+    while len(out) < n:
+        scene = F.random_scene(rng, cfg, front_prob=1.0)
+        for jerk in cfg.actions:
+            lam = F.bisect_boundary(scene, ("front", None), jerk, cfg, tol=1e-7)
+            if lam is not None:
+                out.append((scene, ("front", None), jerk, lam))
+    return out
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="real bug (also tests/test_verifier_unit.py FRONT_TOL_BUG): within ~3 mm above the front "
+    "margin check()/explain_state() call safe a PSA action unsafe: thorough mode takes the verdict "
+    "from a bound refined only to FRONT_TOLERANCE. Found on the shield's own boundary; minimal scene: "
+    'ego standing, {"front": {"gap": 0.503, "v": 10.0}}, jerk 1.5',
+)
+def test_fast_and_explained_verdicts_agree_just_past_the_front_boundary() -> None:
+    cfg = shield.DEFAULT_CONFIG
+    bad = []
+    for scene, knob, jerk, lam in _front_boundaries(5, 12):
+        s2 = F.apply_knob(scene, knob, lam + 1e-3, cfg)
+        if (jerk in shield.safe_actions(s2, cfg)) != shield.check(s2, jerk, cfg).safe:
+            bad.append((jerk, s2.to_dict()))
+    assert not bad, json.dumps(bad[0])
+
+
+def test_fast_and_explained_verdicts_agree_beyond_the_front_tolerance() -> None:
+    """1.5 cm past the boundary (beyond FRONT_TOLERANCE) safe_actions and check agree."""
+    cfg = shield.DEFAULT_CONFIG
+    for scene, knob, jerk, lam in _front_boundaries(5, 12):
+        s2 = F.apply_knob(scene, knob, lam + 0.015, cfg)
+        assert jerk in shield.safe_actions(s2, cfg) and shield.check(s2, jerk, cfg).safe
+
+
 def test_noisy_reobservation() -> None:
     """Fresh perception noise at every step (the truth stays in every box, but a new box need
     not lie inside what the last one could reach): collisions may only begin during unverified
