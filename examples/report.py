@@ -279,8 +279,12 @@ def criteria(
             if math.isfinite(ratio_t):
                 d1.append(f"{name}: alpha={a_sp:g} time x{ratio_t:.2f}, J /{ratio_j:.2f}")
             ratio_c = rb["j_interference"] / cf["j_interference"] if cf["j_interference"] > 0 else math.inf
-            ok2 &= ratio_c >= 3.6
-            d2.append(f"{name}: alpha={a_cf:g} J /{ratio_c:.2f}")
+            # a policy that never crosses has no interference: it must reach the goal to count
+            crossed = cf["crossing_time"] is not None
+            ok2 &= bool(ratio_c >= 3.6 and crossed)
+            d2.append(
+                f"{name}: alpha={a_cf:g} J /{ratio_c:.2f}" + ("" if crossed else " (never reached the goal)")
+            )
         add(
             "IQN speed-alpha within 1.3x of rule-based time with >= 2x less J_interference",
             "holds" if ok1 else "fails",
@@ -307,7 +311,7 @@ def criteria(
         add(
             "DQN slowest",
             "fails" if bad else "holds",
-            ("slower policies than DQN in: " + ", ".join(bad))
+            ("a policy as slow as (never crossing) or slower than DQN in: " + ", ".join(bad))
             if bad
             else "; ".join(f"{n}: {fmt_t(r['DQN'][0])}" for n, r in rows.items()),
         )
