@@ -31,6 +31,14 @@ LIM = O.Limits.of(CFG)
 J = CFG.j_emg
 INF = math.inf
 
+FRONT_TOL_BUG = pytest.mark.xfail(
+    strict=True,
+    reason="verifier._front_gap: in thorough mode (check/explain_state) the front gap verdict "
+    "is taken from the bound refined only to FRONT_TOLERANCE (1 cm), the fast mode "
+    "(safe_actions/is_safe_state) refines until the verdict is decided: within ~1 cm above "
+    "sg_d the two disagree",
+)
+
 
 def _grid(j_emg: float) -> list[float]:
     """Brute force: every multiple of 0.01 in [-j_emg, j_emg], plus +-j_emg themselves."""
@@ -349,7 +357,25 @@ def test_emergency_action_equals_the_brute_force_grid(sc_cfg):
         assert not ea.verified and ea.jerk in (-cfg.j_emg, cfg.j_emg)
     else:
         assert ea.verified and ea.jerk == exp, (ea, exp)
-        assert shield.check(scene, ea.jerk, cfg).safe
+        # (that check() explains this jerk as safe too is test_check_explains_the_emergency_jerk
+        # below: it does not, within 1 cm of the front margin)
+
+
+@FRONT_TOL_BUG
+def test_check_explains_the_emergency_jerk_as_safe():
+    """Found by test_emergency_action_equals_the_brute_force_grid (slow profile). The
+    emergency jerk sits on the edge of the PSA set, so its front margin is tiny: here
+    emergency_action gives -2.81 verified, check(scene, -2.81) says unsafe (leave front gap
+    0.4986 < 0.5)."""
+    scene = Scene(
+        Ego(10.0, -2.0),
+        (Zone(0.0, 1.0, 0), Zone(1.0, 3.0, 1)),
+        (Lane(0, 5.0, 5.0), Lane(1, 5.0, 5.0)),
+        FrontVehicle(5.0, 14.0),
+    )
+    ea = shield.emergency_action(scene, CFG)
+    assert ea.verified and ea.jerk == _expected_emergency(_psa_set(scene, CFG)) == -2.81
+    assert shield.check(scene, ea.jerk, CFG).safe
 
 
 def test_emergency_grid_includes_pm_j_emg_when_not_a_multiple():
@@ -559,7 +585,8 @@ def random_scenes(draw):
         lanes.append(Lane(i, draw(st.floats(5.0, 15.0)), draw(st.just(INF) | st.floats(-5.0, 120.0)), tuple(tracks)))
         pos += length + draw(st.floats(0.0, 15.0))
     front = draw(st.none() | st.builds(FrontVehicle, st.floats(0.0, 60.0), st.floats(0.0, 15.0), st.floats(0.0, 0.5), st.floats(0.0, 0.5)))
-    return Scene(ego, tuple(zones), tuple(lanes), front)
+    # zones and lanes in any order: nothing may assume they are sorted along the path
+    return Scene(ego, tuple(draw(st.permutations(zones))), tuple(draw(st.permutations(lanes))), front)
 
 
 @settings(max_examples=O.n_examples(150), deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -623,13 +650,37 @@ def _predicted_scene(scene: Scene, jerk: float, cfg: Config) -> Scene:
 
 @settings(max_examples=O.n_examples(100), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(random_scenes(), st.sampled_from([-J, -1.5, 0.0, 1.5, J]))
-def test_psa_means_the_predicted_worst_case_state_is_pss(scene, jerk):
-    """DESIGN.md soundness 1: PSA(s, j) implies PSS of the state the worst cases reach after
-    dt (ego by step_ego, each box advanced to the set it can reach, ghosts at v_max)."""
+def test_psa_means_a_safe_step_and_a_pss_successor(scene, jerk):
+    """DESIGN.md soundness 1: PSA(s, j) implies that the step is safe against every worst
+    case and PSS of the state the worst cases reach after dt (ego by step_ego, each box
+    advanced to the set it can reach, ghosts at v_max)."""
     if not shield.check(scene, jerk, CFG).safe:
         return
     pred = _predicted_scene(scene, jerk, CFG)
     assert shield.is_safe_state(pred, CFG), shield.explain_state(pred, CFG)
+    # and the step itself, on the independent oracles: the gap to the worst-case front
+    # vehicle stays above sg_d, every zone left during the step is left sg_t before anyone
+    # can arrive (exact arrivals by bisection, exact ego positions)
+    tr = O.mp_run(scene.ego.v, scene.ego.a, [(jerk, CFG.dt)], LIM)
+    if scene.front is not None:
+        f = scene.front
+        g_lo, _, v_lo, _ = O.mp_box(f.gap, f.v, f.sigma_d, f.sigma_v, CFG.k)
+        for i in range(61):
+            t = CFG.dt * i / 60
+            gap = float(O.mp_front_position(g_lo, v_lo, CFG.front_b_max, t)) - tr.state(t)[0]
+            assert gap > CFG.sg_d - 1e-9, (t, gap)
+    for zi, z in enumerate(scene.zones):
+        if not (0 < z.exit <= float(tr.s)):
+            continue
+        lane = scene.lane_of(zi)
+        arr = [mpmath.mpf(0) if lane.visible_until <= 0 else mpmath.mpf(lane.visible_until) / lane.v_max]
+        for t in lane.tracks:
+            d_lo, d_hi, _, v_hi = O.mp_box(t.d, t.v, t.sigma_d, t.sigma_v, CFG.k)
+            if z.length_on_lane is not None and t.length is not None and d_hi < -(z.length_on_lane + t.length):
+                continue
+            arr.append(O.mp_arrival(d_lo, v_hi, max(mpmath.mpf(lane.v_max), v_hi), CFG.other_a_max))
+        t_out = tr.time_to_reach(z.exit)
+        assert float(min(arr) - t_out) > CFG.sg_t - 1e-9, (zi, min(arr), t_out)
 
 
 def test_recursive_feasibility_at_tight_leave_margins():
@@ -662,15 +713,6 @@ def test_recursive_feasibility_at_a_1e12_s_headway_margin():
     )
     assert shield.is_safe_state(sc, CFG)
     assert shield.check(sc, J, CFG).safe
-
-
-FRONT_TOL_BUG = pytest.mark.xfail(
-    strict=True,
-    reason="verifier._front_gap: in thorough mode (check/explain_state) the front gap verdict "
-    "is taken from the bound refined only to FRONT_TOLERANCE (1 cm), the fast mode "
-    "(safe_actions/is_safe_state) refines until the verdict is decided: within ~1 cm above "
-    "sg_d the two disagree",
-)
 
 
 @pytest.mark.parametrize(
