@@ -192,9 +192,7 @@ def _moving(p: Piece) -> bool:
     return p.v0 > 0 or p.a0 > 0 or p.j > 0
 
 
-def mp_run(
-    v: float, a: float, plan: list[tuple[float, float]], lim: Limits, dps: int = 50
-) -> MpTrajectory:
+def mp_run(v: float, a: float, plan: list[tuple[float, float]], lim: Limits, dps: int = 50) -> MpTrajectory:
     """Integrate the DESIGN.md dynamics exactly (to ``dps`` digits) for ``plan``: a list of
     ``(jerk, duration)``; a duration may be ``inf`` only for the last entry, which then runs
     until the motion settles (the last piece has ``t1 = inf``)."""
@@ -226,11 +224,11 @@ def mp_run(
                     t = t_end
                     break
                 # pinned at v_max while the acceleration state is positive (or about to be)
-                if V >= vmax and (A > 0 or (A == 0 and J > 0)):
+                if vmax <= V and (A > 0 or (A == 0 and J > 0)):
                     V = vmax
                     if J > 0:
-                        tau = (amax - A) / J if A < amax else inf
-                        rate = J if A < amax else zero
+                        tau = (amax - A) / J if amax > A else inf
+                        rate = J if amax > A else zero
                     elif J < 0:
                         tau, rate = A / (-J), J
                     else:
@@ -246,9 +244,9 @@ def mp_run(
                     continue
                 # free motion
                 je = J
-                if je > 0 and A >= amax:
+                if je > 0 and amax <= A:
                     je, A = zero, amax
-                elif je < 0 and A <= amin:
+                elif je < 0 and amin >= A:
                     je, A = zero, amin
                 if je > 0:
                     tau_a = (amax - A) / je

@@ -431,7 +431,10 @@ def test_trap_negative_acceleration_kept_at_standstill():
     assert tr.speed(brake + 0.3) > 0.0
     mp = O.mp_run(v0, a0, plan, LIM)
     wait_oracle = float(mp.time_standing())
-    assert _first_move_time([(x, *mp.state(x)) for x in [brake + k * 1e-3 for k in range(50)]], brake, 1e-12) < 0.01
+    assert (
+        _first_move_time([(x, *mp.state(x)) for x in [brake + k * 1e-3 for k in range(50)]], brake, 1e-12)
+        < 0.01
+    )
     assert wait_oracle < brake
     # the broken copy waits ~5.33 s: 8 / 1.5
     assert abs(wait_broken - 8.0 / 1.5) < 0.01, wait_broken

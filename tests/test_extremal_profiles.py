@@ -156,11 +156,22 @@ def test_how_much_sooner_stopping_first_is_from_hard_braking_states():
     optimal among non-standing histories) but crawls through a near-standstill, so stopping
     first stays sooner up to v ~ 7.45 (0.31 s at v = 7); from v = 7.5 on the leave wins. In
     that band the shield's leave check is conservative, never unsound."""
-    expected = {0.5: 0.00125, 2.0: 0.0222, 4.0: 0.1089, 6.0: 0.3985, 6.4: 0.7299, 7.0: 0.3137, 7.5: -0.0194, 10.0: -1.4848}
+    expected = {
+        0.5: 0.00125,
+        2.0: 0.0222,
+        4.0: 0.1089,
+        6.0: 0.3985,
+        6.4: 0.7299,
+        7.0: 0.3137,
+        7.5: -0.0194,
+        10.0: -1.4848,
+    }
     gains = {}
     for v0, g in expected.items():
         with mpmath.workdps(50):
-            gains[v0] = float(O.mp_leave_time(v0, -8.0, J, LIM, 40.0) - _brake_then_leave_time(v0, -8.0, 40.0, -J))
+            gains[v0] = float(
+                O.mp_leave_time(v0, -8.0, J, LIM, 40.0) - _brake_then_leave_time(v0, -8.0, 40.0, -J)
+            )
         assert abs(gains[v0] - g) < 1e-3, (v0, gains[v0], g)
     low = [gains[v] for v in (0.5, 2.0, 4.0, 6.0, 6.4)]
     assert low == sorted(low) and max(gains.values()) == gains[6.4]

@@ -100,8 +100,12 @@ _NONREAL = st.one_of(
     st.just((1.0, 2.0)),
 )
 REAL = st.one_of(_NONREAL, st.just(math.inf), st.just(-math.inf))
-NONNEG = st.one_of(REAL, st.floats(max_value=-1e-300, allow_nan=False, allow_infinity=False), st.integers(-100, -1))
-POS = st.one_of(REAL, st.floats(max_value=0.0, allow_nan=False, allow_infinity=False), st.just(0), st.just(-0.0))
+NONNEG = st.one_of(
+    REAL, st.floats(max_value=-1e-300, allow_nan=False, allow_infinity=False), st.integers(-100, -1)
+)
+POS = st.one_of(
+    REAL, st.floats(max_value=0.0, allow_nan=False, allow_infinity=False), st.just(0), st.just(-0.0)
+)
 NEG = st.one_of(REAL, st.floats(min_value=0.0, allow_nan=False, allow_infinity=False), st.just(0))
 VISIBLE = st.one_of(_NONREAL, st.just(-math.inf))  # +inf is valid (fully visible)
 OPT_POS = st.one_of(
@@ -113,7 +117,12 @@ OPT_POS = st.one_of(
     st.lists(st.floats(), max_size=2),
 )
 LANE_ID = st.one_of(
-    st.none(), st.booleans(), st.floats(allow_nan=True), st.lists(st.integers(), max_size=2), st.binary(max_size=2), st.builds(object)
+    st.none(),
+    st.booleans(),
+    st.floats(allow_nan=True),
+    st.lists(st.integers(), max_size=2),
+    st.binary(max_size=2),
+    st.builds(object),
 )
 OBJ_SEQ = st.one_of(  # not a sequence of the right objects
     st.none(),
@@ -121,7 +130,11 @@ OBJ_SEQ = st.one_of(  # not a sequence of the right objects
     st.integers(),
     st.floats(),
     st.text(min_size=1, max_size=3),
-    st.lists(st.one_of(st.integers(), st.none(), st.text(max_size=2), st.just(Ego(1.0, 0.0))), min_size=1, max_size=3),
+    st.lists(
+        st.one_of(st.integers(), st.none(), st.text(max_size=2), st.just(Ego(1.0, 0.0))),
+        min_size=1,
+        max_size=3,
+    ),
     st.dictionaries(st.text(max_size=2), st.integers(), min_size=1, max_size=2),
     st.builds(object),
 )
@@ -131,12 +144,18 @@ ACTIONS = st.one_of(
     st.just([]),
     st.floats(),
     st.text(max_size=3),
-    st.lists(st.one_of(st.just(float("nan")), st.just(math.inf), st.booleans(), st.text(max_size=2), st.none()), min_size=1, max_size=3).map(
-        lambda xs: [0.0, *xs]
-    ),
+    st.lists(
+        st.one_of(st.just(float("nan")), st.just(math.inf), st.booleans(), st.text(max_size=2), st.none()),
+        min_size=1,
+        max_size=3,
+    ).map(lambda xs: [0.0, *xs]),
 )
-NOT_EGO = st.one_of(st.none(), st.integers(), st.text(max_size=3), st.just({"v": 1.0, "a": 0.0}), st.just((1.0, 0.0)))
-NOT_FRONT = st.one_of(st.integers(), st.text(max_size=3), st.just({"gap": 1.0, "v": 0.0}), st.just(Ego(1.0, 0.0)))
+NOT_EGO = st.one_of(
+    st.none(), st.integers(), st.text(max_size=3), st.just({"v": 1.0, "a": 0.0}), st.just((1.0, 0.0))
+)
+NOT_FRONT = st.one_of(
+    st.integers(), st.text(max_size=3), st.just({"gap": 1.0, "v": 0.0}), st.just(Ego(1.0, 0.0))
+)
 
 # (part, key, garbage strategy, expected error field prefix)
 FIELDS = [
@@ -155,7 +174,21 @@ FIELDS = [
     ("track", "sigma_d", NONNEG, "track.sigma_d"),
     ("track", "sigma_v", NONNEG, "track.sigma_v"),
     ("track", "length", OPT_POS, "track.length"),
-    ("track", "bounds", st.one_of(st.just((1.0, 2.0)), st.just((0.0, 1.0, 2.0, float("nan"))), st.just((5.0, 1.0, 0.0, 1.0)), st.just((0.0, 1.0, 3.0, 2.0)), st.just((0.0, 1.0, -2.0, -1.0)), st.just((0.0, True, 1.0, 2.0)), st.just("abcd"), st.integers()), "track.bounds"),
+    (
+        "track",
+        "bounds",
+        st.one_of(
+            st.just((1.0, 2.0)),
+            st.just((0.0, 1.0, 2.0, float("nan"))),
+            st.just((5.0, 1.0, 0.0, 1.0)),
+            st.just((0.0, 1.0, 3.0, 2.0)),
+            st.just((0.0, 1.0, -2.0, -1.0)),
+            st.just((0.0, True, 1.0, 2.0)),
+            st.just("abcd"),
+            st.integers(),
+        ),
+        "track.bounds",
+    ),
     ("front", "gap", REAL, "front.gap"),
     ("front", "v", REAL, "front.v"),
     ("front", "sigma_d", NONNEG, "front.sigma_d"),
@@ -186,10 +219,7 @@ def _expected_field_ok(got: str, expected: str, part: str, key: str) -> bool:
     if part == "scene" and key in ("zones", "lanes"):
         return got.startswith(key) or (key == "lanes" and got.startswith("zones[0].lane"))
     # a garbage lane id can leave the zone pointing at an unknown lane, or vice versa
-    if key in ("id", "lane") and got in ("zones[0].lane", "lanes[0].id"):
-        return True
-    # garbage ego limits show up against the config
-    return False
+    return key in ("id", "lane") and got in ("zones[0].lane", "lanes[0].id")
 
 
 @settings(max_examples=O.n_examples(400), deadline=None)
@@ -205,7 +235,13 @@ def test_garbage_in_any_field_raises_shield_input_error_naming_it(idx, api, data
         scene, cfg, jerk = build(parts)
         verdict = call(api, scene, cfg, jerk)
         pytest.fail(f"a verdict on garbage {part}.{key} = {value!r}: {verdict!r}")
-    assert _expected_field_ok(ei.value.field, expected, part, key), (part, key, value, ei.value.field, str(ei.value))
+    assert _expected_field_ok(ei.value.field, expected, part, key), (
+        part,
+        key,
+        value,
+        ei.value.field,
+        str(ei.value),
+    )
     assert ei.value.field in str(ei.value)
 
 
@@ -263,7 +299,11 @@ def test_ego_limits_follow_the_config(api):
     parts["ego"] = {"v": 12.0, "a": 1.5}
     scene, _, jerk = build(parts)
     call(api, scene, Config(), jerk)
-    for cfg, field in ((Config(v_max=11.0), "ego.v"), (Config(a_max=1.0), "ego.a"), (Config(a_min=-1.0), None)):
+    for cfg, field in (
+        (Config(v_max=11.0), "ego.v"),
+        (Config(a_max=1.0), "ego.a"),
+        (Config(a_min=-1.0), None),
+    ):
         if field is None:
             call(api, scene, cfg, jerk)  # a = 1.5 is within [-1, 2]
             continue
@@ -351,7 +391,9 @@ def test_a_rejected_scene_never_leaves_a_partial_verdict():
 # Config(dt=5e-324) crashed check() with OverflowError); fixed in 5a35c77
 
 
-@pytest.mark.parametrize("part,key", [("ego", "v"), ("track", "d"), ("front", "gap"), ("config", "dt"), ("call", "jerk")])
+@pytest.mark.parametrize(
+    "part,key", [("ego", "v"), ("track", "d"), ("front", "gap"), ("config", "dt"), ("call", "jerk")]
+)
 def test_huge_python_ints_raise_shield_input_error(part, key):
     parts = base_parts()
     parts[part][key] = 10**400
@@ -378,7 +420,9 @@ def test_strings_and_bytes_are_not_sequences_of_objects(make):
 
 
 def test_tiny_dt_is_rejected_or_checked_not_a_crash():
-    scene = Scene(Ego(5.0, 0.0), (Zone(-1.0, 20.0, "A"),), (Lane("A", 10.0, 100.0),), FrontVehicle(100.0, 5.0))
+    scene = Scene(
+        Ego(5.0, 0.0), (Zone(-1.0, 20.0, "A"),), (Lane("A", 10.0, 100.0),), FrontVehicle(100.0, 5.0)
+    )
     try:
         v = shield.check(scene, 1.0, Config(dt=5e-324))
     except ShieldInputError as e:

@@ -68,11 +68,7 @@ def ego_in_limits(draw, cfg):
             st.floats(0.0, 1e-300),
         )
     )
-    a = draw(
-        st.one_of(
-            st.just(cfg.a_min), st.just(cfg.a_max), st.just(0.0), st.floats(cfg.a_min, cfg.a_max)
-        )
-    )
+    a = draw(st.one_of(st.just(cfg.a_min), st.just(cfg.a_max), st.just(0.0), st.floats(cfg.a_min, cfg.a_max)))
     return v, a
 
 
@@ -110,12 +106,24 @@ def _branch_states(cfg: Config) -> list[tuple[float, float]]:
     for a in (cfg.a_max, 0.5 * cfg.a_max, 1e-6, 0.0, -1e-6, 0.5 * A, A):
         if a > 0:
             v_peak = vm - a * a / (2 * J)  # the stop's speed peak is exactly v_max
-            for v in (v_peak, math.nextafter(v_peak, 0), math.nextafter(v_peak, 99), v_peak - 1e-7, v_peak + 1e-7):
+            for v in (
+                v_peak,
+                math.nextafter(v_peak, 0),
+                math.nextafter(v_peak, 99),
+                v_peak - 1e-7,
+                v_peak + 1e-7,
+            ):
                 if 0 <= v <= vm:
                     out.append((v, a))
         else:
             v_ramp = (a - A) * (-(a + A)) / (2 * J)  # stops exactly when a reaches a_min
-            for v in (v_ramp, math.nextafter(v_ramp, 0), math.nextafter(v_ramp, 99), v_ramp * (1 - 1e-7), v_ramp * (1 + 1e-7)):
+            for v in (
+                v_ramp,
+                math.nextafter(v_ramp, 0),
+                math.nextafter(v_ramp, 99),
+                v_ramp * (1 - 1e-7),
+                v_ramp * (1 + 1e-7),
+            ):
                 if 0 <= v <= vm:
                     out.append((v, a))
         out += [(0.0, a), (vm, a), (1e-9, a)]
@@ -189,8 +197,18 @@ def test_earliest_arrival_lower_bound_and_tight(d, v, extra, acc):
 def test_earliest_arrival_around_the_cap_branch():
     for v, cap, acc in [(0.0, 14.0, 1.0), (5.0, 14.0, 1.0), (13.9, 14.0, 2.5), (0.0, 0.5, 0.1)]:
         d_cap = (cap * cap - v * v) / (2 * acc)  # distance at which the cap is reached
-        for d in (d_cap, math.nextafter(d_cap, 0), math.nextafter(d_cap, 1e9), d_cap * (1 - 1e-9), d_cap * (1 + 1e-9), 2 * d_cap, 0.5 * d_cap):
-            _assert_lower_tight(earliest_arrival(d, v, cap, acc), O.mp_arrival(d, v, cap, acc), f"ea({d}, {v}, {cap})")
+        for d in (
+            d_cap,
+            math.nextafter(d_cap, 0),
+            math.nextafter(d_cap, 1e9),
+            d_cap * (1 - 1e-9),
+            d_cap * (1 + 1e-9),
+            2 * d_cap,
+            0.5 * d_cap,
+        ):
+            _assert_lower_tight(
+                earliest_arrival(d, v, cap, acc), O.mp_arrival(d, v, cap, acc), f"ea({d}, {v}, {cap})"
+            )
     assert earliest_arrival(0.0, 5.0, 10.0, 1.0) == 0.0
     assert earliest_arrival(-3.0, 5.0, 10.0, 1.0) == 0.0
     # already at the cap: constant speed
@@ -242,7 +260,9 @@ def test_perception_box_outward_and_tight(d, v, sd, sv, k):
     d_lo, d_hi, v_lo, v_hi = perception_box(d, v, sd, sv, k)
     e_dlo, e_dhi, e_vlo, e_vhi = O.mp_box(d, v, sd, sv, k)
     _assert_lower_tight(d_lo, e_dlo, "d_lo", scale=abs(e_dlo) + abs(d) + 1)
-    _assert_upper_tight(d_hi, e_dhi, "d_hi") if e_dhi > 0 else _assert_lower_tight(-d_hi, -e_dhi, "d_hi", scale=abs(d) + 1)
+    _assert_upper_tight(d_hi, e_dhi, "d_hi") if e_dhi > 0 else _assert_lower_tight(
+        -d_hi, -e_dhi, "d_hi", scale=abs(d) + 1
+    )
     assert mpmath.mpf(v_lo) <= e_vlo and v_lo >= 0.0
     assert e_vlo - mpmath.mpf(v_lo) <= REL * (abs(v) + 1)
     assert mpmath.mpf(v_hi) >= e_vhi and mpmath.mpf(v_hi) - e_vhi <= REL * (abs(v) + 1)
@@ -273,7 +293,9 @@ def test_zone_arrival_is_the_earliest_worst_case(raw_tracks, lane_vmax, vis, len
         if v + 3 * sv < 0:
             v = -3 * sv
         tracks.append(Track(d, v, sd, sv, length=4.5))
-    scene = Scene(Ego(5.0, 0.0), (Zone(10.0, 20.0, "L", length_on_lane),), (Lane("L", lane_vmax, vis, tuple(tracks)),))
+    scene = Scene(
+        Ego(5.0, 0.0), (Zone(10.0, 20.0, "L", length_on_lane),), (Lane("L", lane_vmax, vis, tuple(tracks)),)
+    )
     got, who = zone_arrival(scene, 0, CFG)
     with mpmath.workdps(50):
         cands = []
@@ -324,14 +346,27 @@ def test_track_faster_than_lane_limit_keeps_its_speed():
 def test_front_position_lower_bound_and_tight(gap, v, b, t):
     got = front_position(gap, v, b, t)
     exact = O.mp_front_position(gap, v, b, t)
-    _assert_lower_tight(got, exact, f"front_position({gap}, {v}, {b}, {t})", scale=abs(gap) + v * t + b * t * t + 1e-3)
+    _assert_lower_tight(
+        got, exact, f"front_position({gap}, {v}, {b}, {t})", scale=abs(gap) + v * t + b * t * t + 1e-3
+    )
 
 
 def test_front_position_around_the_stop():
     for gap, v, b in [(10.0, 14.0, 10.0), (0.0, 3.0, 4.0), (5.0, 0.1, 10.0)]:
         ts = v / b
-        for t in (ts, math.nextafter(ts, 0), math.nextafter(ts, 99), ts * (1 - 1e-9), ts * (1 + 1e-9), 0.0, 2 * ts, 100.0):
+        for t in (
+            ts,
+            math.nextafter(ts, 0),
+            math.nextafter(ts, 99),
+            ts * (1 - 1e-9),
+            ts * (1 + 1e-9),
+            0.0,
+            2 * ts,
+            100.0,
+        ):
             exact = O.mp_front_position(gap, v, b, t)
-            _assert_lower_tight(front_position(gap, v, b, t), exact, f"fp at {t}", scale=abs(gap) + v * v / b + 1)
+            _assert_lower_tight(
+                front_position(gap, v, b, t), exact, f"fp at {t}", scale=abs(gap) + v * v / b + 1
+            )
     # it never goes back after the stop
     assert front_position(10.0, 14.0, 10.0, 1e6) == front_position(10.0, 14.0, 10.0, 1.4 + 1e-9)

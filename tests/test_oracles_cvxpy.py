@@ -45,8 +45,7 @@ import pytest
 sys.path.insert(0, os.path.dirname(__file__))
 import oracles as O  # noqa: E402
 
-import shield  # noqa: E402
-from shield import Config, Ego, FrontVehicle, Lane, Scene, Track, Zone  # noqa: E402
+from shield import Config, Ego, Lane, Scene, Track, Zone  # noqa: E402
 from shield.kinematics import front_position, perception_box, stopping_distance  # noqa: E402
 from shield.verifier import _maneuver, _time_to_reach, zone_arrival  # noqa: E402
 
@@ -128,7 +127,9 @@ def test_cover_oracle_finds_the_counterexample_to_a_late_arrival():
 # front vehicle
 
 
-def front_min_position(T: float, gap_lo: float, gap_hi: float, v_lo: float, v_hi: float, b: float, n: int = N):
+def front_min_position(
+    T: float, gap_lo: float, gap_hi: float, v_lo: float, v_hi: float, b: float, n: int = N
+):
     h = T / n
     v = cp.Variable(n + 1)
     g0 = cp.Variable()
@@ -143,7 +144,12 @@ def front_min_position(T: float, gap_lo: float, gap_hi: float, v_lo: float, v_hi
 
 @pytest.mark.parametrize(
     "gap,v,sd,sv,b",
-    [(20.0, 14.0, 0.3, 0.3, 10.0), (5.0, 3.0, 0.0, 0.5, 4.0), (12.0, -0.5, 0.2, 0.4, 10.0), (30.0, 8.0, 1.0, 1.0, 6.0)],
+    [
+        (20.0, 14.0, 0.3, 0.3, 10.0),
+        (5.0, 3.0, 0.0, 0.5, 4.0),
+        (12.0, -0.5, 0.2, 0.4, 10.0),
+        (30.0, 8.0, 1.0, 1.0, 6.0),
+    ],
 )
 def test_no_admissible_front_vehicle_ends_behind_the_worst_case(gap, v, sd, sv, b):
     gap_lo, gap_hi, v_lo, v_hi = perception_box(gap, v, sd, sv, CFG.k)
@@ -271,7 +277,7 @@ def test_no_non_standing_profile_clears_sooner_than_the_leave(v0, a0):
     for D in (5.0, 20.0, 60.0):
         T = _time_to_reach(leave, D)
         T_mp = float(O.mp_leave_time(v0, a0, J, LIM, D))
-        assert T >= T_mp and T - T_mp < 1e-9
+        assert T_mp <= T and T - T_mp < 1e-9
         status, val, h = ego_program(v0, a0, T, objective=lambda s: cp.Maximize(s[-1]), limiter_slack=True)
         assert status == "optimal"
         bulge = J * h * h * T / 8

@@ -40,7 +40,9 @@ def tracks(draw):
 @st.composite
 def scenes(draw):
     n = draw(st.integers(0, 3))
-    ids = draw(st.lists(st.one_of(st.integers(-5, 50), st.text(max_size=4)), min_size=n, max_size=n, unique=True))
+    ids = draw(
+        st.lists(st.one_of(st.integers(-5, 50), st.text(max_size=4)), min_size=n, max_size=n, unique=True)
+    )
     zones, lanes = [], []
     for lid in ids:
         enter = draw(FIN)
@@ -48,10 +50,7 @@ def scenes(draw):
         vis = draw(st.one_of(st.just(math.inf), FIN))
         lanes.append(Lane(lid, draw(POS), vis, tuple(draw(st.lists(tracks(), max_size=3)))))
     sv = draw(NONNEG)
-    front = draw(
-        st.none()
-        | st.builds(FrontVehicle, FIN, st.floats(0.0, 40.0), NONNEG, st.just(sv))
-    )
+    front = draw(st.none() | st.builds(FrontVehicle, FIN, st.floats(0.0, 40.0), NONNEG, st.just(sv)))
     ego = Ego(draw(st.floats(0.0, 30.0)), draw(st.floats(-10.0, 10.0)))
     return Scene(ego, tuple(zones), tuple(lanes[::-1] if draw(st.booleans()) else lanes), front)
 
@@ -87,7 +86,14 @@ def _base() -> Scene:
     return Scene(
         Ego(5.0, 0.0),
         (Zone(10.0, 20.0, "A", 4.0),),
-        (Lane("A", 10.0, math.inf, (Track(30.0, 5.0, 0.1, 0.1, 4.5), Track.from_bounds(40.0, 41.0, 2.0, 3.0))),),
+        (
+            Lane(
+                "A",
+                10.0,
+                math.inf,
+                (Track(30.0, 5.0, 0.1, 0.1, 4.5), Track.from_bounds(40.0, 41.0, 2.0, 3.0)),
+            ),
+        ),
         FrontVehicle(30.0, 5.0, 0.2, 0.2),
     )
 
@@ -190,18 +196,31 @@ def test_what_a_dropped_front_key_would_cost():
         (lambda d: d["lanes"][0].__setitem__("visible_until", "inf"), "lane.visible_until"),
         (lambda d: d["ego"].__setitem__("v", None), "ego.v"),
     ],
-    ids=["lane_str", "zone_null", "front_list", "zones_obj", "tracks_str", "bounds_str", "vis_str", "ego_v_null"],
+    ids=[
+        "lane_str",
+        "zone_null",
+        "front_list",
+        "zones_obj",
+        "tracks_str",
+        "bounds_str",
+        "vis_str",
+        "ego_v_null",
+    ],
 )
 def test_malformed_json_containers_raise_shield_input_error(mutate, field):
     d = json.loads(json.dumps(_base().to_dict()))
     mutate(d)
     with pytest.raises(ShieldInputError) as ei:
         Scene.from_dict(d)
-    assert ei.value.field.startswith(field.split(".")[0]) and field.split(".")[-1].split("[")[0] in ei.value.field
+    assert (
+        ei.value.field.startswith(field.split(".")[0])
+        and field.split(".")[-1].split("[")[0] in ei.value.field
+    )
 
 
 @pytest.mark.xfail(
-    strict=True, reason="Scene.from_dict calls t.get('bounds') before checking that a track entry is an object"
+    strict=True,
+    reason="Scene.from_dict calls t.get('bounds') before checking that a track entry is an object",
 )
 @pytest.mark.parametrize("entry", [5, [30.0, 5.0], "track", None], ids=["int", "list", "str", "null"])
 def test_non_object_track_entry_raises_shield_input_error(entry):
@@ -259,7 +278,9 @@ def test_config_defaults_unknown_keys_and_types():
     assert ei.value.field == "config.a_min"
 
 
-@pytest.mark.xfail(strict=True, reason="Config.from_dict iterates a non-mapping: TypeError / bogus 'unknown field'")
+@pytest.mark.xfail(
+    strict=True, reason="Config.from_dict iterates a non-mapping: TypeError / bogus 'unknown field'"
+)
 @pytest.mark.parametrize("data", [None, 5, [["dt", 0.3]], "dt"], ids=["none", "int", "pairs", "str"])
 def test_config_from_dict_of_a_non_object(data):
     with pytest.raises(ShieldInputError) as ei:

@@ -23,7 +23,7 @@ import oracles as O  # noqa: E402
 
 import shield  # noqa: E402
 from shield import Config, Ego, FrontVehicle, Lane, Scene, Track, Zone  # noqa: E402
-from shield.kinematics import earliest_arrival, front_position, ghost_arrival, stopping_distance  # noqa: E402
+from shield.kinematics import front_position, ghost_arrival, stopping_distance  # noqa: E402
 from shield.verifier import _maneuver, _time_to_reach, zone_arrival  # noqa: E402
 
 CFG = Config()
@@ -31,13 +31,8 @@ LIM = O.Limits.of(CFG)
 J = CFG.j_emg
 INF = math.inf
 
-FRONT_TOL_BUG = pytest.mark.xfail(
-    strict=True,
-    reason="verifier._front_gap: in thorough mode (check/explain_state) the front gap verdict "
-    "is taken from the bound refined only to FRONT_TOLERANCE (1 cm), the fast mode "
-    "(safe_actions/is_safe_state) refines until the verdict is decided: within ~1 cm above "
-    "sg_d the two disagree",
-)
+# (The front-tolerance disagreement between check() and safe_actions() these tests found is
+# fixed: check() takes its verdict from the same fast search.)
 
 
 def _grid(j_emg: float) -> list[float]:
@@ -142,7 +137,12 @@ def test_trap1_leave_must_brake_at_a_step_boundary():
             safe_next.append(j)
     assert safe_next == [], safe_next
     # shield agrees at the next state: no PSA jerk, the fallback brakes or commits
-    nxt = Scene(e1, (Zone(-1.0 - s1, X - s1, "A"),), (Lane("A", 10.0, vis - 10.0 * CFG.dt),), FrontVehicle(gap - s1, 0.0))
+    nxt = Scene(
+        e1,
+        (Zone(-1.0 - s1, X - s1, "A"),),
+        (Lane("A", 10.0, vis - 10.0 * CFG.dt),),
+        FrontVehicle(gap - s1, 0.0),
+    )
     assert not shield.emergency_action(nxt, CFG).verified
 
 
@@ -213,7 +213,9 @@ def test_front_gap_smallest_before_standstill_is_caught():
         v = shield.check(scene, j, FRONT_CFG)
         assert not v.safe
         w = next(w for w in v.stop.witnesses if w.cause == "front")
-        true_min, t_min, t_stand = oracle_min_gap(14.0, 0.0, [(j, FRONT_CFG.dt), (-J, INF)], 2.0, 14.0, 4.0, lim)
+        true_min, t_min, t_stand = oracle_min_gap(
+            14.0, 0.0, [(j, FRONT_CFG.dt), (-J, INF)], 2.0, 14.0, 4.0, lim
+        )
         assert true_min < FRONT_CFG.sg_d
         assert w.time < t_stand - 0.5, (w.time, t_stand)  # before the ego's standstill
         assert w.value <= true_min + 1e-9  # a sound bound on the smallest gap...
@@ -221,7 +223,10 @@ def test_front_gap_smallest_before_standstill_is_caught():
         assert abs(w.time - t_min) < 0.05
     # from now, -j_emg: exactly 2 - 1.7067 = 0.2933 m at 1.6 s
     w = next(w for w in shield.check(scene, -J, FRONT_CFG).stop.witnesses if w.cause == "front")
-    assert abs(w.value - (2.0 - (0.5 * 4 * 1.6**2 - 5 * 1.6**3 / 6 + 4 * 1.6**2 / 2 - 4 * 1.6**2 / 2)) + 0) < 0.02
+    assert (
+        abs(w.value - (2.0 - (0.5 * 4 * 1.6**2 - 5 * 1.6**3 / 6 + 4 * 1.6**2 / 2 - 4 * 1.6**2 / 2)) + 0)
+        < 0.02
+    )
     assert abs(w.time - 1.6) < 0.02
     # with room enough the same maneuver is accepted, and the reported gap is tight
     ok = front_scene(gap=2.5)
@@ -233,7 +238,12 @@ def test_front_gap_smallest_before_standstill_is_caught():
 
 @pytest.mark.parametrize(
     "b,gap,v_front,ego",
-    [(5.0, 3.6, 14.0, (14.0, 0.0)), (5.0, 3.0, 14.0, (14.0, 0.0)), (6.0, 1.0, 12.0, (12.0, 1.0)), (3.0, 4.0, 8.0, (10.0, -2.0))],
+    [
+        (5.0, 3.6, 14.0, (14.0, 0.0)),
+        (5.0, 3.0, 14.0, (14.0, 0.0)),
+        (6.0, 1.0, 12.0, (12.0, 1.0)),
+        (3.0, 4.0, 8.0, (10.0, -2.0)),
+    ],
 )
 def test_front_witness_value_and_time_match_the_oracle(b, gap, v_front, ego):
     """Interior minima (not at a segment boundary) must be reported as such: the witness gap
@@ -304,7 +314,13 @@ def _pieces(psa: list[float], grid: list[float]) -> int:
     return 1 + sum(1 for a, b in zip(idx, idx[1:], strict=False) if b != a + 1) if idx else 0
 
 
-NON_INTERVAL = dict(v=9.534495845106353, a=1.4643230494930215, enter=19.921954695372747, exit=26.603619264626296, vm=7.366862861691138)
+NON_INTERVAL = dict(
+    v=9.534495845106353,
+    a=1.4643230494930215,
+    enter=19.921954695372747,
+    exit=26.603619264626296,
+    vm=7.366862861691138,
+)
 
 
 def _non_interval_scene(vis: float) -> Scene:
@@ -361,7 +377,6 @@ def test_emergency_action_equals_the_brute_force_grid(sc_cfg):
         # below: it does not, within 1 cm of the front margin)
 
 
-@FRONT_TOL_BUG
 def test_check_explains_the_emergency_jerk_as_safe():
     """Found by test_emergency_action_equals_the_brute_force_grid (slow profile). The
     emergency jerk sits on the edge of the PSA set, so its front margin is tiny: here
@@ -429,18 +444,38 @@ def _no_psa(sc: Scene, cfg: Config = CFG) -> bool:
         # cannot stop before the zone (22.6 m > 5 m), the ghost is not in it yet: commit to leave
         ("commit_leave", Scene(Ego(14.0, 0.0), (Zone(5.0, 15.0, "A"),), (Lane("A", 10.0, 12.0),)), J),
         # ... unless a worst-case vehicle is in the zone now: brake
-        ("zone_occupied", Scene(Ego(14.0, 0.0), (Zone(5.0, 15.0, "A"),), (Lane("A", 10.0, 12.0, (Track(-1.0, 0.0),)),)), -J),
+        (
+            "zone_occupied",
+            Scene(Ego(14.0, 0.0), (Zone(5.0, 15.0, "A"),), (Lane("A", 10.0, 12.0, (Track(-1.0, 0.0),)),)),
+            -J,
+        ),
         # ... or the leave would run into the car ahead
-        ("front_blocks", Scene(Ego(14.0, 0.0), (Zone(5.0, 15.0, "A"),), (Lane("A", 10.0, 12.0),), FrontVehicle(10.0, 0.0)), -J),
-        ("front_far", Scene(Ego(14.0, 0.0), (Zone(5.0, 15.0, "A"),), (Lane("A", 10.0, 12.0),), FrontVehicle(60.0, 0.0)), J),
+        (
+            "front_blocks",
+            Scene(Ego(14.0, 0.0), (Zone(5.0, 15.0, "A"),), (Lane("A", 10.0, 12.0),), FrontVehicle(10.0, 0.0)),
+            -J,
+        ),
+        (
+            "front_far",
+            Scene(Ego(14.0, 0.0), (Zone(5.0, 15.0, "A"),), (Lane("A", 10.0, 12.0),), FrontVehicle(60.0, 0.0)),
+            J,
+        ),
         # inside the zone, the ghost not yet in it
         ("inside_zone", Scene(Ego(5.0, 0.0), (Zone(-1.0, 4.0, "A"),), (Lane("A", 10.0, 5.0),)), J),
         # inside the zone, a ghost at the zone (visible_until <= 0)
-        ("inside_zone_ghost_there", Scene(Ego(5.0, 0.0), (Zone(-1.0, 4.0, "A"),), (Lane("A", 10.0, -1.0),)), -J),
+        (
+            "inside_zone_ghost_there",
+            Scene(Ego(5.0, 0.0), (Zone(-1.0, 4.0, "A"),), (Lane("A", 10.0, -1.0),)),
+            -J,
+        ),
         # the stop still ends 0.3 m short of the zone (< sg_d but > 0): brake
         (
             "can_still_stop",
-            Scene(Ego(10.0, 0.0), (Zone(stopping_distance(10.0, 0.0, CFG) + 0.3, 30.0, "A"),), (Lane("A", 10.0, 12.0),)),
+            Scene(
+                Ego(10.0, 0.0),
+                (Zone(stopping_distance(10.0, 0.0, CFG) + 0.3, 30.0, "A"),),
+                (Lane("A", 10.0, 12.0),),
+            ),
             -J,
         ),
         # a car stopped right ahead, no zone: brake
@@ -527,7 +562,11 @@ def test_explanations_name_zone_lane_vehicle_with_correct_times_and_margins():
 
 
 def test_headway_witness_for_a_track_inside_the_zone():
-    sc = Scene(Ego(6.0, 0.0), (Zone(3.0, 9.0, "X", 6.0),), (Lane("X", 10.0, INF, (Track(-2.0, 1.0, 0.1, 0.1, 4.0),)),))
+    sc = Scene(
+        Ego(6.0, 0.0),
+        (Zone(3.0, 9.0, "X", 6.0),),
+        (Lane("X", 10.0, INF, (Track(-2.0, 1.0, 0.1, 0.1, 4.0),)),),
+    )
     v = shield.explain_state(sc, CFG)
     assert not v.safe
     (w,) = v.leave.witnesses
@@ -581,10 +620,25 @@ def random_scenes(draw):
         zones.append(Zone(pos, pos + length, i, draw(st.none() | st.just(5.0))))
         tracks = []
         for _ in range(draw(st.integers(0, 2))):
-            tracks.append(Track(draw(st.floats(-12.0, 80.0)), draw(st.floats(0.0, 15.0)), draw(st.floats(0.0, 1.0)), draw(st.floats(0.0, 1.0)), draw(st.none() | st.just(4.5))))
-        lanes.append(Lane(i, draw(st.floats(5.0, 15.0)), draw(st.just(INF) | st.floats(-5.0, 120.0)), tuple(tracks)))
+            tracks.append(
+                Track(
+                    draw(st.floats(-12.0, 80.0)),
+                    draw(st.floats(0.0, 15.0)),
+                    draw(st.floats(0.0, 1.0)),
+                    draw(st.floats(0.0, 1.0)),
+                    draw(st.none() | st.just(4.5)),
+                )
+            )
+        lanes.append(
+            Lane(i, draw(st.floats(5.0, 15.0)), draw(st.just(INF) | st.floats(-5.0, 120.0)), tuple(tracks))
+        )
         pos += length + draw(st.floats(0.0, 15.0))
-    front = draw(st.none() | st.builds(FrontVehicle, st.floats(0.0, 60.0), st.floats(0.0, 15.0), st.floats(0.0, 0.5), st.floats(0.0, 0.5)))
+    front = draw(
+        st.none()
+        | st.builds(
+            FrontVehicle, st.floats(0.0, 60.0), st.floats(0.0, 15.0), st.floats(0.0, 0.5), st.floats(0.0, 0.5)
+        )
+    )
     # zones and lanes in any order: nothing may assume they are sorted along the path
     return Scene(ego, tuple(draw(st.permutations(zones))), tuple(draw(st.permutations(lanes))), front)
 
@@ -636,7 +690,13 @@ def _predicted_scene(scene: Scene, jerk: float, cfg: Config) -> Scene:
             near = v_lo * min(dt, tb) - 0.5 * cfg.other_a_max * min(dt, tb) ** 2
             # outward margins cover the float rounding of this prediction
             tracks.append(
-                Track.from_bounds(d_lo - far - 1e-9, d_hi - near + 1e-9, max(0.0, v_lo - cfg.other_a_max * dt), min(v_hi2, cap) + 1e-12, t.length)
+                Track.from_bounds(
+                    d_lo - far - 1e-9,
+                    d_hi - near + 1e-9,
+                    max(0.0, v_lo - cfg.other_a_max * dt),
+                    min(v_hi2, cap) + 1e-12,
+                    t.length,
+                )
             )
         lanes.append(Lane(lane.id, lane.v_max, lane.visible_until - lane.v_max * dt - 1e-9, tuple(tracks)))
     front = None
@@ -676,7 +736,11 @@ def test_psa_means_a_safe_step_and_a_pss_successor(scene, jerk):
         arr = [mpmath.mpf(0) if lane.visible_until <= 0 else mpmath.mpf(lane.visible_until) / lane.v_max]
         for t in lane.tracks:
             d_lo, d_hi, _, v_hi = O.mp_box(t.d, t.v, t.sigma_d, t.sigma_v, CFG.k)
-            if z.length_on_lane is not None and t.length is not None and d_hi < -(z.length_on_lane + t.length):
+            if (
+                z.length_on_lane is not None
+                and t.length is not None
+                and d_hi < -(z.length_on_lane + t.length)
+            ):
                 continue
             arr.append(O.mp_arrival(d_lo, v_hi, max(mpmath.mpf(lane.v_max), v_hi), CFG.other_a_max))
         t_out = tr.time_to_reach(z.exit)
@@ -717,7 +781,7 @@ def test_recursive_feasibility_at_a_1e12_s_headway_margin():
 
 @pytest.mark.parametrize(
     "margin",
-    [pytest.param(m, marks=FRONT_TOL_BUG) for m in (0.5005, 0.501, 0.503)] + [0.505, 0.51, 0.6],
+    [m for m in (0.5005, 0.501, 0.503)] + [0.505, 0.51, 0.6],
 )
 def test_check_and_safe_actions_agree_just_above_the_front_margin(margin):
     """The car ahead stands; the emergency stop ends ``margin`` m behind it (the true
