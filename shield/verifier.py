@@ -400,6 +400,22 @@ def _front_gap(
 # PSS and PSA.
 
 
+def _front_verdict(
+    segments: list[Segment], front: tuple[float, float], config: Config, explain: bool
+) -> tuple[bool, float, float]:
+    """Whether the front gap stays above ``sg_d`` over ``segments``, a certified bound on it
+    and the time of the smallest gap. The verdict always comes from the fast search (so
+    ``check`` and ``safe_actions`` agree); ``explain`` adds the tight bound of the thorough
+    one, and of two certified lower bounds the larger is reported when the gap holds."""
+    gap, t_min = _front_gap(segments, front, config, config.sg_d, False)
+    ok = gap > config.sg_d
+    if explain:
+        tight, t_tight = _front_gap(segments, front, config, config.sg_d, True)
+        if (tight > gap) == ok:
+            gap, t_min = tight, t_tight
+    return ok, gap, t_min
+
+
 def _clearing_time_lower(distance: float, v: float, config: Config) -> float:
     """Lower bound [s] on the time any admissible ego history from speed ``v`` [m/s] needs to
     cover ``distance`` [m] (>= 0): speed never exceeds ``v_max`` and acceleration never
@@ -452,8 +468,8 @@ def _stop_check(
         if not explain and quick > cfg.sg_d:
             return ManeuverCheck(feasible, margin, (), quick, tuple(witnesses))
         segs = prefix + _maneuver(v1, a1, ((-cfg.j_emg, INF),), cfg, t1, s1)
-        front_gap, t_min = _front_gap(segs, prep.front, cfg, cfg.sg_d, explain)
-        if not front_gap > cfg.sg_d:
+        front_ok, front_gap, t_min = _front_verdict(segs, prep.front, cfg, explain)
+        if not front_ok:
             feasible = False
             witnesses.append(Witness("stop", "front", t_min, front_gap, cfg.sg_d, vehicle="front vehicle"))
     return ManeuverCheck(feasible, margin, (), front_gap, tuple(witnesses))
@@ -507,8 +523,8 @@ def _leave_check(
             n_steps = math.ceil(up(up(t_last - t1) / cfg.dt)) if t_last > t1 else 0
             plan = ((cfg.j_emg, n_steps * cfg.dt), (-cfg.j_emg, INF)) if n_steps else ((-cfg.j_emg, INF),)
             segs = prefix + _maneuver(v1, a1, plan, cfg, t1, s1)
-            front_gap, t_min = _front_gap(segs, prep.front, cfg, cfg.sg_d, explain)
-            if not front_gap > cfg.sg_d:
+            front_ok, front_gap, t_min = _front_verdict(segs, prep.front, cfg, explain)
+            if not front_ok:
                 feasible = False
                 witnesses.append(
                     Witness("leave", "front", t_min, front_gap, cfg.sg_d, vehicle="front vehicle")

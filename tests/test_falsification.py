@@ -264,13 +264,6 @@ def _front_boundaries(seed: int, n: int) -> list[tuple[shield.Scene, tuple[str, 
     return out
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="real bug (also tests/test_verifier_unit.py FRONT_TOL_BUG): within ~3 mm above the front "
-    "margin check()/explain_state() call safe a PSA action unsafe: thorough mode takes the verdict "
-    "from a bound refined only to FRONT_TOLERANCE. Found on the shield's own boundary; minimal scene: "
-    'ego standing, {"front": {"gap": 0.503, "v": 10.0}}, jerk 1.5',
-)
 def test_fast_and_explained_verdicts_agree_just_past_the_front_boundary() -> None:
     cfg = shield.DEFAULT_CONFIG
     bad = []
