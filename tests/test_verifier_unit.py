@@ -373,15 +373,14 @@ def test_emergency_action_equals_the_brute_force_grid(sc_cfg):
         assert not ea.verified and ea.jerk in (-cfg.j_emg, cfg.j_emg)
     else:
         assert ea.verified and ea.jerk == exp, (ea, exp)
-        # (that check() explains this jerk as safe too is test_check_explains_the_emergency_jerk
-        # below: it does not, within 1 cm of the front margin)
+        # that check() explains this jerk as safe too: test_check_explains_the_emergency_jerk_*
 
 
 def test_check_explains_the_emergency_jerk_as_safe():
-    """Found by test_emergency_action_equals_the_brute_force_grid (slow profile). The
-    emergency jerk sits on the edge of the PSA set, so its front margin is tiny: here
-    emergency_action gives -2.81 verified, check(scene, -2.81) says unsafe (leave front gap
-    0.4986 < 0.5)."""
+    """Regression, found by test_emergency_action_equals_the_brute_force_grid (slow profile)
+    at a63df9f, fixed in 8461148. The emergency jerk sits on the edge of the PSA set, so its
+    front margin is tiny: emergency_action gave -2.81 verified while check(scene, -2.81) said
+    unsafe (its front verdict came from a bound refined only to 1 cm: 0.4986 < 0.5)."""
     scene = Scene(
         Ego(10.0, -2.0),
         (Zone(0.0, 1.0, 0), Zone(1.0, 3.0, 1)),
@@ -779,14 +778,11 @@ def test_recursive_feasibility_at_a_1e12_s_headway_margin():
     assert shield.check(sc, J, CFG).safe
 
 
-@pytest.mark.parametrize(
-    "margin",
-    [m for m in (0.5005, 0.501, 0.503)] + [0.505, 0.51, 0.6],
-)
+@pytest.mark.parametrize("margin", [0.5005, 0.501, 0.503, 0.505, 0.51, 0.6])
 def test_check_and_safe_actions_agree_just_above_the_front_margin(margin):
     """The car ahead stands; the emergency stop ends ``margin`` m behind it (the true
-    smallest gap, > sg_d = 0.5). At 0.501: safe_actions(..) = (-5.0,) and is_safe_state is
-    True, but check(.., -5.0).safe is False (front_gap 0.4978 m, a bound 3 mm low)."""
+    smallest gap, > sg_d = 0.5). Regression (fixed in 8461148): at 0.501 safe_actions gave
+    (-5.0,) and is_safe_state True, but check(.., -5.0).safe was False (front_gap 0.4978 m)."""
     d = float(O.mp_stop(10.0, 0.0, J, LIM)[0])
     sc = Scene(Ego(10.0, 0.0), front=FrontVehicle(d + margin, 0.0))
     fast = -J in shield.safe_actions(sc, Config(actions=(-J,)))
