@@ -15,7 +15,7 @@ import sys
 
 import mpmath
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 sys.path.insert(0, os.path.dirname(__file__))
@@ -44,8 +44,9 @@ def _grid(j_emg: float) -> list[float]:
 
 def oracle_min_gap(v, a, plan, gap_lo, v_lo, b, lim=LIM, n=3000):
     """Smallest gap [m] between the worst-case front vehicle and the ego on ``plan`` (which
-    ends standing), and its time: dense sampling of the exact 50-digit trajectory, then a
-    golden-section refinement around the best sample."""
+    ends standing), its time and the ego's standstill time: dense sampling of the exact
+    50-digit trajectory (plus every phase boundary and the front vehicle's stop), then a
+    golden-section refinement around the three best local minima."""
     tr = O.mp_run(v, a, plan, lim)
     t_stand = tr.time_standing()
     t_front = v_lo / b
@@ -56,20 +57,30 @@ def oracle_min_gap(v, a, plan, gap_lo, v_lo, b, lim=LIM, n=3000):
             tt = mpmath.mpf(t)
             return float(O.mp_front_position(gap_lo, v_lo, b, t) - tr.piece_at(tt).at(tt)[0])
 
-    ts = [T * i / n for i in range(n + 1)]
+    ts = {T * i / n for i in range(n + 1)} | {min(float(t_front), T)}
+    ts |= {float(p.t0) for p in tr.pieces if p.t0 < T} | {float(p.t1) for p in tr.pieces if p.t1 < T}
+    ts = sorted(ts)
     vals = [g(t) for t in ts]
-    k = min(range(len(ts)), key=vals.__getitem__)
-    lo, hi = ts[max(0, k - 1)], ts[min(n, k + 1)]
+    best, best_t = min(zip(vals, ts, strict=True))
+    local = [
+        k
+        for k in range(len(ts))
+        if (k == 0 or vals[k] <= vals[k - 1]) and (k == len(ts) - 1 or vals[k] <= vals[k + 1])
+    ]
     phi = (math.sqrt(5) - 1) / 2
-    for _ in range(60):
-        m1, m2 = hi - phi * (hi - lo), lo + phi * (hi - lo)
-        if g(m1) < g(m2):
-            hi = m2
-        else:
-            lo = m1
-    t_best = 0.5 * (lo + hi)
-    best = min(vals[k], g(t_best))
-    return best, (t_best if g(t_best) <= vals[k] else ts[k]), float(t_stand)
+    for k in sorted(local, key=vals.__getitem__)[:3]:
+        lo, hi = ts[max(0, k - 1)], ts[min(len(ts) - 1, k + 1)]
+        for _ in range(60):
+            m1, m2 = hi - phi * (hi - lo), lo + phi * (hi - lo)
+            if g(m1) < g(m2):
+                hi = m2
+            else:
+                lo = m1
+        tm = 0.5 * (lo + hi)
+        gm = g(tm)
+        if gm < best:
+            best, best_t = gm, tm
+    return best, best_t, float(t_stand)
 
 
 # ------------------------------------------------------------------------------------------
@@ -789,3 +800,115 @@ def test_check_and_safe_actions_agree_just_above_the_front_margin(margin):
     assert fast, "the stop ends more than sg_d behind a standing car: PSA"
     assert shield.check(sc, -J, CFG).safe == fast
     assert shield.explain_state(sc, CFG).safe == shield.is_safe_state(sc, CFG)
+
+
+# ------------------------------------------------------------------------------------------
+# An independent PSA: the DESIGN.md definition evaluated on the oracles (50-digit ego
+# trajectories, arrivals by bisection, front gaps by dense sampling and refinement)
+
+
+def _oracle_arrival(scene: Scene, zi: int, cfg: Config):
+    zone, lane = scene.zones[zi], scene.lane_of(zi)
+    with mpmath.workdps(50):
+        arr = [mpmath.mpf(0) if lane.visible_until <= 0 else mpmath.mpf(lane.visible_until) / lane.v_max]
+        for t in lane.tracks:
+            if t.bounds is not None:
+                d_lo, d_hi, _, v_hi = (mpmath.mpf(x) for x in t.bounds)
+            else:
+                d_lo, d_hi, _, v_hi = O.mp_box(t.d, t.v, t.sigma_d, t.sigma_v, cfg.k)
+            if (
+                zone.length_on_lane is not None
+                and t.length is not None
+                and d_hi < -(zone.length_on_lane + t.length)
+            ):
+                continue
+            arr.append(O.mp_arrival(d_lo, v_hi, max(mpmath.mpf(lane.v_max), v_hi), cfg.other_a_max))
+        return min(arr)
+
+
+def oracle_psa(scene: Scene, jerk: float, cfg: Config):
+    """(safe, slacks): PSA of ``jerk`` per DESIGN.md, and every comparison's slack
+    (value - required) so that callers can skip verdicts within a tolerance of a threshold."""
+    lim = O.Limits.of(cfg)
+    e, dt, Jm = scene.ego, cfg.dt, cfg.j_emg
+    zones = [(i, z, _oracle_arrival(scene, i, cfg)) for i, z in enumerate(scene.zones) if z.exit > 0]
+    step = O.mp_run(e.v, e.a, [(jerk, dt)], lim)
+    s1, v1, a1 = float(step.s), float(step.v), float(step.a)
+    slacks = []
+    step_ok = True
+    for _, z, t_arr in zones:
+        if z.exit <= s1:  # left during the step
+            sl = float(t_arr - step.time_to_reach(z.exit)) - cfg.sg_t
+            slacks.append(sl)
+            step_ok &= sl > 0
+    ahead = [(i, z, t) for i, z, t in zones if z.exit > s1]
+    front = None
+    if scene.front is not None:
+        f = scene.front
+        g_lo, _, v_lo, _ = O.mp_box(f.gap, f.v, f.sigma_d, f.sigma_v, cfg.k)
+        front = (float(g_lo), float(v_lo))
+
+    def front_ok(plan):
+        if front is None:
+            return True
+        m, _, _ = oracle_min_gap(e.v, e.a, plan, front[0], front[1], cfg.front_b_max, lim, n=400)
+        slacks.append(m - cfg.sg_d)
+        return m > cfg.sg_d
+
+    # stop
+    stop_ok = True
+    for _, z, _ in ahead:
+        if z.enter <= s1:
+            slacks.append(s1 - z.enter)  # how deep inside: ambiguous right at the entry
+            stop_ok = False
+    if stop_ok and ahead:
+        nearest = min(z.enter for _, z, _ in ahead)
+        d_stop, _ = O.mp_stop(v1, a1, Jm, lim)
+        sl = nearest - s1 - float(d_stop) - cfg.sg_d
+        slacks.append(sl)
+        stop_ok = sl > 0
+    if stop_ok:
+        stop_ok = front_ok([(jerk, dt), (-Jm, INF)])
+    # leave
+    leave_ok = True
+    t_last = dt
+    if ahead:
+        lv = O.mp_run(e.v, e.a, [(jerk, dt), (Jm, INF)], lim)
+        for _, z, t_arr in ahead:
+            tc = lv.time_to_reach(z.exit)
+            t_last = max(t_last, float(tc))
+            sl = float(t_arr - tc) - cfg.sg_t
+            slacks.append(sl)
+            leave_ok &= sl > 0
+    if leave_ok and front is not None:
+        n_steps = math.ceil((t_last - dt) / dt - 1e-12) if t_last > dt else 0
+        slacks.append(abs((t_last - dt) / dt - round((t_last - dt) / dt)) * dt)  # step rounding
+        plan = [(jerk, dt)] + ([(Jm, n_steps * dt)] if n_steps else []) + [(-Jm, INF)]
+        leave_ok = front_ok(plan)
+    return step_ok and (stop_ok or leave_ok), slacks
+
+
+@settings(max_examples=O.n_examples(60), deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    random_scenes(),
+    st.sampled_from([-J, -1.5, 0.0, 1.5, J, 2.37]),
+    st.sampled_from([CFG, FRONT_CFG, Config(dt=0.2, j_emg=3.0, sg_t=0.8)]),
+)
+@example(trap1_scene()[0], J, CFG)
+@example(trap2_scene()[0], -J, CFG)
+@example(trap2_scene()[0], J, CFG)
+@example(front_scene(), -J, FRONT_CFG)
+@example(front_scene(2.5), -J, FRONT_CFG)
+@example(_non_interval_scene(20.478515989373683), -0.28, CFG)
+@example(_non_interval_scene(20.478515989373683), 0.0, CFG)
+@example(_non_interval_scene(20.478515989373683), J, CFG)
+def test_check_agrees_with_an_independent_psa(scene, jerk, cfg):
+    """shield.check against the definition evaluated on the oracles. Verdicts within 1e-6
+    (m or s) of a threshold are skipped: there the float bounds may legitimately differ."""
+    if not (cfg.a_min <= scene.ego.a <= cfg.a_max):
+        return
+    safe, slacks = oracle_psa(scene, jerk, cfg)
+    got = shield.check(scene, jerk, cfg).safe
+    if any(abs(x) < 1e-6 for x in slacks):
+        return
+    assert got == safe, (scene, jerk, got, safe, slacks)
