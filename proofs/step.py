@@ -289,17 +289,19 @@ def fallback_terms(variant: str | None = None):
     # code: nxt = min(zones, key=enter); cannot_stop = nxt.enter <= 0 or D >= nxt.enter
     nxt_e = z3.If(e1 <= e2, e1, e2)
     nxt_a = z3.If(e1 <= e2, a1, a2)
-    far_a = z3.If(e1 <= e2, a2, a1)
+    # code: zone_free = every zone not yet cleared has its earliest arrival > 0
     code = z3.And(
         z3.Or(nxt_e <= 0, nxt_e <= D),
-        (far_a if variant == "farthest" else nxt_a) > 0,
+        (nxt_a > 0) if variant == "only_that_zone" else z3.And(a1 > 0, a2 > 0),
         z3.Or(z3.Not(has_front), fg > 0),
     )
     # DESIGN: some zone not yet cleared cannot be stopped short of (D >= its entry, or the
-    # ego is already in it); "that zone" = the first such zone along the path
+    # ego is already in it); "that zone" = the first such zone along the path; no worst-case
+    # vehicle in that zone now - read soundly as: nor in any further zone the leave drives
+    # through (DESIGN.md ranks driving into an occupied zone worst of all)
     cant1, cant2 = e1 <= D, e2 <= D
     that_a = z3.If(z3.And(cant1, z3.Or(z3.Not(cant2), e1 <= e2)), a1, a2)
-    design = z3.And(z3.Or(cant1, cant2), that_a > 0, z3.Or(z3.Not(has_front), fg > 0))
+    design = z3.And(z3.Or(cant1, cant2), that_a > 0, a1 > 0, a2 > 0, z3.Or(z3.Not(has_front), fg > 0))
     names = {
         "enter1": e1,
         "enter2": e2,
@@ -315,16 +317,19 @@ def fallback_terms(variant: str | None = None):
 @obligation(
     "step.fallback_rule",
     solver="z3",
-    statement="emergency_action's fallback is DESIGN.md's rule: commit to +j_emg exactly "
-    "when the stop cannot end short of a zone not yet cleared (ignoring sg_d) - the nearest "
-    "such zone by entry -, no worst-case vehicle is in that zone now (its earliest arrival "
-    "> 0), and the front gap under the leave stays positive; otherwise brake at -j_emg. "
-    "Checked for two zones not yet cleared (the rule looks at the nearest only)",
+    statement="emergency_action's fallback is DESIGN.md's rule, read soundly: commit to "
+    "+j_emg exactly when the stop cannot end short of a zone not yet cleared (ignoring sg_d) "
+    "- the nearest such zone by entry -, no worst-case vehicle is in that zone nor in any "
+    "further zone not yet cleared now (earliest arrivals > 0), and the front gap under the "
+    "leave stays positive; otherwise brake at -j_emg. Checked for two zones not yet cleared",
     assumptions="zones listed are those with exit > 0; D = stopping_distance >= 0; front_gap is "
     "a certified lower bound of the leave's smallest gap (_leave_front_positive, required = 0; "
     "it was not before shield 2f6b1b6, see README Findings); the last clearing time is finite "
     "(the leave reaches v_max > 0)",
-    variants={"farthest": "the zone-free test applied to the farther zone"},
+    variants={
+        "only_that_zone": "the zone-free test applied to the nearest zone only (the rule before "
+        "the sound reading)"
+    },
 )
 def fallback_rule(variant: str | None) -> Outcome:
     names, code, design = fallback_terms(variant)

@@ -28,7 +28,9 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 from .dynamics import Segment, run
 from .errors import ShieldInputError
@@ -214,9 +216,8 @@ class EmergencyAction:
 # Scene preparation: everything that does not depend on the jerk, computed once.
 
 
-@dataclass(frozen=True)
-class _ZoneBound:
-    index: int
+class _ZoneBound(NamedTuple):
+    zone: int  # index in scene.zones
     enter: float
     exit: float
     t_arr: float  # lower bound [s] on the earliest worst-case arrival at the zone entry
@@ -246,6 +247,8 @@ def zone_arrival(scene: Scene, zone_index: int, config: Config) -> tuple[float, 
         if has_left_zone(d_hi, zone.length_on_lane, t.length):
             continue
         v_cap = lane.v_max if lane.v_max > v_hi else v_hi
+        if d_lo > 0.0 and dn(d_lo / v_cap) >= best:
+            continue  # even at its top speed all the way it comes no sooner than ``best``
         arr = earliest_arrival(d_lo, v_hi, v_cap, config.other_a_max)
         if arr < best:
             best, who = arr, f"track {m}"
@@ -435,7 +438,7 @@ def _stop_check(
     v1: float,
     a1: float,
     t1: float,
-    prefix: list[Segment],
+    prefix: Callable[[], list[Segment]],
     explain: bool,
 ) -> ManeuverCheck:
     cfg = prep.config
@@ -448,7 +451,7 @@ def _stop_check(
             continue
         if z.enter <= s1:
             feasible = False
-            witnesses.append(Witness("stop", "inside_zone", t1, -INF, cfg.sg_d, z.index, z.lane, None))
+            witnesses.append(Witness("stop", "inside_zone", t1, -INF, cfg.sg_d, z.zone, z.lane, None))
             margin = -INF
         elif nearest is None or z.enter < nearest.enter:
             nearest = z
@@ -457,7 +460,7 @@ def _stop_check(
         margin = dn(dn(nearest.enter - s1) - d_stop)
         if not margin > cfg.sg_d:
             feasible = False
-            witnesses.append(Witness("stop", "zone_ahead", t1, margin, cfg.sg_d, nearest.index, nearest.lane))
+            witnesses.append(Witness("stop", "zone_ahead", t1, margin, cfg.sg_d, nearest.zone, nearest.lane))
     if not feasible and not explain:
         return ManeuverCheck(False, margin, (), None, tuple(witnesses))
     front_gap = None
@@ -467,7 +470,7 @@ def _stop_check(
         quick = dn(prep.front[0] - up(up(s1 + d_stop) + POSITION_SLACK))
         if not explain and quick > cfg.sg_d:
             return ManeuverCheck(feasible, margin, (), quick, tuple(witnesses))
-        segs = prefix + _maneuver(v1, a1, ((-cfg.j_emg, INF),), cfg, t1, s1)
+        segs = prefix() + _maneuver(v1, a1, ((-cfg.j_emg, INF),), cfg, t1, s1)
         front_ok, front_gap, t_min = _front_verdict(segs, prep.front, cfg, explain)
         if not front_ok:
             feasible = False
@@ -481,7 +484,7 @@ def _leave_check(
     v1: float,
     a1: float,
     t1: float,
-    prefix: list[Segment],
+    prefix: Callable[[], list[Segment]],
     explain: bool,
 ) -> ManeuverCheck:
     cfg = prep.config
@@ -502,14 +505,14 @@ def _leave_check(
         for z in remaining:
             t_clear = _time_to_reach(leave, z.exit)
             headway = dn(z.t_arr - t_clear)
-            headways.append((z.index, headway))
+            headways.append((z.zone, headway))
             margin = min(margin, headway)
             if t_clear > t_last:
                 t_last = t_clear
             if not headway > cfg.sg_t:
                 feasible = False
                 witnesses.append(
-                    Witness("leave", "headway", t_clear, headway, cfg.sg_t, z.index, z.lane, z.vehicle)
+                    Witness("leave", "headway", t_clear, headway, cfg.sg_t, z.zone, z.lane, z.vehicle)
                 )
                 if not explain:
                     return ManeuverCheck(False, margin, tuple(headways), None, tuple(witnesses))
@@ -522,7 +525,7 @@ def _leave_check(
             # which the last zone is cleared ends, then -j_emg to standstill (DESIGN.md).
             n_steps = math.ceil(up(up(t_last - t1) / cfg.dt)) if t_last > t1 else 0
             plan = ((cfg.j_emg, n_steps * cfg.dt), (-cfg.j_emg, INF)) if n_steps else ((-cfg.j_emg, INF),)
-            segs = prefix + _maneuver(v1, a1, plan, cfg, t1, s1)
+            segs = prefix() + _maneuver(v1, a1, plan, cfg, t1, s1)
             front_ok, front_gap, t_min = _front_verdict(segs, prep.front, cfg, explain)
             if not front_ok:
                 feasible = False
@@ -537,21 +540,27 @@ def _evaluate(prep: _Prepared, jerk: float | None, explain: bool) -> Verdict:
     cfg = prep.config
     ego = prep.ego
     step_witnesses: list[Witness] = []
+    step_segments: list[Segment] = []
+
+    def prefix() -> list[Segment]:
+        """The step's own segments, computed only when a check needs them (most don't)."""
+        if jerk is not None and not step_segments:
+            run(ego.v, ego.a, jerk, cfg.dt, cfg, step_segments)
+        return step_segments
+
     if jerk is None:
         s1, v1, a1, t1 = 0.0, ego.v, ego.a, 0.0
-        prefix: list[Segment] = []
     else:
-        prefix = []
-        s1, v1, a1 = run(ego.v, ego.a, jerk, cfg.dt, cfg, prefix)
+        s1, v1, a1 = run(ego.v, ego.a, jerk, cfg.dt, cfg)
         t1 = cfg.dt
         # Zones the ego leaves during the step: PSS at dt no longer sees them.
         for z in prep.zones:
             if z.exit <= s1:
-                t_out = min(_time_to_reach(prefix, z.exit), cfg.dt)
+                t_out = min(_time_to_reach(prefix(), z.exit), cfg.dt)
                 headway = dn(z.t_arr - t_out)
                 if not headway > cfg.sg_t:
                     step_witnesses.append(
-                        Witness("step", "headway", t_out, headway, cfg.sg_t, z.index, z.lane, z.vehicle)
+                        Witness("step", "headway", t_out, headway, cfg.sg_t, z.zone, z.lane, z.vehicle)
                     )
         if step_witnesses and not explain:
             empty = ManeuverCheck(False, -INF)
@@ -637,8 +646,9 @@ def emergency_action(scene: Scene, config: Config | None = None) -> EmergencyAct
 
     When none is PSA: brake at ``-j_emg`` (``verified=False``), except when the emergency stop
     can no longer end short of the next zone not yet cleared (ignoring ``sg_d``), no
-    worst-case vehicle is in that zone now, and the front gap under the leave maneuver stays
-    positive: then commit to leaving at ``+j_emg`` (still ``verified=False``).
+    worst-case vehicle is in that zone (nor in any further zone not yet cleared) now, and the
+    front gap under the leave maneuver stays positive: then commit to leaving at ``+j_emg``
+    (still ``verified=False``).
     """
     cfg = DEFAULT_CONFIG if config is None else config
     prep = _prepare(scene, cfg)
@@ -656,7 +666,9 @@ def _fallback(prep: _Prepared) -> EmergencyAction:
     if ahead:
         nxt = min(ahead, key=lambda z: z.enter)
         cannot_stop = nxt.enter <= 0.0 or stopping_distance(ego.v, ego.a, cfg) >= nxt.enter
-        zone_free = nxt.t_arr > 0.0
+        # No worst-case vehicle in that zone now, nor in any further zone the leave drives
+        # through (the sound reading: DESIGN.md ranks driving into an occupied zone worst).
+        zone_free = all(z.t_arr > 0.0 for z in ahead)
         if cannot_stop and zone_free and _leave_front_positive(prep):
             return EmergencyAction(cfg.j_emg, False, "no PSA jerk: committed to leaving the zone")
     return EmergencyAction(-cfg.j_emg, False, "no PSA jerk: braking")

@@ -230,11 +230,6 @@ def test_emergency_action_is_the_smallest_psa_jerk(cfg):
             assert not ea.verified
 
 
-@pytest.mark.xfail(
-    reason="shield: check()/explain_state() decide the front check on a bound up to "
-    "FRONT_TOLERANCE below the true minimum; is_safe_state()/safe_actions() do not",
-    strict=False,
-)
 def test_explained_verdict_equals_fast_verdict_near_the_front_margin():
     """The same scene must get the same verdict from every entry point."""
     cfg = Config()

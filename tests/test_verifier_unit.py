@@ -500,12 +500,6 @@ def test_fallback_rules(name, scene, jerk):
     assert ("leav" in ea.reason) == (jerk > 0) and "no PSA" in ea.reason
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="verifier._fallback checks only the zone it cannot stop short of (here the one the "
-    "ego is in) for occupancy; the committed leave then drives into a further zone a vehicle "
-    "stands in, which DESIGN.md ranks worse than braking inside a crossing",
-)
 def test_fallback_does_not_commit_into_an_occupied_zone_further_on():
     # inside zone A (its ghost 0.5 s away), zone B 2 m beyond A's exit has a stopped car in
     # it. Braking stops the ego in 4.71 m, before B (enter 6); the leave drives into B.
