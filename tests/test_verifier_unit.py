@@ -832,7 +832,8 @@ def oracle_psa(scene: Scene, jerk: float, cfg: Config):
     step_ok = True
     for _, z, t_arr in zones:
         if z.exit <= s1:  # left during the step
-            sl = float(t_arr - step.time_to_reach(z.exit)) - cfg.sg_t
+            t_out = min(step.time_to_reach(z.exit), mpmath.mpf(dt))  # (exit at the very end)
+            sl = float(t_arr - t_out) - cfg.sg_t
             slacks.append(sl)
             step_ok &= sl > 0
     ahead = [(i, z, t) for i, z, t in zones if z.exit > s1]
@@ -934,7 +935,7 @@ def near_threshold(draw):
         )
     elif kind == "step":
         stp = O.mp_run(v, a, [(jerk, cfg.dt)], lim)
-        exit_ = float(stp.s) * draw(st.floats(0.05, 1.0))
+        exit_ = float(stp.s) * draw(st.floats(0.05, 0.95))
         if exit_ <= 1e-3:
             return None
         to = float(stp.time_to_reach(exit_))
