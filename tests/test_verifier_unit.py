@@ -501,8 +501,10 @@ def test_fallback_rules(name, scene, jerk):
 
 
 def test_fallback_does_not_commit_into_an_occupied_zone_further_on():
-    # inside zone A (its ghost 0.5 s away), zone B 2 m beyond A's exit has a stopped car in
-    # it. Braking stops the ego in 4.71 m, before B (enter 6); the leave drives into B.
+    """Regression (found at 0263da9's parent, fixed in ddbee35): the fallback checked only the
+    zone it could not stop short of for occupancy and committed to +j_emg into a further
+    zone with a stopped car in it. Inside zone A (its ghost 0.5 s away), zone B 2 m beyond
+    A's exit is occupied; braking stops the ego in 4.71 m, before B (enter 6)."""
     sc = Scene(
         Ego(5.0, 0.0),
         (Zone(-1.0, 4.0, "A"), Zone(6.0, 10.0, "B")),
@@ -513,7 +515,7 @@ def test_fallback_does_not_commit_into_an_occupied_zone_further_on():
     assert zone_arrival(sc, 1, CFG)[0] == 0.0  # B is occupied now
     ea = shield.emergency_action(sc, CFG)
     assert not ea.verified
-    assert ea.jerk == -J, ea  # is +5.0: "committed to leaving the zone"
+    assert ea.jerk == -J, ea  # was +5.0: "committed to leaving the zone"
 
 
 # ------------------------------------------------------------------------------------------
