@@ -247,12 +247,10 @@ class Scene:
     # ---- JSON round trip (JSON has no infinity: a fully visible lane is ``null``) ----
     def to_dict(self) -> dict[str, Any]:
         def track(t: Track) -> dict[str, Any]:
-            out: dict[str, Any] = {"d": t.d, "v": t.v, "sigma_d": t.sigma_d, "sigma_v": t.sigma_v}
-            if t.length is not None:
-                out["length"] = t.length
+            # An exact box is written alone: losing the key then cannot turn it into a point.
             if t.bounds is not None:
-                out["bounds"] = list(t.bounds)
-            return out
+                return {"bounds": list(t.bounds), "length": t.length}
+            return {"d": t.d, "v": t.v, "sigma_d": t.sigma_d, "sigma_v": t.sigma_v, "length": t.length}
 
         return {
             "ego": {"v": self.ego.v, "a": self.ego.a},
@@ -286,7 +284,12 @@ class Scene:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> Scene:
-        """Inverse of :meth:`to_dict`; missing required keys raise ``ShieldInputError``."""
+        """Inverse of :meth:`to_dict`. Every key that could drop a worst case if it went
+        missing is required (``zones``, ``lanes``, ``front`` (``null`` for none), ``tracks``,
+        each track's ``d``, ``v``, ``sigma_d``, ``sigma_v``, or its exact ``bounds``; a lane's
+        ``visible_until``); only ``length_on_lane`` and ``length`` (whose absence is the
+        cautious case: a track then never counts as gone) may be left out.
+        Missing keys and wrong shapes raise ``ShieldInputError`` naming the field."""
 
         def need(m: Any, key: str, where: str) -> Any:
             if not isinstance(m, Mapping):
@@ -300,35 +303,46 @@ class Scene:
                 raise ShieldInputError(where, "expected a JSON array")
             return list(m)
 
+        def obj(m: Any, where: str) -> Mapping[str, Any]:
+            if not isinstance(m, Mapping):
+                raise ShieldInputError(where, "expected a JSON object")
+            return m
+
+        obj(data, "scene")
         ego_d = need(data, "ego", "")
         ego = Ego(need(ego_d, "v", "ego"), need(ego_d, "a", "ego"))
         zones = []
-        for i, z in enumerate(seq(data.get("zones", []), "zones")):
+        for i, z in enumerate(seq(need(data, "zones", ""), "zones")):
             w = f"zones[{i}]"
             zones.append(
                 Zone(
                     need(z, "enter", w),
                     need(z, "exit", w),
                     need(z, "lane", w),
-                    z.get("length_on_lane"),
+                    obj(z, w).get("length_on_lane"),
                 )
             )
         lanes = []
-        for i, ln in enumerate(seq(data.get("lanes", []), "lanes")):
+        for i, ln in enumerate(seq(need(data, "lanes", ""), "lanes")):
             w = f"lanes[{i}]"
             vis = need(ln, "visible_until", w)
             tracks = []
-            for k, t in enumerate(seq(ln.get("tracks", []), f"{w}.tracks")):
+            for k, t in enumerate(seq(need(ln, "tracks", w), f"{w}.tracks")):
                 tw = f"{w}.tracks[{k}]"
-                b = t.get("bounds")
+                t = obj(t, tw)
+                if t.get("bounds") is not None:
+                    b = seq(t["bounds"], f"{tw}.bounds")
+                    if len(b) != 4:
+                        raise ShieldInputError(f"{tw}.bounds", "must be [d_lo, d_hi, v_lo, v_hi]")
+                    tracks.append(Track.from_bounds(b[0], b[1], b[2], b[3], length=t.get("length")))
+                    continue
                 tracks.append(
                     Track(
                         need(t, "d", tw),
                         need(t, "v", tw),
-                        t.get("sigma_d", 0.0),
-                        t.get("sigma_v", 0.0),
+                        need(t, "sigma_d", tw),
+                        need(t, "sigma_v", tw),
                         t.get("length"),
-                        None if b is None else tuple(seq(b, f"{tw}.bounds")),
                     )
                 )
             lanes.append(
@@ -339,15 +353,15 @@ class Scene:
                     tuple(tracks),
                 )
             )
-        f = data.get("front")
+        f = need(data, "front", "")
         front = (
             None
             if f is None
             else FrontVehicle(
                 need(f, "gap", "front"),
                 need(f, "v", "front"),
-                f.get("sigma_d", 0.0),
-                f.get("sigma_v", 0.0),
+                need(f, "sigma_d", "front"),
+                need(f, "sigma_v", "front"),
             )
         )
         return cls(ego, tuple(zones), tuple(lanes), front)
@@ -408,6 +422,9 @@ class Config:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> Config:
+        """Missing fields take their defaults; unknown fields are errors."""
+        if not isinstance(data, Mapping):
+            raise ShieldInputError("config", "expected a JSON object")
         known = set(cls.__dataclass_fields__)
         for key in data:
             if key not in known:

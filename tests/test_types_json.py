@@ -119,7 +119,6 @@ REQUIRED_KEYS = [
     ("lanes", 0, "visible_until"),
     ("lanes", 0, "tracks", 0, "d"),
     ("lanes", 0, "tracks", 0, "v"),
-    ("lanes", 0, "tracks", 1, "d"),
     ("front", "gap"),
     ("front", "v"),
     ("zones",),  # the lane then feeds no zone
@@ -135,7 +134,7 @@ FAIL_OPEN_KEYS = [
     ("lanes", 0, "tracks", 0, "sigma_v"),
     ("front", "sigma_d"),
     ("front", "sigma_v"),
-    ("lanes", 0, "tracks", 1, "bounds"),  # the exact box collapses to its midpoint
+    ("lanes", 0, "tracks", 1, "bounds"),  # an exact box is written alone: nothing is left of it
 ]
 
 
@@ -152,11 +151,6 @@ def test_missing_key_is_an_error_naming_it(path):
     assert leaf in ei.value.field or path in (("zones",), ("lanes",)), (path, ei.value.field)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="Scene.from_dict defaults these keys (front: None, tracks: [], sigma_*: 0, bounds: "
-    "none) instead of raising: a truncated JSON scene silently loses a worst case",
-)
 @pytest.mark.parametrize("path", FAIL_OPEN_KEYS, ids=_ids(FAIL_OPEN_KEYS))
 def test_missing_key_that_would_drop_a_worst_case_is_an_error(path):
     d = json.loads(json.dumps(_base().to_dict()))
@@ -164,7 +158,6 @@ def test_missing_key_that_would_drop_a_worst_case_is_an_error(path):
         Scene.from_dict(_delete(d, path))
 
 
-@pytest.mark.xfail(strict=True, reason="Scene.from_dict({'ego': ...}) is an empty scene: every action 'safe'")
 def test_missing_zones_and_lanes_together_is_an_error():
     d = json.loads(json.dumps(_base().to_dict()))
     with pytest.raises(ShieldInputError):
@@ -218,10 +211,6 @@ def test_malformed_json_containers_raise_shield_input_error(mutate, field):
     )
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="Scene.from_dict calls t.get('bounds') before checking that a track entry is an object",
-)
 @pytest.mark.parametrize("entry", [5, [30.0, 5.0], "track", None], ids=["int", "list", "str", "null"])
 def test_non_object_track_entry_raises_shield_input_error(entry):
     # Scene.from_dict(...tracks: [5]...) raises AttributeError: 'int' object has no attribute 'get'
@@ -278,9 +267,6 @@ def test_config_defaults_unknown_keys_and_types():
     assert ei.value.field == "config.a_min"
 
 
-@pytest.mark.xfail(
-    strict=True, reason="Config.from_dict iterates a non-mapping: TypeError / bogus 'unknown field'"
-)
 @pytest.mark.parametrize("data", [None, 5, [["dt", 0.3]], "dt"], ids=["none", "int", "pairs", "str"])
 def test_config_from_dict_of_a_non_object(data):
     with pytest.raises(ShieldInputError) as ei:
