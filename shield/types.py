@@ -368,6 +368,7 @@ class Scene:
 
 
 _DT_RANGE = (1e-3, 10.0)  # [s] decision periods the shield accepts
+_J_EMG_MAX = 100.0  # [m/s^3] largest emergency jerk limit the shield accepts
 
 
 @dataclass(frozen=True)
@@ -404,7 +405,10 @@ class Config:
         if not acts:
             raise ShieldInputError("config.actions", "must not be empty")
         _set(self, "actions", acts)
-        _set(self, "j_emg", _pos(self.j_emg, "config.j_emg"))
+        j_emg = _pos(self.j_emg, "config.j_emg")
+        if j_emg > _J_EMG_MAX:  # the emergency search visits 2 j_emg / 0.01 candidates
+            raise ShieldInputError("config.j_emg", f"must be <= {_J_EMG_MAX} m/s^3, got {j_emg}")
+        _set(self, "j_emg", j_emg)
         _set(self, "sg_d", _nonneg(self.sg_d, "config.sg_d"))
         _set(self, "sg_t", _nonneg(self.sg_t, "config.sg_t"))
         _set(self, "k", _nonneg(self.k, "config.k"))
