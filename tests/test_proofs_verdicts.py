@@ -393,3 +393,74 @@ def test_leave_lists_every_zone_when_explaining():
     assert [w.zone for w in verdict.leave.witnesses] == [0, 1]
     assert verdict.leave.zone_margin == min(h for _, h in verdict.leave.headways)
     assert not verifier.is_safe_state(scene, cfg)
+
+
+@pytest.mark.parametrize(("v", "vf"), [(12.0, 4.0), (9.0, 6.0), (13.0, 1.0)])
+@pytest.mark.parametrize("offset", [3e-3, -3e-3])
+def test_front_gentle_braker_boundary(v, vf, offset):
+    """front.interpolation with the bound tight: a front vehicle braking gently (b = 0.5 <
+    |a_min| / 9) makes g'' = |a_min| - b close to the M = -a_min of the lemma, so a smaller
+    interpolation error (M w^2/9 instead of /8) would call such gaps safe."""
+    cfg = Config(front_b_max=0.5)
+    probe = _exact_min_gap(v, 0.0, 0.0, vf, cfg)
+    gap = cfg.sg_d - probe + offset
+    scene = Scene(Ego(v, 0.0), (), (), FrontVehicle(gap, vf))
+    assert verifier.is_safe_state(scene, cfg) == (offset > 0)
+    assert psa(scene, -cfg.j_emg, cfg) == (offset > 0)
+
+
+def test_stop_first_when_both_hold_and_leave_is_still_explained():
+    """DESIGN.md: the maneuver that held is "stop" first when both hold; the explanation still
+    reports the leave."""
+    cfg = Config()
+    scene = Scene(Ego(5.0, 0.0), (Zone(30.0, 36.0, "L"),), (Lane("L", 10.0, 500.0),))
+    for verdict in (verifier.explain_state(scene, cfg), verifier.check(scene, -cfg.j_emg, cfg)):
+        assert verdict.safe and verdict.maneuver == "stop"
+        assert verdict.stop.feasible and verdict.leave.feasible
+        assert [z for z, _ in verdict.leave.headways] == [0] and verdict.leave.zone_margin > cfg.sg_t
+        assert verdict.front_gap is None and verdict.stop_margin == verdict.stop.zone_margin
+
+
+def test_inside_zone_witness_and_no_zone_margin():
+    cfg = Config()
+    inside = Scene(Ego(5.0, 0.0), (Zone(-1.0, 4.0, "L"),), (_blocked_lane(),))
+    verdict = verifier.explain_state(inside, cfg)
+    (w,) = [w for w in verdict.stop.witnesses if w.cause == "inside_zone"]
+    assert (w.maneuver, w.zone, w.lane, w.value, w.required, w.time) == ("stop", 0, "L", -INF, cfg.sg_d, 0.0)
+    assert not verdict.stop.feasible and verdict.stop.zone_margin == -INF
+    free = verifier.explain_state(Scene(Ego(5.0, 0.0)), cfg)
+    assert free.safe and free.stop.zone_margin == INF and free.leave.zone_margin == INF
+
+
+def test_zone_left_during_the_step_does_not_hide_the_next_one():
+    """The ego leaves zone A during the step (its vehicle far away); zone B lies too close
+    ahead to stop before and is blocked: the step must not be PSA (and the stop check must look
+    past A)."""
+    cfg = Config()
+    v = 8.0
+    zones = (Zone(-3.0, 0.5 * v * cfg.dt, "A"), Zone(v * cfg.dt + 2.0, v * cfg.dt + 6.0, "B"))
+    lanes = (Lane("A", 10.0, 500.0), _blocked_lane("B"))
+    scene = Scene(Ego(v, 0.0), zones, lanes)
+    assert not psa(scene, 0.0, cfg) and not verifier.check(scene, 0.0, cfg).safe
+    verdict = verifier.check(scene, 0.0, cfg)
+    assert not verdict.step_witnesses and not verdict.stop.feasible
+    assert any(w.zone == 1 for w in verdict.stop.witnesses)
+
+
+@pytest.mark.parametrize(
+    ("v", "vf", "b", "eps"),
+    [
+        (11.30497980945282, 3.7863043336501603, 0.05, 3e-3),
+        (12.802689180835282, 5.037174229573634, 0.1, 3e-3),
+        (13.208034002519163, 3.0623752918661626, 0.6, 1e-3),
+    ],
+)
+def test_front_interpolation_bound_is_not_weakened(v, vf, b, eps):
+    """Scenes where the branch and bound decides an interval by the lemma's bound right next to
+    the true minimum: with M (b - a)^2/9 instead of /8 these minima (eps below sg_d) pass as safe
+    (found by mutation testing)."""
+    cfg = Config(front_b_max=b)
+    probe = _exact_min_gap(v, 0.0, 0.0, vf, cfg)
+    for side in (1, -1):
+        scene = Scene(Ego(v, 0.0), (), (), FrontVehicle(cfg.sg_d - probe + side * eps, vf))
+        assert verifier.is_safe_state(scene, cfg) == (side > 0)
