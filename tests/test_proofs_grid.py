@@ -112,7 +112,7 @@ def test_perception_box_and_left_zone_grid():
 
 
 def test_first_positive_root_grid():
-    for p0 in (-3.0, -1e-3, 0.0, 2.0):
+    for p0 in (-3.0, -1e-3, 0.0, 1.0, 2.0):
         for p1 in (-4.0, 0.0, 1.5):
             for p2 in (-2.0, 0.0, 0.5):
                 got = dynamics.first_positive_root(p0, p1, p2)
@@ -176,3 +176,64 @@ def test_run_against_tiny_step_oracle(cfg, jerk):
             (s, v1, a1),
             (rs, rv, ra),
         )
+
+
+@pytest.mark.parametrize("cfg", CONFIGS[:2], ids=range(2))
+def test_run_with_infinite_duration(cfg):
+    """Settling motions under one jerk for ever: standing (finite distance), pinned at v_max or
+    cruising with a = 0 (infinite distance, one last segment open to infinity)."""
+    for v, a, j, settles_at in [
+        (5.0, 0.0, -cfg.j_emg, "stand"),
+        (5.0, cfg.a_min, 0.0, "stand"),
+        (5.0, 0.0, 0.0, "cruise"),
+        (5.0, 0.5, 0.0, "pinned"),
+        (5.0, 0.0, cfg.j_emg, "pinned"),
+        (0.0, 0.0, 0.0, "stand"),
+    ]:
+        segs: list[dynamics.Segment] = []
+        s, v1, a1 = run(v, a, j, INF, cfg, segs)
+        assert segs[-1].t1 == INF
+        if settles_at == "stand":
+            assert (v1, a1) == (0.0, 0.0) and s < INF
+            assert s == pytest.approx(segs[-1].s0) and segs[-1].v0 == 0.0
+        elif settles_at == "cruise":
+            assert s == INF and (v1, a1) == (5.0, 0.0) and len(segs) == 1
+            assert segs[0].position(10.0) == pytest.approx(50.0)
+        else:
+            assert s == INF and v1 == cfg.v_max and a1 >= 0.0
+            assert segs[-1].v0 == cfg.v_max and segs[-1].a0 == 0.0
+
+
+def test_first_positive_root_scale_invariant():
+    """Multiplying all coefficients by a power of two changes no root (the rescaling path for
+    discriminants that would underflow)."""
+    for p in [(1.0, -3.0, 2.0), (2.0, -4.0, 1.5), (-3.0, 1.5, 0.5), (1.0, 0.5, -2.0), (4.0, -4.0, 1.0)]:
+        want = dynamics.first_positive_root(*p)
+        for e in (-200, -500, -900, -1000, 300):
+            got = dynamics.first_positive_root(*(math.ldexp(c, e) for c in p))
+            assert got == pytest.approx(want, rel=1e-12), (p, e)
+    assert dynamics.first_positive_root(1.0, -3.0, 2.0) == pytest.approx(0.5)
+
+
+@pytest.mark.parametrize("cfg", CONFIGS[:2], ids=range(2))
+def test_trajectory_end_state_is_the_last_step(cfg):
+    """ego_trajectory's end state (the reset at standstill included) is step_ego's."""
+    from shield.types import Ego
+
+    for v, a, jerks in [
+        (0.3, -1.0, [0.0]),
+        (2.0, cfg.a_min, [-1.0] * 3),
+        (8.0, 1.0, [1.5, -5.0, 0.0]),
+        (cfg.v_max, 0.5, [1.0, 1.0]),
+        (1.0, -2.0, [5.0]),
+    ]:
+        traj = dynamics.ego_trajectory(Ego(v, a), jerks, cfg.dt, cfg)
+        ego = Ego(v, a)
+        for j in jerks:
+            ego = dynamics.step_ego(ego, j, cfg.dt, cfg)
+        assert traj.end is not None and traj.end[1:] == (ego.v, ego.a)
+        assert traj.acceleration(traj.duration) == ego.a and traj.acceleration(traj.duration + 1) == ego.a
+        assert traj.speed(traj.duration) == pytest.approx(ego.v, abs=1e-12)
+        if len(traj.segments) > 1:
+            mid = traj.segments[0].t1 * 0.5
+            assert traj.acceleration(mid) == traj.segments[0].acceleration(mid)
