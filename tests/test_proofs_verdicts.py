@@ -464,3 +464,36 @@ def test_front_interpolation_bound_is_not_weakened(v, vf, b, eps):
     for side in (1, -1):
         scene = Scene(Ego(v, 0.0), (), (), FrontVehicle(cfg.sg_d - probe + side * eps, vf))
         assert verifier.is_safe_state(scene, cfg) == (side > 0)
+
+
+def test_zone_arrival_looks_past_skipped_and_left_tracks():
+    """A track that cannot beat the current best (skipped) or that has surely left must not
+    stop the scan: the decisive track comes after them."""
+    cfg = Config()
+    near = Track(10.0, 5.0)
+    for first in (Track(90.0, 5.0), Track(-20.0, 5.0, 0.0, 0.0, 4.5)):
+        lane = Lane("L", 12.0, 80.0, (first, near))
+        scene = Scene(Ego(5.0, 0.0), (Zone(10.0, 20.0, "L", 6.0),), (lane,))
+        got, who = verifier.zone_arrival(scene, 0, cfg)
+        assert who == "track 1"
+        assert mpmath.mpf(got) <= M.earliest_arrival(10.0, 5.0, 12.0, cfg.other_a_max)
+        assert got >= float(M.earliest_arrival(10.0, 5.0, 12.0, cfg.other_a_max)) * (1 - 1e-12)
+
+
+@pytest.mark.parametrize("cfg", CONFIGS, ids=range(len(CONFIGS)))
+@pytest.mark.parametrize(("v", "a"), [(8.0, 0.0), (13.0, 1.0), (3.0, -1.0)])
+@pytest.mark.parametrize("side", [1, -1])
+def test_leave_boundary_in_the_pinned_phase(cfg, v, a, side):
+    """A zone far ahead is cleared while the leave cruises pinned at v_max: the clearing time
+    is the exact one there too."""
+    a = max(min(a, cfg.a_max), cfg.a_min)
+    v = min(v, cfg.v_max)
+    exit_ = 150.0
+    t_clear = float(M.leave_time(v, a, exit_, cfg.j_emg, cfg.a_max, cfg.v_max))
+    vl = 10.0
+    vis = (t_clear + cfg.sg_t + side * 1e-5) * vl
+    scene = Scene(Ego(v, a), (Zone(0.01, exit_, "L"),), (Lane("L", vl, vis),))
+    verdict = verifier.explain_state(scene, cfg)
+    ((_, headway),) = verdict.leave.headways
+    assert headway == pytest.approx(cfg.sg_t + side * 1e-5, abs=1e-8)
+    assert verifier.is_safe_state(scene, cfg) == (side > 0)
