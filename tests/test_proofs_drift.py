@@ -27,8 +27,16 @@ from shield.types import Config, Ego, FrontVehicle, Lane, Scene, Track, Zone
 INF = math.inf
 # PROOFS_EXAMPLES scales the example counts down for mutation testing (make mutation)
 _N = int(os.environ.get("PROOFS_EXAMPLES", "150"))
-SET = settings(max_examples=_N, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-SET_SLOW = settings(max_examples=max(5, _N // 4), deadline=None, suppress_health_check=[HealthCheck.too_slow])
+_DERANDOMIZE = "PROOFS_EXAMPLES" in os.environ  # reproducible runs for mutation testing
+SET = settings(
+    max_examples=_N, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=_DERANDOMIZE
+)
+SET_SLOW = settings(
+    max_examples=max(5, _N // 4),
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow],
+    derandomize=_DERANDOMIZE,
+)
 
 
 def fl(lo: float, hi: float) -> st.SearchStrategy[float]:

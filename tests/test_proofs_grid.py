@@ -167,6 +167,9 @@ def test_run_against_tiny_step_oracle(cfg, jerk):
         (cfg.v_max, 0.0),
         (cfg.v_max - 0.2, cfg.a_max),
         (2.0, 1.0),
+        (cfg.v_max, 0.5 * cfg.a_max),  # pinned, the acceleration following the jerk
+        (cfg.v_max, -1.0),  # dips below v_max and comes back (j > 0)
+        (0.0, 0.5),  # moving off
     ]:
         dur = 2.0
         s, v1, a1 = run(v, a, jerk, dur, cfg)
