@@ -172,7 +172,12 @@ def test_run_against_tiny_step_oracle(cfg, jerk):
         (0.0, 0.5),  # moving off
     ]:
         dur = 2.0
-        s, v1, a1 = run(v, a, jerk, dur, cfg)
+        segs: list[dynamics.Segment] = []
+        s, v1, a1 = run(v, a, jerk, dur, cfg, segs)
+        for seg in segs:  # the acceleration state stays in its bounds inside every phase
+            if seg.t1 > seg.t0:
+                mid = 0.5 * (seg.t0 + seg.t1)
+                assert cfg.a_min - 1e-12 <= seg.acceleration(mid) <= cfg.a_max + 1e-12, (v, a, seg)
         rs, rv, ra = _reference(v, a, jerk, dur, cfg)
         assert abs(s - rs) < 5e-3 and abs(v1 - rv) < 5e-3 and abs(a1 - ra) < 5e-3, (
             (v, a),
