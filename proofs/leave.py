@@ -5,7 +5,8 @@ from __future__ import annotations
 import sympy as sp
 import z3
 
-from .core import Outcome, obligation, prove, prove_all
+from . import terms as T
+from .core import Outcome, Z3Env, obligation, prove, prove_all
 
 # DESIGN.md's example: defaults j_emg = 5, a_max = 2, v_max = 14, a_min = -8; state (6.4, -8).
 EXAMPLE = {
@@ -125,6 +126,37 @@ def stop_first_bound(variant: str | None) -> Outcome:
             ),
         ]
     )
+
+
+def clearing_lower_terms(variant: str | None = None) -> tuple[sp.Expr, sp.Expr]:
+    """The two lower bounds ``_clearing_time_lower`` takes the larger of (d/v_max and the
+    time from v at a_max throughout)."""
+    if variant == "no_half":
+        return T.T_CLEAR_CRUISE, 2 * T.T_CLEAR_ACC
+    return T.T_CLEAR_CRUISE, T.T_CLEAR_ACC
+
+
+@obligation(
+    "leave.clearing_time_lower",
+    solver="z3",
+    kind="semi-formal",
+    statement="the early reject of the leave check is sound: any admissible history from speed "
+    "v that covers d > 0 by time T has T >= max(d/v_max, 2d/(v + sqrt(v^2 + 2 a_max d))). "
+    "Pointwise steps: v(t) <= v_max and a(t) <= a_max (so v(t) <= v + a_max t); integrating "
+    "(hand proof in proofs/README.md) gives s(T) <= min(v_max T, v T + a_max T^2/2), and z3 "
+    "checks that s(T) >= d then forces both bounds. So a zone whose worst-case arrival is "
+    "within sg_t of t1 + that bound fails the full clearing-time check too",
+    assumptions="0 <= v <= v_max, a_max > 0, d > 0, T >= 0",
+    variants={"no_half": "the accelerating bound doubled (4d/(v + sqrt(...)))"},
+)
+def clearing_time_lower(variant: str | None) -> Outcome:
+    env = Z3Env()
+    d, v, amax, vmax = env(T.d), env(T.v), env(T.AMAX), env(T.VMAX)
+    tt, s = z3.Reals("T s")
+    cruise, acc = (env(x) for x in clearing_lower_terms(variant))
+    dom = [d > 0, v >= 0, v <= vmax, amax > 0, tt >= 0, s >= d]
+    dom += [s <= vmax * tt, s <= v * tt + amax * tt * tt / 2]
+    return prove_all([lambda: prove(dom, tt >= cruise, env), lambda: prove(dom, tt >= acc, env)])
 
 
 @obligation(

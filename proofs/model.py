@@ -29,6 +29,8 @@ def _f(name: str):
         "peak": (T.PEAK, (T.v, T.a, T.J)),
         "rise_capped": (T.RISE_CAPPED, (T.v, T.a, T.J, T.VMAX)),
         "t_acc": (T.T_ACC, (T.d, T.u, T.Ao)),
+        "t_clear_cruise": (T.T_CLEAR_CRUISE, (T.d, T.VMAX)),
+        "t_clear_acc": (T.T_CLEAR_ACC, (T.d, T.v, T.AMAX)),
         "t_cap": (T.T_CAP, (T.d, T.u, T.vc, T.Ao)),
         "d_cap": (T.D_CAP, (T.u, T.vc, T.Ao)),
         "t_ghost": (T.T_GHOST, (T.vis, T.vl)),

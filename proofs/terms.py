@@ -61,6 +61,10 @@ T_CAP = d / vc + (vc - u) ** 2 / (2 * Ao * vc)  # accelerate to vc, then cruise
 D_CAP = (vc - u) * (vc + u) / (2 * Ao)  # distance needed to reach the cap
 T_GHOST = vis / vl
 
+# ---- ego clearing-time lower bound (verifier._clearing_time_lower) -------------------------
+T_CLEAR_CRUISE = d / VMAX  # no history is faster than v_max
+T_CLEAR_ACC = 2 * d / (v + sp.sqrt(v**2 + 2 * AMAX * d))  # nor than from v at a_max throughout
+
 # ---- front vehicle (kinematics.front_position) -----------------------------------------
 F_PARA = gap + vf * t - b * t**2 / 2
 F_STAND = gap + vf**2 / (2 * b)

@@ -478,6 +478,17 @@ def _stop_check(
     return ManeuverCheck(feasible, margin, (), front_gap, tuple(witnesses))
 
 
+def _leave_then_brake(t_last: float, t_start: float, config: Config) -> tuple[tuple[float, float], ...]:
+    """The leave maneuver from time ``t_start`` [s] as one constant jerk per decision step
+    (DESIGN.md): +j_emg for ``ceil((t_last - t_start) / dt)`` whole steps, where ``t_last``
+    [s] is when the last zone is cleared, then -j_emg to standstill. The step count is
+    rounded up, so the brake never starts before the last zone is cleared."""
+    n_steps = math.ceil(up(up(t_last - t_start) / config.dt)) if t_last > t_start else 0
+    if n_steps == 0:
+        return ((-config.j_emg, INF),)
+    return ((config.j_emg, n_steps * config.dt), (-config.j_emg, INF))
+
+
 def _leave_check(
     prep: _Prepared,
     s1: float,
@@ -521,11 +532,7 @@ def _leave_check(
         if t_last == INF:
             feasible = False  # the leave never clears the last zone
         else:
-            # One constant jerk per decision step: +j_emg for whole steps until the step in
-            # which the last zone is cleared ends, then -j_emg to standstill (DESIGN.md).
-            n_steps = math.ceil(up(up(t_last - t1) / cfg.dt)) if t_last > t1 else 0
-            plan = ((cfg.j_emg, n_steps * cfg.dt), (-cfg.j_emg, INF)) if n_steps else ((-cfg.j_emg, INF),)
-            segs = prefix() + _maneuver(v1, a1, plan, cfg, t1, s1)
+            segs = prefix() + _maneuver(v1, a1, _leave_then_brake(t_last, t1, cfg), cfg, t1, s1)
             front_ok, front_gap, t_min = _front_verdict(segs, prep.front, cfg, explain)
             if not front_ok:
                 feasible = False
@@ -662,7 +669,7 @@ def emergency_action(scene: Scene, config: Config | None = None) -> EmergencyAct
 def _fallback(prep: _Prepared) -> EmergencyAction:
     cfg = prep.config
     ego = prep.ego
-    ahead = [z for z in prep.zones]
+    ahead = prep.zones
     if ahead:
         nxt = min(ahead, key=lambda z: z.enter)
         cannot_stop = nxt.enter <= 0.0 or stopping_distance(ego.v, ego.a, cfg) >= nxt.enter
@@ -686,7 +693,6 @@ def _leave_front_positive(prep: _Prepared) -> bool:
         return False
     if prep.front is None:
         return True
-    n_steps = math.ceil(up(t_last / cfg.dt)) if t_last > 0.0 else 0
-    plan = ((cfg.j_emg, n_steps * cfg.dt), (-cfg.j_emg, INF)) if n_steps else ((-cfg.j_emg, INF),)
+    plan = _leave_then_brake(t_last, 0.0, cfg)
     gap, _ = _front_gap(_maneuver(ego.v, ego.a, plan, cfg, 0.0, 0.0), prep.front, cfg, 0.0, False)
     return gap > 0.0

@@ -75,6 +75,7 @@ def test_no_collision_after_verified_steps_without_noise(chunk: int) -> None:
 def test_no_collision_after_verified_steps_with_noise() -> None:
     """Fresh noise can leave no PSA jerk (the fallback then counts as unverified), but a verified
     step never ends in a collision with a modelled vehicle."""
-    st = _run(range(300, 320), sigma_d=1.0, sigma_v=2.0, p_coop=0.7)  # 20 seeds: episodes are shorter since the calibration
+    # 20 seeds: episodes are shorter since the calibration
+    st = _run(range(300, 320), sigma_d=1.0, sigma_v=2.0, p_coop=0.7)
     assert st["collisions_after_verified"] == 0
     assert st["steps"] > 600

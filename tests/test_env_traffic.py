@@ -164,7 +164,7 @@ def test_yielding_cars_stand_at_least_yield_distance_before_their_zone() -> None
 def test_desired_speed_redrawn_has_no_point_masses() -> None:
     rng = random.Random(0)
     xs = [draw_desired_speed(rng, 6.0, 6.0, 1.0, 14.0, redraw=True) for _ in range(5000)]
-    assert 1.0 <= min(xs) and max(xs) <= 14.0
+    assert min(xs) >= 1.0 and max(xs) <= 14.0
     assert xs.count(1.0) == 0 and xs.count(14.0) == 0  # clipping would put ~20 % at 1.0
 
 

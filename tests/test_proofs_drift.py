@@ -379,6 +379,39 @@ def test_leave_example_matches_shield():
     assert 0.7 <= t_leave - t_sf <= float(n["bound"])
 
 
+@SET
+@given(cfg_state(), st.one_of(fl(0.0, 300.0), st.sampled_from([0.0, 1e-9, 1e3])))
+def test_clearing_time_lower_is_the_proved_bound(cs, d):
+    """leave.clearing_time_lower: shield's early-reject bound is at most the proved
+    max(d/v_max, 2d/(v + sqrt(v^2 + 2 a_max d))) (50 digits), to rounding, and at most the
+    certified clearing time of the leave profile itself (so the early reject never rejects
+    a zone the full check would accept)."""
+    cfg, v, a = cs
+    lower = verifier._clearing_time_lower(d, v, cfg)
+    if d == 0.0:
+        assert lower == 0.0
+        return
+    exact = max(M.ev("t_clear_cruise", d, cfg.v_max), M.ev("t_clear_acc", d, v, cfg.a_max))
+    assert lower <= exact
+    assert close(lower, float(exact), 1e-12, 1e-12)
+    leave = verifier._maneuver(v, a, ((cfg.j_emg, INF),), cfg, 0.0, 0.0)
+    assert lower <= verifier._time_to_reach(leave, d)
+
+
+@SET
+@given(cfg_state(), st.lists(fl(-1.0, 1.0), min_size=1, max_size=40), fl(0.05, 0.5))
+def test_no_admissible_history_beats_the_clearing_lower_bound(cs, fracs, h):
+    """leave.clearing_time_lower over histories: wherever a random admissible history (any
+    jerk in [-j_emg, j_emg] per step, step_ego's limits) is at time t, the bound for the
+    distance it covered is at most t."""
+    cfg, v, a = cs
+    s, vv, aa, t = 0.0, v, a, 0.0
+    for f in fracs:
+        s, vv, aa = run(vv, aa, f * cfg.j_emg, h, cfg, s_start=s)
+        t += h
+        assert verifier._clearing_time_lower(s, v, cfg) <= t * (1.0 + 1e-12)
+
+
 # ---------------------------------------------------------------- step.* ----------------
 @SET
 @given(arrivals(), fl(0.05, 1.0))
