@@ -18,7 +18,7 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 lint: $(STAMP)
-	$(BIN)/ruff check shield
+	$(BIN)/ruff check .
 	$(BIN)/mypy shield
 
 test: $(STAMP) lint

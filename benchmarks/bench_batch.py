@@ -176,7 +176,9 @@ def bench_batch(
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--n", type=int, default=100_000, help="rows (scenes)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--dist", choices=["crossing", "mixed", "both"], default="both")

@@ -74,7 +74,8 @@ def main() -> None:
     q = statistics.quantiles(times, n=20)
     print(
         f"safe_actions (3 actions, 2 zones, 2 lanes, 6 tracks, ghosts, front): "
-        f"median {statistics.median(times):.1f} us, p5 {q[0]:.1f} us, p95 {q[-1]:.1f} us over {len(times)} scenes"
+        f"median {statistics.median(times):.1f} us, p5 {q[0]:.1f} us, p95 {q[-1]:.1f} us"
+        f" over {len(times)} scenes"
     )
     try:
         from benchmarks.bench_batch import bench_batch  # type: ignore[import-not-found]

@@ -84,13 +84,15 @@ class WorldParams:
     vehicle_length: tuple[float, float] = (4.0, 5.0)  # [m] uniform
     vehicle_width: float = 1.8  # [m]
     yield_trigger: float = 15.0  # [m] cooperative vehicles yield while ego d_stl <= this
-    yield_distance: float = 25.0  # [m] virtual obstacle this far before the zone entry (>= 10 m; docs/calibration.md)
+    # [m] virtual obstacle this far before the zone entry (>= 10 m; docs/calibration.md)
+    yield_distance: float = 25.0
     yield_timeout: float = 10.0  # [s] a yielding vehicle drives on after this long
     yield_notice: float = 10.0  # [m] drivers decide this far before their comfortable braking point
 
     # --- perception ---
     sensor_range: float = 80.0  # [m] (>= 60 m: see ``validate``)
-    noise_ref_distance: float = 50.0  # [m] sigma_eff = sigma * r / noise_ref_distance (issue #4: sigma is the value at 50 m)
+    # [m] sigma_eff = sigma * r / noise_ref_distance (issue #4: sigma is the value at 50 m)
+    noise_ref_distance: float = 50.0
     speed_box_clip: bool = True  # hand the shield the k-sigma speed box cut to [0, lane_v_max]
     noise_k: float = 3.0  # truncation of the Gaussian noise, in sigmas (= shield's k)
     occlusion_memory: bool = True  # visible_until also from last step's bound (see env._perceive)

@@ -7,7 +7,7 @@
 #   MUTATE="shield/kinematics.py shield/dynamics.py"   files to mutate (default: the three)
 #   PROOFS_EXAMPLES=20                                  hypothesis examples per test per mutant
 #   JOBS=2                                              parallel mutant runs
-#   TESTS="tests/test_proofs_verdicts.py ..."              the test files (default: the four below)
+#   TESTS="tests/test_proofs_verdicts.py ..."              the test files (default: the six below)
 #   KEEP=1                                              keep the scratch copy (mutmut show NAME there)
 set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/../.." && pwd)
@@ -22,8 +22,16 @@ WORK=$(mktemp -d /tmp/shield-mutation.XXXXXX)
 trap 'test -n "${KEEP:-}" || rm -rf "$WORK"' EXIT
 cp -r "$ROOT/shield" "$ROOT/proofs" "$WORK/"
 mkdir "$WORK/tests"
-TESTS=${TESTS:-tests/test_proofs_grid.py tests/test_proofs_verdicts.py tests/test_proofs_drift.py tests/test_proofs_bugs.py}
+TESTS=${TESTS:-tests/test_proofs_grid.py tests/test_proofs_verdicts.py tests/test_proofs_drift.py tests/test_proofs_bugs.py tests/test_fail_closed.py tests/test_verifier_unit.py}
 for t in $TESTS; do cp "$ROOT/$t" "$WORK/tests/"; done
+cp "$ROOT/tests/oracles.py" "$ROOT/tests/world.py" "$WORK/tests/"
+# Derandomized Hypothesis: the same examples for every mutant, so runs are reproducible.
+cat > "$WORK/tests/conftest.py" <<'PY'
+from hypothesis import settings
+
+settings.register_profile("mutation", derandomize=True, database=None)
+settings.load_profile("mutation")
+PY
 cd "$WORK"
 {
   echo "[mutmut]"
@@ -36,6 +44,7 @@ cd "$WORK"
   echo "pytest_add_cli_args = -p no:cacheprovider -x -q"
 } > setup.cfg
 export PROOFS_EXAMPLES=${PROOFS_EXAMPLES:-20}
+export HYPOTHESIS_PROFILE=${HYPOTHESIS_PROFILE:-quick}  # tests/oracles.py: a quarter of the examples
 "$BIN/mutmut" run --max-children "$JOBS" > mutmut.log 2>&1 || true
 mkdir -p "$(dirname "$REPORT")"
 "$PY" -m proofs.mutation.report mutants "$TARGET" | tee "$REPORT"
