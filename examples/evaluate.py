@@ -178,7 +178,7 @@ def make_policy(policy: str, agent: Any, alpha: float) -> Callable[[Any, np.ndar
         from examples.agents.rule_based import RuleBasedPolicy
 
         return RuleBasedPolicy()  # the fastest PSA action; the wrapper supplies the emergency action
-    return lambda obs, mask: agent.greedy(obs, alpha)
+    return lambda obs, mask: agent.greedy(obs, alpha, mask)
 
 
 def make_env(spec: EvalSpec, scenario: str) -> Any:

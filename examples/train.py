@@ -191,7 +191,7 @@ def run_evaluation(
     alphas = spec.eval_alphas if agent.risk_sensitive else (1.0,)
     rows = []
     for alpha in alphas:
-        res = evaluate(lambda obs, mask, a=alpha: agent.greedy(obs, a), env, seeds)
+        res = evaluate(lambda obs, mask, a=alpha: agent.greedy(obs, a, mask), env, seeds)
         row = {"step": step, "policy": agent.name, "alpha": alpha, **res.as_dict()}
         rows.append(row)
         if log is not None:
@@ -348,7 +348,9 @@ def train(
         te = time.perf_counter()
         next_obs, reward, terminated, truncated, info = env.step(action)
         env_time += time.perf_counter() - te
-        buffer.add(obs, action, float(reward), next_obs, bool(terminated), ep_alpha)
+        # the time limit is a truncation (bootstrapped) unless cfg.timeout_is_terminal
+        done = bool(terminated) or (bool(truncated) and cfg.timeout_is_terminal)
+        buffer.add(obs, action, float(reward), next_obs, done, ep_alpha)
         obs, step = next_obs, step + 1
         ep_actions.append(action)
         ep_return, ep_len = ep_return + float(reward), ep_len + 1

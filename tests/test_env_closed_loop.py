@@ -28,6 +28,8 @@ def _run(seeds: range, **params: object) -> dict[str, float]:
     for seed in seeds:
         obs, info = env.reset(seed=seed)
         assert shield.is_safe_state(info["scene"], cfg)  # the start is a PSS
+        # ... and some action of A is PSA there (no unavoidable interference at the first step)
+        assert shield.safe_actions(info["scene"], cfg) and info["safe_actions"].any()
         all_verified = True
         while True:
             ok = [i for i, m in enumerate(info["safe_actions"]) if m]

@@ -23,7 +23,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from .encoder import DeepSetsEncoder, obs_to_torch
+from .encoder import DeepSetsEncoder, masked_argmax, obs_to_torch
 
 
 @dataclass(frozen=True)
@@ -53,6 +53,8 @@ class DQNConfig:
     eps_end: float = 0.02
     eps_decay_steps: int = 50_000
     explore_safe_only: bool = False
+    act_on_mask: bool = False  # greedy over A_PSA when it is not empty (train and eval)
+    timeout_is_terminal: bool = False  # store the time limit as a terminal (no bootstrap)
 
 
 class QNetwork(nn.Module):
@@ -86,8 +88,8 @@ class DQNAgent:
         """Q of every action (alpha is ignored: DQN is risk neutral)."""
         return self.online(obs_to_torch(obs))[0].numpy()
 
-    def greedy(self, obs: dict[str, Any], alpha: float = 1.0) -> int:
-        return int(np.argmax(self.risk_values(obs)))
+    def greedy(self, obs: dict[str, Any], alpha: float = 1.0, mask: np.ndarray | None = None) -> int:
+        return masked_argmax(self.risk_values(obs), mask, self.cfg.act_on_mask)
 
     def act(
         self,
@@ -102,7 +104,7 @@ class DQNAgent:
             if self.cfg.explore_safe_only and mask is not None and mask.any():
                 return int(rng.choice(np.flatnonzero(mask)))
             return int(rng.integers(self.n_actions))
-        return self.greedy(obs)
+        return self.greedy(obs, mask=mask)
 
     def update(self, batch: dict[str, Any]) -> dict[str, float]:
         cfg = self.cfg

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -133,3 +134,11 @@ def obs_signature(space: object) -> dict[str, dict[str, object]]:
     if spaces is None:
         raise TypeError(f"expected a gymnasium Dict space, got {space!r}")
     return {k: {"shape": list(s.shape), "dtype": str(s.dtype)} for k, s in sorted(spaces.items())}
+
+
+def masked_argmax(values: np.ndarray, mask: np.ndarray | None, use_mask: bool) -> int:
+    """argmax over ``values``; with ``use_mask``, over the actions the mask marks PSA (all of
+    them when none is: the shield then substitutes its emergency action anyway)."""
+    if use_mask and mask is not None and mask.any():
+        values = np.where(mask, values, -np.inf)
+    return int(np.argmax(values))

@@ -43,7 +43,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from .encoder import DeepSetsEncoder, obs_to_torch
+from .encoder import DeepSetsEncoder, masked_argmax, obs_to_torch
 
 
 @dataclass(frozen=True)
@@ -80,6 +80,8 @@ class IQNConfig:
     eps_end: float = 0.02
     eps_decay_steps: int = 50_000
     explore_safe_only: bool = False  # random actions from A (paper) or from A_PSA only
+    act_on_mask: bool = False  # greedy over A_PSA when it is not empty (train and eval)
+    timeout_is_terminal: bool = False  # store the time limit as a terminal (no bootstrap)
 
 
 def quantile_huber_loss(
@@ -152,9 +154,9 @@ class IQNAgent:
         taus = cvar_taus(alpha, self.cfg.n_tau_policy, sample=sample)
         return self.online(obs_to_torch(obs), taus).mean(dim=1)[0].numpy()
 
-    def greedy(self, obs: dict[str, Any], alpha: float = 1.0) -> int:
+    def greedy(self, obs: dict[str, Any], alpha: float = 1.0, mask: np.ndarray | None = None) -> int:
         """Evaluation policy: argmax_a CVaR_alpha (midpoint taus, deterministic)."""
-        return int(np.argmax(self.risk_values(obs, alpha, sample=False)))
+        return masked_argmax(self.risk_values(obs, alpha, sample=False), mask, self.cfg.act_on_mask)
 
     def act(
         self,
@@ -170,7 +172,7 @@ class IQNAgent:
             if self.cfg.explore_safe_only and mask is not None and mask.any():
                 return int(rng.choice(np.flatnonzero(mask)))
             return int(rng.integers(self.n_actions))
-        return int(np.argmax(self.risk_values(obs, alpha, sample=True)))
+        return masked_argmax(self.risk_values(obs, alpha, sample=True), mask, self.cfg.act_on_mask)
 
     # ---- learning ------------------------------------------------------------------------
     @torch.no_grad()

@@ -41,8 +41,10 @@ vehicle behind the merged ego ran into it; not modelled by the shield), ``goal``
 ``jerk`` (executed), ``scenario``, ``time`` [s], ``params`` (:class:`EpisodeParams`).
 
 Episodes end (``terminated``) at the goal (reward +1), at a collision or a follower contact
-(reward 0), and are truncated at ``time_limit``. The start state is a PSS: the start speed is
-halved until :func:`shield.is_safe_state` holds (standing before the stop line always is).
+(reward 0), and are truncated at ``time_limit``. The start state is a PSS even for the
+policy's own jerk range: the start speed is halved until :func:`shield.is_safe_state` holds with
+``j_emg = max |A|`` (and some action of A is PSA), so holding the hardest RL brake keeps an RL
+action PSA and no start state forces an interference (standing before the stop line qualifies).
 
 Randomness: ``reset(seed=...)`` seeds independent streams for the episode parameters, the
 geometry, the traffic, the perception noise and the start state, so the same seed gives the same
@@ -68,6 +70,7 @@ What the shield is handed (choices where the paper and the issue are silent):
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import random
 from typing import Any
@@ -174,6 +177,11 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
             params = params.replace(**overrides)
         self.params = params
         self.shield_config = shield_config(params)
+        # the start-state check of reset(): PSS with the emergency jerk of the policy itself
+        self._start_config = dataclasses.replace(
+            self.shield_config,
+            j_emg=max([abs(x) for x in self.shield_config.actions if x] or [self.shield_config.j_emg]),
+        )
         self.use_shield = use_shield
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"unsupported render_mode {render_mode!r}")
@@ -237,7 +245,10 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         self._slot_free_since = [-(10**9)] * MAX_VEHICLES
         self._populate()
         # Ego start: distance to the stop line and speed drawn; the speed is halved until the
-        # state is a PSS (standing before the stop line always is one).
+        # state is a PSS even for the policy's own jerk range (the emergency stop or leave
+        # with j_emg = max |A|): holding the RL's hardest brake (or push) then keeps that
+        # action PSA at every step, so no policy is handed an unavoidable interference by the
+        # start state. Standing before the stop line always qualifies.
         d0 = r_start.uniform(*p.start_distance)
         v0 = r_start.uniform(*p.start_speed)
         self._s, self._a = -d0, 0.0
@@ -246,10 +257,12 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
             # no occlusion memory before the first observation
             self._vis_memory: list[tuple[float, dict[int, float]] | None] = [None for _ in geo.lanes]
             self._perceive()
-            if shield.is_safe_state(self._scene, self.shield_config):
+            if shield.is_safe_state(self._scene, self._start_config) and shield.safe_actions(
+                self._scene, self.shield_config
+            ):
                 break
-        else:  # pragma: no cover - a standing ego before the stop line is always a PSS
-            raise RuntimeError("no proactively safe start state found")
+        else:  # pragma: no cover - a standing ego before the stop line always qualifies
+            raise RuntimeError("no start state with a PSA action found")
         self.log = EpisodeLog(len(geo.lanes))
         self._done = False
         self._compute_mask()
