@@ -52,9 +52,9 @@ class DQNConfig:
     eps_start: float = 1.0
     eps_end: float = 0.02
     eps_decay_steps: int = 50_000
-    explore_safe_only: bool = False
-    act_on_mask: bool = False  # greedy over A_PSA when it is not empty (train and eval)
-    timeout_is_terminal: bool = False  # store the time limit as a terminal (no bootstrap)
+    explore_safe_only: bool = True  # random actions from A_PSA when it is not empty (paper: from A)
+    act_on_mask: bool = True  # greedy over A_PSA when it is not empty (train and eval)
+    timeout_is_terminal: bool = True  # store the time limit as a terminal (no bootstrap)
 
 
 class QNetwork(nn.Module):
