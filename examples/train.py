@@ -14,8 +14,9 @@ rule-based and random-safe baselines are evaluated once on the same seeds for re
 Outputs in ``--out``: ``episodes.csv`` (one row per training episode), ``updates.csv`` (mean loss
 per ``log_every`` updates), ``eval.csv``, ``speed.json`` (steps/s overall and without evaluation
 and checkpoints, env steps/s, updates/s), ``checkpoint/`` (the latest, with resume state; see
-``examples/agents/checkpoint.py``), ``final/`` (the model at the end), and TensorBoard events
-when ``tensorboard`` is installed.
+``examples/agents/checkpoint.py``), ``final/`` (the model at the end), ``snapshots/step-N/``
+(model-only checkpoints every ``--snapshot-every`` steps, for model selection on validation
+seeds: ``python -m examples.select``), and TensorBoard events when ``tensorboard`` is installed.
 
 Reproducibility: with the same arguments and thread count a run gives the same numbers. Every
 random draw comes from three seeded generators (torch: initialisation and tau samples; numpy:
@@ -218,6 +219,7 @@ def train(
     *,
     resume: bool = False,
     checkpoint_every: int = 25_000,
+    snapshot_every: int = 0,
     log_every: int = 250,
     progress: bool = True,
     baselines: bool = True,
@@ -411,6 +413,10 @@ def train(
             tv = time.perf_counter()
             save(out / "checkpoint", with_resume=True)
             eval_time += time.perf_counter() - tv
+        if snapshot_every and step % snapshot_every == 0:
+            tv = time.perf_counter()
+            save(out / "snapshots" / f"step-{step}", with_resume=False)
+            eval_time += time.perf_counter() - tv
         if bar is not None:
             bar.update(1)
             if step % 200 == 0:
@@ -487,6 +493,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--eval-j-emg", type=float, default=5.0, help="emergency jerk limit at evaluation")
     p.add_argument("--checkpoint-every", type=int, default=25_000)
+    p.add_argument(
+        "--snapshot-every", type=int, default=0, help="model-only snapshots for model selection (0: none)"
+    )
     p.add_argument("--threads", type=int, default=1, help="torch threads (the machine has 2 cores)")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
@@ -513,6 +522,7 @@ def main(argv: list[str] | None = None) -> int:
             args.out,
             resume=args.resume,
             checkpoint_every=args.checkpoint_every,
+            snapshot_every=args.snapshot_every,
             progress=not args.no_progress,
             command=[sys.executable, "-m", "examples.train", *(argv or sys.argv[1:])],
         )

@@ -11,7 +11,7 @@ import torch
 from torch import nn
 
 from examples.agents.dqn import DQNAgent, DQNConfig
-from examples.agents.encoder import DeepSetsEncoder
+from examples.agents.encoder import DeepSetsEncoder, masked_argmax
 from examples.agents.iqn import IQNAgent, IQNConfig, cvar_taus, quantile_huber_loss
 
 torch.set_num_threads(1)
@@ -225,3 +225,20 @@ def test_dqn_update_fits_terminal_rewards():
             agent.sync_target()
     np.testing.assert_allclose(agent.risk_values(zero_obs()), [-1.0, 0.0, 1.0], atol=0.05)
     assert agent.greedy(zero_obs()) == 2
+    # act_on_mask: the greedy choice is the best action the shield allows ...
+    assert agent.greedy(zero_obs(), mask=np.array([True, True, False])) == 1
+    assert agent.greedy(zero_obs(), mask=np.array([True, False, False])) == 0
+    # ... the unmasked best when no action is PSA (the shield substitutes its emergency jerk) ...
+    assert agent.greedy(zero_obs(), mask=np.zeros(3, dtype=bool)) == 2
+    # ... and without the option the mask is ignored
+    agent.cfg = dataclasses.replace(agent.cfg, act_on_mask=False)
+    assert agent.greedy(zero_obs(), mask=np.array([True, False, False])) == 2
+
+
+def test_masked_argmax():
+    v = np.array([0.3, -1.0, 0.9, 0.5])
+    assert masked_argmax(v, None, True) == 2
+    assert masked_argmax(v, np.array([True, True, False, True]), True) == 3
+    assert masked_argmax(v, np.array([False, True, False, False]), True) == 1
+    assert masked_argmax(v, np.zeros(4, dtype=bool), True) == 2
+    assert masked_argmax(v, np.array([True, False, False, False]), False) == 2

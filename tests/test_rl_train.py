@@ -33,7 +33,16 @@ EASY = {
     "time_limit": 7.0,
     "start_speed": [0.0, 4.0],
 }
-TINY = {"learning_starts": 300, "eps_decay_steps": 1200, "target_every": 100, "lr": 1e-3, "gamma": 0.95}
+# The 7 s time limit binds here and the clock is not observed, so the time limit is kept a
+# truncation (bootstrapped): as a terminal it makes values depend on unseen elapsed time.
+TINY = {
+    "learning_starts": 300,
+    "eps_decay_steps": 1200,
+    "target_every": 100,
+    "lr": 1e-3,
+    "gamma": 0.95,
+    "timeout_is_terminal": False,
+}
 
 
 def eval_rows(out: Path) -> list[dict[str, str]]:
@@ -190,3 +199,33 @@ def test_module_entry_point_help():
     )
     assert res.returncode == 0 and "--resume" in res.stdout and "--agent" in res.stdout
     assert np.isfinite(1.0)
+
+
+@pytest.mark.parametrize("terminal", [True, False])
+def test_time_limit_is_stored_as_terminal_only_when_configured(tmp_path, terminal):
+    """timeout_is_terminal: the last transition of a timed-out episode has done = 1 (no
+    bootstrap) with the option, done = 0 (a truncation, bootstrapped) without it."""
+    env_kwargs = {**EASY, "time_limit": 0.9, "start_speed": [0.0, 0.0]}  # 3 steps, never the goal
+    spec = RunSpec(
+        agent="dqn",
+        seed=3,
+        env_kwargs=env_kwargs,
+        overrides={**SHORT, "timeout_is_terminal": terminal},
+        eval_every=10**9,
+        eval_episodes=1,
+        eval_alphas=(1.0,),
+    )
+    train(spec, 60, tmp_path, progress=False, baselines=False, checkpoint_every=60)
+    with (tmp_path / "episodes.csv").open() as f:
+        episodes = list(csv.DictReader(f))
+    timed_out = [e for e in episodes if e["timeout"] == "1"]
+    assert timed_out, "the test needs timed-out episodes"
+    replay = load_checkpoint(tmp_path / "checkpoint", with_resume=True).replay
+    dones = replay["arrays"]["dones"]
+    ends = np.cumsum([int(e["length"]) for e in episodes]) - 1  # buffer index of each episode's end
+    for e, end in zip(episodes, ends, strict=True):
+        if e["timeout"] == "1":
+            assert dones[end] == (1.0 if terminal else 0.0)
+        else:
+            assert dones[end] == 1.0  # the goal or an interference ends the episode
+    assert not dones[np.setdiff1d(np.arange(len(dones)), ends)].any()
