@@ -229,3 +229,54 @@ def test_time_limit_is_stored_as_terminal_only_when_configured(tmp_path, termina
         else:
             assert dones[end] == 1.0  # the goal or an interference ends the episode
     assert not dones[np.setdiff1d(np.arange(len(dones)), ends)].any()
+
+
+def test_snapshots_and_model_selection(tmp_path, capsys):
+    """--snapshot-every writes loadable model-only snapshots; examples.select evaluates each on
+    validation seeds, copies the best (by success, then time) and records how it chose."""
+    from examples import select
+
+    spec = RunSpec(
+        agent="dqn",
+        seed=1,
+        env_kwargs=EASY,
+        overrides=TINY,
+        eval_every=10**9,
+        eval_episodes=1,
+        eval_alphas=(1.0,),
+    )
+    run = tmp_path / "run"
+    train(spec, 600, run, progress=False, baselines=False, checkpoint_every=10**9, snapshot_every=300)
+    assert [p.name for p in select.candidates(run)] == ["step-300", "step-600", "final"]
+    assert load_checkpoint(run / "snapshots" / "step-300").meta["step"] == 300
+    out = tmp_path / "chosen"
+    env = json.dumps({k: v for k, v in EASY.items() if k != "scenario"})
+    with pytest.raises(SystemExit):
+        select.main(["--agent", "dqn", "--run", str(run), "--out", str(out), "--seed", "0"])
+    assert (
+        select.main(
+            [
+                "--agent",
+                "dqn",
+                "--run",
+                str(run),
+                "--out",
+                str(out),
+                "--episodes",
+                "4",
+                "--workers",
+                "1",
+                "--env",
+                env,
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
+    sel = json.loads((out / "selection.json").read_text())
+    scores = [(c["score_success"], -c["score_time"]) for c in sel["candidates"]]
+    assert scores[sel["chosen"]] == max(scores)
+    assert sel["seed"] == select.VALIDATION_SEED and sel["revision"]
+    chosen = Path(sel["candidates"][sel["chosen"]]["candidate"])
+    assert load_checkpoint(out).model.keys() == load_checkpoint(chosen).model.keys()
+    assert (out / "model.pt").read_bytes() == (chosen / "model.pt").read_bytes()

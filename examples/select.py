@@ -1,0 +1,151 @@
+"""Model selection: pick the shipped checkpoint among a training run's snapshots on validation
+scenarios that neither training nor the benchmark uses.
+
+    python -m examples.select --agent iqn --run runs/iqn-ship --out checkpoints/iqn
+    python -m examples.select --agent dqn --run runs/dqn-ship --out checkpoints/dqn --episodes 30
+
+Why: a Q-learning run on this simulator does not improve monotonically; standing still before
+the stop line is always PSA, and late in a run the greedy policy can drift into waiting until
+the time limit (see README, "Training"). So every ``--snapshot-every`` model of the run (and
+its ``final/``) is evaluated behind the shield in evaluation mode on ``--episodes`` scenarios of
+the random-configuration set of VI-B (``sigma_d`` in {0, 1, 2}, ``p_coop`` in {0.1, 0.4, 0.7}),
+seeded with ``--seed`` (default 100; the benchmark uses seed 0, training its own seeds), for
+IQN at each of ``--alphas``. The score is the mean success rate over those alphas; ties go to
+the shorter mean crossing time. The chosen snapshot is copied to ``--out`` with
+``selection.json`` beside it (every candidate's figures, the seed, the command and the git
+revision), so the shipped checkpoint says how it was chosen.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+from examples.evaluate import EvalSpec, run_many
+
+VALIDATION_SEED = 100
+
+
+def candidates(run: Path) -> list[Path]:
+    """The run's snapshots in step order, then ``final/``."""
+    snaps = sorted((run / "snapshots").glob("step-*"), key=lambda p: int(p.name.split("-")[1]))
+    final = run / "final"
+    return snaps + ([final] if (final / "meta.json").exists() else [])
+
+
+def score(results: list[dict[str, Any]]) -> tuple[float, float]:
+    """(mean success rate, minus the mean crossing time): larger is better."""
+    success = sum(r["success_rate"] for r in results) / len(results)
+    times = [r["crossing_time"] for r in results if r["crossing_time"] is not None]
+    return success, -(sum(times) / len(times)) if times else -float("inf")
+
+
+def select(
+    agent: str,
+    run: Path,
+    *,
+    episodes: int,
+    seed: int,
+    alphas: tuple[float, ...],
+    workers: int | None,
+    progress: bool,
+    env: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    cands = candidates(run)
+    if not cands:
+        raise SystemExit(f"{run}: no snapshots/step-* or final/ checkpoint to select from")
+    alphas = alphas if agent == "iqn" else (1.0,)
+    specs = [
+        EvalSpec(agent, episodes, seed=seed, checkpoint=str(c), alpha=a, env=env or {})
+        for c in cands
+        for a in alphas
+    ]
+    results = run_many(specs, workers=workers, progress=progress, desc=f"select {agent}")
+    table = []
+    for i, c in enumerate(cands):
+        rs = results[i * len(alphas) : (i + 1) * len(alphas)]
+        s, t = score(rs)
+        table.append(
+            {
+                "candidate": str(c),
+                "step": json.loads((c / "meta.json").read_text())["step"],
+                "score_success": s,
+                "score_time": -t,
+                "per_alpha": [
+                    {
+                        "alpha": a,
+                        "success_rate": r["success_rate"],
+                        "crossing_time": r["crossing_time"],
+                        "j_interference": r["j_interference"],
+                        "timeouts": r["timeouts"],
+                    }
+                    for a, r in zip(alphas, rs, strict=True)
+                ],
+            }
+        )
+    best = max(range(len(table)), key=lambda i: (table[i]["score_success"], -table[i]["score_time"]))
+    return {
+        "agent": agent,
+        "seed": seed,
+        "episodes": episodes,
+        "alphas": list(alphas),
+        "chosen": best,
+        "candidates": table,
+    }
+
+
+def git_revision() -> str:
+    try:
+        return subprocess.run(
+            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m examples.select", description=__doc__.split("\n\n")[0])
+    p.add_argument("--agent", choices=("iqn", "dqn"), required=True)
+    p.add_argument("--run", type=Path, required=True, help="an examples.train output directory")
+    p.add_argument("--out", type=Path, required=True, help="where the chosen checkpoint is copied")
+    p.add_argument("--episodes", type=int, default=30)
+    p.add_argument("--seed", type=int, default=VALIDATION_SEED)
+    p.add_argument("--alphas", type=lambda s: tuple(float(x) for x in s.split(",")), default=(0.2, 0.6, 1.0))
+    p.add_argument("--workers", type=int, default=None)
+    p.add_argument("--env", type=json.loads, default=None, help="JSON WorldParams overrides (tests)")
+    p.add_argument("--no-progress", action="store_true")
+    args = p.parse_args(argv)
+    if args.seed == 0:
+        raise SystemExit("--seed 0 is the benchmark's seed: select on other scenarios")
+    sel = select(
+        args.agent,
+        args.run,
+        episodes=args.episodes,
+        seed=args.seed,
+        alphas=args.alphas,
+        workers=args.workers,
+        progress=not args.no_progress,
+        env=args.env,
+    )
+    sel["command"] = [sys.executable, "-m", "examples.select", *(argv if argv is not None else sys.argv[1:])]
+    sel["revision"] = git_revision()
+    chosen = Path(sel["candidates"][sel["chosen"]]["candidate"])
+    for c in sel["candidates"]:
+        mark = "*" if c["candidate"] == str(chosen) else " "
+        t = "-" if c["score_time"] == float("inf") else f"{c['score_time']:.1f}"
+        print(f"{mark} step {c['step']:>7}  success {c['score_success']:.2f}  time {t} s")
+    if args.out.exists():
+        shutil.rmtree(args.out)
+    shutil.copytree(chosen, args.out)
+    (args.out / "selection.json").write_text(json.dumps(sel, indent=2, default=str) + "\n")
+    print(f"copied {chosen} to {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
