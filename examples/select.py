@@ -35,7 +35,10 @@ def candidates(run: Path) -> list[Path]:
     """The run's snapshots in step order, then ``final/``."""
     snaps = sorted((run / "snapshots").glob("step-*"), key=lambda p: int(p.name.split("-")[1]))
     final = run / "final"
-    return snaps + ([final] if (final / "meta.json").exists() else [])
+    if not (final / "meta.json").exists():
+        return snaps
+    step = json.loads((final / "meta.json").read_text())["step"]
+    return snaps if any(p.name == f"step-{step}" for p in snaps) else [*snaps, final]
 
 
 def score(results: list[dict[str, Any]]) -> tuple[float, float]:

@@ -247,7 +247,8 @@ def test_snapshots_and_model_selection(tmp_path, capsys):
     )
     run = tmp_path / "run"
     train(spec, 600, run, progress=False, baselines=False, checkpoint_every=10**9, snapshot_every=300)
-    assert [p.name for p in select.candidates(run)] == ["step-300", "step-600", "final"]
+    # final/ is the step-600 snapshot: not evaluated twice
+    assert [p.name for p in select.candidates(run)] == ["step-300", "step-600"]
     assert load_checkpoint(run / "snapshots" / "step-300").meta["step"] == 300
     out = tmp_path / "chosen"
     env = json.dumps({k: v for k, v in EASY.items() if k != "scenario"})
