@@ -2,12 +2,13 @@
 scenarios that neither training nor the benchmark uses.
 
     python -m examples.select --agent iqn --run runs/iqn-ship --out checkpoints/iqn
-    python -m examples.select --agent dqn --run runs/dqn-ship --out checkpoints/dqn --episodes 30
+    python -m examples.select --agent dqn --run runs/dqn-a --run runs/dqn-b --out checkpoints/dqn
 
 Why: a Q-learning run on this simulator does not improve monotonically; standing still before
 the stop line is always PSA, and late in a run the greedy policy can drift into waiting until
-the time limit (see README, "Training"). So every ``--snapshot-every`` model of the run (and
-its ``final/``) is evaluated behind the shield in evaluation mode on ``--episodes`` scenarios of
+the time limit (see README, "Training"). So every ``--snapshot-every`` model of each ``--run``
+(several runs: a hyperparameter choice made on the same validation scenarios; and ``final/``
+when it is not a snapshot) is evaluated behind the shield in evaluation mode on ``--episodes`` scenarios of
 the random-configuration set of VI-B (``sigma_d`` in {0, 1, 2}, ``p_coop`` in {0.1, 0.4, 0.7}),
 seeded with ``--seed`` (default 100; the benchmark uses seed 0, training its own seeds), for
 IQN at each of ``--alphas``. The score is the mean success rate over those alphas; ties go to
@@ -50,7 +51,7 @@ def score(results: list[dict[str, Any]]) -> tuple[float, float]:
 
 def select(
     agent: str,
-    run: Path,
+    runs: list[Path],
     *,
     episodes: int,
     seed: int,
@@ -59,9 +60,9 @@ def select(
     progress: bool,
     env: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    cands = candidates(run)
+    cands = [c for run in runs for c in candidates(run)]
     if not cands:
-        raise SystemExit(f"{run}: no snapshots/step-* or final/ checkpoint to select from")
+        raise SystemExit(f"{runs}: no snapshots/step-* or final/ checkpoint to select from")
     alphas = alphas if agent == "iqn" else (1.0,)
     specs = [
         EvalSpec(agent, episodes, seed=seed, checkpoint=str(c), alpha=a, env=env or {})
@@ -114,7 +115,13 @@ def git_revision() -> str:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m examples.select", description=__doc__.split("\n\n")[0])
     p.add_argument("--agent", choices=("iqn", "dqn"), required=True)
-    p.add_argument("--run", type=Path, required=True, help="an examples.train output directory")
+    p.add_argument(
+        "--run",
+        type=Path,
+        action="append",
+        required=True,
+        help="an examples.train output directory (repeatable)",
+    )
     p.add_argument("--out", type=Path, required=True, help="where the chosen checkpoint is copied")
     p.add_argument("--episodes", type=int, default=30)
     p.add_argument("--seed", type=int, default=VALIDATION_SEED)
@@ -141,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
     for c in sel["candidates"]:
         mark = "*" if c["candidate"] == str(chosen) else " "
         t = "-" if c["score_time"] == float("inf") else f"{c['score_time']:.1f}"
-        print(f"{mark} step {c['step']:>7}  success {c['score_success']:.2f}  time {t} s")
+        print(f"{mark} {c['candidate']:<40} success {c['score_success']:.2f}  time {t} s")
     if args.out.exists():
         shutil.rmtree(args.out)
     shutil.copytree(chosen, args.out)
