@@ -620,6 +620,7 @@ def table_markdown(rows: dict[str, Any], budget: Budget) -> str:
             j = _f(r["j_interference"])
             if lab.startswith("IQN") and len(alphas) > 1:
                 t = f"{t} (a={a:g})"
+            t = f"{t} [{r['success_rate']:.0%}]"  # the time is over the episodes that reached the goal
             cells += [
                 t + (f" (paper {paper[0]:.2f})" if paper else ""),
                 j + (f" (paper {paper[1]:.2f})" if paper else ""),
@@ -781,7 +782,9 @@ def make_report(
         "## Table I",
         "",
         "Best alpha per metric chosen among the evaluated alphas (speed: lowest time; comfort: "
-        "lowest J_int). Paper values in parentheses.",
+        "lowest J_int). Paper values in parentheses. [x%]: the share of the episodes that reached the "
+        "goal within the time limit (the time is the mean over those only; the paper reports no "
+        "failures).",
         "",
         table_markdown(rows, budget),
         "",

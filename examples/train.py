@@ -49,6 +49,7 @@ import shield
 from examples.agents import AGENTS
 from examples.agents.checkpoint import (
     CheckpointError,
+    git_revision,
     hyperparams_from_meta,
     load_checkpoint,
     save_checkpoint,
@@ -302,6 +303,9 @@ def train(
     if restored is None:  # a restored run has the interrupted episode's alpha (already drawn)
         ep_alpha = float(rng.uniform(0.0, 1.0)) if agent.risk_sensitive else 1.0
 
+    # the code that makes the weights: the checkout when the run (or its resumption) starts
+    revision = git_revision()
+
     def save(directory: Path, with_resume: bool) -> None:
         resume_state = replay_state = None
         if with_resume:
@@ -330,6 +334,7 @@ def train(
             resume_state=resume_state,
             replay_state=replay_state,
             extra={"run": spec_meta},
+            revision=revision,
         )
 
     # ---- the loop ----------------------------------------------------------------------------

@@ -98,8 +98,11 @@ def save_checkpoint(
     resume_state: dict[str, Any] | None = None,
     replay_state: dict[str, Any] | None = None,
     extra: dict[str, Any] | None = None,
+    revision: str | None = None,
 ) -> Path:
-    """Write a checkpoint directory atomically and return its path."""
+    """Write a checkpoint directory atomically and return its path. ``revision``: the git
+    revision of the code that made the weights (a training run passes the one it started
+    at; default: the checkout's now)."""
     directory = Path(directory)
     tmp = directory.with_name(directory.name + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
@@ -124,7 +127,7 @@ def save_checkpoint(
         "command": list(sys.argv if command is None else command),
         "seed": int(seed),
         "step": int(step),
-        "git_revision": git_revision(),
+        "git_revision": git_revision() if revision is None else revision,
         "hyperparameters": dataclasses.asdict(hyperparams),
         "env": env or {},
         "obs_signature": obs_signature,
