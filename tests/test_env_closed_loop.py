@@ -10,6 +10,7 @@ stays above ``sg_d`` at every instant.
 
 from __future__ import annotations
 
+import dataclasses
 import random
 
 import pytest
@@ -28,7 +29,8 @@ def _run(seeds: range, **params: object) -> dict[str, float]:
     for seed in seeds:
         obs, info = env.reset(seed=seed)
         assert shield.is_safe_state(info["scene"], cfg)  # the start is a PSS
-        # ... and some action of A is PSA there (no unavoidable interference at the first step)
+        # ... even for the policy's own jerk range, and some action of A is PSA there
+        assert shield.is_safe_state(info["scene"], dataclasses.replace(cfg, j_emg=1.5))
         assert shield.safe_actions(info["scene"], cfg) and info["safe_actions"].any()
         all_verified = True
         while True:

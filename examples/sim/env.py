@@ -43,8 +43,9 @@ vehicle behind the merged ego ran into it; not modelled by the shield), ``goal``
 Episodes end (``terminated``) at the goal (reward +1), at a collision or a follower contact
 (reward 0), and are truncated at ``time_limit``. The start state is a PSS even for the
 policy's own jerk range: the start speed is halved until :func:`shield.is_safe_state` holds with
-``j_emg = max |A|`` (and some action of A is PSA), so holding the hardest RL brake keeps an RL
-action PSA and no start state forces an interference (standing before the stop line qualifies).
+``j_emg = max |A|`` (and some action of A is PSA): the stop (or leave) maneuver of the policy's
+own jerk is feasible, so the start state itself does not force an interference on a policy
+that holds it while the world moves as predicted (standing before the stop line qualifies).
 
 Randomness: ``reset(seed=...)`` seeds independent streams for the episode parameters, the
 geometry, the traffic, the perception noise and the start state, so the same seed gives the same
@@ -246,9 +247,9 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         self._populate()
         # Ego start: distance to the stop line and speed drawn; the speed is halved until the
         # state is a PSS even for the policy's own jerk range (the emergency stop or leave
-        # with j_emg = max |A|): holding the RL's hardest brake (or push) then keeps that
-        # action PSA at every step, so no policy is handed an unavoidable interference by the
-        # start state. Standing before the stop line always qualifies.
+        # with j_emg = max |A| is feasible), so the start state does not hand the policy an
+        # interference it cannot avoid with its own actions. Standing before the stop line
+        # always qualifies.
         d0 = r_start.uniform(*p.start_distance)
         v0 = r_start.uniform(*p.start_speed)
         self._s, self._a = -d0, 0.0
