@@ -311,13 +311,17 @@ def _time_to_reach(segments: list[Segment], target: float) -> float:
 
 def _solve_monotone(seg: Segment, goal: float) -> float:
     """Float root of ``seg.position(t) = goal`` in ``[t0, t1]`` (position is nondecreasing):
-    safeguarded Newton on the bracket."""
+    safeguarded Newton on the bracket, started from the tangent at ``t0`` (which also serves
+    absurdly long segments, such as the 1e251 s ramp of a 1e-250 m/s^2 acceleration, where
+    bisection alone would not reach the tolerance)."""
     lo, hi = seg.t0, seg.t1
-    t = hi if seg.position(hi) <= goal else lo
     if seg.position(lo) >= goal:
         return lo
-    t = 0.5 * (lo + hi)
-    for _ in range(60):
+    v_lo = seg.speed(lo)
+    t = lo + (goal - seg.position(lo)) / v_lo if v_lo > 0.0 else 0.5 * (lo + hi)
+    if not lo < t < hi:
+        t = 0.5 * (lo + hi)
+    for _ in range(200):
         f = seg.position(t) - goal
         if f >= 0.0:
             hi = t

@@ -962,3 +962,46 @@ def test_check_agrees_with_an_independent_psa_near_thresholds(case):
         return
     assert shield.check(scene, jerk, cfg).safe == safe, (scene, jerk, cfg, safe, slacks)
     assert (jerk in shield.safe_actions(scene, Config(**{**cfg.to_dict(), "actions": (jerk,)}))) == safe
+
+
+# ---- the clearing-time root finder: certified and tight ----------------------------------------
+@st.composite
+def maneuver_and_target(draw):
+    """A maneuver of one to three constant-jerk pieces from an admissible state, and a target
+    position it reaches while moving (speed >= 0.01 m/s there: the root is well conditioned)."""
+    v = draw(st.floats(0.0, CFG.v_max))
+    a = draw(st.floats(CFG.a_min, CFG.a_max))
+    jerks = draw(st.lists(st.floats(-J, J), min_size=1, max_size=3))
+    durations = draw(st.lists(st.floats(0.05, 3.0), min_size=len(jerks) - 1, max_size=len(jerks) - 1))
+    plan = tuple(zip(jerks, [*durations, INF], strict=True))
+    segs = _maneuver(v, a, plan, CFG, 0.0, 0.0)
+    t_probe = draw(st.floats(0.0, 8.0))
+    seg = next((sg for sg in segs if sg.t0 <= t_probe <= sg.t1), None)
+    assume_ok = seg is not None and seg.speed(t_probe) >= 0.01
+    target = seg.position(t_probe) if assume_ok else 0.0
+    return segs, target, assume_ok
+
+
+def _position_at(segs, t):
+    seg = next(sg for sg in segs if sg.t0 <= t <= sg.t1)
+    return seg.position(t)
+
+
+@settings(max_examples=O.n_examples(300), deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(maneuver_and_target())
+def test_time_to_reach_is_certified_and_tight(x):
+    """_time_to_reach returns a time at which the (float) position is past the target plus
+    POSITION_SLACK, and no later than 1e-9 s (relative) after the first such time: a root
+    finder that stops early is caught by the first check, one that settles for a later time
+    by the second."""
+    from hypothesis import assume
+
+    segs, target, ok = x
+    assume(ok)
+    goal = target + shield.verifier.POSITION_SLACK
+    t = _time_to_reach(segs, target)
+    assert t < INF
+    assert _position_at(segs, t) >= goal
+    delta = 1e-9 * (1.0 + t)
+    if t - delta >= 0.0:
+        assert _position_at(segs, t - delta) < goal, "a clearly earlier time already reaches the target"
