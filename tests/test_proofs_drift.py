@@ -13,7 +13,7 @@ from fractions import Fraction
 import mpmath
 import pytest
 import z3
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 
 from proofs import model as M
@@ -381,6 +381,8 @@ def test_leave_example_matches_shield():
 
 @SET
 @given(cfg_state(), st.one_of(fl(0.0, 300.0), st.sampled_from([0.0, 1e-9, 1e3])))
+@example((Config(v_max=40.0, a_max=1.0), 0.0, 0.0), 1.0)  # the accelerating bound decides
+@example((Config(v_max=10.0, a_max=5.0), 9.0, 0.0), 200.0)  # the v_max bound decides
 def test_clearing_time_lower_is_the_proved_bound(cs, d):
     """leave.clearing_time_lower: shield's early-reject bound is at most the proved
     max(d/v_max, 2d/(v + sqrt(v^2 + 2 a_max d))) (50 digits), to rounding, and at most the
@@ -391,7 +393,8 @@ def test_clearing_time_lower_is_the_proved_bound(cs, d):
     if d == 0.0:
         assert lower == 0.0
         return
-    exact = max(M.ev("t_clear_cruise", d, cfg.v_max), M.ev("t_clear_acc", d, v, cfg.a_max))
+    cruise, accelerating = M.ev("t_clear_cruise", d, cfg.v_max), M.ev("t_clear_acc", d, v, cfg.a_max)
+    exact = max(cruise, accelerating)
     assert lower <= exact
     assert close(lower, float(exact), 1e-12, 1e-12)
     leave = verifier._maneuver(v, a, ((cfg.j_emg, INF),), cfg, 0.0, 0.0)

@@ -1005,3 +1005,16 @@ def test_time_to_reach_is_certified_and_tight(x):
     delta = 1e-9 * (1.0 + t)
     if t - delta >= 0.0:
         assert _position_at(segs, t - delta) < goal, "a clearly earlier time already reaches the target"
+
+
+def test_front_gap_must_exceed_sg_d_strictly(monkeypatch):
+    """The contract promises a front gap of *more than* sg_d: a certified bound of exactly
+    sg_d fails (the branch and bound is replaced by a stub returning that bound)."""
+    from shield import verifier
+
+    segs = _maneuver(5.0, 0.0, ((-J, INF),), CFG, 0.0, 0.0)
+    for bound, ok in ((CFG.sg_d, False), (math.nextafter(CFG.sg_d, INF), True)):
+        monkeypatch.setattr(verifier, "_front_gap", lambda *a, b=bound, **k: (b, 1.0))
+        for explain in (False, True):
+            got, gap, _ = verifier._front_verdict(segs, (10.0, 5.0), CFG, explain)
+            assert (got, gap) == (ok, bound)
