@@ -1018,3 +1018,40 @@ def test_front_gap_must_exceed_sg_d_strictly(monkeypatch):
         for explain in (False, True):
             got, gap, _ = verifier._front_verdict(segs, (10.0, 5.0), CFG, explain)
             assert (got, gap) == (ok, bound)
+
+
+def test_front_gap_fails_closed_on_a_maneuver_that_never_stops():
+    """A trajectory still moving at t = inf cannot be checked against a braking front
+    vehicle: the bound is -inf (fail closed)."""
+    from shield import verifier
+
+    cruise = _maneuver(5.0, 0.0, ((0.0, INF),), CFG, 0.0, 0.0)
+    assert cruise[-1].t1 == INF and cruise[-1].v0 > 0.0
+    for thorough in (False, True):
+        assert verifier._front_gap(cruise, (50.0, 5.0), CFG, CFG.sg_d, thorough) == (-INF, INF)
+
+
+@pytest.mark.parametrize(
+    ("plan", "gap_lo", "v_lo"),
+    [
+        (((1.5, 0.3), (-J, INF)), 0.3, 5.0),  # standing, too close now: the front drives off
+        (((J, 0.9), (-J, INF)), 1.0, 3.0),  # leaving from standstill behind a slow car
+        (((J, 2.1), (-J, INF)), 40.0, 12.0),  # far behind a fast car: the quick bound holds
+        (((0.0, 0.3), (-J, INF)), 6.0, 0.0),  # standing behind a standing car
+    ],
+)
+def test_front_gap_from_standstill_against_the_dense_oracle(plan, gap_lo, v_lo):
+    """Maneuvers that start standing (their first segment has v0 = a0 = 0 but moves): the
+    fast bound is sound, the thorough one within FRONT_TOLERANCE of the dense 50-digit
+    minimum; the smallest gap can be the one at t = 0."""
+    from shield import verifier
+
+    b = CFG.front_b_max
+    segs = _maneuver(0.0, 0.0, plan, CFG, 0.0, 0.0)
+    true_min, _, _ = oracle_min_gap(0.0, 0.0, plan, gap_lo, v_lo, b)
+    fast, _ = verifier._front_gap(segs, (gap_lo, v_lo), CFG, CFG.sg_d, False)
+    tight, _ = verifier._front_gap(segs, (gap_lo, v_lo), CFG, CFG.sg_d, True)
+    slack = 2 * verifier.POSITION_SLACK + 1e-9
+    assert fast <= true_min + slack and tight <= true_min + slack
+    assert tight >= true_min - verifier.FRONT_TOLERANCE - slack
+    assert (fast > CFG.sg_d) == (true_min > CFG.sg_d)  # far from the threshold: the verdict is exact
