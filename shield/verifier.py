@@ -466,14 +466,14 @@ def _stop_check(
             feasible = False
             witnesses.append(Witness("stop", "zone_ahead", t1, margin, cfg.sg_d, nearest.zone, nearest.lane))
     if not feasible and not explain:
-        return ManeuverCheck(False, margin, (), None, tuple(witnesses))
+        return _FAST_FAIL
     front_gap = None
     if prep.front is not None:
         # The front vehicle never goes back and the ego never passes its stopping point: when
         # that bound already holds, the gap holds at every instant.
         quick = dn(prep.front[0] - up(up(s1 + d_stop) + POSITION_SLACK))
         if not explain and quick > cfg.sg_d:
-            return ManeuverCheck(feasible, margin, (), quick, tuple(witnesses))
+            return _FAST_PASS  # feasible: an infeasible fast check has returned above
         segs = prefix() + _maneuver(v1, a1, ((-cfg.j_emg, INF),), cfg, t1, s1)
         front_ok, front_gap, t_min = _front_verdict(segs, prep.front, cfg, explain)
         if not front_ok:
@@ -514,7 +514,7 @@ def _leave_check(
             # No history covers the distance sooner than at v_max, or than from v1 at a_max:
             # when even that is too late, the certified clearing time is too (same verdict).
             if not up(z.t_arr - dn(t1 + _clearing_time_lower(dn(z.exit - s1), v1, cfg))) > cfg.sg_t:
-                return ManeuverCheck(False, -INF)
+                return _FAST_FAIL
     if remaining:
         leave = _maneuver(v1, a1, ((cfg.j_emg, INF),), cfg, t1, s1)
         for z in remaining:
@@ -530,7 +530,7 @@ def _leave_check(
                     Witness("leave", "headway", t_clear, headway, cfg.sg_t, z.zone, z.lane, z.vehicle)
                 )
                 if not explain:
-                    return ManeuverCheck(False, margin, tuple(headways), None, tuple(witnesses))
+                    return _FAST_FAIL
     front_gap = None
     if prep.front is not None:
         if t_last == INF:
@@ -546,8 +546,18 @@ def _leave_check(
     return ManeuverCheck(feasible, margin, tuple(headways), front_gap, tuple(witnesses))
 
 
+# What the fast path (``explain=False``) returns: only ``.feasible`` / ``.safe`` is read from
+# these (by ``safe_actions``, ``is_safe_state``, ``emergency_action``); they never leave the
+# module, and sharing them spares building results nobody reads.
+_FAST_PASS = ManeuverCheck(True, INF)
+_FAST_FAIL = ManeuverCheck(False, -INF)
+_FAST_SAFE = Verdict(True, None, "stop", _FAST_PASS, _FAST_FAIL, ())
+_FAST_UNSAFE = Verdict(False, None, None, _FAST_FAIL, _FAST_FAIL, ())
+
+
 def _evaluate(prep: _Prepared, jerk: float | None, explain: bool) -> Verdict:
-    """PSA of ``jerk`` (``None``: PSS of the current state)."""
+    """PSA of ``jerk`` (``None``: PSS of the current state). With ``explain=False`` only
+    ``.safe`` of the result means anything (see ``_FAST_SAFE``)."""
     cfg = prep.config
     ego = prep.ego
     step_witnesses: list[Witness] = []
@@ -574,11 +584,10 @@ def _evaluate(prep: _Prepared, jerk: float | None, explain: bool) -> Verdict:
                         Witness("step", "headway", t_out, headway, cfg.sg_t, z.zone, z.lane, z.vehicle)
                     )
         if step_witnesses and not explain:
-            empty = ManeuverCheck(False, -INF)
-            return Verdict(False, jerk, None, empty, empty, tuple(step_witnesses))
+            return _FAST_UNSAFE
     stop = _stop_check(prep, s1, v1, a1, t1, prefix, explain)
     if stop.feasible and not explain and not step_witnesses:
-        return Verdict(True, jerk, "stop", stop, ManeuverCheck(False, INF), ())
+        return _FAST_SAFE
     leave = _leave_check(prep, s1, v1, a1, t1, prefix, explain)
     held = "stop" if stop.feasible else ("leave" if leave.feasible else None)
     safe = held is not None and not step_witnesses
