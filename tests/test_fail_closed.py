@@ -429,3 +429,37 @@ def test_tiny_dt_is_rejected_or_checked_not_a_crash():
         assert e.field == "config.dt"
     else:
         assert isinstance(v.safe, bool)
+
+
+@pytest.mark.parametrize(
+    ("jerk", "message"),
+    [
+        ("1.5", "expected a finite real jerk, got str"),
+        (None, "expected a finite real jerk, got NoneType"),
+        (10**400, "too large for a float"),
+        (math.inf, "expected a finite real jerk, got inf"),
+        (float("nan"), "expected a finite real jerk, got nan"),
+    ],
+)
+def test_invalid_jerk_message_says_what_was_wrong(jerk, message):
+    scene, cfg, _ = build(base_parts())
+    with pytest.raises(ShieldInputError) as ei:
+        shield.check(scene, jerk, cfg)
+    assert ei.value.field == "jerk"
+    assert message in str(ei.value)
+
+
+def test_emergency_action_reasons_and_verified_flag():
+    """``verified`` is a bool (not merely falsy) and the reason says which case applied."""
+    free = Scene(Ego(5.0, 0.0), (), ())
+    ea = shield.emergency_action(free)
+    assert ea.verified is True and ea.reason == "PSA" and ea.jerk == 0.0
+    # inside a zone with a worst-case vehicle already there: no PSA jerk, brake
+    cfg = Config()
+    stuck = Scene(
+        Ego(0.5, 0.0),
+        (Zone(-1.0, 5.0, "L"),),
+        (Lane("L", 14.0, math.inf, (Track(-2.0, 10.0),)),),
+    )
+    ea = shield.emergency_action(stuck, cfg)
+    assert ea.verified is False and ea.jerk == -cfg.j_emg and ea.reason == "no PSA jerk: braking"
