@@ -22,11 +22,11 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
-import subprocess
 import sys
 from pathlib import Path
 from typing import Any
 
+from examples.agents.checkpoint import git_revision
 from examples.evaluate import EvalSpec, run_many
 
 VALIDATION_SEED = 100
@@ -42,11 +42,17 @@ def candidates(run: Path) -> list[Path]:
     return snaps if any(p.name == f"step-{step}" for p in snaps) else [*snaps, final]
 
 
-def score(results: list[dict[str, Any]]) -> tuple[float, float]:
-    """(mean success rate, minus the mean crossing time): larger is better."""
+def score(results: list[dict[str, Any]]) -> tuple[float, float | None]:
+    """(mean success rate, mean crossing time [s]; ``None`` if no episode reached the goal)."""
     success = sum(r["success_rate"] for r in results) / len(results)
     times = [r["crossing_time"] for r in results if r["crossing_time"] is not None]
-    return success, -(sum(times) / len(times)) if times else -float("inf")
+    return success, sum(times) / len(times) if times else None
+
+
+def _rank(row: dict[str, Any]) -> tuple[float, float]:
+    """Larger is better: success first, then the shorter time (never crossing = slowest)."""
+    t = row["score_time"]
+    return row["score_success"], -(float("inf") if t is None else t)
 
 
 def select(
@@ -73,13 +79,13 @@ def select(
     table = []
     for i, c in enumerate(cands):
         rs = results[i * len(alphas) : (i + 1) * len(alphas)]
-        s, t = score(rs)
+        success, mean_time = score(rs)
         table.append(
             {
                 "candidate": str(c),
                 "step": json.loads((c / "meta.json").read_text())["step"],
-                "score_success": s,
-                "score_time": -t,
+                "score_success": success,
+                "score_time": mean_time,
                 "per_alpha": [
                     {
                         "alpha": a,
@@ -92,7 +98,7 @@ def select(
                 ],
             }
         )
-    best = max(range(len(table)), key=lambda i: (table[i]["score_success"], -table[i]["score_time"]))
+    best = max(range(len(table)), key=lambda i: _rank(table[i]))
     return {
         "agent": agent,
         "seed": seed,
@@ -101,15 +107,6 @@ def select(
         "chosen": best,
         "candidates": table,
     }
-
-
-def git_revision() -> str:
-    try:
-        return subprocess.run(
-            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True
-        ).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -147,12 +144,12 @@ def main(argv: list[str] | None = None) -> int:
     chosen = Path(sel["candidates"][sel["chosen"]]["candidate"])
     for c in sel["candidates"]:
         mark = "*" if c["candidate"] == str(chosen) else " "
-        t = "-" if c["score_time"] == float("inf") else f"{c['score_time']:.1f}"
+        t = "-" if c["score_time"] is None else f"{c['score_time']:.1f}"
         print(f"{mark} {c['candidate']:<40} success {c['score_success']:.2f}  time {t} s")
     if args.out.exists():
         shutil.rmtree(args.out)
     shutil.copytree(chosen, args.out)
-    (args.out / "selection.json").write_text(json.dumps(sel, indent=2, default=str) + "\n")
+    (args.out / "selection.json").write_text(json.dumps(sel, indent=2, default=str, allow_nan=False) + "\n")
     print(f"copied {chosen} to {args.out}")
     return 0
 

@@ -275,8 +275,9 @@ def test_snapshots_and_model_selection(tmp_path, capsys):
         == 0
     )
     sel = json.loads((out / "selection.json").read_text())
-    scores = [(c["score_success"], -c["score_time"]) for c in sel["candidates"]]
+    scores = [select._rank(c) for c in sel["candidates"]]
     assert scores[sel["chosen"]] == max(scores)
+    assert "Infinity" not in (out / "selection.json").read_text()  # plain JSON
     assert sel["seed"] == select.VALIDATION_SEED and sel["revision"]
     chosen = Path(sel["candidates"][sel["chosen"]]["candidate"])
     assert load_checkpoint(out).model.keys() == load_checkpoint(chosen).model.keys()
