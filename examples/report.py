@@ -347,6 +347,14 @@ def _plt() -> Any:
     return plt
 
 
+def _save(fig: Any, path: Path) -> Path:
+    """Lay out, write (PNG, 110 dpi) and close a figure."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    _plt().close(fig)
+    return path
+
+
 def fig_all_eval(res: dict[EvalSpec, dict[str, Any]], layout: dict[str, Any], plan: Plan, path: Path) -> Path:
     plt = _plt()
     name = plan.budget.configs[-1][0]
@@ -398,10 +406,7 @@ def fig_all_eval(res: dict[EvalSpec, dict[str, Any]], layout: dict[str, Any], pl
     ax.set_title("jerk distribution")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def fig_noise(res: dict[EvalSpec, dict[str, Any]], layout: dict[str, Any], path: Path) -> Path:
@@ -420,10 +425,7 @@ def fig_noise(res: dict[EvalSpec, dict[str, Any]], layout: dict[str, Any], path:
     ax.set_title("safety interference cost vs noise")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def fig_time_jerk(res: dict[EvalSpec, dict[str, Any]], layout: dict[str, Any], path: Path) -> Path:
@@ -448,10 +450,7 @@ def fig_time_jerk(res: dict[EvalSpec, dict[str, Any]], layout: dict[str, Any], p
     ax.legend(h1 + h2, l1 + l2, fontsize=8, loc="upper center")
     ax.grid(alpha=0.3)
     ax.set_title("rule-based policy vs emergency jerk limit")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def _quantiles(agent: Any, obs: dict[str, Any], n: int = 200) -> np.ndarray:
@@ -556,9 +555,7 @@ def fig_scenarios_nice(agent: Any, alpha: float, budget: Budget, path: Path) -> 
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
         out[title] = {"cvar": cvar.tolist(), "chosen": names[best], "mean": q.mean(axis=0).tolist()}
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
     return out
 
 

@@ -678,11 +678,10 @@ def emergency_action(scene: Scene, config: Config | None = None) -> EmergencyAct
     return _fallback(prep)
 
 
-
 def _fallback(prep: _Prepared) -> EmergencyAction:
     cfg = prep.config
     ego = prep.ego
-    ahead = prep.zones
+    ahead = prep.zones  # the zones not yet cleared (_prepare drops the others)
     if ahead:
         nxt = min(ahead, key=lambda z: z.enter)
         cannot_stop = nxt.enter <= 0.0 or stopping_distance(ego.v, ego.a, cfg) >= nxt.enter

@@ -15,14 +15,14 @@ import sys
 
 import mpmath
 import pytest
-from hypothesis import HealthCheck, example, given, settings
+from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 
 sys.path.insert(0, os.path.dirname(__file__))
 import oracles as O  # noqa: E402
 
 import shield  # noqa: E402
-from shield import Config, Ego, FrontVehicle, Lane, Scene, Track, Zone  # noqa: E402
+from shield import Config, Ego, FrontVehicle, Lane, Scene, Track, Zone, verifier  # noqa: E402
 from shield.kinematics import front_position, ghost_arrival, stopping_distance  # noqa: E402
 from shield.verifier import _maneuver, _time_to_reach, zone_arrival  # noqa: E402
 
@@ -738,19 +738,9 @@ def test_psa_means_a_safe_step_and_a_pss_successor(scene, jerk):
     for zi, z in enumerate(scene.zones):
         if not (0 < z.exit <= float(tr.s)):
             continue
-        lane = scene.lane_of(zi)
-        arr = [mpmath.mpf(0) if lane.visible_until <= 0 else mpmath.mpf(lane.visible_until) / lane.v_max]
-        for t in lane.tracks:
-            d_lo, d_hi, _, v_hi = O.mp_box(t.d, t.v, t.sigma_d, t.sigma_v, CFG.k)
-            if (
-                z.length_on_lane is not None
-                and t.length is not None
-                and d_hi < -(z.length_on_lane + t.length)
-            ):
-                continue
-            arr.append(O.mp_arrival(d_lo, v_hi, max(mpmath.mpf(lane.v_max), v_hi), CFG.other_a_max))
+        arrival = _oracle_arrival(scene, zi, CFG)
         t_out = tr.time_to_reach(z.exit)
-        assert float(min(arr) - t_out) > CFG.sg_t - 1e-9, (zi, min(arr), t_out)
+        assert float(arrival - t_out) > CFG.sg_t - 1e-9, (zi, arrival, t_out)
 
 
 def test_recursive_feasibility_at_tight_leave_margins():
@@ -994,24 +984,36 @@ def test_time_to_reach_is_certified_and_tight(x):
     POSITION_SLACK, and no later than 1e-9 s (relative) after the first such time: a root
     finder that stops early is caught by the first check, one that settles for a later time
     by the second."""
-    from hypothesis import assume
-
     segs, target, ok = x
     assume(ok)
+    _assert_certified_and_tight(segs, target, _time_to_reach(segs, target))
+
+
+def _assert_certified_and_tight(segs, target, t):
     goal = target + shield.verifier.POSITION_SLACK
-    t = _time_to_reach(segs, target)
     assert t < INF
-    assert _position_at(segs, t) >= goal
+    assert _position_at(segs, t) >= goal, "the time is not certified"
     delta = 1e-9 * (1.0 + t)
     if t - delta >= 0.0:
         assert _position_at(segs, t - delta) < goal, "a clearly earlier time already reaches the target"
 
 
+def test_time_to_reach_check_catches_broken_root_finders():
+    """Deliberately broken variants: a root finder 1e-6 s late and one 1e-6 s early fail the
+    check above (so it can fail)."""
+    segs = _maneuver(8.0, 0.0, ((J, INF),), CFG, 0.0, 0.0)
+    target = 10.0
+    t = _time_to_reach(segs, target)
+    _assert_certified_and_tight(segs, target, t)
+    with pytest.raises(AssertionError, match="earlier time"):
+        _assert_certified_and_tight(segs, target, t + 1e-6)
+    with pytest.raises(AssertionError, match="not certified"):
+        _assert_certified_and_tight(segs, target, t - 1e-6)
+
+
 def test_front_gap_must_exceed_sg_d_strictly(monkeypatch):
     """The contract promises a front gap of *more than* sg_d: a certified bound of exactly
     sg_d fails (the branch and bound is replaced by a stub returning that bound)."""
-    from shield import verifier
-
     segs = _maneuver(5.0, 0.0, ((-J, INF),), CFG, 0.0, 0.0)
     for bound, ok in ((CFG.sg_d, False), (math.nextafter(CFG.sg_d, INF), True)):
         monkeypatch.setattr(verifier, "_front_gap", lambda *a, b=bound, **k: (b, 1.0))
@@ -1023,8 +1025,6 @@ def test_front_gap_must_exceed_sg_d_strictly(monkeypatch):
 def test_front_gap_fails_closed_on_a_maneuver_that_never_stops():
     """A trajectory still moving at t = inf cannot be checked against a braking front
     vehicle: the bound is -inf (fail closed)."""
-    from shield import verifier
-
     cruise = _maneuver(5.0, 0.0, ((0.0, INF),), CFG, 0.0, 0.0)
     assert cruise[-1].t1 == INF and cruise[-1].v0 > 0.0
     for thorough in (False, True):
@@ -1044,8 +1044,6 @@ def test_front_gap_from_standstill_against_the_dense_oracle(plan, gap_lo, v_lo):
     """Maneuvers that start standing (their first segment has v0 = a0 = 0 but moves): the
     fast bound is sound, the thorough one within FRONT_TOLERANCE of the dense 50-digit
     minimum; the smallest gap can be the one at t = 0."""
-    from shield import verifier
-
     b = CFG.front_b_max
     segs = _maneuver(0.0, 0.0, plan, CFG, 0.0, 0.0)
     true_min, _, _ = oracle_min_gap(0.0, 0.0, plan, gap_lo, v_lo, b)
@@ -1055,3 +1053,14 @@ def test_front_gap_from_standstill_against_the_dense_oracle(plan, gap_lo, v_lo):
     assert fast <= true_min + slack and tight <= true_min + slack
     assert tight >= true_min - verifier.FRONT_TOLERANCE - slack
     assert (fast > CFG.sg_d) == (true_min > CFG.sg_d)  # far from the threshold: the verdict is exact
+
+
+def test_front_gap_oracle_catches_a_bound_that_skips_the_standing_start():
+    """Deliberately broken variant: the branch and bound run without the maneuver's first
+    (standing-start) segment misses the gap of 0.3 m at t = 0 that the oracle sees."""
+    plan, gap_lo, v_lo = ((1.5, 0.3), (-J, INF)), 0.3, 5.0
+    segs = _maneuver(0.0, 0.0, plan, CFG, 0.0, 0.0)
+    true_min, _, _ = oracle_min_gap(0.0, 0.0, plan, gap_lo, v_lo, CFG.front_b_max)
+    broken, _ = verifier._front_gap(segs[1:], (gap_lo, v_lo), CFG, CFG.sg_d, True)
+    assert broken > true_min + 2 * verifier.POSITION_SLACK + 1e-9  # the soundness check would fail
+    assert true_min < CFG.sg_d < broken  # and the verdict with it
