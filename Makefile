@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 QUICK ?=
 
-.PHONY: venv test demo lint bench bench-env proofs mutation clean
+.PHONY: venv test fuzz demo lint bench bench-env proofs mutation clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -24,6 +24,17 @@ lint: $(STAMP)
 test: $(STAMP) lint
 	$(BIN)/python -m pytest -n 2 tests
 	$(BIN)/python -m proofs
+
+# Random exploration (not the gate): every property test with fresh random examples, ten
+# times as many, then a closed-loop falsification campaign. Finds go to runs/fuzz/; a real
+# counterexample becomes a file in tests/regressions/ (replayed by the gate).
+FUZZ_SEED ?= $(shell date +%s)
+FUZZ_BUDGET ?= 600
+fuzz: $(STAMP)
+	mkdir -p runs/fuzz
+	SHIELD_HYPOTHESIS_PROFILE=fuzz $(BIN)/python -m pytest -n 2 tests
+	$(BIN)/python -m shield fuzz --budget $(FUZZ_BUDGET) --seed $(FUZZ_SEED) --jobs 2 \
+		--out runs/fuzz/finds-$(FUZZ_SEED).json
 
 demo: $(STAMP)
 	$(BIN)/python -m examples.demo $(if $(QUICK),--quick,)

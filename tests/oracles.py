@@ -34,13 +34,13 @@ INF = math.inf
 
 
 def n_examples(default: int) -> int:
-    """Hypothesis example count: ``default``, scaled up by ``HYPOTHESIS_PROFILE=slow``."""
-    prof = os.environ.get("HYPOTHESIS_PROFILE", "")
-    if prof == "slow":
-        return default * 10
-    if prof == "quick":
-        return max(5, default // 4)
-    return default
+    """Hypothesis example count for a test: ``default`` in the gate; in the random exploration
+    (``SHIELD_HYPOTHESIS_PROFILE=fuzz``, ``make fuzz``) ten times as many, or
+    ``SHIELD_FUZZ_SCALE`` times as many when that is set."""
+    scale = float(os.environ.get("SHIELD_FUZZ_SCALE", "0") or 0)
+    if scale <= 0:
+        scale = 10.0 if os.environ.get("SHIELD_HYPOTHESIS_PROFILE") == "fuzz" else 1.0
+    return max(1, int(default * scale))
 
 
 @dataclass(frozen=True)

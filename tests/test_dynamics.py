@@ -16,16 +16,12 @@ dynamics written here.
 from __future__ import annotations
 
 import math
-import os
-import sys
 
 import mpmath
+import oracles as O  # noqa: E402
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
-
-sys.path.insert(0, os.path.dirname(__file__))
-import oracles as O  # noqa: E402
 
 import shield  # noqa: E402
 from shield import Config, Ego  # noqa: E402

@@ -16,15 +16,11 @@ cross-check, by chaining ``shield.advance_ego`` over the same pieces.
 from __future__ import annotations
 
 import math
-import os
-import sys
 
 import mpmath
+import oracles as O  # noqa: E402
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
-
-sys.path.insert(0, os.path.dirname(__file__))
-import oracles as O  # noqa: E402
 
 import shield  # noqa: E402
 from shield import Config, Ego  # noqa: E402

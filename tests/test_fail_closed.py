@@ -14,15 +14,11 @@ from __future__ import annotations
 
 import copy
 import math
-import os
-import sys
 
+import oracles as O  # noqa: E402
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-sys.path.insert(0, os.path.dirname(__file__))
-import oracles as O  # noqa: E402
 
 import shield  # noqa: E402
 from shield import Config, Ego, FrontVehicle, Lane, Scene, ShieldInputError, Track, Zone  # noqa: E402

@@ -15,10 +15,10 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from dataclasses import replace
 
 import numpy as np
+import oracles as O
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -31,7 +31,7 @@ from shield.strategies import configs, configured_scenes, scenes
 
 WORLD = ReferenceWorld()
 HORIZON = 8.0  # [s] per run (the CLI's campaign runs 12 s)
-SCALE = float(os.environ.get("SHIELD_FUZZ_SCALE", "1"))  # > 1: deeper campaigns
+SCALE = O.n_examples(100) / 100  # 1 in the gate; > 1 in make fuzz (deeper campaigns)
 
 
 def scaled(n: int) -> int:
@@ -308,7 +308,6 @@ def test_noisy_reobservation() -> None:
 @settings(
     max_examples=scaled(40),
     deadline=None,
-    derandomize=SCALE == 1,
     suppress_health_check=[HealthCheck.too_slow],
 )
 @given(
@@ -346,7 +345,6 @@ def test_zones_cleared_before_the_run_are_not_checked() -> None:
 @settings(
     max_examples=scaled(60),
     deadline=None,
-    derandomize=SCALE == 1,
     suppress_health_check=[HealthCheck.too_slow],
 )
 @given(scenes(max_zones=2))

@@ -9,16 +9,12 @@ ego, bisection on the other vehicle's covered distance), they do not reuse the c
 from __future__ import annotations
 
 import math
-import os
-import sys
 
 import mpmath
+import oracles as O  # noqa: E402
 import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
-
-sys.path.insert(0, os.path.dirname(__file__))
-import oracles as O  # noqa: E402
 
 import shield  # noqa: E402
 from shield import Config, Ego, Lane, Scene, Track, Zone  # noqa: E402

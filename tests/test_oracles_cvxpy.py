@@ -34,16 +34,12 @@ MILP allows pinned steps (v = v_max, a >= 0 free to follow the jerk).
 from __future__ import annotations
 
 import math
-import os
-import sys
 
 import cvxpy as cp
 import mpmath
 import numpy as np
-import pytest
-
-sys.path.insert(0, os.path.dirname(__file__))
 import oracles as O  # noqa: E402
+import pytest
 
 from shield import Config, Ego, Lane, Scene, Track, Zone  # noqa: E402
 from shield.kinematics import front_position, perception_box, stopping_distance  # noqa: E402

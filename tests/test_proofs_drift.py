@@ -11,6 +11,7 @@ import sys
 from fractions import Fraction
 
 import mpmath
+import oracles as O
 import pytest
 import z3
 from hypothesis import HealthCheck, assume, example, given, settings
@@ -26,16 +27,14 @@ from shield.types import Config, Ego, FrontVehicle, Lane, Scene, Track, Zone
 
 INF = math.inf
 # PROOFS_EXAMPLES scales the example counts down for mutation testing (make mutation)
-_N = int(os.environ.get("PROOFS_EXAMPLES", "150"))
-_DERANDOMIZE = "PROOFS_EXAMPLES" in os.environ  # reproducible runs for mutation testing
+_N = int(os.environ.get("PROOFS_EXAMPLES", "0")) or O.n_examples(150)
 SET = settings(
-    max_examples=_N, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=_DERANDOMIZE
+    max_examples=_N, deadline=None, suppress_health_check=[HealthCheck.too_slow]
 )
 SET_SLOW = settings(
     max_examples=max(5, _N // 4),
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow],
-    derandomize=_DERANDOMIZE,
 )
 
 

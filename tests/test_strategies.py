@@ -9,6 +9,7 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
+import oracles as O
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -19,14 +20,13 @@ from shield import strategies as S
 from shield.types import validate_scene
 
 ROOT = Path(__file__).resolve().parents[1]
-SCALE = float(os.environ.get("SHIELD_FUZZ_SCALE", "1"))  # > 1: deeper runs
+SCALE = O.n_examples(100) / 100  # 1 in the gate; > 1 in make fuzz (deeper runs)
 
 
 def examples(n: int) -> settings:
     return settings(
         max_examples=max(1, int(n * SCALE)),
         deadline=None,
-        derandomize=SCALE == 1,  # the default run is deterministic; deeper runs explore
         suppress_health_check=[HealthCheck.too_slow],
     )
 

@@ -9,17 +9,13 @@ The naive checkers that the traps defeat are written here, on the independent or
 from __future__ import annotations
 
 import math
-import os
 import random
-import sys
 
 import mpmath
+import oracles as O  # noqa: E402
 import pytest
 from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
-
-sys.path.insert(0, os.path.dirname(__file__))
-import oracles as O  # noqa: E402
 
 import shield  # noqa: E402
 from shield import Config, Ego, FrontVehicle, Lane, Scene, Track, Zone, verifier  # noqa: E402
