@@ -11,12 +11,12 @@ SCENES: dict[str, shield.Scene] = {
     "free road, far from the crossing": shield.Scene(
         shield.Ego(8.0, 0.0),
         zones=(shield.Zone(40.0, 52.0, "main", 4.0),),
-        lanes=(shield.Lane("main", 14.0, math.inf),),
+        lanes=(shield.Lane("main", 14.0, math.inf, ()),),
     ),
     "occluded crossing: a ghost at 25 m": shield.Scene(
         shield.Ego(9.0, 0.0),
         zones=(shield.Zone(12.0, 22.0, "main", 4.0),),
-        lanes=(shield.Lane("main", 14.0, 25.0),),
+        lanes=(shield.Lane("main", 14.0, 25.0, ()),),
     ),
     "noisy car approaching, 3-sigma box": shield.Scene(
         shield.Ego(6.0, 0.5),

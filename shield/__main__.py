@@ -9,13 +9,19 @@
     used). Input the shield cannot check: exit status 2, the ``ShieldInputError`` message on
     standard error.
 
-``fuzz --budget SECONDS --seed S [--config CONFIG.json] [--jobs N] [--out FILE]``
+``fuzz --budget SECONDS --seed S [--config CONFIG.json] [--jobs N] [--out DIR]``
     Runs the closed-loop falsification campaign of :mod:`shield.falsify` against the installed
     shield (random scenes, scenes on the shield's own decision boundary, noisy re-observation)
     with a progress bar (when tqdm is installed), prints the scenes tried, decisions checked,
     collisions, margin violations and unverified emergencies, and the first counterexample as a
-    JSON scene (exit status 1; 0 when none was found). ``--out`` writes the full counterexample
-    records (scene, jerk, world, seed and index to replay it).
+    JSON scene (exit status 1; 0 when none was found). ``--out DIR`` writes each counterexample
+    record (scene, jerk, world, seed and index to replay it) as its own JSON file in DIR.
+
+Exit status: 0 = done (``check``: verdicts printed; ``fuzz``: no counterexample), 1 = ``fuzz``
+found a counterexample, 2 = usage or input error (bad arguments, a file that cannot be read,
+is not UTF-8, is not JSON, nests too deeply, holds an integer too large, or a scene the shield
+cannot check): a one-line message on standard error, never a traceback; 3 = an internal error
+(a bug: please report it with the input).
 """
 
 from __future__ import annotations
@@ -32,38 +38,53 @@ from typing import Any
 from . import falsify
 from . import verifier as _verifier
 from .errors import ShieldInputError
-from .types import DEFAULT_CONFIG, Config, Scene
+from .types import DEFAULT_CONFIG, Config, Scene, json_safe
 
-
-def _finite(obj: Any) -> Any:
-    """JSON has no infinity: non-finite floats become the strings "inf", "-inf", "nan"."""
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return "nan" if math.isnan(obj) else ("inf" if obj > 0 else "-inf")
-    if isinstance(obj, dict):
-        return {str(k): _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_finite(v) for v in obj]
-    return obj
+EXIT_OK, EXIT_COUNTEREXAMPLE, EXIT_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
 
 
 def _dump(obj: Any) -> str:
-    return json.dumps(_finite(obj), indent=2, allow_nan=False)
+    """JSON text of ``obj``; infinities as ``"inf"`` (the package's one convention)."""
+    return json.dumps(json_safe(obj), indent=2, allow_nan=False)
 
 
 class _InputError(Exception):
-    """Unreadable input (file, JSON): exit status 2 like a ShieldInputError."""
+    """Unreadable input (file, encoding, JSON): exit status 2 like a ShieldInputError."""
+
+
+def _no_constant(name: str) -> Any:
+    raise ValueError(f'{name} is not JSON (write infinities as "inf"; a NaN is no number)')
+
+
+def parse_json(text: bytes | str, source: str = "input") -> Any:
+    """Parse JSON strictly: UTF-8 only, no ``NaN`` / ``Infinity`` literals; every failure
+    (bad encoding, bad syntax, nesting too deep for the parser, an integer with too many
+    digits) is an ``_InputError`` with a one-line message naming ``source``."""
+    try:
+        if isinstance(text, bytes):
+            text = text.decode("utf-8")
+        return json.loads(text, parse_constant=_no_constant)
+    except UnicodeDecodeError as exc:
+        raise _InputError(f"{source}: not UTF-8 text (byte {exc.start})") from None
+    except json.JSONDecodeError as exc:
+        where = f"line {exc.lineno}, column {exc.colno}"
+        raise _InputError(f"{source}: invalid JSON: {exc.msg} ({where})") from None
+    except RecursionError:
+        raise _InputError(f"{source}: invalid JSON: nested too deeply") from None
+    except ValueError as exc:  # too many digits in an integer, NaN / Infinity literals
+        raise _InputError(f"{source}: invalid JSON: {str(exc).splitlines()[0]}") from None
 
 
 def _load_json(path: str) -> Any:
     try:
         if path == "-":
-            return json.load(sys.stdin)
-        with open(path, encoding="utf-8") as f:
-            return json.load(f)
+            data = sys.stdin.buffer.read()
+        else:
+            with open(path, "rb") as f:
+                data = f.read()
     except OSError as exc:
-        raise _InputError(f"{path}: {exc.strerror or exc}") from exc
-    except json.JSONDecodeError as exc:
-        raise _InputError(f"{path}: invalid JSON: {exc}") from exc
+        raise _InputError(f"{path}: {exc.strerror or exc}") from None
+    return parse_json(data, path)
 
 
 def _load_config(path: str | None) -> Config | None:
@@ -128,8 +149,14 @@ def _progress_bar(enabled: bool, budget: float) -> Any:
 
 def _cmd_fuzz(args: argparse.Namespace) -> int:
     config = _load_config(args.config)
-    if args.budget <= 0:
-        raise ShieldInputError("--budget", "must be > 0 seconds")
+    if not 0.0 < args.budget < math.inf:  # NaN fails too (it would run forever)
+        raise ShieldInputError("--budget", f"must be a positive finite number of seconds, got {args.budget}")
+    if args.seed < 0:
+        raise ShieldInputError("--seed", f"must be >= 0, got {args.seed}")
+    if args.jobs < 1:
+        raise ShieldInputError("--jobs", f"must be >= 1, got {args.jobs}")
+    if args.max_scenes is not None and args.max_scenes < 1:
+        raise ShieldInputError("--max-scenes", f"must be >= 1, got {args.max_scenes}")
     bar = _progress_bar(not args.no_progress, args.budget)
     base: dict[str, Any] = {
         "seed": args.seed,
@@ -151,7 +178,7 @@ def _cmd_fuzz(args: argparse.Namespace) -> int:
             )
             advance()
 
-    jobs = max(1, args.jobs)
+    jobs = args.jobs
     if jobs == 1:
         result = falsify.run_campaign(progress=tick, **base)
     else:
@@ -178,12 +205,11 @@ def _cmd_fuzz(args: argparse.Namespace) -> int:
     print(f"seed {args.seed}, budget {args.budget:g} s, {jobs} job(s)")
     print(result.stats.summary())
     if args.out:
-        with open(args.out, "w", encoding="utf-8") as f:
-            f.write(_dump([c.to_dict() for c in result.counterexamples]))
+        _write_records(args.out, result.counterexamples)
     first = result.first
     if first is None:
         print("no counterexample found")
-        return 0
+        return EXIT_OK
     print(
         f"first counterexample (scene {first.index} of seed {first.seed}, {first.mode} observations): "
         f"{first.kind}: {first.detail}"
@@ -195,7 +221,22 @@ def _cmd_fuzz(args: argparse.Namespace) -> int:
     print(_dump(first.scene.to_dict()))
     if first.after is not None:
         print("(it led to a state with no PSA jerk; --out records it as 'after')")
-    return 1
+    return EXIT_COUNTEREXAMPLE
+
+
+def _write_records(directory: str, found: Sequence[falsify.Counterexample]) -> None:
+    """One JSON file per counterexample in ``directory`` (created): the record that ``check``
+    reads and ``tests/regressions/`` holds (adding a regression = copying a file there)."""
+    import os
+
+    try:
+        os.makedirs(directory, exist_ok=True)
+        for c in found:
+            name = f"seed{c.seed}-scene{c.index}-{c.kind}.json"
+            with open(os.path.join(directory, name), "w", encoding="utf-8") as f:
+                f.write(_dump(c.to_dict()) + "\n")
+    except OSError as exc:
+        raise _InputError(f"--out {directory}: {exc.strerror or exc}") from None
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -217,20 +258,30 @@ def _parser() -> argparse.ArgumentParser:
     f.add_argument("--jobs", type=int, default=1, metavar="N", help="worker processes (default 1)")
     f.add_argument("--max-scenes", type=int, default=None, metavar="N", help="stop after N scenes (per job)")
     f.add_argument("--stop-at-first", action="store_true", help="stop at the first counterexample")
-    f.add_argument("--out", metavar="FILE", help="write all counterexample records (JSON) to FILE")
+    f.add_argument(
+        "--out", metavar="DIR", help="write each counterexample record (JSON, readable by check) into DIR"
+    )
     f.add_argument("--no-progress", action="store_true", help="no progress bar")
     f.set_defaults(func=_cmd_fuzz)
     return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``python -m shield`` (and the ``shield`` console script)."""
-    args = _parser().parse_args(argv)
+    """Entry point of ``python -m shield`` (and the ``shield`` console script); returns the
+    exit status (module docstring)."""
+    args = _parser().parse_args(argv)  # usage errors exit 2 (argparse)
     try:
         return int(args.func(args))
     except (ShieldInputError, _InputError) as exc:
         print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # a bug: never a traceback as if it were the input's fault
+        what = f"{type(exc).__name__}: {exc}".splitlines()[0]
+        print(f"internal error (please report it with the input): {what}", file=sys.stderr)
+        return EXIT_INTERNAL
 
 
 if __name__ == "__main__":

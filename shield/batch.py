@@ -74,6 +74,10 @@ from .dynamics import _SMALL_DISC
 from .errors import ShieldInputError
 from .types import (
     DEFAULT_CONFIG,
+    MAX_ACCEL,
+    MAX_DISTANCE,
+    MAX_SPEED,
+    MIN_RATE,
     Config,
     Ego,
     FrontVehicle,
@@ -390,11 +394,8 @@ class BatchScenes:
         assert self.track_mask is not None and self.front_mask is not None
 
         def fix(exc: ShieldInputError, prefix: str, short: str) -> ShieldInputError:
-            fld = exc.field
-            msg = str(exc)[len(fld) + 2 :]
-            if fld.startswith(short + "."):
-                fld = prefix + fld[len(short) :]
-            return ShieldInputError(fld, msg, row=i)
+            moved = exc.at(prefix, short) if exc.field.startswith(short + ".") else exc
+            return ShieldInputError(moved.field, moved.message, row=i)
 
         def f(x: Any) -> float:
             return float(x)
@@ -439,7 +440,7 @@ class BatchScenes:
                             f(self.track_sigma_d[i, z, m]),
                             f(self.track_sigma_v[i, z, m]),
                             opt(self.track_length[i, z, m]),
-                            bounds,
+                            bounds=bounds,
                         )
                     )
                 except ShieldInputError as exc:
@@ -466,12 +467,12 @@ class BatchScenes:
         try:
             scene = Scene(ego, tuple(zones), tuple(lanes), front)
         except ShieldInputError as exc:  # pragma: no cover - the layout cannot produce these
-            raise ShieldInputError(exc.field, str(exc), row=i) from None
+            raise ShieldInputError(exc.field, exc.message, row=i) from None
         if config is not None:
             try:
                 validate_scene(scene, config)
             except ShieldInputError as exc:
-                raise ShieldInputError(exc.field, str(exc)[len(exc.field) + 2 :], row=i) from None
+                raise ShieldInputError(exc.field, exc.message, row=i) from None
         return scene
 
     def _raise_row(self, i: int, config: Config | None) -> None:
@@ -496,7 +497,6 @@ def _bad_rows(b: BatchScenes, config: Config | None) -> BArr:
     assert b.track_length is not None and b.front_mask is not None
     assert b.front_gap is not None and b.front_v is not None
     assert b.front_sigma_d is not None and b.front_sigma_v is not None
-    fin = np.isfinite
     zm = b.zone_mask
     fm = b.front_mask
     nt = b.max_tracks
@@ -520,7 +520,7 @@ def _bad_rows(b: BatchScenes, config: Config | None) -> BArr:
     with np.errstate(invalid="ignore", over="ignore"):
         if config is not None:
             k = config.k
-            bad = (b.ego_v > config.v_max) | ~((config.a_min <= b.ego_a) & (b.ego_a <= config.a_max))
+            bad = ~(b.ego_v <= config.v_max) | ~((config.a_min <= b.ego_a) & (b.ego_a <= config.a_max))
             vbad = tr(b.track_v) + k * tr(b.track_sigma_v) < 0
             if has_box is not None:
                 vbad &= ~has_box
@@ -529,17 +529,25 @@ def _bad_rows(b: BatchScenes, config: Config | None) -> BArr:
             bad |= fm & (b.front_v + k * b.front_sigma_v < 0)
             out: BArr = np.asarray(bad, dtype=bool)
             return out
-        bad = ~fin(b.ego_v) | (b.ego_v < 0) | ~fin(b.ego_a)
+        # the magnitude limits of shield.types (NaN and infinities fail them too)
+        def dist(x: FArr) -> BArr:
+            r: BArr = np.abs(x) <= MAX_DISTANCE
+            return r
+
+        def speed(x: FArr) -> BArr:
+            r: BArr = np.abs(x) <= MAX_SPEED
+            return r
+
+        bad = ~speed(b.ego_v) | (b.ego_v < 0) | ~(np.abs(b.ego_a) <= MAX_ACCEL)
         lol = b.zone_length_on_lane
+        vis = b.lane_visible_until
         zbad = (
-            ~fin(b.zone_enter)
-            | ~fin(b.zone_exit)
+            ~dist(b.zone_enter)
+            | ~dist(b.zone_exit)
             | ~(b.zone_exit > b.zone_enter)
-            | (~np.isnan(lol) & (~fin(lol) | (lol <= 0)))
-            | ~fin(b.lane_v_max)
-            | (b.lane_v_max <= 0)
-            | np.isnan(b.lane_visible_until)
-            | (b.lane_visible_until == -_INF)
+            | (~np.isnan(lol) & (~dist(lol) | (lol <= 0)))
+            | ~((b.lane_v_max >= MIN_RATE) & (b.lane_v_max <= MAX_SPEED))
+            | ~(dist(vis) | (vis == _INF))
         )
         bad |= (zm & zbad).any(axis=1)
         if idx.size:
@@ -547,26 +555,26 @@ def _bad_rows(b: BatchScenes, config: Config | None) -> BArr:
             sd = tr(b.track_sigma_d)
             sv = tr(b.track_sigma_v)
             tbad = (
-                ~fin(tr(b.track_d))
-                | ~fin(tr(b.track_v))
-                | ~fin(sd)
+                ~dist(tr(b.track_d))
+                | ~speed(tr(b.track_v))
+                | ~dist(sd)
                 | (sd < 0)
-                | ~fin(sv)
+                | ~speed(sv)
                 | (sv < 0)
-                | (~np.isnan(ln) & (~fin(ln) | (ln <= 0)))
+                | (~np.isnan(ln) & (~dist(ln) | (ln <= 0)))
             )
             if has_box is not None:
                 c0, c1, c2, c3 = cols
-                box_bad = ~(fin(c0) & fin(c1) & fin(c2) & fin(c3)) | (c1 < c0) | (c3 < c2) | (c3 < 0)
+                box_bad = ~(dist(c0) & dist(c1) & speed(c2) & speed(c3)) | (c1 < c0) | (c3 < c2) | (c3 < 0)
                 tbad |= has_box & box_bad
             if tbad.any():
                 bad[row_of[tbad]] = True
         fbad = (
-            ~fin(b.front_gap)
-            | ~fin(b.front_v)
-            | ~fin(b.front_sigma_d)
+            ~dist(b.front_gap)
+            | ~speed(b.front_v)
+            | ~dist(b.front_sigma_d)
             | (b.front_sigma_d < 0)
-            | ~fin(b.front_sigma_v)
+            | ~speed(b.front_sigma_v)
             | (b.front_sigma_v < 0)
         )
         bad |= fm & fbad

@@ -18,10 +18,11 @@ from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from typing import NamedTuple
 
-from .types import Config, Ego
+from .errors import ShieldInputError
+from .types import Config, Ego, read_duration, read_jerk, validate_ego
 
 INF = math.inf
 _TINY = sys.float_info.min  # smallest normal float
@@ -198,13 +199,19 @@ def run(
 
 
 def advance_ego(ego: Ego, jerk: float, dt: float, config: Config) -> tuple[float, Ego]:
-    """Apply ``jerk`` [m/s^3] for ``dt`` [s]; return the distance travelled [m] and the new state."""
-    s, v, a = run(ego.v, ego.a, jerk, dt, config)
+    """Apply ``jerk`` [m/s^3] for ``dt`` [s]; return the distance travelled [m] and the new state.
+
+    Input is checked (``ShieldInputError`` naming the field): ``ego`` within the config's
+    limits, ``jerk`` a finite real, ``dt`` in ``[0, MAX_DURATION]``."""
+    validate_ego(ego, config)
+    j = read_jerk(jerk)
+    s, v, a = run(ego.v, ego.a, j, read_duration(dt), config)
     return s, Ego(v, a)
 
 
 def step_ego(ego: Ego, jerk: float, dt: float, config: Config) -> Ego:
-    """The ego state after applying ``jerk`` [m/s^3] for ``dt`` [s]."""
+    """The ego state after applying ``jerk`` [m/s^3] for ``dt`` [s] (input checked as in
+    :func:`advance_ego`)."""
     return advance_ego(ego, jerk, dt, config)[1]
 
 
@@ -251,14 +258,19 @@ class Trajectory:
         return f"Trajectory({len(self.segments)} segments, {self.duration:.3f} s)"
 
 
-def ego_trajectory(ego: Ego, jerks: Sequence[float], dt: float, config: Config) -> Trajectory:
+def ego_trajectory(ego: Ego, jerks: Iterable[float], dt: float, config: Config) -> Trajectory:
     """The exact trajectory of the jerk sequence ``jerks`` [m/s^3], each held ``dt`` [s].
 
     Steps are chained through the same :func:`run` that ``step_ego`` uses, so the state at
     ``i * dt`` equals ``step_ego`` applied ``i`` times, bit for bit.
     """
+    validate_ego(ego, config)
+    step = read_duration(dt)
+    if isinstance(jerks, str | bytes) or not isinstance(jerks, Iterable):
+        raise ShieldInputError("jerks", "must be a sequence of jerks")
+    commands = [read_jerk(j, f"jerks[{i}]") for i, j in enumerate(jerks)]
     segments: list[Segment] = []
     s, v, a = 0.0, ego.v, ego.a
-    for i, j in enumerate(jerks):
-        s, v, a = run(v, a, float(j), dt, config, segments, t_start=i * dt, s_start=s)
+    for i, j in enumerate(commands):
+        s, v, a = run(v, a, j, step, config, segments, t_start=i * step, s_start=s)
     return Trajectory(segments, (s, v, a))

@@ -1,64 +1,141 @@
-"""Scene and configuration types: frozen dataclasses validated on construction.
+"""Scene and configuration types: frozen dataclasses validated on construction, and their JSON.
 
-Construction checks what a field can check on its own (type, finiteness, sign).
+Construction checks what a field can check on its own (type, finiteness, sign, magnitude).
 What needs the :class:`Config` (ego limits, ``v + k*sigma_v >= 0``) is checked by
 :func:`validate_scene` before every verdict. Every failure is a
 :class:`~shield.errors.ShieldInputError` naming the field.
+
+Numbers. Python and numpy real scalars (``int``, ``float``, ``np.float32``, ``np.int64``,
+``fractions.Fraction``, ...) are read as floats; ``bool`` (and ``np.bool_``) is not a number.
+Magnitudes are bounded so that no formula overflows or underflows into a wrong sign
+(:data:`LIMITS` lists them; the README's "Units, signs and ranges" table is generated from the
+same numbers): scene distances within ``MAX_DISTANCE`` = 1e6 m, speeds within ``MAX_SPEED`` =
+1e3 m/s, accelerations within ``MAX_ACCEL`` = 1e3 m/s^2; each ``Config`` field within its range.
+
+JSON (``to_dict`` / ``from_dict``). Every infinite number is the string ``"inf"`` (or
+``"-inf"``): JSON has no infinity. ``null`` where a number is expected is an error (JavaScript
+writes NaN as ``null``: a failed visibility estimate must not read as "fully visible");
+``"front": null`` says there is no front vehicle (the key is required). A missing required key
+or an unknown key is an error; the optional keys (``length``, ``length_on_lane``, ``id``) are
+omitted when absent, and ``to_dict`` omits them. A track (or front vehicle) is given either by
+its measurement (``d``, ``v``, ``sigma_d``, ``sigma_v``) or by an exact ``bounds`` box, never
+both. Errors name the place in the document (``lanes[1].tracks[0].sigma_d``).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+import numbers
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 from .errors import ShieldInputError
 
 LaneId = str | int
+VehicleId = str | int
+_T = TypeVar("_T")
+
+INF = math.inf
+MAX_DISTANCE = 1e6  # [m] largest scene distance (zone ends, track and front distances, visibility)
+MAX_SPEED = 1e3  # [m/s] largest speed anywhere in a scene or config
+MAX_ACCEL = 1e3  # [m/s^2] largest acceleration (ego state, config limits)
+MIN_RATE = 1e-3  # smallest positive limit (v_max, accelerations, j_emg): no underflow to 0
+
+# Every bounded field: (low, high, what the range is for). ``Config`` fields and the scene's.
+LIMITS: dict[str, tuple[float, float, str]] = {
+    "config.dt": (1e-3, 10.0, "s, the decision period"),
+    "config.actions[i]": (-MAX_ACCEL, MAX_ACCEL, "m/s^3, each jerk command"),
+    "config.j_emg": (MIN_RATE, 100.0, "m/s^3 (the emergency search visits 2 j_emg / 0.01 jerks)"),
+    "config.sg_d": (0.0, MAX_DISTANCE, "m"),
+    "config.sg_t": (0.0, 1e3, "s"),
+    "config.k": (0.0, 10.0, "sigmas"),
+    "config.v_max": (MIN_RATE, MAX_SPEED, "m/s"),
+    "config.a_max": (MIN_RATE, MAX_ACCEL, "m/s^2"),
+    "config.a_min": (-MAX_ACCEL, -MIN_RATE, "m/s^2"),
+    "config.other_a_max": (MIN_RATE, MAX_ACCEL, "m/s^2"),
+    "config.front_b_max": (MIN_RATE, MAX_ACCEL, "m/s^2"),
+    "ego.v": (0.0, MAX_SPEED, "m/s (and <= config.v_max)"),
+    "ego.a": (-MAX_ACCEL, MAX_ACCEL, "m/s^2 (and within [config.a_min, config.a_max])"),
+    "zone.enter, zone.exit": (-MAX_DISTANCE, MAX_DISTANCE, "m (exit > enter)"),
+    "zone.length_on_lane": (0.0, MAX_DISTANCE, "m, > 0, optional"),
+    "lane.v_max": (MIN_RATE, MAX_SPEED, "m/s"),
+    "lane.visible_until": (-MAX_DISTANCE, MAX_DISTANCE, 'm, or inf ("inf" in JSON)'),
+    "track.d, front.gap": (-MAX_DISTANCE, MAX_DISTANCE, "m"),
+    "track.v, front.v": (-MAX_SPEED, MAX_SPEED, "m/s (v + k sigma_v >= 0)"),
+    "track.sigma_d, front.sigma_d": (0.0, MAX_DISTANCE, "m"),
+    "track.sigma_v, front.sigma_v": (0.0, MAX_SPEED, "m/s"),
+    "track.length": (0.0, MAX_DISTANCE, "m, > 0, optional"),
+    "bounds (d_lo, d_hi, gap_lo, gap_hi)": (-MAX_DISTANCE, MAX_DISTANCE, "m"),
+    "bounds (v_lo, v_hi)": (-MAX_SPEED, MAX_SPEED, "m/s (v_hi >= 0)"),
+}
 
 
-def _real(value: Any, name: str, *, allow_inf: bool = False) -> float:
-    """Return ``value`` as a float, or raise: bools, strings and NaN are not numbers here."""
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ShieldInputError(name, f"expected a real number, got {type(value).__name__}")
-    try:
-        x = float(value)
-    except OverflowError:
-        raise ShieldInputError(name, "too large for a float") from None
-    if math.isnan(x):
-        raise ShieldInputError(name, "is NaN")
-    if math.isinf(x) and not (allow_inf and x > 0):
-        raise ShieldInputError(name, f"must be finite, got {x}")
+def _real(value: Any, name: str, lo: float = -INF, hi: float = INF, *, allow_inf: bool = False) -> float:
+    """``value`` as a float in ``[lo, hi]`` (or ``+inf`` when ``allow_inf``), or raise.
+
+    Python and numpy reals are numbers; bools, strings, ``None`` and NaN are not."""
+    if type(value) is float:
+        x = value
+    elif isinstance(value, bool) or not isinstance(value, numbers.Real):
+        got = "null" if value is None else type(value).__name__
+        raise ShieldInputError(name, f"expected a real number, got {got}")
+    else:
+        try:
+            x = float(value)
+        except OverflowError:
+            raise ShieldInputError(name, "too large for a float") from None
+    if not lo <= x <= hi:  # NaN fails here too
+        if math.isnan(x):
+            raise ShieldInputError(name, "is NaN")
+        if allow_inf and x == INF:
+            return x
+        if math.isinf(x):
+            raise ShieldInputError(name, f"must be finite, got {x}")
+        raise ShieldInputError(name, f"must lie in [{lo:g}, {hi:g}], got {x!r}")
     return x
 
 
-def _nonneg(value: Any, name: str) -> float:
-    x = _real(value, name)
-    if x < 0:
-        raise ShieldInputError(name, f"must be >= 0, got {x}")
+def _positive(value: Any, name: str, hi: float) -> float:
+    x = _real(value, name, 0.0, hi)
+    if not x > 0.0:
+        raise ShieldInputError(name, f"must be > 0, got {x!r}")
     return x
 
 
-def _pos(value: Any, name: str) -> float:
-    x = _real(value, name)
-    if x <= 0:
-        raise ShieldInputError(name, f"must be > 0, got {x}")
-    return x
-
-
-def _opt_pos(value: Any, name: str) -> float | None:
-    return None if value is None else _pos(value, name)
+def _opt_positive(value: Any, name: str, hi: float) -> float | None:
+    return None if value is None else _positive(value, name, hi)
 
 
 def _lane_id(value: Any, name: str) -> LaneId:
     if isinstance(value, bool) or not isinstance(value, str | int):
-        raise ShieldInputError(name, f"lane id must be a str or int, got {type(value).__name__}")
+        raise ShieldInputError(name, f"must be a str or int, got {type(value).__name__}")
     return value
+
+
+def _opt_id(value: Any, name: str) -> VehicleId | None:
+    return None if value is None else _lane_id(value, name)
 
 
 def _set(obj: object, name: str, value: object) -> None:
     object.__setattr__(obj, name, value)
+
+
+def _box(
+    values: Any, name: str, names: tuple[str, str, str, str]
+) -> tuple[float, float, float, float]:
+    """An exact box ``(x_lo, x_hi, v_lo, v_hi)``: ordered bounds, ``v_hi >= 0``."""
+    if isinstance(values, str | bytes) or not isinstance(values, Sequence) or len(values) != 4:
+        raise ShieldInputError(name, f"must be ({', '.join(names)})")
+    x_lo = _real(values[0], f"{name}.{names[0]}", -MAX_DISTANCE, MAX_DISTANCE)
+    x_hi = _real(values[1], f"{name}.{names[1]}", -MAX_DISTANCE, MAX_DISTANCE)
+    v_lo = _real(values[2], f"{name}.{names[2]}", -MAX_SPEED, MAX_SPEED)
+    v_hi = _real(values[3], f"{name}.{names[3]}", 0.0, MAX_SPEED)
+    if x_hi < x_lo:
+        raise ShieldInputError(f"{name}.{names[1]}", f"must be >= {names[0]} ({x_hi!r} < {x_lo!r})")
+    if v_hi < v_lo:
+        raise ShieldInputError(f"{name}.{names[3]}", f"must be >= {names[2]} ({v_hi!r} < {v_lo!r})")
+    return (x_lo, x_hi, v_lo, v_hi)
 
 
 @dataclass(frozen=True)
@@ -69,8 +146,8 @@ class Ego:
     a: float
 
     def __post_init__(self) -> None:
-        _set(self, "v", _nonneg(self.v, "ego.v"))
-        _set(self, "a", _real(self.a, "ego.a"))
+        _set(self, "v", _real(self.v, "ego.v", 0.0, MAX_SPEED))
+        _set(self, "a", _real(self.a, "ego.a", -MAX_ACCEL, MAX_ACCEL))
 
 
 @dataclass(frozen=True)
@@ -88,105 +165,118 @@ class Zone:
     length_on_lane: float | None = None
 
     def __post_init__(self) -> None:
-        _set(self, "enter", _real(self.enter, "zone.enter"))
-        _set(self, "exit", _real(self.exit, "zone.exit"))
+        _set(self, "enter", _real(self.enter, "zone.enter", -MAX_DISTANCE, MAX_DISTANCE))
+        _set(self, "exit", _real(self.exit, "zone.exit", -MAX_DISTANCE, MAX_DISTANCE))
         if not self.exit > self.enter:
-            raise ShieldInputError("zone.exit", f"must be > enter ({self.exit} <= {self.enter})")
+            raise ShieldInputError("zone.exit", f"must be > enter ({self.exit!r} <= {self.enter!r})")
         _set(self, "lane", _lane_id(self.lane, "zone.lane"))
-        _set(self, "length_on_lane", _opt_pos(self.length_on_lane, "zone.length_on_lane"))
+        _set(self, "length_on_lane", _opt_positive(self.length_on_lane, "zone.length_on_lane", MAX_DISTANCE))
 
 
 @dataclass(frozen=True)
 class Track:
-    """An observed vehicle: front at ``d`` [m] before its zone entry, measured speed ``v`` [m/s].
+    """An observed vehicle: front at ``d`` [m] before its zone entry (<= 0: it has reached the
+    zone), measured speed ``v`` [m/s] toward the zone, perception sigmas ``sigma_d`` [m] and
+    ``sigma_v`` [m/s] (required: an exact measurement says 0).
 
     With truncation ``k`` the true state lies in
     ``[d - k sigma_d, d + k sigma_d] x [max(0, v - k sigma_v), v + k sigma_v]``.
-    ``bounds`` (set by :meth:`from_bounds`) is an exact box that ignores ``k``.
-    ``length`` [m] is the vehicle length (enables the "surely left" rule).
+    ``bounds`` (set by :meth:`from_bounds`) is an exact box ``(d_lo, d_hi, v_lo, v_hi)`` that
+    ignores ``k``; ``d``, ``v`` are then its centre and the sigmas 0.
+    ``length`` [m] is the vehicle length (enables the "surely left" rule); ``id`` (str or int)
+    the caller's name for the vehicle, which witnesses and reasons quote and ``shield.Tracker``
+    associates boxes by.
     """
 
     d: float
     v: float
-    sigma_d: float = 0.0
-    sigma_v: float = 0.0
+    sigma_d: float
+    sigma_v: float
     length: float | None = None
+    id: VehicleId | None = None
     bounds: tuple[float, float, float, float] | None = None
 
     def __post_init__(self) -> None:
-        _set(self, "d", _real(self.d, "track.d"))
-        _set(self, "v", _real(self.v, "track.v"))
-        _set(self, "sigma_d", _nonneg(self.sigma_d, "track.sigma_d"))
-        _set(self, "sigma_v", _nonneg(self.sigma_v, "track.sigma_v"))
-        _set(self, "length", _opt_pos(self.length, "track.length"))
         if self.bounds is not None:
-            if not isinstance(self.bounds, Sequence) or len(self.bounds) != 4:
-                raise ShieldInputError("track.bounds", "must be (d_lo, d_hi, v_lo, v_hi)")
-            names = ("d_lo", "d_hi", "v_lo", "v_hi")
-            d_lo, d_hi, v_lo, v_hi = (
-                _real(x, f"track.bounds.{n}") for x, n in zip(self.bounds, names, strict=True)
-            )
-            if d_hi < d_lo:
-                raise ShieldInputError("track.bounds.d_hi", "must be >= d_lo")
-            if v_hi < v_lo:
-                raise ShieldInputError("track.bounds.v_hi", "must be >= v_lo")
-            if v_hi < 0:
-                raise ShieldInputError("track.bounds.v_hi", "must be >= 0")
-            _set(self, "bounds", (d_lo, d_hi, v_lo, v_hi))
+            box = _box(self.bounds, "track.bounds", ("d_lo", "d_hi", "v_lo", "v_hi"))
+            _set(self, "bounds", box)
+        _set(self, "d", _real(self.d, "track.d", -MAX_DISTANCE, MAX_DISTANCE))
+        _set(self, "v", _real(self.v, "track.v", -MAX_SPEED, MAX_SPEED))
+        _set(self, "sigma_d", _real(self.sigma_d, "track.sigma_d", 0.0, MAX_DISTANCE))
+        _set(self, "sigma_v", _real(self.sigma_v, "track.sigma_v", 0.0, MAX_SPEED))
+        _set(self, "length", _opt_positive(self.length, "track.length", MAX_DISTANCE))
+        _set(self, "id", _opt_id(self.id, "track.id"))
 
     @classmethod
     def from_bounds(
-        cls, d_lo: float, d_hi: float, v_lo: float, v_hi: float, length: float | None = None
+        cls,
+        d_lo: float,
+        d_hi: float,
+        v_lo: float,
+        v_hi: float,
+        length: float | None = None,
+        id: VehicleId | None = None,
     ) -> Track:
-        """A track whose true state is known to lie in the given exact box (no ``k`` applied)."""
-        box = (
-            _real(d_lo, "track.bounds.d_lo"),
-            _real(d_hi, "track.bounds.d_hi"),
-            _real(v_lo, "track.bounds.v_lo"),
-            _real(v_hi, "track.bounds.v_hi"),
-        )
-        return cls(d=(box[0] + box[1]) / 2, v=(box[2] + box[3]) / 2, length=length, bounds=box)
+        """A track whose true state is known to lie in the given exact box [m, m, m/s, m/s]
+        (no ``k`` applied): what :class:`shield.Tracker` returns."""
+        box = _box((d_lo, d_hi, v_lo, v_hi), "track.bounds", ("d_lo", "d_hi", "v_lo", "v_hi"))
+        return cls(0.5 * (box[0] + box[1]), 0.5 * (box[2] + box[3]), 0.0, 0.0, length, id, box)
 
 
 @dataclass(frozen=True)
 class Lane:
-    """The lane feeding one zone: speed limit ``v_max`` [m/s] of its vehicles and
-    ``visible_until`` [m]: distance from the zone entry of the first point not seen
-    (``math.inf``: fully visible). Required, so a planner cannot silently lose the ghost."""
+    """The lane feeding one zone: speed limit ``v_max`` [m/s] of its vehicles,
+    ``visible_until`` [m] (distance from the zone entry of the first point not seen;
+    ``math.inf``: no vehicle can enter it unseen; a lane that vehicles can enter never reports
+    more than the distance of its entry) and its observed ``tracks`` (``()`` when empty).
+    Every field is required, so a planner cannot silently lose a worst case."""
 
     id: LaneId
     v_max: float
     visible_until: float
-    tracks: tuple[Track, ...] = ()
+    tracks: tuple[Track, ...]
 
     def __post_init__(self) -> None:
         _set(self, "id", _lane_id(self.id, "lane.id"))
-        _set(self, "v_max", _pos(self.v_max, "lane.v_max"))
-        _set(self, "visible_until", _real(self.visible_until, "lane.visible_until", allow_inf=True))
-        if isinstance(self.tracks, Track | str | bytes | bytearray) or not isinstance(self.tracks, Sequence):
-            raise ShieldInputError("lane.tracks", "must be a sequence of Track")
-        tracks = tuple(self.tracks)
-        for i, t in enumerate(tracks):
-            if not isinstance(t, Track):
-                raise ShieldInputError(f"lane.tracks[{i}]", f"expected Track, got {type(t).__name__}")
-        _set(self, "tracks", tracks)
+        _set(self, "v_max", _real(self.v_max, "lane.v_max", MIN_RATE, MAX_SPEED))
+        _set(
+            self,
+            "visible_until",
+            _real(self.visible_until, "lane.visible_until", -MAX_DISTANCE, MAX_DISTANCE, allow_inf=True),
+        )
+        _set(self, "tracks", _tuple_of(self.tracks, Track, "lane.tracks"))
 
 
 @dataclass(frozen=True)
 class FrontVehicle:
     """Closest vehicle ahead on the ego's (target) lane: ``gap`` [m] from the ego front to its
-    rear along the ego path, measured speed ``v`` [m/s], with perception sigmas."""
+    rear along the ego path, measured speed ``v`` [m/s], perception sigmas ``sigma_d`` [m],
+    ``sigma_v`` [m/s] (required; 0 for an exact measurement), the caller's ``id``.
+    ``bounds`` (set by :meth:`from_bounds`): an exact box ``(gap_lo, gap_hi, v_lo, v_hi)``."""
 
     gap: float
     v: float
-    sigma_d: float = 0.0
-    sigma_v: float = 0.0
+    sigma_d: float
+    sigma_v: float
+    id: VehicleId | None = None
+    bounds: tuple[float, float, float, float] | None = None
 
     def __post_init__(self) -> None:
-        _set(self, "gap", _real(self.gap, "front.gap"))
-        _set(self, "v", _real(self.v, "front.v"))
-        _set(self, "sigma_d", _nonneg(self.sigma_d, "front.sigma_d"))
-        _set(self, "sigma_v", _nonneg(self.sigma_v, "front.sigma_v"))
+        if self.bounds is not None:
+            _set(self, "bounds", _box(self.bounds, "front.bounds", ("gap_lo", "gap_hi", "v_lo", "v_hi")))
+        _set(self, "gap", _real(self.gap, "front.gap", -MAX_DISTANCE, MAX_DISTANCE))
+        _set(self, "v", _real(self.v, "front.v", -MAX_SPEED, MAX_SPEED))
+        _set(self, "sigma_d", _real(self.sigma_d, "front.sigma_d", 0.0, MAX_DISTANCE))
+        _set(self, "sigma_v", _real(self.sigma_v, "front.sigma_v", 0.0, MAX_SPEED))
+        _set(self, "id", _opt_id(self.id, "front.id"))
+
+    @classmethod
+    def from_bounds(
+        cls, gap_lo: float, gap_hi: float, v_lo: float, v_hi: float, id: VehicleId | None = None
+    ) -> FrontVehicle:
+        """A front vehicle whose true gap [m] and speed [m/s] lie in the given exact box."""
+        box = _box((gap_lo, gap_hi, v_lo, v_hi), "front.bounds", ("gap_lo", "gap_hi", "v_lo", "v_hi"))
+        return cls(0.5 * (box[0] + box[1]), 0.5 * (box[2] + box[3]), 0.0, 0.0, id, box)
 
 
 def _tuple_of(value: Any, kind: type, name: str) -> tuple[Any, ...]:
@@ -202,7 +292,8 @@ def _tuple_of(value: Any, kind: type, name: str) -> tuple[Any, ...]:
 @dataclass(frozen=True)
 class Scene:
     """Everything one check needs. Lane ids are unique; every zone names a lane of the scene,
-    every lane feeds exactly one zone (track distances are measured to that zone's entry)."""
+    every lane feeds exactly one zone (track distances are measured to that zone's entry);
+    vehicle ids are unique on a lane."""
 
     ego: Ego
     zones: tuple[Zone, ...] = ()
@@ -221,6 +312,12 @@ class Scene:
             if lane.id in ids:
                 raise ShieldInputError(f"lanes[{i}].id", f"duplicate lane id {lane.id!r}")
             ids[lane.id] = i
+            seen: set[VehicleId] = set()
+            for m, t in enumerate(lane.tracks):
+                if t.id is not None:
+                    if t.id in seen:
+                        raise ShieldInputError(f"lanes[{i}].tracks[{m}].id", f"duplicate id {t.id!r}")
+                    seen.add(t.id)
         fed: dict[LaneId, int] = {}
         for i, z in enumerate(zones):
             if z.lane not in ids:
@@ -244,136 +341,208 @@ class Scene:
                 return lane
         raise AssertionError("validated on construction")
 
-    # ---- JSON round trip (JSON has no infinity: a fully visible lane is ``null``) ----
     def to_dict(self) -> dict[str, Any]:
-        def track(t: Track) -> dict[str, Any]:
-            # An exact box is written alone: losing the key then cannot turn it into a point.
-            if t.bounds is not None:
-                return {"bounds": list(t.bounds), "length": t.length}
-            return {"d": t.d, "v": t.v, "sigma_d": t.sigma_d, "sigma_v": t.sigma_v, "length": t.length}
-
+        """The JSON form (module docstring): infinities as ``"inf"``, absent optional keys
+        omitted."""
         return {
             "ego": {"v": self.ego.v, "a": self.ego.a},
-            "zones": [
-                {
-                    "enter": z.enter,
-                    "exit": z.exit,
-                    "lane": z.lane,
-                    "length_on_lane": z.length_on_lane,
-                }
-                for z in self.zones
-            ],
+            "zones": [_zone_dict(z) for z in self.zones],
             "lanes": [
                 {
                     "id": ln.id,
                     "v_max": ln.v_max,
-                    "visible_until": None if math.isinf(ln.visible_until) else ln.visible_until,
-                    "tracks": [track(t) for t in ln.tracks],
+                    "visible_until": json_number(ln.visible_until),
+                    "tracks": [_track_dict(t) for t in ln.tracks],
                 }
                 for ln in self.lanes
             ],
-            "front": None
-            if self.front is None
-            else {
-                "gap": self.front.gap,
-                "v": self.front.v,
-                "sigma_d": self.front.sigma_d,
-                "sigma_v": self.front.sigma_v,
-            },
+            "front": None if self.front is None else _front_dict(self.front),
         }
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> Scene:
-        """Inverse of :meth:`to_dict`. Every key that could drop a worst case if it went
-        missing is required (``zones``, ``lanes``, ``front`` (``null`` for none), ``tracks``,
-        each track's ``d``, ``v``, ``sigma_d``, ``sigma_v``, or its exact ``bounds``; a lane's
-        ``visible_until``); only ``length_on_lane`` and ``length`` (whose absence is the
-        cautious case: a track then never counts as gone) may be left out.
-        Missing keys and wrong shapes raise ``ShieldInputError`` naming the field."""
-
-        def need(m: Any, key: str, where: str) -> Any:
-            if not isinstance(m, Mapping):
-                raise ShieldInputError(where, "expected a JSON object")
-            if key not in m:
-                raise ShieldInputError(f"{where}.{key}" if where else key, "missing")
-            return m[key]
-
-        def seq(m: Any, where: str) -> list[Any]:
-            if not isinstance(m, list | tuple):
-                raise ShieldInputError(where, "expected a JSON array")
-            return list(m)
-
-        def obj(m: Any, where: str) -> Mapping[str, Any]:
-            if not isinstance(m, Mapping):
-                raise ShieldInputError(where, "expected a JSON object")
-            return m
-
-        obj(data, "scene")
-        ego_d = need(data, "ego", "")
-        ego = Ego(need(ego_d, "v", "ego"), need(ego_d, "a", "ego"))
+    def from_dict(cls, data: Any) -> Scene:
+        """Inverse of :meth:`to_dict` (the module docstring gives the rules). Every key whose
+        absence could drop a worst case is required; errors name the place in the document."""
+        doc = _keys(data, "scene", ("ego", "zones", "lanes", "front"))
+        e = _keys(doc["ego"], "ego", ("v", "a"))
+        ego = _build(Ego, "ego", "ego", _num(e, "v", "ego"), _num(e, "a", "ego"))
         zones = []
-        for i, z in enumerate(seq(need(data, "zones", ""), "zones")):
+        for i, z in enumerate(_array(doc["zones"], "zones")):
             w = f"zones[{i}]"
+            z = _keys(z, w, ("enter", "exit", "lane"), ("length_on_lane",))
             zones.append(
-                Zone(
-                    need(z, "enter", w),
-                    need(z, "exit", w),
-                    need(z, "lane", w),
-                    obj(z, w).get("length_on_lane"),
+                _build(
+                    Zone, "zone", w, _num(z, "enter", w), _num(z, "exit", w), z["lane"],
+                    _num(z, "length_on_lane", w, optional=True),
                 )
-            )
+            )  # fmt: skip
         lanes = []
-        for i, ln in enumerate(seq(need(data, "lanes", ""), "lanes")):
+        for i, ln in enumerate(_array(doc["lanes"], "lanes")):
             w = f"lanes[{i}]"
-            vis = need(ln, "visible_until", w)
-            tracks = []
-            for k, t in enumerate(seq(need(ln, "tracks", w), f"{w}.tracks")):
-                tw = f"{w}.tracks[{k}]"
-                t = obj(t, tw)
-                if t.get("bounds") is not None:
-                    b = seq(t["bounds"], f"{tw}.bounds")
-                    if len(b) != 4:
-                        raise ShieldInputError(f"{tw}.bounds", "must be [d_lo, d_hi, v_lo, v_hi]")
-                    tracks.append(Track.from_bounds(b[0], b[1], b[2], b[3], length=t.get("length")))
-                    continue
-                tracks.append(
-                    Track(
-                        need(t, "d", tw),
-                        need(t, "v", tw),
-                        need(t, "sigma_d", tw),
-                        need(t, "sigma_v", tw),
-                        t.get("length"),
-                    )
-                )
+            ln = _keys(ln, w, ("id", "v_max", "visible_until", "tracks"))
+            items = _array(ln["tracks"], f"{w}.tracks")
+            tracks = tuple(_track_from(t, f"{w}.tracks[{m}]") for m, t in enumerate(items))
             lanes.append(
-                Lane(
-                    need(ln, "id", w),
-                    need(ln, "v_max", w),
-                    math.inf if vis is None else vis,
-                    tuple(tracks),
-                )
+                _build(Lane, "lane", w, ln["id"], _num(ln, "v_max", w), _num(ln, "visible_until", w), tracks)
             )
-        f = need(data, "front", "")
-        front = (
-            None
-            if f is None
-            else FrontVehicle(
-                need(f, "gap", "front"),
-                need(f, "v", "front"),
-                need(f, "sigma_d", "front"),
-                need(f, "sigma_v", "front"),
-            )
-        )
-        return cls(ego, tuple(zones), tuple(lanes), front)
+        front = None if doc["front"] is None else _front_from(doc["front"], "front")
+        return cls(ego, tuple(zones), tuple(lanes), front)  # its errors name the place already
 
 
-_DT_RANGE = (1e-3, 10.0)  # [s] decision periods the shield accepts
-_J_EMG_MAX = 100.0  # [m/s^3] largest emergency jerk limit the shield accepts
+# ---- JSON helpers (one convention for every encoder of the package) ----------------------
+
+
+def json_number(x: float) -> float | str:
+    """A float as JSON can carry it: finite as is, infinities as ``"inf"`` / ``"-inf"``,
+    NaN as ``"nan"`` (which every reader here refuses)."""
+    if x - x == 0.0:  # finite (inf - inf and NaN are NaN)
+        return x
+    if x != x:
+        return "nan"
+    return "inf" if x > 0 else "-inf"
+
+
+def json_safe(obj: Any) -> Any:
+    """``obj`` with every non-finite float replaced by :func:`json_number`'s string, tuples as
+    lists and mapping keys as strings: ready for ``json.dumps(..., allow_nan=False)``."""
+    if isinstance(obj, float):
+        return json_number(obj)
+    if isinstance(obj, Mapping):
+        return {str(k): json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [json_safe(v) for v in obj]
+    return obj
+
+
+def _zone_dict(z: Zone) -> dict[str, Any]:
+    out: dict[str, Any] = {"enter": z.enter, "exit": z.exit, "lane": z.lane}
+    if z.length_on_lane is not None:
+        out["length_on_lane"] = z.length_on_lane
+    return out
+
+
+def _track_dict(t: Track) -> dict[str, Any]:
+    # An exact box is written alone: losing the key then cannot turn it into a point.
+    out: dict[str, Any] = (
+        {"bounds": list(t.bounds)}
+        if t.bounds is not None
+        else {"d": t.d, "v": t.v, "sigma_d": t.sigma_d, "sigma_v": t.sigma_v}
+    )
+    if t.length is not None:
+        out["length"] = t.length
+    if t.id is not None:
+        out["id"] = t.id
+    return out
+
+
+def _front_dict(f: FrontVehicle) -> dict[str, Any]:
+    out: dict[str, Any] = (
+        {"bounds": list(f.bounds)}
+        if f.bounds is not None
+        else {"gap": f.gap, "v": f.v, "sigma_d": f.sigma_d, "sigma_v": f.sigma_v}
+    )
+    if f.id is not None:
+        out["id"] = f.id
+    return out
+
+
+def _path(where: str, key: str) -> str:
+    return f"{where}.{key}" if where else key
+
+
+def _keys(m: Any, where: str, required: Sequence[str], optional: Sequence[str] = ()) -> Mapping[str, Any]:
+    """``m`` as a JSON object with exactly the ``required`` keys and some of the ``optional``."""
+    if not isinstance(m, Mapping):
+        raise ShieldInputError(where, f"expected a JSON object, got {_json_kind(m)}")
+    for key in m:
+        if key not in required and key not in optional:
+            raise ShieldInputError(_path(where, str(key)), "unknown key")
+    for key in required:
+        if key not in m:
+            raise ShieldInputError(_path(where, key), "missing")
+    return m
+
+
+def _array(m: Any, where: str) -> list[Any]:
+    if not isinstance(m, list | tuple):
+        raise ShieldInputError(where, f"expected a JSON array, got {_json_kind(m)}")
+    return list(m)
+
+
+def _json_kind(m: Any) -> str:
+    return "null" if m is None else type(m).__name__
+
+
+def _num(m: Mapping[str, Any], key: str, where: str, *, optional: bool = False) -> Any:
+    """The number at ``m[key]`` (an absent optional key is ``None``); see :func:`_json_value`."""
+    if key not in m:
+        if optional:
+            return None
+        raise ShieldInputError(_path(where, key), "missing")
+    return _json_value(m[key], _path(where, key))
+
+
+def _nums(values: Any, where: str, n: int | None = None) -> list[Any]:
+    """The numbers of the JSON array ``values`` (exactly ``n`` of them when given)."""
+    items = _array(values, where)
+    if n is not None and len(items) != n:
+        raise ShieldInputError(where, f"must hold {n} numbers, got {len(items)}")
+    return [_json_value(x, f"{where}[{i}]") for i, x in enumerate(items)]
+
+
+def _json_value(value: Any, where: str) -> Any:
+    """A JSON number: ``"inf"`` / ``"-inf"`` read as infinities, ``null`` refused. The
+    constructor then checks the type and the range."""
+    if value is None:
+        raise ShieldInputError(where, "is null: a number is required (NaN is written as null)")
+    if isinstance(value, str):
+        if value == "inf":
+            return INF
+        if value == "-inf":
+            return -INF
+        raise ShieldInputError(where, f'expected a number (or "inf"), got the string {value!r}')
+    return value
+
+
+def _build(cls: Callable[..., _T], own: str, where: str, *args: Any) -> _T:
+    """``cls(*args)`` with a constructor error moved to the document's place ``where``."""
+    try:
+        return cls(*args)
+    except ShieldInputError as exc:
+        raise exc.at(where, own) from None
+
+
+def _track_from(t: Any, where: str) -> Track:
+    if isinstance(t, Mapping) and "bounds" in t:
+        t = _keys(t, where, ("bounds",), ("length", "id"))
+        box = _nums(t["bounds"], f"{where}.bounds", 4)  # [d_lo, d_hi, v_lo, v_hi]
+        length = _num(t, "length", where, optional=True)
+        return _build(Track.from_bounds, "track", where, *box, length, t.get("id"))
+    t = _keys(t, where, ("d", "v", "sigma_d", "sigma_v"), ("length", "id"))
+    return _build(
+        Track, "track", where, _num(t, "d", where), _num(t, "v", where), _num(t, "sigma_d", where),
+        _num(t, "sigma_v", where), _num(t, "length", where, optional=True), t.get("id"),
+    )  # fmt: skip
+
+
+def _front_from(f: Any, where: str) -> FrontVehicle:
+    if isinstance(f, Mapping) and "bounds" in f:
+        f = _keys(f, where, ("bounds",), ("id",))
+        box = _nums(f["bounds"], f"{where}.bounds", 4)  # [gap_lo, gap_hi, v_lo, v_hi]
+        return _build(FrontVehicle.from_bounds, "front", where, *box, f.get("id"))
+    f = _keys(f, where, ("gap", "v", "sigma_d", "sigma_v"), ("id",))
+    return _build(
+        FrontVehicle, "front", where, _num(f, "gap", where), _num(f, "v", where),
+        _num(f, "sigma_d", where), _num(f, "sigma_v", where), f.get("id"),
+    )  # fmt: skip
+
+
+# ---- configuration -----------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
 class Config:
-    """Shield parameters, SI units. Signs are part of the contract.
+    """Shield parameters, SI units. Signs are part of the contract; ranges in :data:`LIMITS`.
 
     dt [s] decision period; actions [m/s^3] the jerk commands checked by ``safe_actions``
     (they may exceed ``j_emg``); j_emg > 0 [m/s^3] emergency jerk limit; sg_d [m], sg_t [s]
@@ -395,76 +564,77 @@ class Config:
     front_b_max: float = 10.0
 
     def __post_init__(self) -> None:
-        dt = _pos(self.dt, "config.dt")
-        if not _DT_RANGE[0] <= dt <= _DT_RANGE[1]:
-            raise ShieldInputError("config.dt", f"must lie in [{_DT_RANGE[0]}, {_DT_RANGE[1]}] s, got {dt}")
-        _set(self, "dt", dt)
         if isinstance(self.actions, str | bytes | bytearray) or not isinstance(self.actions, Sequence):
             raise ShieldInputError("config.actions", "must be a sequence of jerks")
-        acts = tuple(_real(x, f"config.actions[{i}]") for i, x in enumerate(self.actions))
+        lo, hi, _ = LIMITS["config.actions[i]"]
+        acts = tuple(_real(x, f"config.actions[{i}]", lo, hi) for i, x in enumerate(self.actions))
         if not acts:
             raise ShieldInputError("config.actions", "must not be empty")
         _set(self, "actions", acts)
-        j_emg = _pos(self.j_emg, "config.j_emg")
-        if j_emg > _J_EMG_MAX:  # the emergency search visits 2 j_emg / 0.01 candidates
-            raise ShieldInputError("config.j_emg", f"must be <= {_J_EMG_MAX} m/s^3, got {j_emg}")
-        _set(self, "j_emg", j_emg)
-        _set(self, "sg_d", _nonneg(self.sg_d, "config.sg_d"))
-        _set(self, "sg_t", _nonneg(self.sg_t, "config.sg_t"))
-        _set(self, "k", _nonneg(self.k, "config.k"))
-        _set(self, "v_max", _pos(self.v_max, "config.v_max"))
-        _set(self, "a_max", _pos(self.a_max, "config.a_max"))
-        a_min = _real(self.a_min, "config.a_min")
-        if not a_min < 0:
-            raise ShieldInputError("config.a_min", f"must be < 0, got {a_min}")
-        _set(self, "a_min", a_min)
-        _set(self, "other_a_max", _pos(self.other_a_max, "config.other_a_max"))
-        _set(self, "front_b_max", _pos(self.front_b_max, "config.front_b_max"))
+        for name in _SCALAR_FIELDS:
+            lo, hi, _ = LIMITS[f"config.{name}"]
+            _set(self, name, _real(getattr(self, name), f"config.{name}", lo, hi))
 
     def to_dict(self) -> dict[str, Any]:
         return {name: (list(v) if name == "actions" else v) for name, v in self.__dict__.items()}
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> Config:
-        """Missing fields take their defaults; unknown fields are errors."""
-        if not isinstance(data, Mapping):
-            raise ShieldInputError("config", "expected a JSON object")
-        known = set(cls.__dataclass_fields__)
-        for key in data:
-            if key not in known:
-                raise ShieldInputError(f"config.{key}", "unknown field")
-        kwargs = dict(data)
-        if "actions" in kwargs:
-            if not isinstance(kwargs["actions"], list | tuple):
-                raise ShieldInputError("config.actions", "expected a JSON array")
-            kwargs["actions"] = tuple(kwargs["actions"])
+    def from_dict(cls, data: Any) -> Config:
+        """Missing fields take their defaults; unknown fields and ``null`` are errors."""
+        known = tuple(cls.__dataclass_fields__)
+        doc = _keys(data, "config", (), known)
+        kwargs: dict[str, Any] = {}
+        for key in doc:
+            if key == "actions":
+                kwargs[key] = tuple(_nums(doc[key], "config.actions"))
+            else:
+                kwargs[key] = _num(doc, key, "config")
         return cls(**kwargs)
 
 
+_SCALAR_FIELDS = ("dt", "j_emg", "sg_d", "sg_t", "k", "v_max", "a_max", "a_min", "other_a_max", "front_b_max")
 DEFAULT_CONFIG = Config()
+MAX_DURATION = 1e3  # [s] longest span ``step_ego`` / ``advance_ego`` / ``ego_trajectory`` accept per call
+
+
+def read_jerk(value: Any, name: str = "jerk") -> float:
+    """A jerk command [m/s^3] as a float (a finite real within ``MAX_ACCEL``), or raise."""
+    return _real(value, name, -MAX_ACCEL, MAX_ACCEL)
+
+
+def read_duration(value: Any, name: str = "dt") -> float:
+    """A duration [s] in ``[0, MAX_DURATION]`` as a float, or raise."""
+    return _real(value, name, 0.0, MAX_DURATION)
+
+
+def validate_ego(ego: Any, config: Config) -> None:
+    """``ego`` is an :class:`Ego` within the config's limits (NaN fails: written so)."""
+    if not isinstance(ego, Ego):
+        raise ShieldInputError("ego", f"expected Ego, got {type(ego).__name__}")
+    if not isinstance(config, Config):
+        raise ShieldInputError("config", f"expected Config, got {type(config).__name__}")
+    if not 0.0 <= ego.v <= config.v_max:
+        raise ShieldInputError("ego.v", f"{ego.v!r} outside [0, config.v_max = {config.v_max!r}]")
+    if not config.a_min <= ego.a <= config.a_max:
+        raise ShieldInputError("ego.a", f"{ego.a!r} outside [config.a_min, config.a_max]")
 
 
 def validate_scene(scene: Any, config: Config) -> None:
-    """Checks that need the config; raise ``ShieldInputError`` naming the field."""
+    """Checks that need the config; raise ``ShieldInputError`` naming the field. The
+    comparisons are written so that a NaN (in an object whose validation was bypassed) fails."""
     if not isinstance(scene, Scene):
         raise ShieldInputError("scene", f"expected Scene, got {type(scene).__name__}")
-    if not isinstance(config, Config):
-        raise ShieldInputError("config", f"expected Config, got {type(config).__name__}")
-    ego = scene.ego
-    if ego.v > config.v_max:
-        raise ShieldInputError("ego.v", f"{ego.v} exceeds config.v_max = {config.v_max}")
-    if not config.a_min <= ego.a <= config.a_max:
-        raise ShieldInputError("ego.a", f"{ego.a} outside [a_min, a_max] = [{config.a_min}, {config.a_max}]")
+    validate_ego(scene.ego, config)
     k = config.k
     for i, lane in enumerate(scene.lanes):
         for m, t in enumerate(lane.tracks):
-            if t.bounds is None and t.v + k * t.sigma_v < 0:
+            if t.bounds is None and not t.v + k * t.sigma_v >= 0.0:
                 raise ShieldInputError(
-                    f"lanes[{i}].tracks[{m}].v", f"v + k*sigma_v = {t.v + k * t.sigma_v} < 0"
+                    f"lanes[{i}].tracks[{m}].v", f"v + k*sigma_v = {t.v + k * t.sigma_v!r} < 0"
                 )
     f = scene.front
-    if f is not None and f.v + k * f.sigma_v < 0:
-        raise ShieldInputError("front.v", f"v + k*sigma_v = {f.v + k * f.sigma_v} < 0")
+    if f is not None and f.bounds is None and not f.v + k * f.sigma_v >= 0.0:
+        raise ShieldInputError("front.v", f"v + k*sigma_v = {f.v + k * f.sigma_v!r} < 0")
 
 
 __all__ = [
@@ -472,10 +642,20 @@ __all__ = [
     "DEFAULT_CONFIG",
     "Ego",
     "FrontVehicle",
+    "LIMITS",
     "Lane",
     "LaneId",
+    "MAX_ACCEL",
+    "MAX_DISTANCE",
+    "MAX_SPEED",
     "Scene",
     "Track",
+    "VehicleId",
     "Zone",
+    "json_number",
+    "json_safe",
+    "read_duration",
+    "read_jerk",
+    "validate_ego",
     "validate_scene",
 ]

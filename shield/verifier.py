@@ -44,7 +44,17 @@ from .kinematics import (
     stopping_distance,
     up,
 )
-from .types import DEFAULT_CONFIG, Config, Ego, LaneId, Scene, validate_scene
+from .types import (
+    DEFAULT_CONFIG,
+    Config,
+    Ego,
+    LaneId,
+    Scene,
+    VehicleId,
+    json_number,
+    read_jerk,
+    validate_scene,
+)
 
 INF = math.inf
 POSITION_SLACK = 1e-9  # [m] allowance for float error of ego positions along a maneuver
@@ -64,6 +74,10 @@ class Witness:
     before), ``"front"`` (the gap to the worst-case front vehicle falls too low).
     ``time`` [s from now]: when the conflict happens. ``value`` is what the maneuver achieves
     (a sound bound), ``required`` what it must exceed; ``margin = value - required``.
+    ``vehicle``: which worst case (``"ghost"``, ``"track 2"`` = index on its lane,
+    ``"front vehicle"``); ``vehicle_id``: the caller's ``id`` of that track or front vehicle;
+    ``note``: what the reader must know about it (a track counted as inside its zone because
+    no length is known).
     """
 
     maneuver: str
@@ -74,39 +88,62 @@ class Witness:
     zone: int | None = None
     lane: LaneId | None = None
     vehicle: str | None = None
+    vehicle_id: VehicleId | None = None
+    note: str = ""
 
     @property
     def margin(self) -> float:
         return self.value - self.required
 
     def reason(self) -> str:
-        """A human-readable sentence built from the witness."""
-        who = f"{self.vehicle} on lane {self.lane!r}" if self.lane is not None else self.vehicle
+        """A human-readable sentence built from the witness. The value and the requirement are
+        printed with as many digits as it takes to tell them apart (a margin of -6e-17 m never
+        reads "0.500 m, needs more than 0.500 m")."""
+        name = self.vehicle or "vehicle"
+        if self.vehicle_id is not None:
+            name = f"{name} (id {self.vehicle_id!r})"
+        who = f"{name} on lane {self.lane!r}" if self.lane is not None else name
+        note = f" ({self.note})" if self.note else ""
+        value, required = _distinct(self.value, self.required)
         if self.cause == "inside_zone":
             return (
-                f"{self.maneuver}: the ego is inside zone {self.zone} at {self.time:.2f} s "
+                f"{self.maneuver}: the ego is inside zone {self.zone} at {_fmt(self.time)} s "
                 "and cannot stop there"
             )
         if self.cause == "zone_ahead":
-            where = (
-                f"{self.value:.3f} m before the entry of zone {self.zone}"
-                if self.value >= 0
-                else f"{-self.value:.3f} m past the entry of zone {self.zone}"
-            )
-            needs = f"needs more than {self.required:.3f} m before"
-            return f"{self.maneuver}: the emergency stop ends {where} ({needs})"
+            past = self.value < 0
+            magnitude = _distinct(-self.value, self.required)[0] if past else value
+            where = f"{magnitude} m {'past' if past else 'before'} the entry of zone {self.zone}"
+            return f"{self.maneuver}: the emergency stop ends {where} (needs more than {required} m before)"
         if self.cause == "headway":
-            when = f"only {self.value:.3f} s after" if self.value >= 0 else f"{-self.value:.3f} s before"
+            when = f"only {value} s after" if self.value >= 0 else f"{_fmt(-self.value)} s before"
             return (
-                f"{self.maneuver}: the {who} can reach zone {self.zone} {when} the ego rear leaves it "
-                f"at {self.time:.3f} s (needs more than {self.required:.3f} s after)"
+                f"{self.maneuver}: the {who}{note} can reach zone {self.zone} {when} the ego rear leaves it "
+                f"at {_fmt(self.time)} s (needs more than {required} s after)"
             )
         if self.cause == "front":
             return (
-                f"{self.maneuver}: the gap to the worst-case front vehicle falls to {self.value:.3f} m "
-                f"at {self.time:.3f} s (needs more than {self.required:.3f} m)"
+                f"{self.maneuver}: the gap to the worst-case {who} falls to {value} m "
+                f"at {_fmt(self.time)} s (needs more than {required} m)"
             )
         return f"{self.maneuver}: {self.cause}"
+
+
+def _fmt(x: float, digits: int = 3) -> str:
+    """``x`` with ``digits`` decimals; a tiny nonzero value in scientific notation instead of a
+    misleading 0.000."""
+    if x != 0.0 and abs(x) < 10.0**-digits and math.isfinite(x):
+        return f"{x:.{max(1, digits - 2)}e}"
+    return f"{x:.{digits}f}"
+
+
+def _distinct(value: float, required: float) -> tuple[str, str]:
+    """``value`` and ``required`` formatted with the fewest decimals (3 at least, 17 at most)
+    at which two different numbers print differently."""
+    digits = 3
+    while value != required and _fmt(value, digits) == _fmt(required, digits) and digits < 17:
+        digits += 1
+    return _fmt(value, digits), _fmt(required, digits)
 
 
 @dataclass(frozen=True)
@@ -188,19 +225,20 @@ class Verdict:
                     "cause": w.cause,
                     "time": _json_num(w.time),
                     "value": _json_num(w.value),
-                    "required": w.required,
+                    "required": _json_num(w.required),
                     "margin": _json_num(w.margin),
                     "zone": w.zone,
                     "lane": w.lane,
                     "vehicle": w.vehicle,
+                    **({} if w.vehicle_id is None else {"vehicle_id": w.vehicle_id}),
+                    **({"note": w.note} if w.note else {}),
                 }
                 for w in self.witnesses
             ],
         }
 
 
-def _json_num(x: float) -> float | str:
-    return x if math.isfinite(x) else ("inf" if x > 0 else "-inf")
+_json_num = json_number  # the package's one JSON convention for infinities
 
 
 @dataclass(frozen=True)
@@ -223,6 +261,8 @@ class _ZoneBound(NamedTuple):
     t_arr: float  # lower bound [s] on the earliest worst-case arrival at the zone entry
     lane: LaneId
     vehicle: str  # which worst case arrives first: "ghost" or "track i"
+    vehicle_id: VehicleId | None = None  # the caller's id of that track
+    note: str = ""  # e.g. a track counted as inside the zone for lack of a length
 
 
 @dataclass(frozen=True)
@@ -231,14 +271,27 @@ class _Prepared:
     ego: Ego
     zones: tuple[_ZoneBound, ...]  # zones not yet cleared (exit > 0), in scene order
     front: tuple[float, float] | None  # (gap_lo [m], v_lo [m/s]) of the worst-case front vehicle
+    front_id: VehicleId | None = None
     stop_segments: list[Segment] = field(default_factory=list)
 
 
 def zone_arrival(scene: Scene, zone_index: int, config: Config) -> tuple[float, str]:
-    """Lower bound [s] on the earliest worst-case arrival at a zone's entry, and its source."""
+    """Lower bound [s] on the earliest worst-case arrival at a zone's entry, and its source
+    (``"ghost"`` or ``"track i"``, the index on the lane)."""
+    bound = _zone_bound(scene, zone_index, config)
+    return bound.t_arr, bound.vehicle
+
+
+def _zone_bound(scene: Scene, zone_index: int, config: Config) -> _ZoneBound:
+    """The zone with its earliest worst-case arrival (H1, H2), its source and the source's id.
+
+    A NaN anywhere in a bound (an object whose validation was bypassed) raises
+    ``ShieldInputError`` naming the field: it never drops a worst case."""
     zone = scene.zones[zone_index]
     lane = scene.lane_of(zone_index)
-    best, who = ghost_arrival(lane.visible_until, lane.v_max), "ghost"
+    best, who, vid = ghost_arrival(lane.visible_until, lane.v_max), "ghost", None
+    if best != best:
+        raise ShieldInputError(f"lanes[{_lane_index(scene, lane.id)}]", "NaN in v_max or visible_until")
     for m, t in enumerate(lane.tracks):
         if t.bounds is not None:
             d_lo, d_hi, _, v_hi = t.bounds
@@ -251,24 +304,56 @@ def zone_arrival(scene: Scene, zone_index: int, config: Config) -> tuple[float, 
             continue  # even at its top speed all the way it comes no sooner than ``best``
         arr = earliest_arrival(d_lo, v_hi, v_cap, config.other_a_max)
         if arr < best:
-            best, who = arr, f"track {m}"
-    return best, who
+            best, who, vid = arr, f"track {m}", t.id
+        elif arr != arr:  # NaN: d_lo > 0.0 failed above, so it reaches here
+            raise ShieldInputError(
+                f"lanes[{_lane_index(scene, lane.id)}].tracks[{m}]", "NaN in the track or in config.k"
+            )
+    note = ""
+    if best == 0.0 and who != "ghost":
+        blocking = lane.tracks[int(who.split()[1])]
+        if zone.length_on_lane is None or blocking.length is None:
+            note = "counted as inside the zone until removed: no length known to tell it has left"
+    return _ZoneBound(zone_index, zone.enter, zone.exit, best, lane.id, who, vid, note)
+
+
+def _lane_index(scene: Scene, lane_id: LaneId) -> int:
+    return next(i for i, ln in enumerate(scene.lanes) if ln.id == lane_id)
+
+
+def _config_has_nan(config: Config) -> bool:
+    """Whether a NaN was written into a validated config (its validation bypassed)."""
+    total = (
+        config.dt + config.j_emg + config.sg_d + config.sg_t + config.k + config.v_max
+        + config.a_max + config.a_min + config.other_a_max + config.front_b_max
+    )  # fmt: skip
+    return total != total
 
 
 def _prepare(scene: Scene, config: Config) -> _Prepared:
     validate_scene(scene, config)
+    if _config_has_nan(config):
+        raise ShieldInputError("config", "a field is NaN (validation bypassed)")
     zones = []
     for i, z in enumerate(scene.zones):
+        if not z.enter < z.exit:  # also false for NaN: validation was bypassed
+            raise ShieldInputError(f"zones[{i}]", f"needs enter < exit, got {z.enter!r}, {z.exit!r}")
         if z.exit <= 0.0:
             continue  # behind the ego: no longer counts
-        t_arr, who = zone_arrival(scene, i, config)
-        zones.append(_ZoneBound(i, z.enter, z.exit, t_arr, z.lane, who))
+        zones.append(_zone_bound(scene, i, config))
     front = None
+    front_id = None
     f = scene.front
     if f is not None:
-        gap_lo, _, v_lo, _ = perception_box(f.gap, f.v, f.sigma_d, f.sigma_v, config.k)
-        front = (gap_lo, v_lo)
-    return _Prepared(config, scene.ego, tuple(zones), front)
+        if f.bounds is not None:
+            gap_lo, _, v_lo, _ = f.bounds
+            v_lo = v_lo if v_lo > 0.0 else 0.0
+        else:
+            gap_lo, _, v_lo, _ = perception_box(f.gap, f.v, f.sigma_d, f.sigma_v, config.k)
+        if gap_lo != gap_lo:
+            raise ShieldInputError("front", "NaN in the gap, its sigma or config.k")
+        front, front_id = (gap_lo, v_lo), f.id
+    return _Prepared(config, scene.ego, tuple(zones), front, front_id)
 
 
 # ----------------------------------------------------------------------------------------
@@ -383,7 +468,7 @@ def _front_gap(
             while stack:
                 ta_, tb_, ga, gb = stack.pop()
                 node, node_t = (ga, ta_) if ga < gb else (gb, tb_)
-                if node <= required and not thorough:  # a gap actually reached: decided
+                if not node > required and not thorough:  # a gap actually reached (or NaN): decided
                     return node, node_t
                 width = tb_ - ta_
                 bound = dn(node - up(curvature * up(width * width)))
@@ -393,8 +478,8 @@ def _front_gap(
                 else:
                     decided = bound > required
                 if decided or width < _MIN_FRONT_WIDTH or budget <= 0:
-                    if bound < lowest:  # an exhausted interval keeps its (possibly failing) bound
-                        lowest, lowest_t = bound, node_t
+                    if bound < lowest or bound != bound:  # an exhausted interval keeps its bound;
+                        lowest, lowest_t = bound, node_t  # a NaN sticks (nothing compares below it)
                     continue
                 mid = 0.5 * (ta_ + tb_)
                 gm = gap(seg, mid)
@@ -421,6 +506,19 @@ def _front_verdict(
         if (tight > gap) == ok:
             gap, t_min = tight, t_tight
     return ok, gap, t_min
+
+
+def _headway_witness(maneuver: str, t: float, headway: float, cfg: Config, z: _ZoneBound) -> Witness:
+    """The worst case of zone ``z`` reaches it only ``headway`` [s] after the ego rear leaves
+    it at ``t`` [s]."""
+    return Witness(maneuver, "headway", t, headway, cfg.sg_t, z.zone, z.lane, z.vehicle, z.vehicle_id, z.note)
+
+
+def _front_witness(maneuver: str, t: float, gap: float, prep: _Prepared) -> Witness:
+    """The gap to the worst-case front vehicle falls to ``gap`` [m] at ``t`` [s]."""
+    return Witness(
+        maneuver, "front", t, gap, prep.config.sg_d, vehicle="front vehicle", vehicle_id=prep.front_id
+    )
 
 
 def _clearing_time_lower(distance: float, v: float, config: Config) -> float:
@@ -478,7 +576,7 @@ def _stop_check(
         front_ok, front_gap, t_min = _front_verdict(segs, prep.front, cfg, explain)
         if not front_ok:
             feasible = False
-            witnesses.append(Witness("stop", "front", t_min, front_gap, cfg.sg_d, vehicle="front vehicle"))
+            witnesses.append(_front_witness("stop", t_min, front_gap, prep))
     return ManeuverCheck(feasible, margin, (), front_gap, tuple(witnesses))
 
 
@@ -526,9 +624,7 @@ def _leave_check(
                 t_last = t_clear
             if not headway > cfg.sg_t:
                 feasible = False
-                witnesses.append(
-                    Witness("leave", "headway", t_clear, headway, cfg.sg_t, z.zone, z.lane, z.vehicle)
-                )
+                witnesses.append(_headway_witness("leave", t_clear, headway, cfg, z))
                 if not explain:
                     return _FAST_FAIL
     front_gap = None
@@ -540,9 +636,7 @@ def _leave_check(
             front_ok, front_gap, t_min = _front_verdict(segs, prep.front, cfg, explain)
             if not front_ok:
                 feasible = False
-                witnesses.append(
-                    Witness("leave", "front", t_min, front_gap, cfg.sg_d, vehicle="front vehicle")
-                )
+                witnesses.append(_front_witness("leave", t_min, front_gap, prep))
     return ManeuverCheck(feasible, margin, tuple(headways), front_gap, tuple(witnesses))
 
 
@@ -580,9 +674,7 @@ def _evaluate(prep: _Prepared, jerk: float | None, explain: bool) -> Verdict:
                 t_out = min(_time_to_reach(prefix(), z.exit), cfg.dt)
                 headway = dn(z.t_arr - t_out)
                 if not headway > cfg.sg_t:
-                    step_witnesses.append(
-                        Witness("step", "headway", t_out, headway, cfg.sg_t, z.zone, z.lane, z.vehicle)
-                    )
+                    step_witnesses.append(_headway_witness("step", t_out, headway, cfg, z))
         if step_witnesses and not explain:
             return _FAST_UNSAFE
     stop = _stop_check(prep, s1, v1, a1, t1, prefix, explain)
@@ -594,18 +686,6 @@ def _evaluate(prep: _Prepared, jerk: float | None, explain: bool) -> Verdict:
     return Verdict(safe, jerk, held if safe else None, stop, leave, tuple(step_witnesses))
 
 
-def _jerk(value: object, name: str = "jerk") -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ShieldInputError(name, f"expected a finite real jerk, got {type(value).__name__}")
-    try:
-        x = float(value)
-    except OverflowError:
-        raise ShieldInputError(name, "too large for a float") from None
-    if not math.isfinite(x):
-        raise ShieldInputError(name, f"expected a finite real jerk, got {x}")
-    return x
-
-
 # ----------------------------------------------------------------------------------------
 # Public API.
 
@@ -613,7 +693,7 @@ def _jerk(value: object, name: str = "jerk") -> float:
 def check(scene: Scene, jerk: float, config: Config | None = None) -> Verdict:
     """The full verdict on one jerk [m/s^3]: PSA, the maneuver that held, margins, witnesses."""
     cfg = DEFAULT_CONFIG if config is None else config
-    j = _jerk(jerk)
+    j = read_jerk(jerk)
     return _evaluate(_prepare(scene, cfg), j, explain=True)
 
 

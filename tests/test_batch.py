@@ -169,7 +169,12 @@ def test_edge_states() -> None:
     ghosts at the zone, vehicles inside zones, fronts at zero gap."""
     rows = []
     tracks = (Track(-1.0, 3.0, 0.1, 0.1, 4.0),)
-    fronts = (None, FrontVehicle(0.0, 0.0), FrontVehicle(4.0, 2.0), FrontVehicle(20.0, 8.0, 0.3, 0.2))
+    fronts = (
+        None,
+        FrontVehicle(0.0, 0.0, 0.0, 0.0),
+        FrontVehicle(4.0, 2.0, 0.0, 0.0),
+        FrontVehicle(20.0, 8.0, 0.3, 0.2),
+    )
     for v in (0.0, 1e-9, 0.3, 5.0, 14.0 - 1e-12, 14.0):
         for a in (-8.0, -3.0, -1e-12, 0.0, 1e-12, 1.0, 2.0):
             for enter in (-3.0, 0.0, 0.4, 3.0, 12.0, 30.0):
@@ -421,7 +426,7 @@ def test_round_trip() -> None:
         (Zone(5.0, 9.0, "b", 4.0), Zone(20.0, 30.0, "a")),
         (
             Lane("a", 10.0, math.inf, (Track(30.0, 5.0, 0.2, 0.1, 4.5),)),
-            Lane("b", 12.0, 25.0, (Track.from_bounds(3.0, 4.0, 1.0, 2.0, 4.0), Track(-2.0, 1.0))),
+            Lane("b", 12.0, 25.0, (Track.from_bounds(3.0, 4.0, 1.0, 2.0, 4.0), Track(-2.0, 1.0, 0.0, 0.0))),
         ),
         FrontVehicle(12.0, 4.0, 0.1, 0.2),
     )
@@ -447,7 +452,8 @@ def test_empty_and_trivial() -> None:
 
 
 def test_too_many_tracks_raise() -> None:
-    s = Scene(Ego(1.0, 0.0), (Zone(5, 9, 0),), (Lane(0, 10.0, math.inf, (Track(5, 1), Track(9, 1))),))
+    tracks = (Track(5, 1, 0.0, 0.0), Track(9, 1, 0.0, 0.0))
+    s = Scene(Ego(1.0, 0.0), (Zone(5, 9, 0),), (Lane(0, 10.0, math.inf, tracks),))
     with pytest.raises(ShieldInputError) as e:
         BatchScenes.from_scenes([s, s], max_tracks=1)
     assert e.value.row == 0 and e.value.field == "lanes[0].tracks"
@@ -698,7 +704,8 @@ def test_vectorised_step_is_bit_exact(cfg: Config) -> None:
 
 @pytest.mark.parametrize("scale", [1e-7, 1e-3, 1e3, 1e7, 1e12, 1e200])
 def test_extreme_magnitudes(scale: float) -> None:
-    """Distances and lengths scaled far from the usual range: decided right or handed over."""
+    """Distances and lengths scaled far from the usual range: decided right or handed over
+    within the contract's magnitude limits (1e6 m), refused like the scalar API beyond them."""
     b = random_batch(np.random.default_rng(21), 400)
     kw = _arrays(b)
     for name in (
@@ -707,7 +714,12 @@ def test_extreme_magnitudes(scale: float) -> None:
     ):  # fmt: skip
         kw[name] = kw[name] * scale
     kw["track_bounds"][..., :2] *= scale
-    assert_same(BatchScenes(**kw), DEFAULT)
+    if scale <= 1e3:
+        assert_same(BatchScenes(**kw), DEFAULT)
+        return
+    with pytest.raises(ShieldInputError) as batch_error:
+        BatchScenes(**kw)
+    assert "must lie in" in batch_error.value.message and batch_error.value.row is not None
 
 
 def test_simulator_scenes() -> None:

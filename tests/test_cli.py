@@ -14,7 +14,8 @@ import pytest
 
 import shield
 import shield.verifier as verifier
-from shield.__main__ import _finite, main
+from shield.__main__ import main
+from shield.types import json_safe
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -61,7 +62,7 @@ def test_check_prints_the_verdicts(scene_file: Path) -> None:
     assert [v["jerk"] for v in out["verdicts"]] == list(shield.DEFAULT_CONFIG.actions)
     for v in out["verdicts"]:
         expected = shield.check(scene, v["jerk"]).to_dict()
-        assert v == json.loads(json.dumps(_finite(expected), allow_nan=False))
+        assert v == json.loads(json.dumps(json_safe(expected), allow_nan=False))
         assert out["reasons"][repr(v["jerk"])] == v["reasons"]
     em = shield.emergency_action(scene)
     assert out["emergency_action"] == {"jerk": em.jerk, "verified": em.verified, "reason": em.reason}
@@ -98,8 +99,8 @@ def test_check_reads_stdin_and_reports_unsafe_reasons() -> None:
     [
         (lambda s: s["ego"].update(v=-1.0), "ego.v"),
         (lambda s: s["lanes"][0].pop("visible_until"), "visible_until"),
-        (lambda s: s["lanes"][0]["tracks"][0].update(sigma_d=-0.1), "track.sigma_d"),
-        (lambda s: s["zones"][0].update(exit=10.0), "zone.exit"),
+        (lambda s: s["lanes"][0]["tracks"][0].update(sigma_d=-0.1), "lanes[0].tracks[0].sigma_d"),
+        (lambda s: s["zones"][0].update(exit=10.0), "zones[0].exit"),
         (lambda s: s["zones"][0].update(lane="nope"), "unknown lane"),
         (lambda s: s["ego"].update(a="fast"), "ego.a"),
     ],
@@ -163,7 +164,7 @@ def test_fuzz_finds_a_broken_shield_and_prints_the_scene(
     monkeypatch.setattr(
         verifier, "ghost_arrival", lambda vis, v_max: math.inf if vis > 0 else orig(vis, v_max)
     )
-    out_file = tmp_path / "cex.json"
+    out_dir = tmp_path / "finds"
     code = main(
         [
             "fuzz",
@@ -174,7 +175,7 @@ def test_fuzz_finds_a_broken_shield_and_prints_the_scene(
             "--no-progress",
             "--stop-at-first",
             "--out",
-            str(out_file),
+            str(out_dir),
         ]
     )
     out = capsys.readouterr().out
@@ -182,12 +183,12 @@ def test_fuzz_finds_a_broken_shield_and_prints_the_scene(
     assert "first counterexample" in out
     text = out[out.index("{", out.index("first counterexample")) :]
     scene = shield.Scene.from_dict(json.JSONDecoder().raw_decode(text)[0])
-    records = json.loads(out_file.read_text())
+    files = sorted(out_dir.glob("*.json"))  # one record per counterexample
+    records = [json.loads(f.read_text()) for f in files]
     assert records and shield.Scene.from_dict(records[0]["scene"]) == scene
     # the record replays through `check` (its scene and the config the shield was told)
-    assert main(["check", str(out_file.with_name("first.json"))]) == 2  # missing file
-    (tmp_path / "first.json").write_text(json.dumps(records[0]))
-    assert main(["check", str(tmp_path / "first.json")]) == 0
+    assert main(["check", str(out_dir / "missing.json")]) == 2  # missing file
+    assert main(["check", str(files[0])]) == 0
 
 
 def test_fuzz_without_tqdm(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:

@@ -310,11 +310,11 @@ def test_ego_limits_follow_the_config(api):
 
 @pytest.mark.parametrize("api", APIS)
 def test_duplicate_lane_ids_and_lanes_feeding_no_or_two_zones(api):
-    lane_a = Lane("A", 10.0, 50.0)
-    lane_b = Lane("B", 10.0, 50.0)
+    lane_a = Lane("A", 10.0, 50.0, ())
+    lane_b = Lane("B", 10.0, 50.0, ())
     ego = Ego(5.0, 0.0)
     cases = [
-        (lambda: Scene(ego, (Zone(10, 20, "A"),), (lane_a, Lane("A", 12.0, 5.0))), "lanes[1].id"),
+        (lambda: Scene(ego, (Zone(10, 20, "A"),), (lane_a, Lane("A", 12.0, 5.0, ()))), "lanes[1].id"),
         (lambda: Scene(ego, (Zone(10, 20, "A"),), (lane_a, lane_b)), "lanes[1].id"),  # B feeds no zone
         (lambda: Scene(ego, (Zone(10, 20, "A"), Zone(30, 40, "A")), (lane_a,)), "zones[1].lane"),
         (lambda: Scene(ego, (Zone(10, 20, "C"),), (lane_a,)), "zones[0].lane"),
@@ -417,7 +417,10 @@ def test_strings_and_bytes_are_not_sequences_of_objects(make):
 
 def test_tiny_dt_is_rejected_or_checked_not_a_crash():
     scene = Scene(
-        Ego(5.0, 0.0), (Zone(-1.0, 20.0, "A"),), (Lane("A", 10.0, 100.0),), FrontVehicle(100.0, 5.0)
+        Ego(5.0, 0.0),
+        (Zone(-1.0, 20.0, "A"),),
+        (Lane("A", 10.0, 100.0, ()),),
+        FrontVehicle(100.0, 5.0, 0.0, 0.0),
     )
     try:
         v = shield.check(scene, 1.0, Config(dt=5e-324))
@@ -430,11 +433,13 @@ def test_tiny_dt_is_rejected_or_checked_not_a_crash():
 @pytest.mark.parametrize(
     ("jerk", "message"),
     [
-        ("1.5", "expected a finite real jerk, got str"),
-        (None, "expected a finite real jerk, got NoneType"),
+        ("1.5", "expected a real number, got str"),
+        (None, "expected a real number, got null"),
         (10**400, "too large for a float"),
-        (math.inf, "expected a finite real jerk, got inf"),
-        (float("nan"), "expected a finite real jerk, got nan"),
+        (math.inf, "must be finite, got inf"),
+        (float("nan"), "is NaN"),
+        (1e4, "must lie in [-1000, 1000], got 10000.0"),
+        (True, "expected a real number, got bool"),
     ],
 )
 def test_invalid_jerk_message_says_what_was_wrong(jerk, message):
@@ -455,7 +460,7 @@ def test_emergency_action_reasons_and_verified_flag():
     stuck = Scene(
         Ego(0.5, 0.0),
         (Zone(-1.0, 5.0, "L"),),
-        (Lane("L", 14.0, math.inf, (Track(-2.0, 10.0),)),),
+        (Lane("L", 14.0, math.inf, (Track(-2.0, 10.0, 0.0, 0.0),)),),
     )
     ea = shield.emergency_action(stuck, cfg)
     assert ea.verified is False and ea.jerk == -cfg.j_emg and ea.reason == "no PSA jerk: braking"

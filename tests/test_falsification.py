@@ -334,7 +334,7 @@ def test_zones_cleared_before_the_run_are_not_checked() -> None:
     scene = shield.Scene(
         shield.Ego(0.0, 0.0),
         (shield.Zone(-1.0, 0.0, 0),),
-        (shield.Lane(0, 1.0, math.inf, (shield.Track(0.0, 0.0),)),),
+        (shield.Lane(0, 1.0, math.inf, (shield.Track(0.0, 0.0, 0.0, 0.0),)),),
     )
     for sg_t in (0.0, 0.5):
         cfg = replace(shield.DEFAULT_CONFIG, sg_t=sg_t)

@@ -32,8 +32,10 @@ def test_subnormal_speed_psa_matches_standstill():
 
     def scene(v: float, front: bool) -> Scene:
         if front:
-            return Scene(Ego(v, -8.0), (), (), FrontVehicle(0.3, 0.0))
-        return Scene(Ego(v, -8.0), (Zone(0.3, 5.0, "L"),), (Lane("L", 10.0, INF, (Track(10.0, 5.0),)),))
+            return Scene(Ego(v, -8.0), (), (), FrontVehicle(0.3, 0.0, 0.0, 0.0))
+        return Scene(
+            Ego(v, -8.0), (Zone(0.3, 5.0, "L"),), (Lane("L", 10.0, INF, (Track(10.0, 5.0, 0.0, 0.0),)),)
+        )
 
     for front in (False, True):
         assert safe_actions(scene(5e-324, front), cfg) == safe_actions(scene(0.0, front), cfg)
@@ -47,8 +49,8 @@ def test_fallback_never_commits_into_the_front_vehicle():
     scene = Scene(
         Ego(9.59, -2.26),
         (Zone(-1.0, 1.73, "L"),),
-        (Lane("L", 10.0, INF, (Track(5.67, 8.0),)),),
-        FrontVehicle(0.48, 8.07),
+        (Lane("L", 10.0, INF, (Track(5.67, 8.0, 0.0, 0.0),)),),
+        FrontVehicle(0.48, 8.07, 0.0, 0.0),
     )
     ea = emergency_action(scene, cfg)
     assert not ea.verified
@@ -72,6 +74,6 @@ def test_reported_front_gap_is_a_lower_bound():
     """check(...).stop.front_gap is documented as a lower bound on the smallest gap; once a
     node falls to sg_d the branch and bound stops refining and reports a node value instead."""
     cfg = Config(dt=1.0, j_emg=2.0, a_min=-4.0, a_max=1.0, v_max=11.0, front_b_max=3.0)
-    v = check(Scene(Ego(11.0, 0.0), (), (), FrontVehicle(0.0, 12.0)), -2.0, cfg)
+    v = check(Scene(Ego(11.0, 0.0), (), (), FrontVehicle(0.0, 12.0, 0.0, 0.0)), -2.0, cfg)
     # true minimum of the gap over the stop (computed densely): about -1.83 m near t = 3 s
     assert v.stop.front_gap is not None and v.stop.front_gap <= -1.8

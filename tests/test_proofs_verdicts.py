@@ -28,7 +28,7 @@ def psa(scene: Scene, jerk: float, cfg: Config) -> bool:
 
 
 def _blocked_lane(lane: str = "L") -> Lane:
-    return Lane(lane, 10.0, INF, (Track(-1.0, 3.0),))  # a vehicle in the zone: leave infeasible
+    return Lane(lane, 10.0, INF, (Track(-1.0, 3.0, 0.0, 0.0),))  # a vehicle in the zone: leave infeasible
 
 
 @pytest.mark.parametrize("cfg", CONFIGS, ids=range(len(CONFIGS)))
@@ -66,7 +66,7 @@ def test_leave_boundary(cfg, v, a, side):
     t_clear = float(M.leave_time(v, a, exit_, cfg.j_emg, cfg.a_max, cfg.v_max))
     vl = 10.0
     vis = (t_clear + cfg.sg_t + side * 1e-5) * vl
-    scene = Scene(Ego(v, a), (Zone(0.01, exit_, "L"),), (Lane("L", vl, vis),))
+    scene = Scene(Ego(v, a), (Zone(0.01, exit_, "L"),), (Lane("L", vl, vis, ()),))
     verdict = verifier.explain_state(scene, cfg)
     assert not verdict.stop.feasible
     assert verdict.leave.feasible == (side > 0) == verdict.safe
@@ -93,7 +93,7 @@ def test_front_standing_boundary(cfg, v, a, side):
     a = max(min(a, cfg.a_max), cfg.a_min)
     D = float(M.stopping_distance(v, a, cfg.j_emg, cfg.a_min, cfg.v_max))
     gap = D + cfg.sg_d + side * DELTA
-    scene = Scene(Ego(v, a), (), (), FrontVehicle(gap, 0.0))
+    scene = Scene(Ego(v, a), (), (), FrontVehicle(gap, 0.0, 0.0, 0.0))
     assert verifier.is_safe_state(scene, cfg) == (side > 0)
     # explain_state's gap is a certified bound within FRONT_TOLERANCE below the true minimum
     verdict = verifier.explain_state(scene, cfg)
@@ -148,7 +148,9 @@ def test_front_moving_boundary(cfg, v, vf, side):
     v = min(v, cfg.v_max)
     probe = _exact_min_gap(v, 0.0, 0.0, vf, cfg)  # the min gap for gap 0 (linear in gap)
     gap = cfg.sg_d - probe + side * 1e-4
-    assert verifier.is_safe_state(Scene(Ego(v, 0.0), (), (), FrontVehicle(gap, vf)), cfg) == (side > 0)
+    assert verifier.is_safe_state(Scene(Ego(v, 0.0), (), (), FrontVehicle(gap, vf, 0.0, 0.0)), cfg) == (
+        side > 0
+    )
 
 
 @pytest.mark.parametrize("cfg", CONFIGS, ids=range(len(CONFIGS)))
@@ -161,7 +163,7 @@ def test_in_step_zone_boundary(cfg, v, side):
     t_out = exit_ / v
     vl = 10.0
     vis = (t_out + cfg.sg_t + side * 1e-6) * vl
-    scene = Scene(Ego(v, 0.0), (Zone(-3.0, exit_, "L"),), (Lane("L", vl, vis),))
+    scene = Scene(Ego(v, 0.0), (Zone(-3.0, exit_, "L"),), (Lane("L", vl, vis, ()),))
     verdict = verifier.check(scene, 0.0, cfg)
     assert verdict.safe == (side > 0) == psa(scene, 0.0, cfg)
     assert bool(verdict.step_witnesses) == (side < 0)
@@ -217,7 +219,7 @@ def test_emergency_action_is_the_smallest_psa_jerk(cfg):
             (Zone(float(M.stopping_distance(8.0, 1.0, cfg.j_emg, cfg.a_min, cfg.v_max)) + 0.6, 30.0, "L"),),
             (_blocked_lane(),),
         ),
-        Scene(Ego(5.0, 0.0), (), (), FrontVehicle(9.0, 0.0)),
+        Scene(Ego(5.0, 0.0), (), (), FrontVehicle(9.0, 0.0, 0.0, 0.0)),
     ]
     for scene in scenes:
         ea = verifier.emergency_action(scene, cfg)
@@ -234,13 +236,13 @@ def test_explained_verdict_equals_fast_verdict_near_the_front_margin():
     """The same scene must get the same verdict from every entry point."""
     cfg = Config()
     D = float(M.stopping_distance(8.0, 0.0, cfg.j_emg, cfg.a_min, cfg.v_max))
-    scene = Scene(Ego(8.0, 0.0), (), (), FrontVehicle(D + cfg.sg_d + 1e-6, 0.0))
+    scene = Scene(Ego(8.0, 0.0), (), (), FrontVehicle(D + cfg.sg_d + 1e-6, 0.0, 0.0, 0.0))
     assert verifier.explain_state(scene, cfg).safe == verifier.is_safe_state(scene, cfg)
     assert verifier.check(scene, -cfg.j_emg, cfg).safe == psa(scene, -cfg.j_emg, cfg)
     # emergency_action (fast path) picks -1.06 here, verified; check(-1.06) calls it unsafe
     # (its front bound 0.4988 m < sg_d)
     cfg1 = CONFIGS[1]
-    scene1 = Scene(Ego(5.0, 0.0), (), (), FrontVehicle(9.0, 0.0))
+    scene1 = Scene(Ego(5.0, 0.0), (), (), FrontVehicle(9.0, 0.0, 0.0, 0.0))
     ea = verifier.emergency_action(scene1, cfg1)
     assert verifier.check(scene1, ea.jerk, cfg1).safe == ea.verified
 
@@ -299,7 +301,9 @@ def test_entry_points_use_the_given_config():
 
 def test_default_config_entry_points():
     cfg = Config()
-    scene = Scene(Ego(8.0, 0.0), (Zone(30.0, 40.0, "L"),), (_blocked_lane(),), FrontVehicle(40.0, 3.0))
+    scene = Scene(
+        Ego(8.0, 0.0), (Zone(30.0, 40.0, "L"),), (_blocked_lane(),), FrontVehicle(40.0, 3.0, 0.0, 0.0)
+    )
     assert verifier.safe_actions(scene) == verifier.safe_actions(scene, cfg)
     assert verifier.safe_action_mask(scene) == verifier.safe_action_mask(scene, cfg)
     assert verifier.is_safe_state(scene) == verifier.is_safe_state(scene, cfg)
@@ -350,10 +354,10 @@ def test_fallback_front_boundary(v, a, vf, t_clear, side):
     cleared just after a step boundary pin the number of steps."""
     cfg = Config(front_b_max=1.0)
     exit_ = 1.73 if t_clear is None else run(v, a, cfg.j_emg, t_clear, cfg)[0]
-    lane = Lane("L", 10.0, INF, (Track(exit_ + 0.3, 8.0),))
+    lane = Lane("L", 10.0, INF, (Track(exit_ + 0.3, 8.0, 0.0, 0.0),))
     probe = _leave_plan_min_gap(v, a, exit_, 0.0, vf, cfg)  # linear in the gap
     gap = -probe + side * 1e-3
-    scene = Scene(Ego(v, a), (Zone(-1.0, exit_, "L"),), (lane,), FrontVehicle(gap, vf))
+    scene = Scene(Ego(v, a), (Zone(-1.0, exit_, "L"),), (lane,), FrontVehicle(gap, vf, 0.0, 0.0))
     ea = verifier.emergency_action(scene, cfg)
     assert not ea.verified
     assert ea.jerk == (cfg.j_emg if side > 0 else -cfg.j_emg)
@@ -369,7 +373,7 @@ def test_fallback_front_boundary(v, a, vf, t_clear, side):
 )
 def test_fallback_zone_conditions(enter, track_d, want_leave):
     cfg = Config()
-    lane = Lane("L", 10.0, INF, (Track(track_d, 8.0),))
+    lane = Lane("L", 10.0, INF, (Track(track_d, 8.0, 0.0, 0.0),))
     scene = Scene(Ego(8.0, 0.0), (Zone(enter, enter + 3.0, "L"),), (lane,))
     if track_d > 0 and enter > 0:  # standing 0.5 m before the zone: the stop still ends short
         standing = Scene(Ego(0.0, 0.0), (Zone(0.4, 3.4, "L"),), (lane,))
@@ -385,7 +389,7 @@ def test_leave_lists_every_zone_when_explaining():
     """Two zones, both too close in time: explain lists both headways and both witnesses; the
     fast path stops at the first."""
     cfg = Config()
-    lanes = (Lane("A", 10.0, 5.0), Lane("B", 10.0, 8.0))
+    lanes = (Lane("A", 10.0, 5.0, ()), Lane("B", 10.0, 8.0, ()))
     scene = Scene(Ego(6.0, 0.0), (Zone(0.01, 8.0, "A"), Zone(12.0, 20.0, "B")), lanes)
     verdict = verifier.explain_state(scene, cfg)
     assert not verdict.safe and not verdict.leave.feasible
@@ -404,7 +408,7 @@ def test_front_gentle_braker_boundary(v, vf, offset):
     cfg = Config(front_b_max=0.5)
     probe = _exact_min_gap(v, 0.0, 0.0, vf, cfg)
     gap = cfg.sg_d - probe + offset
-    scene = Scene(Ego(v, 0.0), (), (), FrontVehicle(gap, vf))
+    scene = Scene(Ego(v, 0.0), (), (), FrontVehicle(gap, vf, 0.0, 0.0))
     assert verifier.is_safe_state(scene, cfg) == (offset > 0)
     assert psa(scene, -cfg.j_emg, cfg) == (offset > 0)
 
@@ -413,7 +417,7 @@ def test_stop_first_when_both_hold_and_leave_is_still_explained():
     """DESIGN.md: the maneuver that held is "stop" first when both hold; the explanation still
     reports the leave."""
     cfg = Config()
-    scene = Scene(Ego(5.0, 0.0), (Zone(30.0, 36.0, "L"),), (Lane("L", 10.0, 500.0),))
+    scene = Scene(Ego(5.0, 0.0), (Zone(30.0, 36.0, "L"),), (Lane("L", 10.0, 500.0, ()),))
     for verdict in (verifier.explain_state(scene, cfg), verifier.check(scene, -cfg.j_emg, cfg)):
         assert verdict.safe and verdict.maneuver == "stop"
         assert verdict.stop.feasible and verdict.leave.feasible
@@ -439,7 +443,7 @@ def test_zone_left_during_the_step_does_not_hide_the_next_one():
     cfg = Config()
     v = 8.0
     zones = (Zone(-3.0, 0.5 * v * cfg.dt, "A"), Zone(v * cfg.dt + 2.0, v * cfg.dt + 6.0, "B"))
-    lanes = (Lane("A", 10.0, 500.0), _blocked_lane("B"))
+    lanes = (Lane("A", 10.0, 500.0, ()), _blocked_lane("B"))
     scene = Scene(Ego(v, 0.0), zones, lanes)
     assert not psa(scene, 0.0, cfg) and not verifier.check(scene, 0.0, cfg).safe
     verdict = verifier.check(scene, 0.0, cfg)
@@ -462,7 +466,7 @@ def test_front_interpolation_bound_is_not_weakened(v, vf, b, eps):
     cfg = Config(front_b_max=b)
     probe = _exact_min_gap(v, 0.0, 0.0, vf, cfg)
     for side in (1, -1):
-        scene = Scene(Ego(v, 0.0), (), (), FrontVehicle(cfg.sg_d - probe + side * eps, vf))
+        scene = Scene(Ego(v, 0.0), (), (), FrontVehicle(cfg.sg_d - probe + side * eps, vf, 0.0, 0.0))
         assert verifier.is_safe_state(scene, cfg) == (side > 0)
 
 
@@ -470,8 +474,8 @@ def test_zone_arrival_looks_past_skipped_and_left_tracks():
     """A track that cannot beat the current best (skipped) or that has surely left must not
     stop the scan: the decisive track comes after them."""
     cfg = Config()
-    near = Track(10.0, 5.0)
-    for first in (Track(90.0, 5.0), Track(-20.0, 5.0, 0.0, 0.0, 4.5)):
+    near = Track(10.0, 5.0, 0.0, 0.0)
+    for first in (Track(90.0, 5.0, 0.0, 0.0), Track(-20.0, 5.0, 0.0, 0.0, 4.5)):
         lane = Lane("L", 12.0, 80.0, (first, near))
         scene = Scene(Ego(5.0, 0.0), (Zone(10.0, 20.0, "L", 6.0),), (lane,))
         got, who = verifier.zone_arrival(scene, 0, cfg)
@@ -492,7 +496,7 @@ def test_leave_boundary_in_the_pinned_phase(cfg, v, a, side):
     t_clear = float(M.leave_time(v, a, exit_, cfg.j_emg, cfg.a_max, cfg.v_max))
     vl = 10.0
     vis = (t_clear + cfg.sg_t + side * 1e-5) * vl
-    scene = Scene(Ego(v, a), (Zone(0.01, exit_, "L"),), (Lane("L", vl, vis),))
+    scene = Scene(Ego(v, a), (Zone(0.01, exit_, "L"),), (Lane("L", vl, vis, ()),))
     verdict = verifier.explain_state(scene, cfg)
     ((_, headway),) = verdict.leave.headways
     assert headway == pytest.approx(cfg.sg_t + side * 1e-5, abs=1e-8)

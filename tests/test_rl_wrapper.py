@@ -25,7 +25,9 @@ def scene_at(
     return shield.Scene(
         ego=shield.Ego(v, a),
         zones=(shield.Zone(20.0, 30.0, "x", 5.0),),
-        lanes=(shield.Lane("x", 12.0, math.inf, (shield.Track(d_vehicle, v_vehicle, length=4.5),)),),
+        lanes=(
+            shield.Lane("x", 12.0, math.inf, (shield.Track(d_vehicle, v_vehicle, 0.0, 0.0, length=4.5),)),
+        ),
     )
 
 

@@ -1,5 +1,6 @@
-"""JSON round trip of Scene and Config (DESIGN.md "Scene": a fully visible lane is written
-``"visible_until": null``; a missing key is an error), and the verdict's JSON form."""
+"""JSON round trip of Scene and Config (DESIGN.md "Scene": every infinity is the string
+``"inf"``, ``null`` where a number is expected is an error, a missing or an unknown key is an
+error, optional keys are omitted when absent), and the verdict's JSON form."""
 
 from __future__ import annotations
 
@@ -15,9 +16,10 @@ from hypothesis import strategies as st
 import shield  # noqa: E402
 from shield import Config, Ego, FrontVehicle, Lane, Scene, ShieldInputError, Track, Zone  # noqa: E402
 
-FIN = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)
+FIN = st.floats(-1e5, 1e5, allow_nan=False, allow_infinity=False)
 NONNEG = st.floats(0.0, 100.0)
 POS = st.floats(1e-3, 100.0)
+IDS = st.one_of(st.integers(-5, 50), st.text(max_size=4))
 
 
 @st.composite
@@ -26,11 +28,12 @@ def tracks(draw):
         d_lo = draw(FIN)
         v_lo = draw(st.floats(-5.0, 30.0))
         return Track.from_bounds(
-            d_lo, d_lo + draw(NONNEG), v_lo, max(v_lo, 0.0) + draw(NONNEG), length=draw(st.none() | POS)
-        )
+            d_lo, d_lo + draw(NONNEG), v_lo, max(v_lo, 0.0) + draw(NONNEG), draw(st.none() | POS),
+            draw(st.none() | IDS),
+        )  # fmt: skip
     sv = draw(NONNEG)
     v = draw(st.floats(-3 * sv, 40.0)) if sv > 0 else draw(st.floats(0.0, 40.0))
-    return Track(draw(FIN), v, draw(NONNEG), sv, draw(st.none() | POS))
+    return Track(draw(FIN), v, draw(NONNEG), sv, draw(st.none() | POS), draw(st.none() | IDS))
 
 
 @st.composite
@@ -44,9 +47,16 @@ def scenes(draw):
         enter = draw(FIN)
         zones.append(Zone(enter, enter + draw(POS), lid, draw(st.none() | POS)))
         vis = draw(st.one_of(st.just(math.inf), FIN))
-        lanes.append(Lane(lid, draw(POS), vis, tuple(draw(st.lists(tracks(), max_size=3)))))
+        lane_tracks = draw(
+            st.lists(tracks(), max_size=3, unique_by=lambda t: t.id if t.id is not None else id(t))
+        )
+        lanes.append(Lane(lid, draw(POS), vis, tuple(lane_tracks)))
     sv = draw(NONNEG)
-    front = draw(st.none() | st.builds(FrontVehicle, FIN, st.floats(0.0, 40.0), NONNEG, st.just(sv)))
+    front = draw(
+        st.none()
+        | st.builds(FrontVehicle, FIN, st.floats(0.0, 40.0), NONNEG, st.just(sv), st.none() | IDS)
+        | st.builds(FrontVehicle.from_bounds, st.just(1.0), st.just(2.0), st.just(0.5), st.just(3.0), IDS)
+    )
     ego = Ego(draw(st.floats(0.0, 30.0)), draw(st.floats(-10.0, 10.0)))
     return Scene(ego, tuple(zones), tuple(lanes[::-1] if draw(st.booleans()) else lanes), front)
 
@@ -59,17 +69,20 @@ def test_scene_json_round_trip(scene):
     assert back == scene
     assert back.to_dict() == scene.to_dict()
     for lane, raw in zip(scene.lanes, json.loads(text)["lanes"], strict=True):
-        assert (raw["visible_until"] is None) == math.isinf(lane.visible_until)
+        assert (raw["visible_until"] == "inf") == math.isinf(lane.visible_until)
+        for t, rt in zip(lane.tracks, raw["tracks"], strict=True):  # optional keys omitted
+            assert ("length" in rt) == (t.length is not None) and ("id" in rt) == (t.id is not None)
+            assert ("bounds" in rt) != ("d" in rt)
 
 
-def test_infinite_visible_until_is_null_and_finite_values_stay_numbers():
+def test_infinite_visible_until_is_the_string_inf_and_finite_values_stay_numbers():
     sc = Scene(
         Ego(3.0, 0.0),
         (Zone(5.0, 9.0, "a"), Zone(12.0, 15.0, 7)),
-        (Lane("a", 10.0, math.inf), Lane(7, 8.0, -2.5)),
+        (Lane("a", 10.0, math.inf, ()), Lane(7, 8.0, -2.5, ())),
     )
     d = sc.to_dict()
-    assert d["lanes"][0]["visible_until"] is None
+    assert d["lanes"][0]["visible_until"] == "inf"
     assert d["lanes"][1]["visible_until"] == -2.5
     assert Scene.from_dict(json.loads(json.dumps(d))).lanes[0].visible_until == math.inf
     # the ghost survives the round trip: a hidden vehicle at -2.5 is already at the zone
@@ -163,7 +176,7 @@ def test_missing_zones_and_lanes_together_is_an_error():
 def test_what_a_dropped_front_key_would_cost():
     """Why FAIL_OPEN_KEYS matter: dropping the front vehicle turns a rejected jerk into a
     safe one (the front vehicle is 1 m ahead and standing)."""
-    sc = Scene(Ego(8.0, 0.0), front=FrontVehicle(1.0, 0.0))
+    sc = Scene(Ego(8.0, 0.0), front=FrontVehicle(1.0, 0.0, 0.0, 0.0))
     d = json.loads(json.dumps(sc.to_dict()))
     assert shield.safe_actions(sc) == ()
     try:
@@ -182,7 +195,7 @@ def test_what_a_dropped_front_key_would_cost():
         (lambda d: d.__setitem__("zones", {"0": 1}), "zones"),
         (lambda d: d["lanes"][0].__setitem__("tracks", "none"), "lanes[0].tracks"),
         (lambda d: d["lanes"][0]["tracks"][1].__setitem__("bounds", "1,2,3,4"), "lanes[0].tracks[1].bounds"),
-        (lambda d: d["lanes"][0].__setitem__("visible_until", "inf"), "lane.visible_until"),
+        (lambda d: d["lanes"][0].__setitem__("visible_until", "Infinity"), "lanes[0].visible_until"),
         (lambda d: d["ego"].__setitem__("v", None), "ego.v"),
     ],
     ids=[
@@ -234,7 +247,7 @@ def test_scene_from_dict_of_a_non_object(data):
     POS,
     NONNEG,
     NONNEG,
-    NONNEG,
+    st.floats(0.0, 10.0),
     POS,
     POS,
     st.floats(-50.0, -1e-3),
@@ -282,7 +295,7 @@ def test_verdict_to_dict_is_strict_json():
         json.dumps(d, allow_nan=False)
         assert d["safe"] == v.safe and d["jerk"] == j and d["maneuver"] == v.maneuver
         assert len(d["witnesses"]) == len(v.witnesses)
-    blocked = Scene(Ego(8.0, 0.0), (Zone(-1.0, 3.0, "A"),), (Lane("A", 10.0, 0.0),))
+    blocked = Scene(Ego(8.0, 0.0), (Zone(-1.0, 3.0, "A"),), (Lane("A", 10.0, 0.0, ()),))
     d = shield.check(blocked, 0.0).to_dict()
     text = json.dumps(d, allow_nan=False)
     assert not d["safe"] and d["reasons"] and "inf" in text  # infinite margins as strings

@@ -16,10 +16,11 @@ import oracles as O  # noqa: E402
 import pytest
 from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
+from psa_oracle import oracle_arrival, oracle_min_gap, oracle_psa, predicted_scene
 
 import shield  # noqa: E402
 from shield import Config, Ego, FrontVehicle, Lane, Scene, Track, Zone, verifier  # noqa: E402
-from shield.kinematics import front_position, ghost_arrival, stopping_distance  # noqa: E402
+from shield.kinematics import ghost_arrival, stopping_distance  # noqa: E402
 from shield.verifier import _maneuver, _time_to_reach, zone_arrival  # noqa: E402
 
 CFG = Config()
@@ -38,51 +39,6 @@ def _grid(j_emg: float) -> list[float]:
     return sorted(x for x in out if abs(x) <= j_emg)
 
 
-def oracle_min_gap(v, a, plan, gap_lo, v_lo, b, lim=LIM, n=3000):
-    """Smallest gap [m] between the worst-case front vehicle and the ego on ``plan`` (which
-    ends standing), its time and the ego's standstill time: dense sampling of the exact
-    50-digit trajectory (plus every phase boundary and the front vehicle's stop), then a
-    golden-section refinement around the three best local minima."""
-    tr = O.mp_run(v, a, plan, lim)
-    t_stand = tr.time_standing()
-    t_front = v_lo / b
-    T = float(max(t_stand if t_stand < mpmath.inf else 0, t_front)) + 1.0
-
-    def g(t):
-        with mpmath.workdps(50):
-            tt = mpmath.mpf(t)
-            return float(O.mp_front_position(gap_lo, v_lo, b, t) - tr.piece_at(tt).at(tt)[0])
-
-    ts = {T * i / n for i in range(n + 1)} | {min(float(t_front), T)}
-    ts |= {float(p.t0) for p in tr.pieces if p.t0 < T} | {float(p.t1) for p in tr.pieces if p.t1 < T}
-    ts = sorted(ts)
-    vals = [g(t) for t in ts]
-    best, best_t = min(zip(vals, ts, strict=True))
-    local = [
-        k
-        for k in range(len(ts))
-        if (k == 0 or vals[k] <= vals[k - 1]) and (k == len(ts) - 1 or vals[k] <= vals[k + 1])
-    ]
-    phi = (math.sqrt(5) - 1) / 2
-    for k in sorted(local, key=vals.__getitem__)[:3]:
-        lo, hi = ts[max(0, k - 1)], ts[min(len(ts) - 1, k + 1)]
-        for _ in range(60):
-            m1, m2 = hi - phi * (hi - lo), lo + phi * (hi - lo)
-            if g(m1) < g(m2):
-                hi = m2
-            else:
-                lo = m1
-        tm = 0.5 * (lo + hi)
-        gm = g(tm)
-        if gm < best:
-            best, best_t = gm, tm
-    return best, best_t, float(t_stand)
-
-
-# ------------------------------------------------------------------------------------------
-# Trap 1: a leave maneuver that switches to braking in the middle of a step
-
-
 def trap1_scene():
     """The ego stands (v = 0) inside a zone, a ghost arrives, a car stands ahead.
 
@@ -96,7 +52,9 @@ def trap1_scene():
     s_naive = float(O.mp_run(0.0, 0.0, [(J, t_c), (-J, INF)], LIM).s)
     gap = s_naive + CFG.sg_d + 0.01
     vis = 10.0 * (t_c + CFG.sg_t + 0.003)  # ghost at lane v_max 10
-    scene = Scene(Ego(0.0, 0.0), (Zone(-1.0, X, "A"),), (Lane("A", 10.0, vis),), FrontVehicle(gap, 0.0))
+    scene = Scene(
+        Ego(0.0, 0.0), (Zone(-1.0, X, "A"),), (Lane("A", 10.0, vis, ()),), FrontVehicle(gap, 0.0, 0.0, 0.0)
+    )
     return scene, X, gap, vis
 
 
@@ -147,8 +105,8 @@ def test_trap1_leave_must_brake_at_a_step_boundary():
     nxt = Scene(
         e1,
         (Zone(-1.0 - s1, X - s1, "A"),),
-        (Lane("A", 10.0, vis - 10.0 * CFG.dt),),
-        FrontVehicle(gap - s1, 0.0),
+        (Lane("A", 10.0, vis - 10.0 * CFG.dt, ()),),
+        FrontVehicle(gap - s1, 0.0, 0.0, 0.0),
     )
     assert not shield.emergency_action(nxt, CFG).verified
 
@@ -163,7 +121,7 @@ def trap2_scene():
     t_plus = float(O.mp_run(3.0, 0.0, [(J, 1.0)], LIM).time_to_reach(0.8))
     t_minus = float(O.mp_run(3.0, 0.0, [(-J, 1.0)], LIM).time_to_reach(0.8))
     t_arr = 0.5 * (t_plus + t_minus) + CFG.sg_t
-    scene = Scene(Ego(3.0, 0.0), (Zone(-2.0, 0.8, "A"),), (Lane("A", 10.0, 10.0 * t_arr),))
+    scene = Scene(Ego(3.0, 0.0), (Zone(-2.0, 0.8, "A"),), (Lane("A", 10.0, 10.0 * t_arr, ()),))
     return scene, t_plus, t_minus, t_arr
 
 
@@ -200,7 +158,7 @@ def front_scene(gap=2.0):
     """Ego and car ahead at 14 m/s. The ego's stop ramps its braking up over 1.6 s while the
     car ahead brakes at 4 m/s^2 at once: the gap shrinks by 1.71 m until 1.6 s, then grows
     (the ego stops in 22.60 m, the car in 24.50 m): 0.29 m at 1.6 s, 3.90 m at standstill."""
-    return Scene(Ego(14.0, 0.0), front=FrontVehicle(gap, 14.0))
+    return Scene(Ego(14.0, 0.0), front=FrontVehicle(gap, 14.0, 0.0, 0.0))
 
 
 def standstill_gap_checker(scene: Scene, jerk: float, cfg: Config) -> bool:
@@ -256,7 +214,7 @@ def test_front_witness_value_and_time_match_the_oracle(b, gap, v_front, ego):
     """Interior minima (not at a segment boundary) must be reported as such: the witness gap
     is a certified lower bound within 1 cm of the true minimum, at the right time."""
     cfg = Config(front_b_max=b)
-    sc = Scene(Ego(*ego), front=FrontVehicle(gap, v_front))
+    sc = Scene(Ego(*ego), front=FrontVehicle(gap, v_front, 0.0, 0.0))
     v = shield.explain_state(sc, cfg)
     true_min, t_min, _ = oracle_min_gap(ego[0], ego[1], [(-J, INF)], gap, v_front, b, O.Limits.of(cfg))
     fg = v.stop.front_gap
@@ -278,7 +236,7 @@ def test_trap3_stopped_hard_leaves_at_once():
     E = 2.0
     t_clear = float(O.mp_run(0.0, 0.0, [(J, INF)], LIM).time_to_reach(E))
     t_arr = t_clear + CFG.sg_t + 0.2
-    sc = Scene(Ego(0.0, -8.0), (Zone(-1.0, E, "A"),), (Lane("A", 10.0, 10.0 * t_arr),))
+    sc = Scene(Ego(0.0, -8.0), (Zone(-1.0, E, "A"),), (Lane("A", 10.0, 10.0 * t_arr, ()),))
     v = shield.explain_state(sc, CFG)
     assert v.safe and v.maneuver == "leave"
     ((z, h),) = v.leave.headways
@@ -291,7 +249,7 @@ def test_trap3_stopped_hard_leaves_at_once():
 def test_trap3_pinned_at_vmax_stops_long():
     """Pinned at v_max with a = 2 the stop needs 28.20 m (0.4 s at 14 m/s before braking
     starts); a world that reset a at v_max would need 22.60 m and accept a zone at 26 m."""
-    sc = Scene(Ego(14.0, 2.0), (Zone(26.0, 30.0, "A"),), (Lane("A", 10.0, 0.0),))
+    sc = Scene(Ego(14.0, 2.0), (Zone(26.0, 30.0, "A"),), (Lane("A", 10.0, 0.0, ()),))
     v = shield.explain_state(sc, CFG)
     assert not v.stop.feasible
     (w,) = v.stop.witnesses
@@ -332,7 +290,7 @@ NON_INTERVAL = dict(
 
 def _non_interval_scene(vis: float) -> Scene:
     p = NON_INTERVAL
-    return Scene(Ego(p["v"], p["a"]), (Zone(p["enter"], p["exit"], 0),), (Lane(0, p["vm"], vis),))
+    return Scene(Ego(p["v"], p["a"]), (Zone(p["enter"], p["exit"], 0),), (Lane(0, p["vm"], vis, ()),))
 
 
 @pytest.mark.parametrize(
@@ -365,7 +323,10 @@ def emergency_scenes(draw):
             tr = (Track(draw(st.floats(-2.0, 60.0)), draw(st.floats(0.0, 14.0)), 0.3, 0.3),)
         lanes.append(Lane(i, draw(st.floats(5.0, 15.0)), draw(st.floats(5.0, 80.0)), tr))
         pos += length + draw(st.floats(0.0, 10.0))
-    front = draw(st.none() | st.builds(FrontVehicle, st.floats(5.0, 60.0), st.floats(0.0, 14.0)))
+    front = draw(
+        st.none()
+        | st.builds(FrontVehicle, st.floats(5.0, 60.0), st.floats(0.0, 14.0), st.just(0.0), st.just(0.0))
+    )
     return Scene(ego, tuple(zones), tuple(lanes), front), cfg
 
 
@@ -391,8 +352,8 @@ def test_check_explains_the_emergency_jerk_as_safe():
     scene = Scene(
         Ego(10.0, -2.0),
         (Zone(0.0, 1.0, 0), Zone(1.0, 3.0, 1)),
-        (Lane(0, 5.0, 5.0), Lane(1, 5.0, 5.0)),
-        FrontVehicle(5.0, 14.0),
+        (Lane(0, 5.0, 5.0, ()), Lane(1, 5.0, 5.0, ())),
+        FrontVehicle(5.0, 14.0, 0.0, 0.0),
     )
     ea = shield.emergency_action(scene, CFG)
     assert ea.verified and ea.jerk == _expected_emergency(_psa_set(scene, CFG)) == -2.81
@@ -419,7 +380,7 @@ def test_emergency_action_picks_pm_j_emg_off_grid():
     cfg = Config(j_emg=2.345)
 
     def scene(enter):
-        return Scene(Ego(12.0, 0.0), (Zone(enter, enter + 5.0, "A"),), (Lane("A", 10.0, 0.0),))
+        return Scene(Ego(12.0, 0.0), (Zone(enter, enter + 5.0, "A"),), (Lane("A", 10.0, 0.0, ()),))
 
     def boundary(j):
         lo, hi = 10.0, 60.0  # infeasible at lo, feasible at hi
@@ -448,30 +409,44 @@ def _no_psa(sc: Scene, cfg: Config = CFG) -> bool:
     "name,scene,jerk",
     [
         # cannot stop before the zone (22.6 m > 5 m), the ghost is not in it yet: commit to leave
-        ("commit_leave", Scene(Ego(14.0, 0.0), (Zone(5.0, 15.0, "A"),), (Lane("A", 10.0, 12.0),)), J),
+        ("commit_leave", Scene(Ego(14.0, 0.0), (Zone(5.0, 15.0, "A"),), (Lane("A", 10.0, 12.0, ()),)), J),
         # ... unless a worst-case vehicle is in the zone now: brake
         (
             "zone_occupied",
-            Scene(Ego(14.0, 0.0), (Zone(5.0, 15.0, "A"),), (Lane("A", 10.0, 12.0, (Track(-1.0, 0.0),)),)),
+            Scene(
+                Ego(14.0, 0.0),
+                (Zone(5.0, 15.0, "A"),),
+                (Lane("A", 10.0, 12.0, (Track(-1.0, 0.0, 0.0, 0.0),)),),
+            ),
             -J,
         ),
         # ... or the leave would run into the car ahead
         (
             "front_blocks",
-            Scene(Ego(14.0, 0.0), (Zone(5.0, 15.0, "A"),), (Lane("A", 10.0, 12.0),), FrontVehicle(10.0, 0.0)),
+            Scene(
+                Ego(14.0, 0.0),
+                (Zone(5.0, 15.0, "A"),),
+                (Lane("A", 10.0, 12.0, ()),),
+                FrontVehicle(10.0, 0.0, 0.0, 0.0),
+            ),
             -J,
         ),
         (
             "front_far",
-            Scene(Ego(14.0, 0.0), (Zone(5.0, 15.0, "A"),), (Lane("A", 10.0, 12.0),), FrontVehicle(60.0, 0.0)),
+            Scene(
+                Ego(14.0, 0.0),
+                (Zone(5.0, 15.0, "A"),),
+                (Lane("A", 10.0, 12.0, ()),),
+                FrontVehicle(60.0, 0.0, 0.0, 0.0),
+            ),
             J,
         ),
         # inside the zone, the ghost not yet in it
-        ("inside_zone", Scene(Ego(5.0, 0.0), (Zone(-1.0, 4.0, "A"),), (Lane("A", 10.0, 5.0),)), J),
+        ("inside_zone", Scene(Ego(5.0, 0.0), (Zone(-1.0, 4.0, "A"),), (Lane("A", 10.0, 5.0, ()),)), J),
         # inside the zone, a ghost at the zone (visible_until <= 0)
         (
             "inside_zone_ghost_there",
-            Scene(Ego(5.0, 0.0), (Zone(-1.0, 4.0, "A"),), (Lane("A", 10.0, -1.0),)),
+            Scene(Ego(5.0, 0.0), (Zone(-1.0, 4.0, "A"),), (Lane("A", 10.0, -1.0, ()),)),
             -J,
         ),
         # the stop still ends 0.3 m short of the zone (< sg_d but > 0): brake
@@ -480,12 +455,12 @@ def _no_psa(sc: Scene, cfg: Config = CFG) -> bool:
             Scene(
                 Ego(10.0, 0.0),
                 (Zone(stopping_distance(10.0, 0.0, CFG) + 0.3, 30.0, "A"),),
-                (Lane("A", 10.0, 12.0),),
+                (Lane("A", 10.0, 12.0, ()),),
             ),
             -J,
         ),
         # a car stopped right ahead, no zone: brake
-        ("front_only", Scene(Ego(10.0, 0.0), front=FrontVehicle(3.0, 0.0)), -J),
+        ("front_only", Scene(Ego(10.0, 0.0), front=FrontVehicle(3.0, 0.0, 0.0, 0.0)), -J),
     ],
 )
 def test_fallback_rules(name, scene, jerk):
@@ -504,7 +479,7 @@ def test_fallback_does_not_commit_into_an_occupied_zone_further_on():
     sc = Scene(
         Ego(5.0, 0.0),
         (Zone(-1.0, 4.0, "A"), Zone(6.0, 10.0, "B")),
-        (Lane("A", 10.0, 5.0), Lane("B", 10.0, 500.0, (Track(-1.0, 0.0),))),
+        (Lane("A", 10.0, 5.0, ()), Lane("B", 10.0, 500.0, (Track(-1.0, 0.0, 0.0, 0.0),))),
     )
     assert _no_psa(sc)
     assert stopping_distance(5.0, 0.0, CFG) < 6.0
@@ -522,8 +497,8 @@ def _explained_scene():
     """Three zones: 0 already behind the ego, 1 on lane "A" (ghost at 60 m, track 0 far,
     track 1 near), 2 on lane 7 (only a ghost)."""
     lane_a = Lane("A", 12.0, 60.0, (Track(80.0, 5.0, 0.5, 0.2), Track(25.0, 8.0, 0.5, 0.3)))
-    lane_7 = Lane(7, 10.0, 55.0)
-    lane_b = Lane("B", 10.0, 0.0)  # feeds the zone behind: ignored
+    lane_7 = Lane(7, 10.0, 55.0, ())
+    lane_b = Lane("B", 10.0, 0.0, ())  # feeds the zone behind: ignored
     zones = (Zone(-12.0, -0.5, "B"), Zone(8.0, 14.0, "A"), Zone(20.0, 26.0, 7))
     return Scene(Ego(9.0, 0.5), zones, (lane_a, lane_7, lane_b))
 
@@ -579,7 +554,7 @@ def test_headway_witness_for_a_track_inside_the_zone():
 
 
 def test_inside_zone_witness():
-    sc = Scene(Ego(6.0, 0.0), (Zone(-1.0, 9.0, "X"),), (Lane("X", 10.0, 0.0),))
+    sc = Scene(Ego(6.0, 0.0), (Zone(-1.0, 9.0, "X"),), (Lane("X", 10.0, 0.0, ()),))
     v = shield.check(sc, 0.0, CFG)
     (w,) = v.stop.witnesses
     assert (w.maneuver, w.cause, w.zone, w.lane, w.time) == ("stop", "inside_zone", 0, "X", CFG.dt)
@@ -587,7 +562,7 @@ def test_inside_zone_witness():
 
 
 def test_stop_is_reported_first_when_both_maneuvers_hold():
-    sc = Scene(Ego(8.0, 0.0), (Zone(30.0, 36.0, "A"),), (Lane("A", 10.0, 200.0),))
+    sc = Scene(Ego(8.0, 0.0), (Zone(30.0, 36.0, "A"),), (Lane("A", 10.0, 200.0, ()),))
     for j in (-J, 0.0, 1.5):
         v = shield.check(sc, j, CFG)
         assert v.stop.feasible and v.leave.feasible
@@ -595,7 +570,7 @@ def test_stop_is_reported_first_when_both_maneuvers_hold():
     st_ = shield.explain_state(sc, CFG)
     assert st_.maneuver == "stop" and st_.stop.feasible and st_.leave.feasible
     # only the leave holds once the stop would end inside the zone
-    sc2 = Scene(Ego(8.0, 0.0), (Zone(5.0, 11.0, "A"),), (Lane("A", 10.0, 200.0),))
+    sc2 = Scene(Ego(8.0, 0.0), (Zone(5.0, 11.0, "A"),), (Lane("A", 10.0, 200.0, ()),))
     v2 = shield.check(sc2, 0.0, CFG)
     assert v2.safe and v2.maneuver == "leave" and not v2.stop.feasible
 
@@ -672,44 +647,6 @@ def test_recursive_feasibility_first_step_of_the_held_maneuver(scene):
     assert shield.emergency_action(scene, CFG).verified
 
 
-def _predicted_scene(scene: Scene, jerk: float, cfg: Config) -> Scene:
-    """The worst cases of H advanced by dt, as exact boxes (DESIGN.md PSA)."""
-    dt = cfg.dt
-    s1, e1 = shield.advance_ego(scene.ego, jerk, dt, cfg)
-    zones = tuple(Zone(z.enter - s1, z.exit - s1, z.lane, z.length_on_lane) for z in scene.zones)
-    lanes = []
-    for lane in scene.lanes:
-        tracks = []
-        for t in lane.tracks:
-            d_lo, d_hi, v_lo, v_hi = shield.kinematics.perception_box(t.d, t.v, t.sigma_d, t.sigma_v, cfg.k)
-            cap = max(lane.v_max, v_hi)
-            t_cap = (cap - v_hi) / cfg.other_a_max
-            if dt <= t_cap:
-                far, v_hi2 = v_hi * dt + 0.5 * cfg.other_a_max * dt * dt, v_hi + cfg.other_a_max * dt
-            else:
-                far, v_hi2 = v_hi * t_cap + 0.5 * cfg.other_a_max * t_cap**2 + cap * (dt - t_cap), cap
-            tb = max(0.0, v_lo / cfg.other_a_max)
-            near = v_lo * min(dt, tb) - 0.5 * cfg.other_a_max * min(dt, tb) ** 2
-            # outward margins cover the float rounding of this prediction
-            tracks.append(
-                Track.from_bounds(
-                    d_lo - far - 1e-9,
-                    d_hi - near + 1e-9,
-                    max(0.0, v_lo - cfg.other_a_max * dt),
-                    min(v_hi2, cap) + 1e-12,
-                    t.length,
-                )
-            )
-        lanes.append(Lane(lane.id, lane.v_max, lane.visible_until - lane.v_max * dt - 1e-9, tuple(tracks)))
-    front = None
-    if scene.front is not None:
-        f = scene.front
-        gap_lo, _, v_lo, _ = shield.kinematics.perception_box(f.gap, f.v, f.sigma_d, f.sigma_v, cfg.k)
-        g = front_position(gap_lo, v_lo, cfg.front_b_max, dt) - s1 - 1e-9
-        front = FrontVehicle(g, max(0.0, v_lo - cfg.front_b_max * dt))
-    return Scene(e1, zones, tuple(lanes), front)
-
-
 @settings(max_examples=O.n_examples(100), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(random_scenes(), st.sampled_from([-J, -1.5, 0.0, 1.5, J]))
 def test_psa_means_a_safe_step_and_a_pss_successor(scene, jerk):
@@ -718,7 +655,7 @@ def test_psa_means_a_safe_step_and_a_pss_successor(scene, jerk):
     advanced to the set it can reach, ghosts at v_max)."""
     if not shield.check(scene, jerk, CFG).safe:
         return
-    pred = _predicted_scene(scene, jerk, CFG)
+    pred = predicted_scene(scene, jerk, CFG)
     assert shield.is_safe_state(pred, CFG), shield.explain_state(pred, CFG)
     # and the step itself, on the independent oracles: the gap to the worst-case front
     # vehicle stays above sg_d, every zone left during the step is left sg_t before anyone
@@ -734,7 +671,7 @@ def test_psa_means_a_safe_step_and_a_pss_successor(scene, jerk):
     for zi, z in enumerate(scene.zones):
         if not (0 < z.exit <= float(tr.s)):
             continue
-        arrival = _oracle_arrival(scene, zi, CFG)
+        arrival = oracle_arrival(scene, zi, CFG)
         t_out = tr.time_to_reach(z.exit)
         assert float(arrival - t_out) > CFG.sg_t - 1e-9, (zi, arrival, t_out)
 
@@ -749,7 +686,9 @@ def test_recursive_feasibility_at_tight_leave_margins():
         exit_ = rng.uniform(0.5, 40)
         tc = _time_to_reach(_maneuver(v, a, ((J, INF),), CFG, 0.0, 0.0), exit_)
         for delta in (1e-9, 1e-10, 1e-11):
-            sc = Scene(Ego(v, a), (Zone(-1.0, exit_, 0),), (Lane(0, 10.0, (tc + CFG.sg_t + delta) * 10.0),))
+            sc = Scene(
+                Ego(v, a), (Zone(-1.0, exit_, 0),), (Lane(0, 10.0, (tc + CFG.sg_t + delta) * 10.0, ()),)
+            )
             if shield.is_safe_state(sc, CFG) and J not in shield.safe_actions(sc, Config(actions=(J,))):
                 fails.append((v, a, exit_, delta))
     assert not fails, fails[:5]
@@ -765,7 +704,7 @@ def test_recursive_feasibility_at_a_1e12_s_headway_margin():
     sc = Scene(
         Ego(7.057645336297728, -6.5900442057198765),
         (Zone(-1.0, 23.023890792708404, 0),),
-        (Lane(0, 10.0, 49.99286679467141),),
+        (Lane(0, 10.0, 49.99286679467141, ()),),
     )
     assert shield.is_safe_state(sc, CFG)
     assert shield.check(sc, J, CFG).safe
@@ -777,7 +716,7 @@ def test_check_and_safe_actions_agree_just_above_the_front_margin(margin):
     smallest gap, > sg_d = 0.5). Regression (fixed in 8461148): at 0.501 safe_actions gave
     (-5.0,) and is_safe_state True, but check(.., -5.0).safe was False (front_gap 0.4978 m)."""
     d = float(O.mp_stop(10.0, 0.0, J, LIM)[0])
-    sc = Scene(Ego(10.0, 0.0), front=FrontVehicle(d + margin, 0.0))
+    sc = Scene(Ego(10.0, 0.0), front=FrontVehicle(d + margin, 0.0, 0.0, 0.0))
     fast = -J in shield.safe_actions(sc, Config(actions=(-J,)))
     assert fast, "the stop ends more than sg_d behind a standing car: PSA"
     assert shield.check(sc, -J, CFG).safe == fast
@@ -787,89 +726,6 @@ def test_check_and_safe_actions_agree_just_above_the_front_margin(margin):
 # ------------------------------------------------------------------------------------------
 # An independent PSA: the DESIGN.md definition evaluated on the oracles (50-digit ego
 # trajectories, arrivals by bisection, front gaps by dense sampling and refinement)
-
-
-def _oracle_arrival(scene: Scene, zi: int, cfg: Config):
-    zone, lane = scene.zones[zi], scene.lane_of(zi)
-    with mpmath.workdps(50):
-        arr = [mpmath.mpf(0) if lane.visible_until <= 0 else mpmath.mpf(lane.visible_until) / lane.v_max]
-        for t in lane.tracks:
-            if t.bounds is not None:
-                d_lo, d_hi, _, v_hi = (mpmath.mpf(x) for x in t.bounds)
-            else:
-                d_lo, d_hi, _, v_hi = O.mp_box(t.d, t.v, t.sigma_d, t.sigma_v, cfg.k)
-            if (
-                zone.length_on_lane is not None
-                and t.length is not None
-                and d_hi < -(zone.length_on_lane + t.length)
-            ):
-                continue
-            arr.append(O.mp_arrival(d_lo, v_hi, max(mpmath.mpf(lane.v_max), v_hi), cfg.other_a_max))
-        return min(arr)
-
-
-def oracle_psa(scene: Scene, jerk: float, cfg: Config):
-    """(safe, slacks): PSA of ``jerk`` per DESIGN.md, and every comparison's slack
-    (value - required) so that callers can skip verdicts within a tolerance of a threshold."""
-    lim = O.Limits.of(cfg)
-    e, dt, Jm = scene.ego, cfg.dt, cfg.j_emg
-    zones = [(i, z, _oracle_arrival(scene, i, cfg)) for i, z in enumerate(scene.zones) if z.exit > 0]
-    step = O.mp_run(e.v, e.a, [(jerk, dt)], lim)
-    s1, v1, a1 = float(step.s), float(step.v), float(step.a)
-    slacks = []
-    step_ok = True
-    for _, z, t_arr in zones:
-        if z.exit <= s1:  # left during the step
-            t_out = min(step.time_to_reach(z.exit), mpmath.mpf(dt))  # (exit at the very end)
-            sl = float(t_arr - t_out) - cfg.sg_t
-            slacks.append(sl)
-            step_ok &= sl > 0
-    ahead = [(i, z, t) for i, z, t in zones if z.exit > s1]
-    front = None
-    if scene.front is not None:
-        f = scene.front
-        g_lo, _, v_lo, _ = O.mp_box(f.gap, f.v, f.sigma_d, f.sigma_v, cfg.k)
-        front = (float(g_lo), float(v_lo))
-
-    def front_ok(plan):
-        if front is None:
-            return True
-        m, _, _ = oracle_min_gap(e.v, e.a, plan, front[0], front[1], cfg.front_b_max, lim, n=400)
-        slacks.append(m - cfg.sg_d)
-        return m > cfg.sg_d
-
-    # stop
-    stop_ok = True
-    for _, z, _ in ahead:
-        if z.enter <= s1:
-            slacks.append(s1 - z.enter)  # how deep inside: ambiguous right at the entry
-            stop_ok = False
-    if stop_ok and ahead:
-        nearest = min(z.enter for _, z, _ in ahead)
-        d_stop, _ = O.mp_stop(v1, a1, Jm, lim)
-        sl = nearest - s1 - float(d_stop) - cfg.sg_d
-        slacks.append(sl)
-        stop_ok = sl > 0
-    if stop_ok:
-        stop_ok = front_ok([(jerk, dt), (-Jm, INF)])
-    # leave
-    leave_ok = True
-    t_last = dt
-    if ahead:
-        lv = O.mp_run(e.v, e.a, [(jerk, dt), (Jm, INF)], lim)
-        for _, z, t_arr in ahead:
-            tc = lv.time_to_reach(z.exit)
-            t_last = max(t_last, float(tc))
-            sl = float(t_arr - tc) - cfg.sg_t
-            slacks.append(sl)
-            leave_ok &= sl > 0
-    if leave_ok and front is not None:
-        n_steps = math.ceil((t_last - dt) / dt - 1e-12) if t_last > dt else 0
-        if t_last > dt:  # a clearing time right at a step boundary: the step count is ambiguous
-            slacks.append(abs((t_last - dt) / dt - round((t_last - dt) / dt)) * dt)
-        plan = [(jerk, dt)] + ([(Jm, n_steps * dt)] if n_steps else []) + [(-Jm, INF)]
-        leave_ok = front_ok(plan)
-    return step_ok and (stop_ok or leave_ok), slacks
 
 
 @settings(max_examples=O.n_examples(60), deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -913,13 +769,13 @@ def near_threshold(draw):
     zones, lanes, front = (), (), None
     if kind == "stop":
         enter = s1 + float(O.mp_stop(e1.v, e1.a, Jm, lim)[0]) + cfg.sg_d + off
-        zones, lanes = (Zone(enter, enter + 5.0, 0),), (Lane(0, 10.0, 0.0),)
+        zones, lanes = (Zone(enter, enter + 5.0, 0),), (Lane(0, 10.0, 0.0, ()),)
     elif kind == "leave":
         exit_ = draw(st.floats(0.5, 30.0))
         tc = float(O.mp_run(v, a, [(jerk, cfg.dt), (Jm, INF)], lim).time_to_reach(exit_))
         zones, lanes = (
             (Zone(draw(st.floats(-3.0, 0.0)), exit_, 0),),
-            (Lane(0, 10.0, (tc + cfg.sg_t + off) * 10),),
+            (Lane(0, 10.0, (tc + cfg.sg_t + off) * 10, ()),),
         )
     elif kind == "step":
         stp = O.mp_run(v, a, [(jerk, cfg.dt)], lim)
@@ -927,11 +783,11 @@ def near_threshold(draw):
         if exit_ <= 1e-3:
             return None
         to = float(stp.time_to_reach(exit_))
-        zones, lanes = (Zone(-2.0, exit_, 0),), (Lane(0, 10.0, (to + cfg.sg_t + off) * 10),)
+        zones, lanes = (Zone(-2.0, exit_, 0),), (Lane(0, 10.0, (to + cfg.sg_t + off) * 10, ()),)
     else:
         vf = draw(st.sampled_from([0.0]) | st.floats(0.0, 14.0))
         m, _, _ = oracle_min_gap(v, a, [(jerk, cfg.dt), (-Jm, INF)], 0.0, vf, cfg.front_b_max, lim, n=400)
-        front = FrontVehicle(cfg.sg_d - m + off, vf)
+        front = FrontVehicle(cfg.sg_d - m + off, vf, 0.0, 0.0)
     return Scene(Ego(v, a), zones, lanes, front), jerk, cfg
 
 

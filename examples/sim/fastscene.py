@@ -25,12 +25,13 @@ _new = object.__new__
 _BIG = 1e300  # -_BIG < x < _BIG holds for finite x only (NaN fails every comparison)
 
 
-def _make_track(d: float, v: float, sigma_d: float, sigma_v: float, length: float) -> Track:
+def _make_track(d: float, v: float, sigma_d: float, sigma_v: float, length: float,
+                id: int | str | None = None) -> Track:
     if not (-_BIG < d < _BIG and -_BIG < v < _BIG and 0.0 <= sigma_d < _BIG
             and 0.0 <= sigma_v < _BIG and 0.0 < length < _BIG):
         raise ValueError(f"simulator produced an invalid track {(d, v, sigma_d, sigma_v, length)}")
     t = _new(Track)
-    t.__dict__.update(d=d, v=v, sigma_d=sigma_d, sigma_v=sigma_v, length=length, bounds=None)
+    t.__dict__.update(d=d, v=v, sigma_d=sigma_d, sigma_v=sigma_v, length=length, id=id, bounds=None)
     return t
 
 
@@ -50,11 +51,12 @@ def _make_lane(id: str, v_max: float, visible_until: float, tracks: tuple[Track,
     return ln
 
 
-def _make_front(gap: float, v: float, sigma_d: float, sigma_v: float) -> FrontVehicle:
+def _make_front(gap: float, v: float, sigma_d: float, sigma_v: float,
+                id: int | str | None = None) -> FrontVehicle:
     if not (-_BIG < gap < _BIG and -_BIG < v < _BIG and 0.0 <= sigma_d < _BIG and 0.0 <= sigma_v < _BIG):
         raise ValueError(f"simulator produced an invalid front vehicle {(gap, v, sigma_d, sigma_v)}")
     f = _new(FrontVehicle)
-    f.__dict__.update(gap=gap, v=v, sigma_d=sigma_d, sigma_v=sigma_v)
+    f.__dict__.update(gap=gap, v=v, sigma_d=sigma_d, sigma_v=sigma_v, id=id, bounds=None)
     return f
 
 
@@ -78,10 +80,10 @@ def _self_check() -> bool:
     """Whether the fast constructors reproduce the validated ones exactly."""
     try:
         pairs: list[tuple[Any, Any]] = []
-        t_fast, t_ref = _make_track(3.5, 7.25, 0.5, 1.0, 4.5), Track(3.5, 7.25, 0.5, 1.0, 4.5)
+        t_fast, t_ref = _make_track(3.5, 7.25, 0.5, 1.0, 4.5, 7), Track(3.5, 7.25, 0.5, 1.0, 4.5, 7)
         z_fast, z_ref = _make_zone(2.0, 9.5, "near", 1.8), Zone(2.0, 9.5, "near", 1.8)
         l_fast, l_ref = _make_lane("near", 14.0, 30.0, (t_fast,)), Lane("near", 14.0, 30.0, (t_ref,))
-        f_fast, f_ref = _make_front(12.0, 5.0, 0.2, 0.4), FrontVehicle(12.0, 5.0, 0.2, 0.4)
+        f_fast, f_ref = _make_front(12.0, 5.0, 0.2, 0.4, 3), FrontVehicle(12.0, 5.0, 0.2, 0.4, 3)
         e_fast, e_ref = _make_ego(5.0, -1.0), Ego(5.0, -1.0)
         s_fast = _make_scene(e_fast, (z_fast,), (l_fast,), f_fast)
         s_ref = Scene(e_ref, (z_ref,), (l_ref,), f_ref)
