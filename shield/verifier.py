@@ -62,6 +62,8 @@ _MAX_FRONT_NODES = 2000  # branch-and-bound budget; exhausting it fails closed
 _MIN_FRONT_WIDTH = 1e-7  # [s] narrowest interval the branch and bound splits
 FRONT_TOLERANCE = 1e-2  # [m] how close to the true minimum gap ``check`` reports it
 EMERGENCY_GRID = 0.01  # [m/s^3] resolution of the emergency jerk search
+DRIFT_STEP = 1e-12  # a continued step may lose this much of any margin (m or s) ...
+DRIFT_FLOOR = 1e-9  # ... and no margin may fall more than this below its threshold
 
 
 @dataclass(frozen=True)
@@ -384,8 +386,12 @@ def _time_to_reach(segments: list[Segment], target: float) -> float:
             t = seg.t0 + (goal - seg.s0) / seg.v0
         else:
             t = _solve_monotone(seg, goal)
-        step = 1e-12 * (1.0 + abs(t))
-        for _ in range(80):
+        # Certify: step up from the float root by a few ulps, doubling, until the evaluated
+        # position reaches the goal (the segment's end is certified already). Starting at the
+        # ulp keeps the certified time within ~1e-15 s of the float root, so recomputing it
+        # from a stepped state drifts by no more than that (the float-drift continuation).
+        step = math.ulp(t) if t > 0.0 else math.ulp(1.0)
+        while t < seg.t1:
             if seg.position(t) >= goal:
                 return t
             t += step
@@ -428,6 +434,7 @@ def _front_gap(
     config: Config,
     required: float,
     thorough: bool,
+    tolerance: float = FRONT_TOLERANCE,
 ) -> tuple[float, float]:
     """Lower bound [m] on the smallest gap to the worst-case front vehicle over the whole
     trajectory ``segments`` (which ends standing), and the time [s] where it is smallest.
@@ -474,7 +481,7 @@ def _front_gap(
                 bound = dn(node - up(curvature * up(width * width)))
                 budget -= 1
                 if thorough:  # refine until the bound is within tolerance of the nodes
-                    decided = bound >= node - FRONT_TOLERANCE
+                    decided = bound >= node - tolerance
                 else:
                     decided = bound > required
                 if decided or width < _MIN_FRONT_WIDTH or budget <= 0:
@@ -755,7 +762,157 @@ def emergency_action(scene: Scene, config: Config | None = None) -> EmergencyAct
     for j in emergency_candidates(cfg):
         if _evaluate(prep, j, explain=False).safe:
             return EmergencyAction(j, True, "PSA")
+    continued = _continue_within_drift(prep)
+    if continued is not None:
+        return continued
     return _fallback(prep)
+
+
+# ----------------------------------------------------------------------------------------
+# Float drift (DESIGN.md, Maneuvers, "Float drift"): along the maneuver that held the exact
+# margins do not change, but margins recomputed from the float-stepped state err by ~1e-15,
+# so a state within that of a threshold can be PSS with no PSA jerk. emergency_action then
+# takes the gentlest jerk whose successor keeps every margin of a maneuver that held (within
+# DRIFT_FLOOR of its threshold) no more than DRIFT_STEP below this state's own and no more than
+# DRIFT_FLOOR below its threshold. In exact arithmetic the maneuver's own first jerk qualifies.
+
+
+class _Margins(NamedTuple):
+    """The margins of one emergency maneuver from one state: ``zones`` maps a zone index to
+    its margin (stop: the nearest zone's distance [m] beyond the stopping point; leave: each
+    zone's headway [s]); ``front`` a certified lower bound [m] on the smallest front gap
+    (``None`` without a front vehicle)."""
+
+    zones: dict[int, float]
+    front: float | None
+
+
+def _drift_front(
+    segs: list[Segment], prep: _Prepared, own: float | None
+) -> float | None:
+    """The front margin of ``segs``: a tight certified bound (``own is None``: this state's
+    own), or, for a successor, a bound that exceeds the continuation's requirement exactly
+    when the gap keeps it (``-inf`` when it does not)."""
+    if prep.front is None:
+        return None
+    cfg = prep.config
+    if own is None:
+        return _front_gap(segs, prep.front, cfg, cfg.sg_d - DRIFT_FLOOR, True, DRIFT_STEP)[0]
+    need = max(own - DRIFT_STEP, cfg.sg_d - DRIFT_FLOOR)
+    gap = _front_gap(segs, prep.front, cfg, need, False)[0]
+    return gap if gap > need else -INF
+
+
+def _stop_margins(
+    prep: _Prepared, state: tuple[float, float, float, float], prefix: list[Segment], own: _Margins | None
+) -> _Margins | None:
+    """The emergency stop's margins from ``state = (s1, v1, a1, t1)`` (``None`` when the ego is
+    inside a zone there: no stop)."""
+    s1, v1, a1, t1 = state
+    cfg = prep.config
+    ahead = [z for z in prep.zones if z.exit > s1]
+    if any(z.enter <= s1 for z in ahead):
+        return None
+    d_stop = stopping_distance(v1, a1, cfg)
+    zones = {}
+    if ahead:
+        nearest = min(ahead, key=lambda z: z.enter)
+        zones[nearest.zone] = dn(dn(nearest.enter - s1) - d_stop)
+    segs = prefix + _maneuver(v1, a1, ((-cfg.j_emg, INF),), cfg, t1, s1)
+    return _Margins(zones, _drift_front(segs, prep, None if own is None else own.front))
+
+
+def _leave_margins(
+    prep: _Prepared, state: tuple[float, float, float, float], prefix: list[Segment], own: _Margins | None
+) -> _Margins | None:
+    """The emergency leave's margins from ``state`` (``None`` when it never clears a zone)."""
+    s1, v1, a1, t1 = state
+    cfg = prep.config
+    remaining = [z for z in prep.zones if z.exit > s1]
+    zones = {}
+    t_last = t1
+    if remaining:
+        leave = _maneuver(v1, a1, ((cfg.j_emg, INF),), cfg, t1, s1)
+        for z in remaining:
+            t_clear = _time_to_reach(leave, z.exit)
+            if t_clear == INF:
+                return None
+            zones[z.zone] = dn(z.t_arr - t_clear)
+            t_last = max(t_last, t_clear)
+    front = None
+    if prep.front is not None:
+        segs = prefix + _maneuver(v1, a1, _leave_then_brake(t_last, t1, cfg), cfg, t1, s1)
+        front = _drift_front(segs, prep, None if own is None else own.front)
+    return _Margins(zones, front)
+
+
+def _held_within_drift(margins: _Margins | None, threshold: float, cfg: Config) -> bool:
+    """Whether every margin is within ``DRIFT_FLOOR`` of its threshold or above it."""
+    if margins is None:
+        return False
+    if any(not m >= threshold - DRIFT_FLOOR for m in margins.zones.values()):
+        return False
+    return margins.front is None or margins.front >= cfg.sg_d - DRIFT_FLOOR
+
+
+def _kept(margin: float, own: float | None, threshold: float) -> bool:
+    """A successor's margin no more than DRIFT_STEP below this state's own (when it has one
+    for the same zone) and no more than DRIFT_FLOOR below the threshold (NaN: not kept)."""
+    need = threshold - DRIFT_FLOOR
+    if own is not None and own - DRIFT_STEP > need:
+        need = own - DRIFT_STEP
+    return margin >= need
+
+
+def _keeps(succ: _Margins | None, own: _Margins, threshold: float) -> bool:
+    """Whether the successor keeps every margin of ``own`` (see :func:`_kept`); a zone the
+    successor no longer sees was checked during the step."""
+    if succ is None:
+        return False
+    if not all(_kept(m, own.zones.get(zone), threshold) for zone, m in succ.zones.items()):
+        return False
+    return succ.front is None or succ.front > -INF
+
+
+def _continue_within_drift(prep: _Prepared) -> EmergencyAction | None:
+    """The float-drift continuation (above), or ``None`` when no maneuver held within drift."""
+    cfg = prep.config
+    ego = prep.ego
+    now = (0.0, ego.v, ego.a, 0.0)
+    held: list[tuple[str, _Margins, float]] = []
+    stop_own = _stop_margins(prep, now, [], None)
+    if _held_within_drift(stop_own, cfg.sg_d, cfg):
+        assert stop_own is not None
+        held.append(("stop", stop_own, cfg.sg_d))
+    leave_own = _leave_margins(prep, now, [], None)
+    if _held_within_drift(leave_own, cfg.sg_t, cfg):
+        assert leave_own is not None
+        held.append(("leave", leave_own, cfg.sg_t))
+    if not held:
+        return None
+    for j in emergency_candidates(cfg):
+        step: list[Segment] = []
+        s1, v1, a1 = run(ego.v, ego.a, j, cfg.dt, cfg, step)
+        state = (s1, v1, a1, cfg.dt)
+        for name, own, threshold in held:
+            # zones left during the step: their headway at the moment the rear is out
+            left = [z for z in prep.zones if z.exit <= s1]
+            refs = own.zones if name == "leave" else {}
+            if not all(
+                _kept(dn(z.t_arr - min(_time_to_reach(step, z.exit), cfg.dt)), refs.get(z.zone), cfg.sg_t)
+                for z in left
+            ):
+                continue
+            margins = _stop_margins if name == "stop" else _leave_margins
+            if _keeps(margins(prep, state, step, own), own, threshold):
+                return EmergencyAction(
+                    j,
+                    True,
+                    f"PSA within float drift: continued the {name} maneuver (no jerk is PSA by its "
+                    f"recomputed margins; every margin stays within {DRIFT_STEP:g} of this state's "
+                    f"and {DRIFT_FLOOR:g} of its threshold)",
+                )
+    return None
 
 
 def _fallback(prep: _Prepared) -> EmergencyAction:

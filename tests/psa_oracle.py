@@ -155,8 +155,13 @@ def oracle_psa(scene: Scene, jerk: float, cfg: Config):
     return step_ok and (stop_ok or leave_ok), slacks
 
 
-def predicted_scene(scene: Scene, jerk: float, cfg: Config) -> Scene:
-    """The worst cases of H advanced by dt, as exact boxes (DESIGN.md PSA)."""
+def predicted_scene(scene: Scene, jerk: float, cfg: Config, pad: float = 1e-9) -> Scene:
+    """The worst cases of H advanced by dt, as exact boxes (DESIGN.md PSA): every track box
+    grows to the set its vehicles can reach (accelerating at ``other_a_max`` up to the cap;
+    cross traffic may brake without bound, so ``d_hi`` stays and ``v_lo`` falls to 0), the
+    ghost moves ``v_max dt`` closer, the front vehicle brakes at ``front_b_max``. ``pad`` [m]
+    (a thousandth of it in m/s) widens every bound outward to cover the float rounding of this
+    prediction; ``pad=0`` advances in plain float arithmetic."""
     dt = cfg.dt
     s1, e1 = shield.advance_ego(scene.ego, jerk, dt, cfg)
     zones = tuple(Zone(z.enter - s1, z.exit - s1, z.lane, z.length_on_lane) for z in scene.zones)
@@ -166,7 +171,6 @@ def predicted_scene(scene: Scene, jerk: float, cfg: Config) -> Scene:
         for t in lane.tracks:
             if t.bounds is not None:
                 d_lo, d_hi, v_lo, v_hi = t.bounds
-                v_lo = max(v_lo, 0.0)
             else:
                 d_lo, d_hi, v_lo, v_hi = shield.kinematics.perception_box(
                     t.d, t.v, t.sigma_d, t.sigma_v, cfg.k
@@ -177,19 +181,13 @@ def predicted_scene(scene: Scene, jerk: float, cfg: Config) -> Scene:
                 far, v_hi2 = v_hi * dt + 0.5 * cfg.other_a_max * dt * dt, v_hi + cfg.other_a_max * dt
             else:
                 far, v_hi2 = v_hi * t_cap + 0.5 * cfg.other_a_max * t_cap**2 + cap * (dt - t_cap), cap
-            tb = max(0.0, v_lo / cfg.other_a_max)
-            near = v_lo * min(dt, tb) - 0.5 * cfg.other_a_max * min(dt, tb) ** 2
-            # outward margins cover the float rounding of this prediction
             tracks.append(
                 Track.from_bounds(
-                    d_lo - far - 1e-9,
-                    d_hi - near + 1e-9,
-                    max(0.0, v_lo - cfg.other_a_max * dt),
-                    min(v_hi2, cap) + 1e-12,
-                    t.length,
+                    d_lo - far - pad, d_hi + pad, 0.0, min(v_hi2, cap) + 1e-3 * pad, t.length, t.id
                 )
             )
-        lanes.append(Lane(lane.id, lane.v_max, lane.visible_until - lane.v_max * dt - 1e-9, tuple(tracks)))
+        vis = lane.visible_until - lane.v_max * dt - pad
+        lanes.append(Lane(lane.id, lane.v_max, max(vis, -1e6), tuple(tracks)))
     front = None
     if scene.front is not None:
         f = scene.front
@@ -198,6 +196,8 @@ def predicted_scene(scene: Scene, jerk: float, cfg: Config) -> Scene:
             v_lo = max(v_lo, 0.0)
         else:
             gap_lo, _, v_lo, _ = shield.kinematics.perception_box(f.gap, f.v, f.sigma_d, f.sigma_v, cfg.k)
-        g = front_position(gap_lo, v_lo, cfg.front_b_max, dt) - s1 - 1e-9
-        front = FrontVehicle(g, max(0.0, v_lo - cfg.front_b_max * dt), 0.0, 0.0)
+        g = front_position(gap_lo, v_lo, cfg.front_b_max, dt) - s1 - pad
+        front = FrontVehicle.from_bounds(
+            g, g, max(0.0, v_lo - cfg.front_b_max * dt), max(0.0, v_lo - cfg.front_b_max * dt), f.id
+        )
     return Scene(e1, zones, tuple(lanes), front)

@@ -694,22 +694,6 @@ def test_recursive_feasibility_at_tight_leave_margins():
     assert not fails, fails[:5]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="recursive feasibility fails at headway margins below ~1e-11 s: the clearing time "
-    "recomputed from the stepped state differs by a few 1e-12 s from the one at s",
-)
-def test_recursive_feasibility_at_a_1e12_s_headway_margin():
-    # PSS holds via the leave with 1e-12 s to spare; +j_emg (its first step) is not PSA
-    sc = Scene(
-        Ego(7.057645336297728, -6.5900442057198765),
-        (Zone(-1.0, 23.023890792708404, 0),),
-        (Lane(0, 10.0, 49.99286679467141, ()),),
-    )
-    assert shield.is_safe_state(sc, CFG)
-    assert shield.check(sc, J, CFG).safe
-
-
 @pytest.mark.parametrize("margin", [0.5005, 0.501, 0.503, 0.505, 0.51, 0.6])
 def test_check_and_safe_actions_agree_just_above_the_front_margin(margin):
     """The car ahead stands; the emergency stop ends ``margin`` m behind it (the true
