@@ -124,17 +124,23 @@ def _set(obj: object, name: str, value: object) -> None:
 def _box(
     values: Any, name: str, names: tuple[str, str, str, str]
 ) -> tuple[float, float, float, float]:
-    """An exact box ``(x_lo, x_hi, v_lo, v_hi)``: ordered bounds, ``v_hi >= 0``."""
+    """An exact box ``(x_lo, x_hi, v_lo, v_hi)``: ordered bounds, ``v_hi >= 0``. Errors name
+    the bound by its index, as in the JSON array (``track.bounds[2]``), and say which it is."""
     if isinstance(values, str | bytes) or not isinstance(values, Sequence) or len(values) != 4:
         raise ShieldInputError(name, f"must be ({', '.join(names)})")
-    x_lo = _real(values[0], f"{name}.{names[0]}", -MAX_DISTANCE, MAX_DISTANCE)
-    x_hi = _real(values[1], f"{name}.{names[1]}", -MAX_DISTANCE, MAX_DISTANCE)
-    v_lo = _real(values[2], f"{name}.{names[2]}", -MAX_SPEED, MAX_SPEED)
-    v_hi = _real(values[3], f"{name}.{names[3]}", 0.0, MAX_SPEED)
+    distance, speed = (-MAX_DISTANCE, MAX_DISTANCE), (-MAX_SPEED, MAX_SPEED)
+    ranges = (distance, distance, speed, (0.0, MAX_SPEED))
+    box = []
+    for i, (x, what, (lo, hi)) in enumerate(zip(values, names, ranges, strict=True)):
+        try:
+            box.append(_real(x, f"{name}[{i}]", lo, hi))
+        except ShieldInputError as exc:
+            raise ShieldInputError(exc.field, f"{what} {exc.message}") from None
+    x_lo, x_hi, v_lo, v_hi = box
     if x_hi < x_lo:
-        raise ShieldInputError(f"{name}.{names[1]}", f"must be >= {names[0]} ({x_hi!r} < {x_lo!r})")
+        raise ShieldInputError(f"{name}[1]", f"{names[1]} must be >= {names[0]} ({x_hi!r} < {x_lo!r})")
     if v_hi < v_lo:
-        raise ShieldInputError(f"{name}.{names[3]}", f"must be >= {names[2]} ({v_hi!r} < {v_lo!r})")
+        raise ShieldInputError(f"{name}[3]", f"{names[3]} must be >= {names[2]} ({v_hi!r} < {v_lo!r})")
     return (x_lo, x_hi, v_lo, v_hi)
 
 

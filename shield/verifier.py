@@ -464,7 +464,12 @@ def _front_gap(
     if not thorough and quick > required:
         return quick, t_end
     t_f = v_lo / b
-    lowest, lowest_t = INF, 0.0  # the certified bound and where it is attained
+    # The start is a node too: an ego that stands first (a standing step, then the leave)
+    # has its smallest gap of that stretch there, before any moving segment begins.
+    first = segments[0]
+    lowest, lowest_t = gap(first, first.t0), first.t0  # the certified bound and where it is attained
+    if not thorough and not lowest > required:
+        return lowest, lowest_t
     budget = _MAX_FRONT_NODES
     for seg in moving:
         cuts = [seg.t0, seg.t1]
