@@ -25,7 +25,6 @@ def _cubic2(c2, c3, x):  # second derivative
     assumptions="p < q, M >= 0; between the verifier's nodes the gap is such a piece "
     "(ego: a cubic per segment; front: a quadratic or a constant)",
     variants={"k16": "M (q - p)^2/16 instead of /8"},
-    timeout=40,
 )
 def interpolation(variant: str | None) -> Outcome:
     # On [0, w]: the claim is invariant under a shift of time (a cubic of t - p is a cubic)
@@ -35,7 +34,7 @@ def interpolation(variant: str | None) -> Outcome:
     g = lambda x: _cubic(c0, c1, c2, c3, x)  # noqa: E731
     hyp = [w > 0, M >= 0, _cubic2(c2, c3, 0) <= M, _cubic2(c2, c3, w) <= M, t >= 0, t <= w]
     lo = z3.If(g(0) <= g(w), g(0), g(w))
-    one = lambda: prove(hyp, g(t) >= lo - M * w * w / k, timeout_s=15)  # noqa: E731
+    one = lambda: prove(hyp, g(t) >= lo - M * w * w / k)  # noqa: E731
     # two pieces joined C^1 at c in (0, w)
     c, e0, e1, e2, e3 = z3.Reals("c e0 e1 e2 e3")
     g1 = lambda x: _cubic(0, c1, c2, c3, x)  # noqa: E731
@@ -55,8 +54,8 @@ def interpolation(variant: str | None) -> Outcome:
         t <= w,
     ]
     lo2 = z3.If(g1(0) <= g2(w), g1(0), g2(w))
-    left = lambda: prove(hyp2 + [t <= c], g1(t) >= lo2 - M * w * w / k, timeout_s=15)  # noqa: E731
-    right = lambda: prove(hyp2 + [t >= c], g2(t) >= lo2 - M * w * w / k, timeout_s=15)  # noqa: E731
+    left = lambda: prove(hyp2 + [t <= c], g1(t) >= lo2 - M * w * w / k)  # noqa: E731
+    right = lambda: prove(hyp2 + [t >= c], g2(t) >= lo2 - M * w * w / k)  # noqa: E731
     return prove_all([one, left, right])
 
 

@@ -94,41 +94,64 @@ def front_position(gap: float, vf: float, b: float, t: float) -> mpmath.mpf:
     return ev("f_para", gap, vf, b, t)
 
 
-def leave_time(v: float, a: float, x: float, J: float, amax: float, vmax: float) -> mpmath.mpf:
-    """Exact first time the leave profile (jerk +J to a_max, hold, pinned at v_max; the
-    reset at standstill included) from (v, a) covers ``x`` >= 0, from the proved phase terms."""
-    v0_, a0_, x0_, jj_, am_, vm_ = (mpf(q) for q in (v, a, x, J, amax, vmax))
-    t_off, s_off = mpf(0), mpf(0)
-    if a0_ < 0 and v0_ <= a0_ * a0_ / (2 * jj_):  # stands on the way: restart from rest
+def _first_root_of_increasing(f, lo: mpmath.mpf, hi: mpmath.mpf) -> mpmath.mpf:
+    """The least t in [lo, hi] with f(t) >= 0, for f nondecreasing with f(hi) >= 0 (bisection
+    at 50 digits; 200 halvings)."""
+    if f(lo) >= 0:
+        return lo
+    for _ in range(200):
+        mid = (lo + hi) / 2
+        if f(mid) >= 0:
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+def leave_position(v: float, a: float, t: float, J: float, amax: float, vmax: float) -> mpmath.mpf:
+    """Exact position at time ``t`` >= 0 of the leave profile (jerk +J until a_max, hold,
+    pinned at v_max once reached with a > 0; the reset to a = 0 where the speed reaches 0 with
+    a < 0, then a restart from rest) from an admissible (v, a), from the proved phase terms.
+    Every admissible input is decided: (v = 0, a < 0) reads as (0, 0) (DESIGN.md), and the
+    tangent case v = a^2/(2J) (the speed touches 0 as a reaches 0) needs no special case."""
+    v0_, a0_, t_, jj_, am_, vm_ = (mpf(q) for q in (v, a, t, J, amax, vmax))
+    if v0_ <= 0 and a0_ < 0:
+        a0_ = mpf(0)
+    s_off = mpf(0)
+    if a0_ < 0 and v0_ <= a0_ * a0_ / (2 * jj_):  # the speed reaches 0 at the first root t0
         t0 = (-a0_ - mpmath.sqrt(a0_ * a0_ - 2 * jj_ * v0_)) / jj_
-        t_off, s_off = t0, _f("phase_s")(v0_, a0_, jj_, t0)
-        v0_, a0_ = mpf(0), mpf(0)
-    if x0_ <= s_off:
-        raise ValueError("target reached before the standstill")
-
-    def solve(f, lo, hi):  # f increasing on [lo, hi], f(lo) < 0 <= f(hi)
-        for _ in range(200):
-            mid = (lo + hi) / 2
-            if f(mid) >= 0:
-                hi = mid
-            else:
-                lo = mid
-        return hi
-
-    s_of = lambda tt: s_off + _f("phase_s")(v0_, a0_, jj_, tt)  # noqa: E731
+        if t_ <= t0:
+            return _f("phase_s")(v0_, a0_, jj_, t_)
+        s_off = _f("phase_s")(v0_, a0_, jj_, t0)
+        t_, v0_, a0_ = t_ - t0, mpf(0), mpf(0)  # reset at standstill, restart from rest
     v_of = lambda tt: _f("phase_v")(v0_, a0_, jj_, tt)  # noqa: E731
-    t1 = (am_ - a0_) / jj_  # the ramp to a_max
-    tm = mpf("inf")
-    if v_of(t1) >= vm_:  # the limiter engages within the ramp
-        tm = solve(lambda tt: v_of(tt) - vm_, mpf(0), t1)
-    t_ramp_end = min(t1, tm)
-    if s_of(t_ramp_end) >= x0_:
-        return t_off + solve(lambda tt: s_of(tt) - x0_, mpf(0), t_ramp_end)
-    s1, v1 = s_of(t_ramp_end), v_of(t_ramp_end)
-    if tm < mpf("inf"):  # pinned at v_max from tm on
-        return t_off + tm + (x0_ - s1) / vm_
+    t1 = (am_ - a0_) / jj_  # end of the ramp to a_max
+    if v_of(t1) >= vm_:  # the limiter engages within the ramp, at its first time tm
+        # the speed is nondecreasing from max(0, -a/J) on (before, with a < 0, it dips: from
+        # (v_max, a < 0) the limiter engages at the later root, not at t = 0)
+        lo = -a0_ / jj_ if a0_ < 0 else mpf(0)
+        tm = _first_root_of_increasing(lambda tt: v_of(tt) - vm_, lo, t1)
+        if t_ <= tm:
+            return s_off + _f("phase_s")(v0_, a0_, jj_, t_)
+        return s_off + _f("phase_s")(v0_, a0_, jj_, tm) + vm_ * (t_ - tm)
+    if t_ <= t1:
+        return s_off + _f("phase_s")(v0_, a0_, jj_, t_)
+    s1, v1 = _f("phase_s")(v0_, a0_, jj_, t1), v_of(t1)
     t2 = (vm_ - v1) / am_  # hold a_max until v_max
-    s2 = s1 + v1 * t2 + am_ * t2 * t2 / 2
-    if s2 >= x0_:
-        return t_off + t1 + solve(lambda tt: s1 + v1 * tt + am_ * tt * tt / 2 - x0_, mpf(0), t2)
-    return t_off + t1 + t2 + (x0_ - s2) / vm_
+    u = t_ - t1
+    if u <= t2:
+        return s_off + s1 + v1 * u + am_ * u * u / 2
+    return s_off + s1 + v1 * t2 + am_ * t2 * t2 / 2 + vm_ * (u - t2)
+
+
+def leave_time(v: float, a: float, x: float, J: float, amax: float, vmax: float) -> mpmath.mpf:
+    """Exact first time the leave profile from an admissible (v, a) covers ``x`` >= 0: the
+    least t with leave_position(t) >= x (the position is nondecreasing and continuous, and the
+    profile reaches v_max > 0, so every target is reached: bracket by doubling)."""
+    if mpf(x) <= 0:
+        return mpf(0)
+    pos = lambda tt: leave_position(v, a, tt, J, amax, vmax) - mpf(x)  # noqa: E731
+    hi = mpf(1)
+    while pos(hi) < 0:
+        hi *= 2
+    return _first_root_of_increasing(pos, mpf(0), hi)

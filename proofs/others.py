@@ -104,7 +104,11 @@ def _arrival_piecewise(env: Z3Env, dd, uu, cc, variant: str | None):
     for s_new, s_old, val in zip(syms, (T.d, T.u, T.vc), (dd, uu, cc), strict=True):
         sub[s_old] = s_new
         env.side.append(env.var(s_new) == val)
-    acc = env(t_acc_expr().subs(sub, simultaneous=True))
+    # The accelerating form is used only for d > 0; it is evaluated at max(d, 0) so that its
+    # square root is defined at every point (no point may drop out of the claim: core.prove).
+    dpos = sp.Symbol(f"dpos{len(env.vars)}", real=True)
+    env.side.append(env.var(dpos) == z3.If(dd > 0, dd, 0))
+    acc = env(t_acc_expr().subs({T.d: dpos, T.u: sub[T.u]}, simultaneous=True))
     cap = env(t_cap_expr(variant).subs(sub, simultaneous=True))
     dcap = env(T.D_CAP.subs(sub, simultaneous=True))
     return z3.If(dd <= 0, z3.RealVal(0), z3.If(dd <= dcap, acc, cap))
@@ -120,7 +124,6 @@ def _arrival_piecewise(env: Z3Env, dd, uu, cc, variant: str | None):
     assumptions="A > 0; 0 <= u1 <= u2 <= vc; 0 < vc1 <= vc2; the cap of a slower vehicle is "
     "max(lane v_max, its speed) <= max(lane v_max, v_hi)",
     variants={"cap_minus": "cruising form with the sign of its second term flipped"},
-    timeout=40,
 )
 def arrival_monotone(variant: str | None) -> Outcome:
     def part(which: str):
@@ -147,7 +150,7 @@ def arrival_monotone(variant: str | None) -> Outcome:
                     _arrival_piecewise(env, d1, u1, c2, variant),
                     _arrival_piecewise(env, d1, u1, c1, variant),
                 )
-            return prove(hyps, lhs <= rhs, env, timeout_s=12)
+            return prove(hyps, lhs <= rhs, env)
 
         return run
 

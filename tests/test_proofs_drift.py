@@ -598,8 +598,14 @@ def test_no_admissible_history_stops_sooner_or_shorter(cs, fracs, h):
         t += h
 
 
+# Hypothesis found it (issue 10): the tangent case v = a^2/(2J) with the target reached before
+# the standstill made the oracle raise ("target reached before the standstill"). Replayed forever.
+_TANGENT = (Config(dt=1.0, j_emg=1.0, a_min=-2.0, a_max=1.0, v_max=2.0, front_b_max=1.0), 2.0, -2.0)
+
+
 @SET_SLOW
 @given(cfg_state(), st.lists(fl(-1.0, 1.0), min_size=5, max_size=100), fl(0.05, 0.3), fl(0.5, 60.0))
+@example(cs=_TANGENT, fracs=[1.0, -1.0, 0.5, 0.0, 1.0], h=0.05, x=1.0)
 def test_no_admissible_history_leaves_sooner(cs, fracs, h, x):
     """leave.optimal_nonstanding and leave.stop_first_bound: a random admissible history covers
     x no sooner than the exact leave time, less max(0, T_m - T_s) if it stood on the way."""
@@ -614,7 +620,9 @@ def test_no_admissible_history_leaves_sooner(cs, fracs, h, x):
         if any(sg.v0 == 0.0 for sg in segs) or vv == 0.0:
             stood = True
         if s_new >= x:
-            seg = next(sg for sg in segs if sg.t1 == INF or sg.position(sg.t1) >= x)
+            # the first segment that reaches x (run's s and the segment's evaluated end may
+            # differ by an ulp: then the last segment holds it)
+            seg = next((sg for sg in segs if sg.t1 == INF or sg.position(sg.t1) >= x), segs[-1])
             lo, hi = seg.t0, seg.t1
             for _ in range(80):
                 mid = 0.5 * (lo + hi)
@@ -623,6 +631,30 @@ def test_no_admissible_history_leaves_sooner(cs, fracs, h, x):
             assert t_x >= t_leave - (slack if stood else 0.0) - 1e-6, (stood, t_x, t_leave, slack)
             return
         s, t = s_new, t + h
+
+
+@SET
+@given(cfg_state(), st.one_of(fl(0.0, 80.0), st.sampled_from([0.0, 1e-9, 1.0, 4.0 / 3.0])))
+@example(cs=_TANGENT, x=1.0)  # target before the tangent standstill
+@example(cs=_TANGENT, x=4.0 / 3.0)  # at the tangent point
+@example(cs=_TANGENT, x=3.0)  # after it
+@example(cs=(Config(j_emg=2.0, a_min=-4.0, a_max=1.0, v_max=5.0), 0.0, -4.0), x=2.0)  # (0, a < 0) is (0, 0)
+@example(cs=(Config(j_emg=2.0, a_min=-4.0, a_max=1.0, v_max=5.0), 5.0, -1.0), x=30.0)  # dips below v_max
+@example(cs=(Config(j_emg=2.0, a_min=-4.0, a_max=1.0, v_max=5.0), 1.0, -3.0), x=10.0)  # stands, restarts
+def test_leave_oracle_decides_every_admissible_input(cs, x):
+    """The oracle (proofs.model.leave_time / leave_position) decides every admissible input (a
+    raising oracle is a test bug) and agrees with shield's leave maneuver: shield's certified
+    clearing time is no earlier than the exact first time (to 1e-6 s: run detects a tangent
+    standstill with the sqrt(eps) error of a double root) and tight in position."""
+    cfg, v, a = cs
+    t_exact = M.leave_time(v, a, x, cfg.j_emg, cfg.a_max, cfg.v_max)
+    assert t_exact >= 0 and (x > 0 or t_exact == 0)
+    assert M.leave_position(v, a, t_exact, cfg.j_emg, cfg.a_max, cfg.v_max) >= x
+    segs = verifier._maneuver(v, a, ((cfg.j_emg, INF),), cfg, 0.0, 0.0)
+    t_shield = verifier._time_to_reach(segs, x)
+    assert float(t_exact) <= t_shield + 1e-6
+    pos = M.leave_position(v, a, t_shield, cfg.j_emg, cfg.a_max, cfg.v_max)
+    assert mpmath.mpf(x) - 1e-6 * (1 + x) <= pos <= mpmath.mpf(x) + 1e-6 * (1 + x)
 
 
 @SET
