@@ -2,11 +2,17 @@
 
 from __future__ import annotations
 
+import random
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
 import sympy as sp
 import z3
 
 from . import terms as T
-from .core import Outcome, Z3Env, obligation, prove, prove_all
+from .core import Outcome, Z3Env, obligation, prove, prove_all, sym_identity
+from .profiles import Piece, integrate_phases, piece_checks, speed_rule, t
 
 # DESIGN.md's example: defaults j_emg = 5, a_max = 2, v_max = 14, a_min = -8; state (6.4, -8).
 EXAMPLE = {
@@ -65,67 +71,236 @@ def example_numbers() -> dict[str, sp.Expr]:
     }
 
 
+# ---- the leave profile as an explicit envelope, per branch ---------------------------------
+q_, p_ = sp.symbols("q p", nonnegative=True)  # acceleration at the limiter; sqrt(a^2 - 2Jv)
+
+
+@dataclass(frozen=True)
+class LeaveBranch:
+    name: str
+    pieces: list[Piece]
+    hyps: Callable[[Z3Env], list[Any]]
+    limiter: tuple[sp.Expr, sp.Expr] | None = None  # (a where the free motion ends, a pinned starts)
+
+
+def _leave_branches(variant: str | None = None) -> list[LeaveBranch]:
+    """The leave profile (jerk +J to a_max, hold, pinned at v_max) from (v, a): reaching a_max
+    first, reaching v_max during the ramp, and (a < 0, v <= a^2/(2J)) standing on the way."""
+    v, a, J, AM, VM = T.v, T.a, T.J, T.AMAX, T.VMAX
+    ramp_k = 2 if variant == "ramp_past_a_max" else 1
+    lim = sp.Rational(1, 2) if variant == "late_limiter" else 0  # the limiter claimed 1/2 s late
+    reset = variant == "limiter_resets_a"  # DESIGN.md's rejected world: a = 0 at v_max
+    out: list[LeaveBranch] = []
+    t_a = (AM - a) / J
+    v_ta = T.phase_v(v, a, J, t_a)
+    t_v = t_a + (VM - v_ta) / AM
+    la = integrate_phases(v, a, [("ramp", ramp_k * t_a, "free", J), ("hold a_max", t_v + lim, "free", 0)])
+    la_a = (la[-1].a.subs(t, t_v + lim), 0 if reset else AM)
+    la += _pinned_from(la[-1], t_v + lim, la_a[1], AM, J, variant)
+
+    def la_hyps(env: Z3Env) -> list[Any]:
+        vv, aa, jj, am, vm = env(v), env(a), env(J), env(AM), env(VM)
+        return [jj > 0, am > 0, vv >= 0, vv <= vm, aa <= am, env(v_ta) < vm,
+                z3.Or(aa >= 0, 2 * jj * vv > aa * aa)]  # never stands: min speed v - a^2/(2J) > 0
+
+    out.append(LeaveBranch("a_max first", la, la_hyps, la_a))
+    # v_max reached during the ramp, at a = q: with v = v_max - (q^2 - a^2)/(2J), at t_m = (q - a)/J
+    sub = {v: VM - (q_**2 - a**2) / (2 * J)}
+    t_m = (q_ - a) / J + lim
+    lm = integrate_phases(sub[v], a, [("ramp", t_m, "free", J)])
+    lm_a = (lm[0].a.subs(t, t_m), 0 if reset else q_)
+    lm += _pinned_from(lm[0], t_m, lm_a[1], AM, J, variant)
+
+    def lm_hyps(env: Z3Env) -> list[Any]:
+        aa, jj, am, vm, q = env(a), env(J), env(AM), env(VM), env(q_)
+        vv = env(sub[v])
+        return [jj > 0, am > 0, vm > 0, vv >= 0, q >= aa, q >= -aa, q <= am,
+                z3.Or(aa >= 0, 2 * jj * vv > aa * aa)]
+
+    out.append(LeaveBranch("v_max in the ramp", lm, lm_hyps, lm_a))
+    # stands on the way: v = (a^2 - p^2)/(2J), 0 <= p < -a; the speed is 0 at T_L0 = (-a - p)/J
+    sub_s = {v: (a**2 - p_**2) / (2 * J)}
+    root = (-a + p_) / J if variant == "wrong_root" else (-a - p_) / J
+    ls = integrate_phases(sub_s[v], a, [("ramp until the standstill", root, "free", J)])
+
+    def ls_hyps(env: Z3Env) -> list[Any]:
+        aa, jj, am, vm, pp = env(a), env(J), env(AM), env(VM), env(p_)
+        return [jj > 0, am > 0, vm > 0, aa < 0, pp >= 0, pp < -aa, env(sub_s[v]) <= vm]
+
+    out.append(LeaveBranch("stands on the way", ls, ls_hyps))
+    return out
+
+
+def _pinned_from(
+    prev: Piece, t0: sp.Expr, a0: sp.Expr, AM: sp.Expr, J: sp.Expr, variant: str | None = None
+) -> list[Piece]:
+    """The pinned pieces from (v_max, a0) at t0 (the end of ``prev``): the acceleration state
+    rising with J to a_max (none when a0 = a_max), then held there."""
+    s0 = prev.s.subs(t, t0)
+    pos = sp.expand(s0 + T.VMAX * (t - t0))
+    t1 = t0 + (AM - a0) / J
+    a_held = sp.Integer(0) if variant == "cruise_at_a_zero" else AM
+    held = Piece("pinned at a_max", t1, sp.oo, "pinned", sp.Integer(0), a_held, T.VMAX, pos)
+    if a0 == AM:
+        return [held]
+    rate = -J if variant == "limiter_lowers_a" else J
+    return [Piece("pinned", t0, t1, "pinned", rate, sp.expand(a0 + rate * (t - t0)), T.VMAX, pos), held]
+
+
+def _leave_rule(p: Piece, env: Z3Env) -> tuple[list[Any], Any]:
+    """DESIGN.md's rules for the leave profile on one piece (t free): 0 <= v <= v_max, moving
+    after t = 0; free pieces not pinned (v < v_max or a <= 0), ramps (jerk +J) with a <= a_max,
+    holds at a = a_max; pinned pieces at v_max with 0 < a <= a_max, held ones at a_max."""
+    tt, a, v = env(t), env(p.a), env(p.v)
+    vm, am = env(T.VMAX), env(T.AMAX)
+    if p.mode == "pinned":  # pinned while a > 0, or at a = 0 under a positive jerk
+        held = a == am if p.jerk == 0 else z3.And(a <= am, a >= 0)
+        return [], z3.And(v == vm, z3.Or(a > 0, env(p.jerk) > 0), held)
+    moving = z3.And(v >= 0, z3.Implies(tt > 0, v > 0), v <= vm)
+    shape = a <= am if p.jerk != 0 else a == am
+    return [], z3.And(moving, z3.Or(v < vm, a <= 0), shape)
+
+
 @obligation(
     "leave.optimal_nonstanding",
-    solver="z3",
-    kind="semi-formal",
-    statement="no admissible history that does not stand still on the way covers a distance "
-    "sooner than the leave profile (j = +J to a_max, hold, pinned at v_max). Pointwise steps "
-    "checked: (1) where a > a_leave the profile is on its ramp and (a - a_leave)' = j - J <= 0 "
-    "(its reset at standstill only raises a_leave); (2) where v > v_leave, v_leave < v_max so "
-    "(v - v_leave)' = f(v, a) - a_leave <= a - a_leave <= 0; (3) positions follow. The "
-    "integration is the hand proof in proofs/README.md",
-    assumptions="j <= J, a <= a_max, 0 <= v <= v_max with the limiter; the history has v > 0 after its start",
-    variants={"no_amax": "histories not bounded by a_max"},
+    solver="z3+sympy",
+    statement="no admissible history that does not stand still on the way is ahead of the leave "
+    "profile (j = +J to a_max, hold, pinned at v_max) at any time, so none covers a distance "
+    "sooner. The profile is explicit: per branch (a_max first; v_max during the ramp; standing "
+    "on the way) sympy integrates its phases piece by piece, and (0) z3 checks on every piece, "
+    "t universally quantified, that it obeys DESIGN.md's rules. Machine-checked comparison: "
+    "(1) where a > a_L the profile still ramps (a_L < a_max), so (a_L - a)' = J - j >= 0; "
+    "(2) where v > v_L, v_L < v_max, so (v_L - v)' = a_L - f(v, a) >= a_L - a >= 0; (3) a "
+    "profile that stands on the way has speed 0 at its first root T_L0, so a history below it "
+    "stands by then: nonstanding histories are compared on [0, T_L0] only. Lemma C turns (1) "
+    "into a <= a_L, (2) into v <= v_L, and then s <= s_L: no such history covers x before the "
+    "profile's first time T_L(x)",
+    assumptions="J > 0, a_max > 0, v_max > 0; histories with j <= J, a <= a_max, 0 <= v <= "
+    "v_max, v' = f(v, a) a.e., absolutely continuous (no standstill, so no reset, on the way); "
+    "Lemma C (proofs/README.md)",
+    variants={
+        "slow_ramp": "(1) the profile's jerk taken as J/2",
+        "early_limiter": "(2) the profile pinned from 0.9 v_max on",
+        "ramp_past_a_max": "(0) the ramp to a_max claimed twice as long (a above a_max)",
+        "late_limiter": "(0) the limiter claimed to engage 1/2 s after v_max is reached",
+        "limiter_resets_a": "(0) the limiter resets a to 0 (the world DESIGN.md rejects)",
+        "limiter_lowers_a": "(0) pinned at v_max, the acceleration state falls with -J",
+        "cruise_at_a_zero": "(0) at v_max with a_max reached the acceleration state is 0",
+        "wrong_root": "(3) T_L0 taken as the larger root (-a + sqrt(a^2 - 2Jv))/J",
+    },
 )
 def optimal_nonstanding(variant: str | None) -> Outcome:
-    J, amax, vm, jj, acc, aL, v, vL = z3.Reals("J amax vmax j a a_leave v v_leave")
-    f = lambda vv, ac: z3.If(z3.And(vv >= vm, ac > 0), z3.RealVal(0), ac)  # noqa: E731
-    acc_ok = [] if variant == "no_amax" else [acc <= amax]
-    return prove_all(
-        [
-            lambda: prove(
-                [J > 0, amax > 0, jj <= J, acc > aL, aL <= amax] + acc_ok, z3.And(aL < amax, jj - J <= 0)
-            ),
-            lambda: prove([vm > 0, v > vL, vL >= 0, v <= vm, acc <= aL], f(v, acc) - f(vL, aL) <= 0),
-        ]
+    parts: dict[str, Callable[[], Outcome]] = {}
+    branches = _leave_branches(variant)
+    for br in branches:
+        parts.update(piece_checks(br.pieces, _leave_rule, br.hyps, f"(0) rules, {br.name}"))
+        if br.limiter is not None:  # the pinned pieces start from the acceleration reached
+
+            def joint(br: LeaveBranch = br) -> Outcome:
+                env = Z3Env()
+                assert br.limiter is not None
+                return prove(br.hyps(env), env(br.limiter[0]) == env(br.limiter[1]), env)
+
+            parts[f"(0) a continuous at the limiter, {br.name}"] = joint
+    standing = branches[-1]
+
+    def stands() -> Outcome:
+        env = Z3Env()
+        end = standing.pieces[0].hi
+        return prove(standing.hyps(env), z3.And(env(standing.pieces[0].v.subs(t, end)) == 0,
+                                                 env(end) <= env(-T.a / T.J)), env)
+
+    parts["(3) stands at T_L0 <= -a/J"] = stands
+    J, amax, vm, jj, acc, aL, v, vL, daL = z3.Reals("J amax vmax j a a_leave v v_leave da_leave")
+    ramp = J / 2 if variant == "slow_ramp" else J
+    parts["(1) a <= a_leave"] = lambda: prove(
+        [J > 0, amax > 0, jj <= J, acc <= amax, aL <= amax, acc > aL, daL == z3.If(aL < amax, ramp, 0)],
+        daL - jj >= 0,
     )
+
+    def f_leave(vv: Any, aa: Any) -> Any:
+        if variant == "early_limiter":
+            return z3.If(z3.And(vv >= vm * 9 / 10, aa > 0), z3.RealVal(0), aa)
+        return speed_rule(vv, aa, vm)
+
+    parts["(2) v <= v_leave"] = lambda: prove(
+        [vm > 0, v > vL, vL >= 0, v <= vm, acc <= aL], f_leave(vL, aL) - speed_rule(v, acc, vm) >= 0
+    )
+    return prove_all(parts)
 
 
 @obligation(
     "leave.stop_first_bound",
     solver="z3",
-    kind="semi-formal",
     statement="a history that stands still first covers any distance at most "
-    "max(0, T_m - T_s) sooner than the leave profile, T_m = max(0, -a/J) the time the leave "
-    "profile's acceleration reaches 0 and T_s the stop profile's stopping time. Checked: "
-    "(a) from any state with v >= 0, a >= 0 the leave profile's acceleration "
-    "min(a + J u, a_max) dominates the one from rest min(J u, a_max), so from T_m on it gains "
-    "on any restart from rest; (b) when the leave profile itself stands (a < 0, "
-    "v <= a^2/(2J)) it does so at T_L0 = (-a - sqrt(a^2 - 2Jv))/J <= T_m; (c) after a "
-    "history's first standstill T1 >= T_s (stop.optimal) each later reset raises a only to "
-    "0 <= J (t - T1). The combination (x(t) <= x_leave(t + T_m - T_s)) is the hand proof in "
-    "proofs/README.md",
-    assumptions="J > 0, a_max > 0, a_min <= a <= a_max, 0 <= v <= v_max",
-    variants={"wrong_root": "T_L0 taken as the larger root (-a + sqrt(a^2 - 2Jv))/J"},
+    "delta = max(0, T_m - T_s) sooner than the leave profile: x(t) <= s_L(t + delta) for all "
+    "t, T_m = max(0, -a/J) (the leave profile's acceleration reaches 0) and T_s the stop "
+    "profile's stopping time. Machine-checked: (a) for tau >= T_m the leave profile's "
+    "acceleration is >= 0 (when it stands on the way, from its reset at T_L0 <= T_m on), so by "
+    "leave.optimal_nonstanding's (1), (2) (Lemma C, the profile from tau in the role of the "
+    "envelope, the leave from rest in the role of the history) s_L(tau + u) - s_L(tau) >= "
+    "s_R(u); (b) a leave profile that stands does so at T_L0 <= T_m (its first root); (c) after "
+    "the history's first standstill T1 every later reset sets a = 0 <= a_R(u) = min(J u, a_max), "
+    "so (Lemma C with jumps, (1), (2) again) x(t) <= x(T1) + s_R(t - T1); (d) with T1 >= T_s "
+    "(stop.optimal), x(T1) <= s_L(T1) (leave.optimal_nonstanding on [0, T1]) and s_L, s_R "
+    "nondecreasing, these instances imply x(t) <= s_L(t + delta) in both cases T1 >= T_m and "
+    "T1 < T_m",
+    assumptions="J > 0, a_max > 0, a_min <= a <= a_max, 0 <= v <= v_max; histories as in "
+    "leave.optimal_nonstanding between their standstills, finitely many resets on bounded "
+    "intervals (each sets a from < 0 to 0 at v = 0); Lemma C (proofs/README.md)",
+    variants={
+        "from_zero": "(a) domination claimed from tau >= 0 (not from T_m)",
+        "no_profile_reset": "(a) the standing leave profile keeps a + J tau after its standstill",
+        "wrong_root": "(b) T_L0 taken as the larger root (-a + sqrt(a^2 - 2Jv))/J",
+        "reset_to_a_max": "(c) a reset sets a to a_max instead of 0",
+        "no_delta": "(d) claims delta = 0: the leave profile is always soonest",
+    },
 )
 def stop_first_bound(variant: str | None) -> Outcome:
-    J, amax, a, v, u, sq, T2 = z3.Reals("J amax a v u sq T2")
+    J, amax, a, v, u, sq, tau, tl0 = z3.Reals("J amax a v u sq tau T_L0")
     mn = lambda x, y: z3.If(x <= y, x, y)  # noqa: E731
+    t_m = z3.If(-a / J > 0, -a / J, 0)
+    start = 0 if variant == "from_zero" else t_m
     sgn = 1 if variant == "wrong_root" else -1
-    tl0 = (-a + sgn * sq) / J
+    root = (-a + sgn * sq) / J
+    stand = [a < 0, v >= 0, 2 * J * v <= a * a, sq >= 0, sq * sq == a * a - 2 * J * v]
+    new_a = amax if variant == "reset_to_a_max" else z3.RealVal(0)
+    # (d): the instances, as values: X = x(t), L(.) = s_L(.), R(.) = s_R(.)
+    T1, Ts, Tm, tt, X, L1, Lm, Lt, Ltd, R1, Rs = z3.Reals("T1 T_s T_m t X sL_T1 sL_Tm sL_t sL_td sR_1 sR_s")
+    inst = [
+        Ts >= 0, Tm >= 0, Ts <= T1, tt >= T1,  # stop.optimal: the first standstill is no sooner than T_s
+        X <= L1 + R1,  # (c) and leave.optimal_nonstanding on [0, T1]
+        z3.Implies(Tm >= T1, Lm >= L1),  # s_L nondecreasing (v_L >= 0)
+        Lt <= Ltd,  # s_L nondecreasing, delta >= 0
+        Rs >= R1,  # s_R nondecreasing, t - T1 <= t - T_s
+        z3.Implies(Tm <= T1, Lt >= L1 + R1),  # (a) from tau = T1 >= T_m, u = t - T1
+        z3.Implies(Tm > Ts, Lm + Rs <= Ltd),  # (a) from tau = T_m, u = t - T_s = t + delta - T_m
+    ]
     return prove_all(
-        [
-            lambda: prove([J > 0, amax > 0, a >= 0, u >= 0], mn(a + J * u, amax) >= mn(J * u, amax)),
-            lambda: prove(
-                [J > 0, a < 0, v >= 0, 2 * J * v <= a * a, sq >= 0, sq * sq == a * a - 2 * J * v],
-                z3.And(tl0 >= 0, tl0 <= -a / J, v + a * tl0 + J * tl0 * tl0 / 2 == 0),
+        {
+            "(a) a_L(tau) >= 0 for tau >= T_m, not standing": lambda: prove(
+                [J > 0, amax > 0, a <= amax, tau >= start], mn(a + J * tau, amax) >= 0
             ),
-            lambda: prove(
-                [J > 0, amax > 0, u >= 0, T2 >= 0, u >= T2], mn(J * (u - T2), amax) <= mn(J * u, amax)
+            "(a) a_L(tau) >= 0 from T_L0 on, after its reset": lambda: prove(
+                [J > 0, amax > 0, *stand, tl0 == (-a - sq) / J, tau >= tl0],
+                mn((a + J * tau) if variant == "no_profile_reset" else J * (tau - tl0), amax) >= 0,
             ),
-        ]
+            "(b) T_L0 first root, <= T_m": lambda: prove(
+                [J > 0, *stand],
+                z3.And(root >= 0, root <= -a / J, v + a * root + J * root * root / 2 == 0,
+                       z3.Implies(z3.And(u >= 0, u < root), v + a * u + J * u * u / 2 > 0)),
+            ),
+            "(c) a reset stays below the restart": lambda: prove(
+                [J > 0, amax > 0, u >= 0], new_a <= mn(J * u, amax)
+            ),
+            "(d) combination": lambda: prove(inst, Ltd >= X if variant != "no_delta" else Lt >= X),
+        }
     )
+
+
+def _clear_sample(rng: random.Random) -> dict[sp.Symbol, sp.Rational]:
+    return {T.v: sp.Rational(rng.randint(0, 40), 3), T.AMAX: sp.Rational(rng.randint(1, 20), 4),
+            t: sp.Rational(rng.randint(1, 30), 7)}
 
 
 def clearing_lower_terms(variant: str | None = None) -> tuple[sp.Expr, sp.Expr]:
@@ -133,30 +308,63 @@ def clearing_lower_terms(variant: str | None = None) -> tuple[sp.Expr, sp.Expr]:
     time from v at a_max throughout)."""
     if variant == "no_half":
         return T.T_CLEAR_CRUISE, 2 * T.T_CLEAR_ACC
+    if variant == "cruise_double":
+        return 2 * T.T_CLEAR_CRUISE, T.T_CLEAR_ACC
     return T.T_CLEAR_CRUISE, T.T_CLEAR_ACC
 
 
 @obligation(
     "leave.clearing_time_lower",
-    solver="z3",
-    kind="semi-formal",
-    statement="the early reject of the leave check is sound: any admissible history from speed "
-    "v that covers d > 0 by time T has T >= max(d/v_max, 2d/(v + sqrt(v^2 + 2 a_max d))). "
-    "Pointwise steps: v(t) <= v_max and a(t) <= a_max (so v(t) <= v + a_max t); integrating "
-    "(hand proof in proofs/README.md) gives s(T) <= min(v_max T, v T + a_max T^2/2), and z3 "
-    "checks that s(T) >= d then forces both bounds. So a zone whose worst-case arrival is "
-    "within sg_t of t1 + that bound fails the full clearing-time check too",
-    assumptions="0 <= v <= v_max, a_max > 0, d > 0, T >= 0",
-    variants={"no_half": "the accelerating bound doubled (4d/(v + sqrt(...)))"},
+    solver="z3+sympy",
+    statement="the early reject of the leave check is sound: no admissible history from speed v "
+    "covers d > 0 before max(d/v_max, 2d/(v + sqrt(v^2 + 2 a_max d))). Machine-checked: (1) the "
+    "speed envelope v + a_max t: where v(t) > v + a_max t, (v + a_max t - v(t))' = a_max - "
+    "f(v, a) >= 0 (f <= a <= a_max, 0 <= a_max pinned); the cruise envelope v_max is "
+    "admissibility itself; (2) sympy integrates both envelopes: s(T) <= v T + a_max T^2/2 and "
+    "s(T) <= v_max T (Lemma C); (3) with T universally quantified, T below either bound implies "
+    "that envelope is < d. So a zone whose worst-case arrival is not more than sg_t after t1 + "
+    "that bound fails the full clearing-time check too",
+    assumptions="0 <= v <= v_max, a_max > 0, d > 0; histories with a <= a_max, v' = f(v, a) a.e., "
+    "v continuous (resets change a, not v); Lemma C (proofs/README.md)",
+    variants={
+        "slow_envelope": "(1) the speed envelope with slope a_max/2",
+        "integral_k1": "(2) the envelope's integral v T + a_max T^2 (the 1/2 dropped)",
+        "no_half": "(3) the accelerating bound doubled (4d/(v + sqrt(...)))",
+        "cruise_double": "(3) the cruise bound doubled (2d/v_max)",
+    },
 )
 def clearing_time_lower(variant: str | None) -> Outcome:
-    env = Z3Env()
-    d, v, amax, vmax = env(T.d), env(T.v), env(T.AMAX), env(T.VMAX)
-    tt, s = z3.Reals("T s")
-    cruise, acc = (env(x) for x in clearing_lower_terms(variant))
-    dom = [d > 0, v >= 0, v <= vmax, amax > 0, tt >= 0, s >= d]
-    dom += [s <= vmax * tt, s <= v * tt + amax * tt * tt / 2]
-    return prove_all([lambda: prove(dom, tt >= cruise, env), lambda: prove(dom, tt >= acc, env)])
+    x = sp.Symbol("x", real=True)
+    slope = T.AMAX / 2 if variant == "slow_envelope" else T.AMAX
+    envelope = T.v + slope * t  # the speed envelope [m/s]
+    integral = T.v * t + (T.AMAX if variant == "integral_k1" else T.AMAX / 2) * t**2  # claimed
+    cruise, acc = clearing_lower_terms(variant)
+
+    def speed() -> Outcome:
+        env = Z3Env()
+        v, a, vm, am, dv = env(T.v), z3.Real("a"), env(T.VMAX), env(T.AMAX), z3.Real("dv")
+        dom = [vm > 0, am > 0, a <= am, v >= 0, v <= vm, dv == speed_rule(v, a, vm)]
+        return prove(dom, env(sp.diff(envelope, t)) - dv >= 0, env)
+
+    def final(bound: sp.Expr, covered: sp.Expr) -> Callable[[], Outcome]:
+        def run() -> Outcome:
+            env = Z3Env()
+            d, v, amax, vmax, tt = env(T.d), env(T.v), env(T.AMAX), env(T.VMAX), env(t)
+            dom = [d > 0, v >= 0, v <= vmax, amax > 0, tt >= 0, tt < env(bound)]
+            return prove(dom, env(covered) < d, env)
+
+        return run
+
+    return prove_all(
+        {
+            "(1) speed envelope v + a_max t": speed,
+            "(2) integral of the envelope": lambda: sym_identity(
+                sp.integrate(envelope.subs(t, x), (x, 0, t)), integral, _clear_sample
+            ),
+            "(3) before the accelerating bound": final(acc, integral),
+            "(3) before the cruise bound": final(cruise, T.VMAX * t),
+        }
+    )
 
 
 @obligation(

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import random
+from collections.abc import Callable
+from typing import Any
 
 import sympy as sp
 import z3
 
 from . import terms as T
 from .core import Outcome, Z3Env, obligation, prove, prove_all, sym_identity
+from .profiles import Piece, integrate_phases, piece_checks, t
 
 
 def t_acc_expr(variant: str | None = None) -> sp.Expr:
@@ -157,54 +160,107 @@ def arrival_monotone(variant: str | None) -> Outcome:
     return prove_all([part("d"), part("u"), part("c")])
 
 
+def _arrival_envelope(variant: str | None) -> list[Piece]:
+    """The speed envelope min(v_hi + A t, vc) of H2 and the distance it covers, integrated
+    piece by piece: accelerating until tc = (vc - v_hi)/A, then at the cap."""
+    slope = {"slow_envelope": T.Ao / 2, "accel_2A": 2 * T.Ao}.get(variant or "", T.Ao)
+    u0 = T.vl if variant == "from_v_lo" else T.u  # vl stands for the box's v_lo here
+    tc = (T.vc - u0) / (2 * slope if variant == "early_cap" else slope)
+    return integrate_phases(u0, slope, [("accelerating", tc, "free", 0), ("capped", sp.oo, "pinned", 0)])
+
+
+def _arrival_code(env: Z3Env, variant: str | None) -> Any:
+    """kinematics.earliest_arrival's exact value for d > 0, u <= vc: the accelerating form up
+    to d_cap, the cruising form beyond (d/vc when u = vc: d_cap = 0)."""
+    dd = env(T.d)
+    return z3.If(dd <= env(T.D_CAP), env(t_acc_expr(variant)), env(t_cap_expr(variant)))
+
+
 @obligation(
     "others.arrival_lower_bound",
-    solver="z3",
-    kind="semi-formal",
-    statement="no admissible trajectory from the box (front at distance >= d_lo, speed <= "
-    "v_hi, acceleration <= A, speed <= vc) reaches the zone before T(d_lo, v_hi, vc). "
-    "Pointwise steps checked: (1) where v > v_w = min(v_hi + A t, vc), v_w < vc so "
-    "(v - v_w)' = v' - A <= 0; (2) hence the distance covered by time y is at most the worst "
-    "case's; (3) the worst case covers less than d_lo before T (others.arrival_accel, "
-    "others.arrival_cap). The integration that lifts (1)-(2) is in proofs/README.md",
-    assumptions="the true state lies in the box; A = other_a_max > 0; vc = max(lane v_max, "
-    "v_hi); vehicles do not reverse",
-    variants={"accel_unbounded": "vehicles may accelerate with 2A"},
+    solver="z3+sympy",
+    statement="no admissible trajectory from the box (front at distance >= d_lo, speed <= v_hi "
+    "at the start, acceleration <= A, speed in [0, vc]) reaches the zone before earliest_arrival's "
+    "T(d_lo, v_hi, vc). The envelope U = min(v_hi + A t, vc) is explicit: sympy integrates its "
+    "two pieces (accelerating until tc = (vc - v_hi)/A, then capped) into the distance "
+    "W(t) it covers. Machine-checked: (1) U(0) = v_hi >= u(0), and on each piece, t "
+    "universally quantified, where u > U(t): U'(t) - u' >= 0 (u' <= A; u <= vc); (2) the "
+    "distance at the cap W(tc) is D_CAP, the code's branch point; (3) on each piece, for every "
+    "y < T: W(y) < d_lo. Lemma C gives u <= U and, integrating (s' = u <= U = W'), covered "
+    "distance <= W, which is < d_lo before T",
+    assumptions="A = other_a_max > 0, 0 <= v_hi <= vc, d_lo > 0; the true state in the box; "
+    "vehicles' speed absolutely continuous, u' <= A a.e., 0 <= u <= vc (H: no reversing; vc = "
+    "max(lane v_max, v_hi), others.zone_arrival); Lemma C (proofs/README.md)",
+    variants={
+        "from_v_lo": "(1) the envelope starts from the box's v_lo (the wrong corner)",
+        "slow_envelope": "(1) the envelope accelerates with A/2",
+        "early_cap": "(1), (2) the envelope reaches the cap at (vc - v_hi)/(2A)",
+        "accel_2A": "(3) the 2A envelope (vehicles accelerating with 2A: arrives before T)",
+        "half_root": "(3) T_acc with sqrt(u^2 + A d) (the factor 2 under the root dropped)",
+        "cap_minus": "(3) the cruising form with the sign of its second term flipped",
+    },
 )
 def arrival_lower_bound(variant: str | None) -> Outcome:
-    Ao, vc, v, vw, acc, cov, covw, dlo = z3.Reals("Ao vc v v_w acc covered covered_w d_lo")
-    amax = 2 * Ao if variant == "accel_unbounded" else Ao
-    return prove_all(
-        [
-            lambda: prove([Ao > 0, v <= vc, acc <= amax, v > vw, vw <= vc], z3.And(vw < vc, acc - Ao <= 0)),
-            lambda: prove([cov <= covw, covw < dlo], cov < dlo),
-        ]
-    )
+    pieces = _arrival_envelope(variant)
+
+    def base(env: Z3Env) -> list[Any]:
+        u, vc, Ao, vlo = env(T.u), env(T.vc), env(T.Ao), env(T.vl)
+        return [Ao > 0, u >= 0, u <= vc, vc > 0, vlo >= 0, vlo <= u]
+
+    def speed(p: Piece, env: Z3Env) -> tuple[list[Any], Any]:
+        uu, du = z3.Reals("u_true du_true")
+        # Lemma C's hypothesis on this piece: where u > U (E = U - u < 0), E' >= 0
+        barrier = z3.Implies(uu > env(p.v), env(sp.diff(p.v, t)) - du >= 0)
+        return [du <= env(T.Ao), uu >= 0, uu <= env(T.vc)], barrier
+
+    def final(p: Piece, env: Z3Env) -> tuple[list[Any], Any]:
+        dd = env(T.d)
+        return [dd > 0, env(t) >= 0, env(t) < _arrival_code(env, variant)], env(p.s) < dd
+
+    def start() -> Outcome:
+        env = Z3Env()
+        u0 = z3.Real("u_true_0")
+        return prove(base(env) + [u0 >= 0, u0 <= env(T.u)], env(pieces[0].v.subs(t, 0)) >= u0, env)
+
+    def at_cap() -> Outcome:
+        env = Z3Env()
+        return prove(base(env), env(pieces[0].s.subs(t, pieces[0].hi)) == env(T.D_CAP), env)
+
+    parts: dict[str, Callable[[], Outcome]] = {"(1) U(0) >= u(0)": start}
+    parts.update(piece_checks(pieces, speed, base, "(1) speed"))
+    parts["(2) W(tc) = D_CAP"] = at_cap
+    parts.update(piece_checks(pieces, final, base, "(3) W < d_lo before T"))
+    return prove_all(parts)
 
 
 @obligation(
     "others.ghost",
     solver="z3",
-    kind="semi-formal",
-    statement="a hidden vehicle (front beyond visible_until, speed <= lane v_max) reaches "
-    "the zone no sooner than visible_until / v_max (0 when visible_until <= 0): pointwise "
-    "its distance covered by time y is <= v_max y < visible_until for y < T; and the ghost "
-    "is itself admissible (it attains the bound)",
-    assumptions="vl = lane v_max > 0; hidden vehicles obey it; visible_until > 0",
-    variants={"double": "claims 2 visible_until / v_max"},
+    statement="a hidden vehicle (front beyond visible_until > 0, speed in [0, lane v_max]) "
+    "reaches the zone no sooner than ghost_arrival's visible_until / v_max, which the ghost "
+    "attains. Machine-checked: (1) where its speed u exceeds the envelope U = v_max, "
+    "U' - u' >= 0 (it cannot: u <= v_max); (2) for every y < T the envelope's distance "
+    "v_max y is < visible_until; (3) the ghost, at visible_until driving at v_max, arrives at "
+    "T exactly. Lemma C: covered distance <= v_max y",
+    assumptions="vl = lane v_max > 0; hidden vehicles obey it, speed absolutely continuous; "
+    "visible_until > 0 (<= 0: the ghost is at the zone, arrival 0); Lemma C (proofs/README.md)",
+    variants={
+        "slow_ghost": "(1) the envelope v_max/2",
+        "double": "(2), (3) claims 2 visible_until / v_max",
+    },
 )
 def ghost(variant: str | None) -> Outcome:
     env = Z3Env()
     vis, vl = env(T.vis), env(T.vl)
     tg = env(2 * T.T_GHOST if variant == "double" else T.T_GHOST)
-    y, dist, spd = z3.Reals("y dist spd")
+    speed_env = vl / 2 if variant == "slow_ghost" else vl
+    y, u, du = z3.Reals("y u du")
     return prove_all(
-        [
-            lambda: prove(
-                [vis > 0, vl > 0, y >= 0, y < tg, dist >= vis, spd <= vl, spd >= 0], spd * y < dist, env
-            ),
-            lambda: prove([vis > 0, vl > 0], vl * tg == vis, env),
-        ]
+        {
+            "(1) speed": lambda: prove([vl > 0, u >= 0, u <= vl], z3.Implies(u > speed_env, 0 - du >= 0)),
+            "(2) before T": lambda: prove([vis > 0, vl > 0, y >= 0, y < tg], vl * y < vis, env),
+            "(3) attained": lambda: prove([vis > 0, vl > 0], vl * tg == vis, env),
+        }
     )
 
 
@@ -214,33 +270,73 @@ def f_para_expr(variant: str | None = None) -> sp.Expr:
     return T.F_PARA
 
 
+def f_stand_expr(variant: str | None = None) -> sp.Expr:
+    if variant == "stand_k1":
+        return T.gap + T.vf**2 / T.b
+    return T.F_STAND
+
+
+def _front_sample(rng: random.Random) -> dict[sp.Symbol, sp.Rational]:
+    return {T.gap: sp.Rational(rng.randint(-20, 80), 3), T.vf: sp.Rational(rng.randint(0, 40), 3),
+            T.b: sp.Rational(rng.randint(1, 40), 4), t: sp.Rational(rng.randint(0, 30), 7)}
+
+
 @obligation(
     "others.front_worst",
-    solver="z3",
-    kind="semi-formal",
-    statement="the worst-case front vehicle (at gap_lo, speed v_lo, braking b to standstill) "
-    "is the furthest back admissible one: pointwise, where v_f < v_w = max(v_lo - b t, 0) the "
-    "worst case still brakes and (v_f - v_w)' = a_f + b >= 0; and front_position's two forms "
-    "are lower bounds of it: gap + v t - b t^2/2 <= gap + v^2/(2b) at every t (equal at "
-    "t = v/b), the parabola is exact for t <= v/b; the worst position is nondecreasing in "
-    "gap and v",
-    assumptions="b = front_b_max > 0, v_lo >= 0, t >= 0; the front vehicle does not reverse",
-    variants={"sign": "gap + v t + b t^2/2 (braking sign flipped)"},
+    solver="z3+sympy",
+    statement="the worst-case front vehicle (at gap_lo, speed v_lo, braking b to standstill) is "
+    "the furthest back admissible one, and front_position's forms bound it: the speed envelope "
+    "V = max(v_lo - b t, 0) starts at v_lo <= the true speed, and where w < V, V > 0 (w >= 0) so "
+    "V' = -b <= w' (1); sympy integrates V piece by piece from gap_lo into F_PARA before v/b "
+    "and F_STAND after (2); z3: the parabola is below the worst position at every t >= 0, and "
+    "the worst position is nondecreasing in gap_lo and v_lo (3). Lemma C: w >= V, then x_f >= F",
+    assumptions="b = front_b_max > 0, v_lo >= 0, t >= 0; the front vehicle's speed w absolutely "
+    "continuous, w' >= -b a.e., w >= 0 (no reversing), w(0) >= v_lo, x_f(0) >= gap_lo; Lemma C",
+    variants={
+        "from_v_hi": "(1) the envelope starts from the box's v_hi (the wrong corner)",
+        "brake_half": "(1) the envelope brakes with b/2",
+        "sign": "(2), (3) gap + v t + b t^2/2 (braking sign flipped)",
+        "stand_k1": "(2) the standstill position gap + v^2/b (factor 2 dropped)",
+        "monotone_reversed": "(3) claims the worst position nonincreasing in v_lo",
+    },
 )
 def front_worst(variant: str | None) -> Outcome:
+    b, vlo, vhi = T.b, T.vf, sp.Symbol("v_hi", real=True)
+    decel = b / 2 if variant == "brake_half" else b
+    start_speed = vhi if variant == "from_v_hi" else vlo
+    phases = [("braking", vlo / b, "free", 0), ("standing", sp.oo, "stand", 0)]
+    pieces = integrate_phases(vlo, -b, phases, s0=T.gap)
     env = Z3Env()
-    g, vf, b, t = env(T.gap), env(T.vf), env(T.b), env(T.t)
-    para, stand = env(f_para_expr(variant)), env(T.F_STAND)
-    af, v, vw, g2, vf2 = z3.Reals("a_f v v_w gap2 vf2")
-    dom = [b > 0, vf >= 0, t >= 0]
-    worst = lambda gg, vv: z3.If(t <= vv / b, gg + vv * t - b * t * t / 2, gg + vv * vv / (2 * b))  # noqa: E731
+    g, vf, bb, tt = env(T.gap), env(T.vf), env(T.b), env(T.t)
+    para, stand = env(f_para_expr(variant)), env(f_stand_expr(variant))
+    w0, w, dw, V, dV, g2, vf2 = z3.Reals("w0 w dw V dV gap2 vf2")
+    dom = [bb > 0, vf >= 0, tt >= 0]
+
+    def worst(gg: Any, vv: Any) -> Any:
+        return z3.If(tt <= vv / bb, gg + vv * tt - bb * tt * tt / 2, gg + vv * vv / (2 * bb))
+
+    mono = (
+        [g <= g2, vf2 <= vf, vf2 >= 0] if variant == "monotone_reversed" else [g <= g2, vf <= vf2]
+    )
     return prove_all(
-        [
-            lambda: prove(dom, para <= stand, env),
-            lambda: prove(dom + [t >= vf / b], stand == worst(g, vf), env),
-            lambda: prove(dom + [af >= -b, v >= 0, v < vw, vw > 0], af + b >= 0, env),
-            lambda: prove(dom + [g <= g2, vf <= vf2], worst(g, vf) <= worst(g2, vf2), env),
-        ]
+        {
+            "(1) V(0) <= w(0)": lambda: prove(
+                dom + [env(vhi) >= vf, w0 >= vf], env(start_speed) <= w0, env
+            ),
+            "(1) speed": lambda: prove(
+                dom + [w >= 0, dw >= -bb, V >= 0, dV == z3.If(V > 0, -env(decel), 0)],
+                z3.Implies(w < V, dw - dV >= 0),
+                env,
+            ),
+            "(2) position [braking]": lambda: sym_identity(
+                pieces[0].s.subs(t, T.t), f_para_expr(variant), _front_sample
+            ),
+            "(2) position [standing]": lambda: sym_identity(
+                pieces[1].s, f_stand_expr(variant), _front_sample
+            ),
+            "(3) the parabola is below": lambda: prove(dom, para <= worst(g, vf), env),
+            "(3) monotone in gap_lo, v_lo": lambda: prove(dom + mono, worst(g, vf) <= worst(g2, vf2), env),
+        }
     )
 
 

@@ -3,12 +3,17 @@
 from __future__ import annotations
 
 import random
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
 
 import sympy as sp
 import z3
 
 from . import terms as T
 from .core import Outcome, Z3Env, obligation, prove, prove_all, sym_identity
+from .profiles import Piece, integrate_phases, piece_checks, speed_rule, t
+from .terms import ramp_stop_at
 
 x, tau = sp.symbols("x tau", real=True)
 r_, a1_ = sp.symbols("r a1", positive=True)
@@ -27,6 +32,14 @@ def _stop_sample(rng: random.Random) -> dict[sp.Symbol, sp.Rational]:
     A = -sp.Rational(rng.randint(1, 40), 4)
     a = A * sp.Rational(rng.randint(0, 9), 10)
     return {T.J: J, T.A: A, T.a: a, T.v: sp.Rational(rng.randint(1, 80), 3), T.VMAX: 15, r_: 3, a1_: 1}
+
+
+def _stop_sample_pos(rng: random.Random) -> dict[sp.Symbol, sp.Rational]:
+    """A sample point for the identities of stop.optimal (J written as the positive J_pos)."""
+    pt = _stop_sample(rng)
+    pt[_Jp] = pt.pop(T.J)
+    pt[_q] = sp.Rational(rng.randint(1, 20), 7)
+    return pt
 
 
 def ramp_hold_expr(variant: str | None = None) -> sp.Expr:
@@ -260,37 +273,174 @@ def rounding_monotone(variant: str | None) -> Outcome:
     )
 
 
+# ---- stop.optimal: the stop profile as an explicit envelope, per branch -------------------
+_Jp, _q = sp.symbols("J_pos q", positive=True)  # q = sqrt(2 v_max / J) where the stop ends in the ramp
+
+
+@dataclass(frozen=True)
+class StopBranch:
+    """One branch of the stop profile: its phases (integrated by sympy), its stopping time,
+    the code's distance formula for it, and the branch's assumptions (a z3 builder)."""
+
+    name: str
+    pieces: list[Piece]
+    t_stop: sp.Expr
+    distances: dict[str, sp.Expr]  # kinematics.stopping_distance's closed forms on this branch
+    hyps: Callable[[Z3Env], list[Any]]
+
+
+def _stop_branches(variant: str | None = None) -> list[StopBranch]:
+    v, a, J, A, VM = T.v, T.a, T.J, T.A, T.VMAX
+    late = sp.Rational(1, 8) if variant == "late_stop" else 0  # claims the stop later than it is
+    ramp_k = 2 if variant == "ramp_past_a_min" else 1  # the ramp to a_min twice as long
+    lim_k = 2 if variant == "late_limiter" else 1  # the limiter engages later than it does
+    # the limiter holds v_max also while braking: pinned 1/4 s past a = 0
+    pin_extra = sp.Rational(1, 4) if variant == "limiter_while_braking" else 0
+    hold_k = 2 if variant == "hold_half" else 1  # the hold distance v1^2/(-A): factor 2 dropped
+    rise = rise_expr("k6" if variant == "k6" else None)
+    capped_rise = rise_capped_expr("forget_pinned" if variant == "forget_pinned" else None)
+
+    def hold_form(vv: sp.Expr, aa: sp.Expr) -> sp.Expr:
+        d, v1 = aa - A, vv - (aa - A) * (-(aa + A)) / (2 * J)
+        return d / J * (v1 + d * (-aa - 2 * A) / (6 * J)) + hold_k * v1**2 / (-2 * A)
+
+    out: list[StopBranch] = []
+    tau1 = (a - A) / J
+    # uncapped (a <= 0, or the peak v + a^2/(2J) within v_max), still moving at a_min: ramp, hold
+    t_uh = tau1 + T.V1 / (-A)
+    uh = integrate_phases(v, a, [("ramp", ramp_k * tau1, "free", -J), ("hold", t_uh + late, "free", 0)])
+
+    def uh_hyps(env: Z3Env) -> list[Any]:
+        vv, aa, jj, aA, vm = env(v), env(a), env(J), env(A), env(VM)
+        return [jj > 0, aA < 0, aa >= aA, vv >= 0, z3.Or(vv > 0, aa > 0), vv <= vm,
+                z3.Or(aa <= 0, env(T.PEAK) <= vm), env(T.V1) > 0]
+
+    uh_dist = {", a > 0": rise + hold_form(T.PEAK, sp.Integer(0)), ", a <= 0": hold_form(v, a)}
+    out.append(StopBranch("uncapped, hold", uh, t_uh + late, uh_dist, uh_hyps))
+    # uncapped, stops during the ramp: with v = (r^2 - a^2)/(2J) the stop time is (a + r)/J
+    sub_r = {v: (r_**2 - a**2) / (2 * J)}
+    t_us = (a + r_) / J
+    us = integrate_phases(sub_r[v], a, [("ramp", t_us + late, "free", -J)])
+
+    def us_hyps(env: Z3Env) -> list[Any]:
+        aa, jj, aA, vm, r = env(a), env(J), env(A), env(VM), env(r_)
+        vv = env(sub_r[v])
+        peak = env(T.PEAK.subs(sub_r))
+        v1 = env(T.V1.subs(sub_r))
+        return [jj > 0, aA < 0, aa >= aA, r > 0, vv >= 0, z3.Or(vv > 0, aa > 0), vv <= vm,
+                z3.Or(aa <= 0, peak <= vm), v1 <= 0]
+
+    ramp_stop = T.RAMP_STOP.subs(sub_r)
+    us_dist = {", a > 0": rise.subs(sub_r) + ramp_stop_at(r_**2 / (2 * J), sp.Integer(0)), ", a <= 0": ramp_stop}
+    out.append(StopBranch("uncapped, stops in the ramp", us, t_us + late, us_dist, us_hyps))
+    # capped: the limiter engages at t_m = (a - a1)/J, pinned until a = 0 at a/J, then from (v_max, 0)
+    sub_c = {v: VM - (a**2 - a1_**2) / (2 * J)}
+    t_m, t_z = (a - a1_ / lim_k) / J, a / J + pin_extra
+    t_ch = t_z - A / J + (VM - A**2 / (2 * J)) / (-A)
+    ch = integrate_phases(
+        sub_c[v], a,
+        [("rise", t_m, "free", -J), ("pinned", t_z, "pinned", -J), ("ramp", t_z - ramp_k * A / J, "free", -J),
+         ("hold", t_ch + late, "free", 0)],
+    )
+
+    def c_hyps(env: Z3Env) -> list[Any]:
+        aa, jj, aA, a1 = env(a), env(J), env(A), env(a1_)
+        vv = env(sub_c[v])
+        return [jj > 0, aA < 0, aa > 0, a1 > 0, a1 <= aa, vv >= 0]
+
+    def ch_hyps(env: Z3Env) -> list[Any]:
+        return c_hyps(env) + [env(VM) > env(A**2 / (2 * J))]
+
+    capped = capped_rise.subs(T.A1, a1_).subs(sub_c)
+    out.append(StopBranch("capped, hold", ch, t_ch + late, {"": capped + hold_form(VM, sp.Integer(0))}, ch_hyps))
+    # capped, stops in the ramp from v_max: with v_max = J q^2/2 it stands q after a = 0
+    sub_q = {VM: J * _q**2 / 2}
+    t_cs = t_z + _q
+    cs = integrate_phases(
+        sub_c[v].subs(sub_q), a,
+        [("rise", t_m, "free", -J), ("pinned", t_z, "pinned", -J), ("ramp", t_cs + late, "free", -J)],
+    )
+
+    def cs_hyps(env: Z3Env) -> list[Any]:
+        return c_hyps(env) + [env(_q) * env(J) <= -env(A), env(VM) == env(sub_q[VM])]
+
+    cs_dist = capped.subs(sub_q) + ramp_stop_at(sub_q[VM], sp.Integer(0))
+    out.append(StopBranch("capped, stops in the ramp", cs, t_cs + late, {"": cs_dist}, cs_hyps))
+    return out
+
+
+def _stop_rule(p: Piece, env: Z3Env) -> tuple[list[Any], Any]:
+    """DESIGN.md's rules for the stop profile on one piece (t free): moving (v > 0 after t = 0),
+    v <= v_max; free pieces not pinned (v < v_max or a <= 0); ramps (jerk -J) with a >= a_min,
+    holds at a = a_min; pinned pieces at v_max with a > 0."""
+    tt, a, v = env(t), env(p.a), env(p.v)
+    vm, aA = env(T.VMAX), env(T.A)
+    moving = z3.And(v >= 0, z3.Implies(tt > 0, v > 0), v <= vm)
+    if p.mode == "pinned":
+        return [], z3.And(v == vm, a > 0)
+    shape = a >= aA if p.jerk != 0 else a == aA
+    return [], z3.And(moving, z3.Or(v < vm, a <= 0), shape)
+
+
 @obligation(
     "stop.optimal",
-    solver="z3",
-    kind="semi-formal",
-    statement="no admissible jerk history (|j| <= J, a >= a_min, 0 <= v <= v_max with the "
-    "limiter, a = 0 reset only at standstill) stops sooner or shorter than the stop profile. "
-    "Machine-checked pointwise steps: (1) where a < a_stop the profile is on its ramp and "
-    "(a - a_stop)' = j + J >= 0; (2) where v < v_stop (so v < v_max and v > 0 before the "
-    "history stops) (v - v_stop)' = a - f(v_stop, a_stop) >= a - a_stop >= 0, f the speed "
-    "rule with the limiter; (3) v >= v_stop > 0 on [0, T_stop) gives a stop time >= T_stop "
-    "and s(T) >= s(T_stop) >= s_stop(T_stop). The integration that lifts (1)-(3) to whole "
-    "histories is the hand proof in proofs/README.md",
-    assumptions="J > 0, A < 0, v_max > 0; histories absolutely continuous between resets",
-    variants={"jerk_2J": "histories may use jerk down to -2J"},
+    solver="z3+sympy",
+    statement="no admissible jerk history (|j| <= J, a_min <= a <= a_max, 0 <= v <= v_max with "
+    "the limiter) stands still sooner than the stop profile's T_s or after a shorter distance "
+    "than stopping_distance's closed form. The stop profile is explicit: per branch (uncapped or "
+    "pinned at v_max; still moving at a_min or stopping in the ramp) sympy integrates its phases "
+    "piece by piece. Machine-checked: (0) on every piece, with t universally quantified, the "
+    "profile obeys DESIGN.md's rules and moves until T_s, where its speed is 0; (1) where "
+    "a < a_s the profile ramps, so (a - a_s)' = j + J >= 0; (2) where v < v_s (the history "
+    "still moving), v < v_max and (v - v_s)' = a - f(v_s, a_s) >= a - a_s >= 0; (3) the "
+    "distance the profile covers, the integral of its speed over its pieces, is the code's "
+    "closed form. Lemma C turns (1) into a >= a_s and (2) into v >= v_s until the history first "
+    "stands at T1; then v(T1) = 0 < v_s(T1) if T1 < T_s, so T1 >= T_s, and s(T1) >= s_s(T_s) "
+    "(Lemma C, s' = v >= v_s = s_s') = the closed form",
+    assumptions="J > 0, a_min < 0, v_max > 0; histories: a absolutely continuous with |a'| <= J "
+    "a.e., v absolutely continuous with v' = f(v, a) a.e., until their first standstill "
+    "(DESIGN.md); Lemma C (proofs/README.md)",
+    variants={
+        "slow_ramp": "(1) the profile's jerk taken as -J/2 (it would fall slower than a history can)",
+        "limiter_while_braking": "(0), (2) the limiter holds v_max also while braking (a <= 0)",
+        "late_stop": "(0) the profile claimed to move, and to stop, 1/8 s later than it does",
+        "ramp_past_a_min": "(0) the ramp to a_min claimed twice as long (a below a_min)",
+        "late_limiter": "(0) the limiter claimed to engage at (a - a1/2)/J, after v_max is reached",
+        "hold_half": "(3) the hold distance v1^2/(-A) (factor 2 dropped)",
+        "k6": "(3) the rise distance with a^3/(6J^2)",
+        "forget_pinned": "(3) the capped rise without its pinned phase",
+    },
 )
 def optimal(variant: str | None) -> Outcome:
-    J, A, vm, jj, acc, a_s, v, v_s, aa = z3.Reals("J A vmax j a a_stop v v_stop aa")
-    jlo = -2 * J if variant == "jerk_2J" else -J
-    f = lambda vv, ac: z3.If(z3.And(vv >= vm, ac > 0), z3.RealVal(0), ac)  # noqa: E731
+    parts: dict[str, Callable[[], Outcome]] = {}
+    for br in _stop_branches(variant):
+        parts.update(piece_checks(br.pieces, _stop_rule, br.hyps, f"(0) rules, {br.name}"))
+        last = br.pieces[-1]
+
+        def stands(br: StopBranch = br, last: Piece = last) -> Outcome:
+            env = Z3Env()
+            return prove(br.hyps(env), env(last.v.subs(t, br.t_stop)) == 0, env)
+
+        parts[f"(0) stands at T_s, {br.name}"] = stands
+        covered = last.s.subs(t, br.t_stop)
+        for form_name, form in br.distances.items():
+            # (J > 0: sympy may then take sqrt(J^2 q^2) = J q)
+            parts[f"(3) distance, {br.name}{form_name}"] = lambda covered=covered, form=form: sym_identity(
+                covered.subs(T.J, _Jp), form.subs(T.J, _Jp), _stop_sample_pos
+            )
+    J, A, vm, jj, acc, a_s, v, v_s, da_s = z3.Reals("J A vmax j a a_stop v v_stop da_stop")
     dom = [J > 0, A < 0, vm > 0]
-    return prove_all(
-        [
-            # (1): a < a_stop: a_stop = max(a0 - J t, A) is on its ramp (a_stop > A since a >= A)
-            lambda: prove(dom + [jj >= jlo, acc >= A, acc < a_s, a_s >= A], z3.And(a_s > A, jj + J >= 0)),
-            # (2): speed rule monotone on the bad set
-            lambda: prove(
-                dom + [v >= 0, v < v_s, v_s <= vm, acc >= a_s, v > 0], f(v, acc) - f(v_s, a_s) >= 0
-            ),
-            # (2'): the standing profile (v_stop = 0) is never above a moving history
-            lambda: prove(dom + [v >= 0, v_s == 0], v >= v_s),
-            # (3): stop time and distance
-            lambda: prove(dom + [v >= v_s, v_s > 0], v > 0),
-        ]
+    ramp = -J / 2 if variant == "slow_ramp" else -J
+    parts["(1) a >= a_stop"] = lambda: prove(
+        dom + [acc >= A, a_s >= A, jj >= -J, jj <= J, acc < a_s, da_s == z3.If(a_s > A, ramp, 0)], jj - da_s >= 0
     )
+
+    def f_stop(vv: Any, aa: Any) -> Any:
+        if variant == "limiter_while_braking":
+            return z3.If(vv >= vm, z3.RealVal(0), aa)
+        return speed_rule(vv, aa, vm)
+
+    parts["(2) v >= v_stop"] = lambda: prove(
+        dom + [v > 0, v < v_s, v_s <= vm, v_s >= 0, acc >= a_s], speed_rule(v, acc, vm) - f_stop(v_s, a_s) >= 0
+    )
+    return prove_all(parts)
