@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import random
+from collections.abc import Callable
+from typing import Any
 
 import sympy as sp
 import z3
@@ -167,53 +169,158 @@ def switch_invariance(variant: str | None) -> Outcome:
     )
 
 
-def _zone_step_hyps(variant: str | None):
-    names = ["t", "dt", "x_t", "x_dt", "x_out", "t_out", "enter", "exit", "T_arr", "T_v", "T_clear", "sg_t"]
-    x = {k: z3.Real(k) for k in names}
-    hyps = [
-        x["dt"] > 0,
-        x["t"] >= 0,
-        x["t"] <= x["dt"],
-        x["sg_t"] >= 0,
-        x["x_t"] <= x["x_dt"],  # ego positions nondecreasing (v >= 0)
-        x["T_v"] >= x["T_arr"],  # others.arrival_lower_bound / ghost: every vehicle arrives no sooner
-        x["exit"] > x["enter"],
-    ]
-    return x, hyps
+def _reals(names: str) -> dict[str, Any]:
+    return {k: z3.Real(k) for k in names.split()}
 
 
 @obligation(
     "step.one_step_soundness",
     solver="z3",
-    kind="semi-formal",
-    statement="PSA(s, j) implies no collision during [0, dt] and PSS at dt: for every zone "
-    "and every instant t of the step, the ego (enter <= x(t) < exit) and any worst-case-"
-    "bounded vehicle (in the zone only from its arrival T_v >= T_arr on) are not in the zone "
-    "together, whichever way PSA held: the zone was left during the step (in-step check "
-    "T_arr - t_out > sg_t with x(t_out) >= exit), or it is still ahead and the stop held at "
-    "dt (enter > x(dt)), or the leave held at dt (T_arr - T_clear > sg_t, T_clear >= dt); "
-    "the front gap over the step is > sg_d by the branch and bound (front.*); PSS at dt is "
-    "part of PSA's definition",
-    assumptions="ego positions nondecreasing; vehicles bounded by H (others.*); times from "
-    "the start of the step",
-    variants={"no_in_step_check": "the in-step zone check is dropped (PSS at dt alone)"},
+    statement="PSA(s, j) as coded implies, for an arbitrary zone not yet cleared, an arbitrary "
+    "instant t of [0, dt] and any vehicle H allows (its arrival T_v >= the zone's T_arr: "
+    "others.*): (Z1) a zone the ego leaves during the step with a certified t_c <= dt "
+    "(t_out = min(t_c, dt) = t_c) has every vehicle arrive more than sg_t after the ego's rear "
+    "left it; (Z1') with t_c > dt (t_out clipped to dt) the same for the zone's exit less "
+    "eps_s, the float error of the step's end position s1; (Z2) a zone still ahead with the "
+    "stop held at dt is never entered and never approached closer than sg_d (less eps_s), "
+    "now or along the stop from dt; (Z3) a zone not left with the leave held at dt has no "
+    "vehicle in it during the step, every one arriving after the certified clearing time + "
+    "sg_t; (F1) on every checked interval [p, q] of the step the true gap to the front vehicle "
+    "exceeds sg_d at every instant (front.interpolation with front.curvature's M = -a_min, node "
+    "values below the exact gap: front.plumbing, the true front behind the worst case: "
+    "others.front_worst); (F2) on a standing segment preceded by a checked one as well. PSS "
+    "at dt is part of PSA's definition",
+    assumptions="dt > 0, sg_t, sg_d >= 0; ego positions nondecreasing and continuous; eps_s >= 0 "
+    "bounds |s1 - x(dt)| (engineering bound E1, README: 0 when the world is run itself); the "
+    "code's outward-rounded values are below (above) the exact ones they bound; a standing "
+    "segment is never the first of a maneuver that moves later (else finding 5, README: the "
+    "gap at t = 0 is not checked)",
+    variants={
+        "no_sg_t": "(Z1), (Z1') the in-step check T_arr - t_out > 0 (sg_t dropped)",
+        "t_out_zero": "(Z1) t_out taken as 0 (the start of the step, not the certified time)",
+        "exact_exit_in_clip": "(Z1') claims the exact exit in the clipped case (eps_s ignored)",
+        "no_sg_d": "(Z2) the stop margin checked against 0 (sg_d dropped)",
+        "nearest_by_exit": "(Z2) the stop margin taken against the zone with the nearest exit",
+        "clear_from_dt": "(Z3) the clearing time measured from dt, not from now",
+        "no_sg_d_front": "(F1) the branch and bound decides gap > 0 (sg_d dropped)",
+        "curvature_a_max": "(F1) the interpolation bound with M = a_max instead of -a_min",
+        "standing_first": "(F2) a standing first segment, its start never a checked node (finding 5)",
+    },
 )
 def one_step_soundness(variant: str | None) -> Outcome:
-    x, hyps = _zone_step_hyps(variant)
-    left = [
-        x["exit"] <= x["x_dt"],
-        x["t_out"] <= x["dt"],
-        x["x_out"] >= x["exit"],
-        z3.Implies(x["t"] >= x["t_out"], x["x_t"] >= x["x_out"]),
-    ]
-    if variant != "no_in_step_check":
-        left.append(x["T_arr"] - x["t_out"] > x["sg_t"])
-    stop_held = [x["exit"] > x["x_dt"], x["enter"] > x["x_dt"]]
-    leave_held = [x["exit"] > x["x_dt"], x["T_clear"] >= x["dt"], x["T_arr"] - x["T_clear"] > x["sg_t"]]
-    case = z3.Or(z3.And(*left), z3.And(*stop_held), z3.And(*leave_held))
-    ego_in = z3.And(x["enter"] <= x["x_t"], x["x_t"] < x["exit"])
-    veh_in = x["t"] >= x["T_v"]
-    return prove(hyps + [case], z3.Not(z3.And(ego_in, veh_in)))
+    x = _reals(
+        "dt sg_t sg_d eps_s exit enter s1 t_c t_out T_arr T_v t_exit x_tc x_dt t x_t "
+        "enter_n exit_n d1 D1 margin t_clear p q M a_min a_max n_p n_q g_p g_q g_t G_t bound "
+        "Fw_p Fw_t x_p"
+    )
+    base = [x["dt"] > 0, x["sg_t"] >= 0, x["sg_d"] >= 0, x["eps_s"] >= 0, x["T_v"] >= x["T_arr"]]
+    thr_t = 0 if variant == "no_sg_t" else x["sg_t"]
+
+    def z1() -> Outcome:
+        t_out = 0 if variant == "t_out_zero" else z3.If(x["t_c"] <= x["dt"], x["t_c"], x["dt"])
+        hyps = base + [
+            x["exit"] <= x["s1"],  # the code: the zone is left during the step
+            x["t_c"] >= 0,
+            x["t_c"] <= x["dt"],
+            x["x_tc"] >= x["exit"],  # step.in_step_zone: the certified t_c has the rear out
+            z3.Implies(x["x_tc"] >= x["exit"], x["t_exit"] <= x["t_c"]),  # t_exit: the first such time
+            x["T_arr"] - t_out > thr_t,  # the code's in-step check (dn(): below the exact value)
+        ]
+        return prove(hyps, x["T_v"] - x["t_exit"] > x["sg_t"])
+
+    def z1_clip() -> Outcome:
+        out_exit = x["exit"] if variant == "exact_exit_in_clip" else x["exit"] - x["eps_s"]
+        hyps = base + [
+            x["exit"] <= x["s1"],
+            x["t_c"] > x["dt"],  # no certified time within the step: t_out = dt
+            x["x_dt"] - x["s1"] <= x["eps_s"],
+            x["s1"] - x["x_dt"] <= x["eps_s"],  # E1
+            z3.Implies(x["x_dt"] >= out_exit, x["t_exit"] <= x["dt"]),
+            x["T_arr"] - x["dt"] > thr_t,
+        ]
+        return prove(hyps, z3.And(x["x_dt"] >= out_exit, x["T_v"] - x["t_exit"] > x["sg_t"]))
+
+    def z2() -> Outcome:
+        thr_d = 0 if variant == "no_sg_d" else x["sg_d"]
+        nearest = x["exit"] >= x["exit_n"] if variant == "nearest_by_exit" else x["enter"] >= x["enter_n"]
+        hyps = base + [
+            x["exit"] > x["s1"],
+            x["enter"] > x["s1"],  # not inside at dt (else the code's stop check fails)
+            x["exit"] > x["enter"],
+            x["exit_n"] > x["enter_n"],
+            x["enter_n"] > x["s1"],
+            nearest,  # the code's margin is against the nearest zone by entry
+            x["margin"] == x["enter_n"] - x["s1"] - x["d1"],  # the code (dn(): below the exact)
+            x["margin"] > thr_d,
+            x["d1"] >= x["D1"],
+            x["D1"] >= 0,  # stop.*: stopping_distance bounds the exact distance
+            x["t"] >= 0,
+            x["t"] <= x["dt"],
+            x["x_t"] <= x["x_dt"],  # positions nondecreasing
+            x["x_dt"] - x["s1"] <= x["eps_s"],
+            x["s1"] - x["x_dt"] <= x["eps_s"],
+        ]
+        goal = z3.And(
+            x["x_t"] < x["enter"] + x["eps_s"],
+            x["enter"] - x["x_t"] > x["sg_d"] - x["eps_s"],
+            x["enter"] - (x["x_dt"] + x["D1"]) > x["sg_d"] - x["eps_s"],
+        )
+        return prove(hyps, goal)
+
+    def z3_leave() -> Outcome:
+        clear = x["t_clear"] - x["dt"] if variant == "clear_from_dt" else x["t_clear"]
+        hyps = base + [
+            x["exit"] > x["s1"],
+            x["t_clear"] >= x["dt"],  # the leave from dt: a certified time measured from now
+            x["T_arr"] - clear > x["sg_t"],  # the code's leave check at dt
+            x["t"] >= 0,
+            x["t"] <= x["dt"],
+        ]
+        return prove(hyps, z3.And(x["T_v"] > x["t"], x["T_v"] > x["t_clear"] + x["sg_t"]))
+
+    def f1() -> Outcome:
+        m_code = x["a_max"] if variant == "curvature_a_max" else x["M"]
+        thr_d = 0 if variant == "no_sg_d_front" else x["sg_d"]
+        w = x["q"] - x["p"]
+        mn = z3.If(x["g_p"] <= x["g_q"], x["g_p"], x["g_q"])
+        mn_n = z3.If(x["n_p"] <= x["n_q"], x["n_p"], x["n_q"])
+        hyps = base + [
+            x["a_min"] < 0,
+            x["a_max"] > 0,
+            x["M"] == -x["a_min"],  # front.curvature
+            x["p"] >= 0,
+            x["p"] <= x["t"],
+            x["t"] <= x["q"],
+            x["g_t"] >= mn - x["M"] * w * w / 8,  # front.interpolation on [p, q]
+            x["n_p"] <= x["g_p"],
+            x["n_q"] <= x["g_q"],  # front.plumbing: node values below the exact gap
+            x["bound"] <= mn_n - m_code * w * w / 8,  # the code's bound, rounded down
+            x["bound"] > thr_d,  # decided
+            x["G_t"] >= x["g_t"],  # others.front_worst: the true front is behind no worst case
+        ]
+        return prove(hyps, x["G_t"] > x["sg_d"])
+
+    def f2() -> Outcome:
+        hyps = base + [
+            x["p"] <= x["t"],
+            x["x_t"] == x["x_p"],  # standing on [p, q]
+            x["Fw_t"] >= x["Fw_p"],  # the worst front never goes back (front.after_standstill)
+            x["G_t"] >= x["Fw_t"] - x["x_t"],  # others.front_worst
+        ]
+        if variant != "standing_first":
+            hyps.append(x["Fw_p"] - x["x_p"] > x["sg_d"])  # (F1) at p, the end of the checked interval
+        return prove(hyps, x["G_t"] > x["sg_d"])
+
+    return prove_all(
+        {
+            "(Z1) left in the step, certified": z1,
+            "(Z1') left in the step, clipped": z1_clip,
+            "(Z2) ahead, stop held": z2,
+            "(Z3) not left, leave held": z3_leave,
+            "(F1) front, checked interval": f1,
+            "(F2) front, standing segment": f2,
+        }
+    )
 
 
 @obligation(
@@ -246,40 +353,213 @@ def in_step_zone(variant: str | None) -> Outcome:
     return prove(hyps, z3.And(xt >= ext, tv > tout + sgt))
 
 
+def _stop_phase_invariance(variant: str | None) -> dict[str, Callable[[], Outcome]]:
+    """recursive_feasibility, stop branch: along each phase of the stop profile the code's
+    stopping distance from the state after tau, plus the distance covered, is at most the one
+    from the state before (so the stop margin enter - s - D does not fall), and the code's
+    branch is the same at both states. The closed forms are proofs/terms.py's, instantiated."""
+    J, A, VM = T.J, T.A, T.VMAX
+    k = 2 if variant == "double_shift" else 1
+
+    def part(hyps_fn, state0, D_of, phase_len, decide, branch=None):
+        """``decide(v, a)``: the quantity the code's branch choice depends on (invariant)."""
+
+        def run() -> Outcome:
+            env = Z3Env()
+            v0, a0 = state0
+            tt = env(tau)
+            sv, vv, aa = _after(v0, a0, -J)
+            if branch is not None:
+                sv, vv, aa = branch(v0, a0)
+            before, after = env(D_of(v0, a0)), env(D_of(vv, aa))
+            hyps = hyps_fn(env) + [tt >= 0, tt <= env(phase_len)]
+            same_branch = env(decide(vv, aa)) == env(decide(v0, a0))
+            return prove(hyps, z3.And(after + k * env(sv) <= before, same_branch), env)
+
+        return run
+
+    def v1_of(vv: sp.Expr, aa: sp.Expr) -> sp.Expr:
+        return T.V1.subs({T.v: vv, T.a: aa}, simultaneous=True)
+
+    def r2_of(vv: sp.Expr, aa: sp.Expr) -> sp.Expr:
+        return aa**2 + 2 * J * vv
+
+    def peak_of(vv: sp.Expr, aa: sp.Expr) -> sp.Expr:
+        return T.PEAK.subs({T.v: vv, T.a: aa}, simultaneous=True)
+
+    def a1sq_of(vv: sp.Expr, aa: sp.Expr) -> sp.Expr:
+        return aa**2 - 2 * J * (VM - vv)
+
+    def ramp_dom(env: Z3Env) -> list[Any]:
+        return [env(J) > 0, env(A) < 0, env(T.a) >= env(A), env(T.a) <= 0, env(T.v) >= 0, env(T.V1) > 0]
+
+    def hold_form(vv: sp.Expr, aa: sp.Expr) -> sp.Expr:
+        return T.RAMP_HOLD.subs({T.v: vv, T.a: aa}, simultaneous=True)
+
+    def hold_piece(v0: sp.Expr, a0: sp.Expr) -> tuple[sp.Expr, sp.Expr, sp.Expr]:
+        return T.phase_s(v0, A, 0, tau), T.phase_v(v0, A, 0, tau), A
+
+    sub_r = {T.v: (r_**2 - T.a**2) / (2 * J)}
+
+    def stop_form(vv: sp.Expr, aa: sp.Expr) -> sp.Expr:
+        # (a + r)^2 (2r - a)/(6J^2) with r = sqrt(a^2 + 2Jv), written with r's invariant square
+        rr = sp.sqrt(sp.expand(aa**2 + 2 * J * vv))
+        return (aa + rr) ** 2 * (2 * rr - aa) / (6 * J**2)
+
+    def stop_dom(env: Z3Env) -> list[Any]:
+        aa, r = env(T.a), env(r_)
+        return [env(J) > 0, env(A) < 0, aa >= env(A), aa <= 0, r > 0, r * r >= aa * aa]
+
+    def rise_dom(env: Z3Env) -> list[Any]:
+        return [env(J) > 0, env(T.a) > 0, env(T.v) >= 0]
+
+    def rise_form(vv: sp.Expr, aa: sp.Expr) -> sp.Expr:
+        return T.RISE.subs({T.v: vv, T.a: aa}, simultaneous=True)
+
+    sub_c = {T.v: VM - (T.a**2 - a1_**2) / (2 * J)}
+
+    def capped_form(vv: sp.Expr, aa: sp.Expr) -> sp.Expr:
+        a1 = sp.sqrt(sp.expand(aa**2 - 2 * J * (VM - vv)))
+        return (vv * (aa - a1) + (aa - a1) ** 2 * (2 * aa + a1) / (6 * J)) / J + VM * a1 / J
+
+    def capped_dom(env: Z3Env) -> list[Any]:
+        aa, a1 = env(T.a), env(a1_)
+        return [env(J) > 0, aa > 0, a1 > 0, a1 <= aa, env(sub_c[T.v]) >= 0]
+
+    def pinned_piece(v0: sp.Expr, a0: sp.Expr) -> tuple[sp.Expr, sp.Expr, sp.Expr]:
+        return VM * tau, VM, a0 - J * tau
+
+    def pinned_dom(env: Z3Env) -> list[Any]:
+        return [env(J) > 0, env(VM) > 0, env(T.a) > 0]
+
+    def pinned_form(vv: sp.Expr, aa: sp.Expr) -> sp.Expr:
+        return VM * aa / J  # the capped rise from (v_max, a): only its pinned part
+
+    return {
+        "(S1) ramp, then hold": part(ramp_dom, (T.v, T.a), hold_form, (T.a - A) / J, v1_of),
+        "(S1) hold at a_min": part(
+            lambda env: [env(A) < 0, env(T.v) >= 0], (T.v, A), hold_form, T.v / (-A), lambda vv, aa: aa,
+            hold_piece,
+        ),
+        "(S1) ramp, stops in it": part(stop_dom, (sub_r[T.v], T.a), stop_form, (T.a + r_) / J, r2_of),
+        "(S1) rise": part(rise_dom, (T.v, T.a), rise_form, T.a / J, peak_of),
+        "(S1) capped rise": part(capped_dom, (sub_c[T.v], T.a), capped_form, (T.a - a1_) / J, a1sq_of),
+        "(S1) pinned": part(pinned_dom, (VM, T.a), pinned_form, T.a / J, lambda vv, aa: vv, pinned_piece),
+    }
+
+
 @obligation(
     "step.recursive_feasibility",
     solver="z3",
-    kind="semi-formal",
-    statement="PSS(s) implies that the first step of the maneuver that held is PSA. Stop: "
-    "with step.stop_flow_invariant the margin enter - s(dt) - D(dt) equals enter - D, no "
-    "zone is left or entered during the step (exit > enter > D >= s(dt)), and the front gap "
-    "is taken over the same trajectory (ego.phase_flow); leave: clearing times measured "
-    "from now are unchanged (flow), the zones cleared during the step are cleared at "
-    "t_out = T_clear, so the in-step check is the PSS headway, and the braking switch is the "
-    "same (step.switch_invariance); arrivals of a consistent next observation are >= T - dt "
-    "(step.arrival_shift), which is what the next PSS compares with times from then",
-    assumptions="exact reals (floating point: outward rounding can only move a verdict to "
-    "'unsafe' by ulps, see README); the front branch and bound does not exhaust its budget",
-    variants={"double_shift": "the in-step check compares T_arr - dt - t_out (the shift counted twice)"},
+    statement="PSS(s) implies that the first step of the maneuver that held is PSA, per branch. "
+    "Stop (jerk -j_emg): (S1) along every phase of the stop profile the code's closed form "
+    "D(state after tau) + s(tau) <= D(state before), instantiated on proofs/terms.py's terms "
+    "(ramp-and-hold, hold, ramp-stop, rise, capped rise, pinned; the branch is the same at "
+    "both states: its deciding quantity V1, r, the peak or a1 is invariant), so the stop "
+    "margin never falls (by induction over the <= 5 phases of a step, ego.phase_orders); (S2) "
+    "then no zone is left or entered during the step and the margin at dt exceeds sg_d "
+    "provided the PSS margin exceeds sg_d by the reserve eps_s + delta_1 (the float error of "
+    "s1 and of the bound D at dt). Leave (jerk +j_emg): the clearing times from now are "
+    "unchanged (ego.phase_flow), the braking switch too (step.switch_invariance); (L1) a zone "
+    "left during the step passes the in-step check when its PSS headway exceeds sg_t by the "
+    "certified-time float gap gamma (t_out <= T_clear + gamma, engineering bound E5); (L2) a "
+    "zone still ahead passes the leave check at dt likewise. (F) the front check sees the same "
+    "trajectory against the same worst case: it passes when the PSS bound exceeds sg_d by "
+    "the trajectory's float drift and the branch and bound's resolution eta. (C) a consistent "
+    "next observation (arrivals >= T - dt, front no further back: step.arrival_shift, "
+    "step.front_shift, others.arrival_monotone, others.front_worst) keeps every margin (>=). "
+    "(D) within the reserve, DESIGN.md's float-drift continuation: a margin that falls by at "
+    "most 1e-12 per step stays within 1e-9 of its threshold for 1000 steps",
+    assumptions="exact reals for (S1); floats through the stated bounds: eps_s (E1), delta_1 "
+    "(E9), gamma (E5), the front resolution eta with the branch and bound's budget not exhausted "
+    "(E7; exhausting it fails closed), the drift of 1e-12 per step (E10)",
+    variants={
+        "double_shift": "(S1) the distance covered counted twice",
+        "no_reserve": "(S2), (L1), (L2), (F) the PSS margins without the float reserve",
+        "reversed": "(C) a next observation with arrivals <= the predicted ones",
+        "drift_1e-11": "(D) a drift of 1e-11 per step",
+    },
 )
 def recursive_feasibility(variant: str | None) -> Outcome:
-    enter, ext, D0, D1, s1, sgd, G0, G1 = z3.Reals("enter exit D0 D1 s1 sg_d G0 G1")
-    stop_pss = [ext > enter, enter > 0, enter - D0 > sgd, sgd >= 0, sgd < G0, s1 >= 0, s1 <= D0]
-    lemmas = [D0 - s1 == D1, G1 == G0]
-    stop_psa = z3.And(ext > s1, enter > s1, enter - s1 - D1 > sgd, sgd < G1)
-    tarr, tclr, sgt, h, tout, tclr2, H0, H1 = z3.Reals("T_arr T_clear sg_t dt t_out T_clear_next H0 H1")
-    leave_pss = [tarr - tclr > sgt, sgt >= 0, h > 0, tclr > 0, sgd < H0]
-    leave_lem = [z3.Implies(tclr <= h, tout == tclr), tclr2 == tclr, H1 == H0]
-    shift = h if variant == "double_shift" else 0
-    leave_psa = z3.And(
-        z3.Implies(tclr <= h, tarr - shift - tout > sgt), z3.Implies(tclr > h, tarr - tclr2 > sgt), sgd < H1
+    parts: dict[str, Callable[[], Outcome]] = dict(_stop_phase_invariance(variant))
+    x = _reals(
+        "enter exit enter_n D0 D1 s1 s1c d0 d1 eps_s delta1 sg_d sg_t T_arr T_clear T_clear1 t_c t_out "
+        "gamma dt b0 gmin0 gmin1 b1 eps_traj eta T_new T_pred F_new F_pred x_t m0 m_k eps thr"
     )
-    return prove_all(
-        [
-            lambda: prove(stop_pss + lemmas, stop_psa),
-            lambda: prove(leave_pss + leave_lem + [sgd >= 0], leave_psa),
+    reserve = variant != "no_reserve"
+
+    def s2() -> Outcome:
+        margin0 = x["enter_n"] - x["d0"]
+        hyps = [
+            x["sg_d"] >= 0, x["eps_s"] >= 0, x["delta1"] >= 0,
+            x["enter"] >= x["enter_n"], x["exit"] > x["enter"],  # nearest by entry; any zone
+            x["enter_n"] > 0,  # PSS stop: the ego is inside no zone
+            x["d0"] >= x["D0"], x["D1"] >= 0,  # stop.*: the code's bounds
+            x["D1"] + x["s1"] <= x["D0"], x["s1"] >= 0,  # (S1)
+            x["s1c"] - x["s1"] <= x["eps_s"], x["s1"] - x["s1c"] <= x["eps_s"],  # E1
+            x["d1"] >= x["D1"], x["d1"] <= x["D1"] + x["delta1"],  # E9: tight outward bound
+            margin0 > x["sg_d"] + (x["eps_s"] + x["delta1"] if reserve else 0),
         ]
-    )
+        goal = z3.And(
+            x["exit"] > x["s1c"], x["enter"] > x["s1c"],  # no zone left or entered in the step
+            x["enter_n"] - x["s1c"] - x["d1"] > x["sg_d"],  # the code's margin at dt
+        )
+        return prove(hyps, goal)
+
+    def l1() -> Outcome:
+        hyps = [
+            x["sg_t"] >= 0, x["gamma"] >= 0, x["dt"] > 0,
+            x["T_arr"] - x["T_clear"] > x["sg_t"] + (x["gamma"] if reserve else 0),  # PSS leave
+            x["t_out"] == z3.If(x["t_c"] <= x["dt"], x["t_c"], x["dt"]),
+            x["t_out"] <= x["T_clear"] + x["gamma"],  # E5
+        ]
+        return prove(hyps, x["T_arr"] - x["t_out"] > x["sg_t"])
+
+    def l2() -> Outcome:
+        hyps = [
+            x["sg_t"] >= 0, x["gamma"] >= 0,
+            x["T_arr"] - x["T_clear"] > x["sg_t"] + (x["gamma"] if reserve else 0),
+            x["T_clear1"] <= x["T_clear"] + x["gamma"],  # the same first time (ego.phase_flow), E5
+        ]
+        return prove(hyps, x["T_arr"] - x["T_clear1"] > x["sg_t"])
+
+    def front() -> Outcome:
+        hyps = [
+            x["sg_d"] >= 0, x["eps_traj"] >= 0, x["eta"] >= 0,
+            x["b0"] <= x["gmin0"],  # one_step_soundness (F1), (F2): the PSS bound is sound
+            x["b0"] > x["sg_d"] + (x["eps_traj"] + x["eta"] if reserve else 0),
+            x["gmin1"] >= x["gmin0"] - x["eps_traj"],  # the same trajectory (ego.phase_flow), E1
+            x["b1"] >= x["gmin1"] - x["eta"],  # E7: the branch and bound resolves to eta
+        ]
+        return prove(hyps, x["b1"] > x["sg_d"])
+
+    def consistent() -> Outcome:
+        newer = x["T_new"] <= x["T_pred"] if variant == "reversed" else x["T_new"] >= x["T_pred"]
+        hyps = [
+            x["T_pred"] - x["T_clear"] > x["sg_t"],
+            x["F_pred"] - x["x_t"] > x["sg_d"],  # the PSS margins on the prediction
+            newer,
+            x["F_new"] >= x["F_pred"],
+        ]
+        return prove(hyps, z3.And(x["T_new"] - x["T_clear"] > x["sg_t"], x["F_new"] - x["x_t"] > x["sg_d"]))
+
+    def drift() -> Outcome:
+        k = z3.Int("k")
+        eps_max = z3.RealVal("1e-11") if variant == "drift_1e-11" else z3.RealVal("1e-12")
+        hyps = [
+            k >= 0, k <= 1000, x["eps"] >= 0, x["eps"] <= eps_max,
+            x["m0"] > x["thr"],  # a margin reached through PSA jerks
+            x["m_k"] >= x["m0"] - z3.ToReal(k) * x["eps"],  # at most eps lost per step
+        ]
+        return prove(hyps, x["m_k"] >= x["thr"] - z3.RealVal("1e-9"), logic=None)
+
+    parts["(S2) zones and margin at dt"] = s2
+    parts["(L1) zones left in the step"] = l1
+    parts["(L2) zones still ahead"] = l2
+    parts["(F) front, same trajectory"] = front
+    parts["(C) consistent next observation"] = consistent
+    parts["(D) float-drift continuation"] = drift
+    return prove_all(parts)
 
 
 def fallback_terms(variant: str | None = None):
