@@ -99,28 +99,56 @@ def phase_flow(variant: str | None) -> Outcome:
     solver="z3",
     statement="dynamics.first_positive_root's cancellation-free form: with q = -(p1 + "
     "sign(p1) sqrt(p1^2 - 4 p2 p0))/2, q/p2 and p0/q are roots of p0 + p1 x + p2 x^2, every "
-    "real root is one of them, and no real root exists when the discriminant is negative; "
-    "the degenerate forms (p2 = 0: -p0/p1; p0 = 0: 0 and -p1/p2) likewise",
+    "real root is one of them, the smaller positive one is the first positive root, and no "
+    "real root exists when the discriminant is negative; the degenerate forms (p2 = 0: "
+    "-p0/p1; p0 = 0: 0 and -p1/p2) likewise; scaling the coefficients by c > 0 (the code's "
+    "power of two against underflow) keeps the roots",
     assumptions="p2 != 0 and p0 != 0 for the main form (the code branches on exact zeros)",
-    variants={"vieta": "second root q/p0 instead of p0/q"},
+    variants={
+        "vieta": "second root q/p0 instead of p0/q",
+        "drop_root": "q = -p1/2 (the square root dropped)",
+        "largest_root": "the larger positive root chosen",
+        "tangent_no_root": "no real root claimed for a zero discriminant (the tangent double root)",
+        "p0_zero_root": "for p0 = 0 the roots 0 and p1/p2",
+        "linear_sign": "for p2 = 0 the root p0/p1",
+        "scale_p1_only": "the rescaling applied to p1 only",
+    },
 )
 def first_positive_root(variant: str | None) -> Outcome:
-    p0, p1, p2, x, sq, q = z3.Reals("p0 p1 p2 x sq q")
+    p0, p1, p2, x, sq, q, c = z3.Reals("p0 p1 p2 x sq q c")
     disc = p1 * p1 - 4 * p2 * p0
     sgn = z3.If(p1 >= 0, z3.RealVal(1), z3.RealVal(-1))  # copysign(., 0.0) is +
-    base = [p2 != 0, p0 != 0, disc >= 0, sq >= 0, sq * sq == disc, q == -(p1 + sgn * sq) / 2]
+    q_def = q == -p1 / 2 if variant == "drop_root" else q == -(p1 + sgn * sq) / 2
+    base = [p2 != 0, p0 != 0, disc >= 0, sq >= 0, sq * sq == disc, q_def]
     r1 = q / p2
     r2 = (q / p0) if variant == "vieta" else (p0 / q)
     poly = lambda y: p0 + p1 * y + p2 * y * y  # noqa: E731
+    # the code's choice: the smaller of the positive ones among r1, r2
+    pos1, pos2 = r1 > 0, z3.And(q != 0, r2 > 0)
+    if variant == "largest_root":
+        best = z3.If(z3.And(pos1, z3.Or(z3.Not(pos2), r1 >= r2)), r1, r2)
+    else:
+        best = z3.If(z3.And(pos1, z3.Or(z3.Not(pos2), r1 <= r2)), r1, r2)
+    no_root = disc <= 0 if variant == "tangent_no_root" else disc < 0
+    lin = -p0 / p1 if variant != "linear_sign" else p0 / p1
+    zero_root = -p1 / p2 if variant != "p0_zero_root" else p1 / p2
+    # the rescaling by a power of two: c p(x) has the roots of p(x)
+    scaled = c * p0 + (p1 if variant == "scale_p1_only" else c * p1) * x + c * p2 * x * x
     return prove_all(
-        [
-            lambda: prove(base, q != 0),
-            lambda: prove(base, z3.And(poly(r1) == 0, poly(r2) == 0)),
-            lambda: prove(base + [poly(x) == 0], z3.Or(x == r1, x == r2)),
-            lambda: prove([p2 != 0, disc < 0], poly(x) != 0),
-            lambda: prove([p2 != 0, p0 == 0, poly(x) == 0], z3.Or(x == 0, x == -p1 / p2)),
-            lambda: prove([p2 == 0, p1 != 0, poly(x) == 0], x == -p0 / p1),
-        ]
+        {
+            "q != 0": lambda: prove(base, q != 0),
+            "both are roots": lambda: prove(base, z3.And(poly(r1) == 0, poly(r2) == 0)),
+            "every root is one of them": lambda: prove(base + [poly(x) == 0], z3.Or(x == r1, x == r2)),
+            "the smallest positive one is chosen": lambda: prove(
+                base + [poly(x) == 0, x > 0], z3.And(best > 0, best <= x, poly(best) == 0)
+            ),
+            "no real root when the discriminant is negative": lambda: prove([p2 != 0, no_root], poly(x) != 0),
+            "p0 = 0: the roots 0 and -p1/p2": lambda: prove(
+                [p2 != 0, p0 == 0, poly(x) == 0], z3.Or(x == 0, x == zero_root)
+            ),
+            "p2 = 0: the root -p0/p1": lambda: prove([p2 == 0, p1 != 0, poly(x) == 0], x == lin),
+            "rescaling keeps the roots": lambda: prove([c > 0], (scaled == 0) == (poly(x) == 0)),
+        }
     )
 
 
@@ -296,3 +324,72 @@ def phase_orders(variant: str | None) -> Outcome:
     if max(longest.values()) > 5:
         return Outcome("refuted", f"phase orders too long: {longest}")
     return Outcome("proved", f"7 parts; longest phase orders {longest}")
+
+
+@obligation(
+    "ego.pinned_phase",
+    solver="z3",
+    statement="run's pinned phase (v held at v_max, the acceleration state following the jerk): "
+    "under j > 0 from a < a_max the state reaches a_max at tau = (a_max - a)/j and stays in "
+    "[a, a_max) before, so the car stays pinned (a > 0, or a = 0 under j > 0), then holds "
+    "a_max pinned; under j < 0 it reaches 0 at tau = a/(-j) with a > 0 before (still "
+    "pinned), and from (v_max, 0) under j < 0 the car is free and brakes (a < 0 after); "
+    "s advances by v_max per second throughout",
+    assumptions="v = v_max, 0 <= a <= a_max, a > 0 or j > 0 (pinned: ego.phase_orders)",
+    variants={
+        "pinned_until_a_min": "under j < 0 the phase lasts until a_min: (a - a_min)/(-j)",
+        "late_a_max": "under j > 0 the event at 2 (a_max - a)/j",
+        "pinned_at_zero": "(v_max, 0) under j < 0 claimed still pinned",
+    },
+)
+def pinned_phase(variant: str | None) -> Outcome:
+    a, j, amax, amin, vm, tau, y = z3.Reals("a j amax amin vmax tau y")
+    dom = [vm > 0, amin < 0, amax > 0, a >= 0, a <= amax]
+    up_tau = 2 * (amax - a) / j if variant == "late_a_max" else (amax - a) / j
+    down_tau = (a - amin) / (-j) if variant == "pinned_until_a_min" else a / (-j)
+
+    def pinned(acc, jj):
+        return z3.Or(acc > 0, z3.And(acc == 0, jj > 0))
+
+    at_zero = pinned(z3.RealVal(0), j)
+    braking = z3.And(at_zero if variant == "pinned_at_zero" else z3.Not(at_zero), j * y < 0)
+    return prove_all(
+        {
+            "j > 0: a_max at (a_max - a)/j": lambda: prove(
+                dom + [j > 0, a < amax, tau == up_tau, y >= 0, y < tau],
+                z3.And(a + j * tau == amax, a + j * y < amax, pinned(a + j * y, j)),
+            ),
+            "j < 0: a = 0 at a/(-j)": lambda: prove(
+                dom + [j < 0, a > 0, tau == down_tau, y >= 0, y < tau],
+                z3.And(a + j * tau == 0, pinned(a + j * y, j)),
+            ),
+            "j < 0 from (v_max, 0): free, braking": lambda: prove(dom + [j < 0, y > 0], braking),
+        }
+    )
+
+
+@obligation(
+    "ego.never_settles",
+    solver="z3",
+    statement="the value run returns for a motion that never settles: in free motion with no "
+    "event ever (no a-bound event: jk = 0; first_positive_root of v(t) = 0 and of "
+    "v(t) = v_max both infinite) on an admissible state that neither stands nor is pinned, the "
+    "motion is a cruise a = jk = 0 at v > 0, so its position grows without bound and run's "
+    "INF (v > 0) is exact; _time_to_reach's cruise form then applies (step.in_step_zone)",
+    assumptions="0 <= v <= v_max, a_min <= a <= a_max, v = 0 => a >= 0 (run's reading), "
+    "the commanded jerk j, jk = 0 the free phase's jerk",
+    variants={"forgets_limiter": "the v_max event ignored (a > 0 would never settle either)"},
+)
+def never_settles(variant: str | None) -> Outcome:
+    v, a, j, vm, amin, amax = z3.Reals("v a j vmax amin amax")
+    dom = [vm > 0, amin < 0, amax > 0, v >= 0, v <= vm, a >= amin, a <= amax, z3.Implies(v == 0, a >= 0)]
+    stand = z3.And(v <= 0, a <= 0, j <= 0)
+    pinned = z3.And(v >= vm, z3.Or(a > 0, z3.And(a == 0, j > 0)))
+    # jk = 0 (no a-bound event): j = 0, or held at a bound it pushes against
+    jk_zero = z3.Or(j == 0, z3.And(j > 0, a >= amax), z3.And(j < 0, a <= amin))
+
+    def no_root(p0, p1):  # first_positive_root(p0, p1, 0) is INF
+        return z3.Or(p1 == 0, -p0 / p1 <= 0)
+
+    events = [no_root(v, a)] if variant == "forgets_limiter" else [no_root(v, a), no_root(v - vm, a)]
+    return prove(dom + [z3.Not(stand), z3.Not(pinned), jk_zero, *events], z3.And(a == 0, v > 0))

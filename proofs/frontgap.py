@@ -85,40 +85,88 @@ def curvature(variant: str | None) -> Outcome:
     "check at standstill or at nodes alone would be unsound); the lemma's bound with "
     "M = -a_min still holds there (ego holding a_min, front braking with b)",
     assumptions="b < -a_min, ego faster than the front vehicle, both still moving on [0, w]",
-    variants={"nodes_only": "M = 0: the minimum of the two node values taken as the bound"},
+    variants={
+        "nodes_only": "M = 0: the minimum of the two node values taken as the bound",
+        "front_brakes_harder": "the witness sought with b >= |a_min| (there the gap is concave: its minimum is at an end)",
+    },
 )
 def min_before_standstill(variant: str | None) -> Outcome:
     b, A, v0, vf, gap, w, t = z3.Reals("b A v_ego v_front gap w t")
     g = lambda x: gap + vf * x - b * x * x / 2 - (v0 * x + A * x * x / 2)  # noqa: E731
     M = 0 if variant == "nodes_only" else -A
-    moving = [b > 0, A < 0, b < -A, vf > 0, v0 > vf, w > 0, w <= vf / b, w <= v0 / -A, t >= 0, t <= w]
+    moving = [b > 0, A < 0, vf > 0, v0 > vf, w > 0, w <= vf / b, w <= v0 / -A, t >= 0, t <= w]
     lo = z3.If(g(0) <= g(w), g(0), g(w))
-    wit = satisfiable(moving + [g(t) < lo])
-    if wit.status != "proved":
-        return Outcome("refuted", "no interior minimum below both ends exists (the case is vacuous)")
-    return prove(moving, g(t) >= lo - M * w * w / 8)
+    # witness: with the front vehicle braking more gently than the ego, an interior minimum
+    # below both ends exists (a variant with b >= -a_min has none: no witness, refuted)
+    gentle = [b >= -A] if variant == "front_brakes_harder" else [b < -A]
+    return prove_all(
+        {
+            "witness: interior minimum below both ends": lambda: satisfiable(moving + gentle + [g(t) < lo]),
+            "the lemma's bound holds there": lambda: prove(moving + [b < -A], g(t) >= lo - M * w * w / 8),
+        }
+    )
 
 
 @obligation(
     "front.after_standstill",
     solver="z3",
-    statement="once the ego stands the gap cannot shrink (g' = v_front >= 0), so the branch "
-    "and bound may stop at the last moving segment; and the quick bound gap_lo - x_ego(end) "
-    "is a lower bound of the gap everywhere (the worst front position max(...) is >= gap_lo, "
-    "the ego never passes its final position); the standstill form is needed for it: the "
-    "parabola alone bends back below gap_lo after v/b",
-    assumptions="b > 0, v_lo >= 0, t >= 0; ego positions nondecreasing",
+    statement="(a) while the ego stands the gap to the worst-case front vehicle cannot shrink: "
+    "the worst front position (the parabola until v/b, the standstill form after) is "
+    "nondecreasing in t, so a standing segment's smallest gap is at its start and the branch "
+    "and bound may stop at the last moving segment; (b) the quick bound gap_lo - x_ego(end) "
+    "is a lower bound of the gap everywhere (the worst front position is >= gap_lo, the ego "
+    "never passes its final position); both need the standstill form: the parabola alone "
+    "bends back below gap_lo after v/b",
+    assumptions="b > 0, v_lo >= 0, t >= 0; ego positions nondecreasing up to x_end",
     variants={"parabola_forever": "the front position taken as gap + v t - b t^2/2 at all t"},
 )
 def after_standstill(variant: str | None) -> Outcome:
-    b, vf, g0, t, xe, xend, vfront = z3.Reals("b vf gap_lo t x_ego x_end v_front")
-    if variant == "parabola_forever":
-        fpos = g0 + vf * t - b * t * t / 2
-    else:
-        fpos = z3.If(t <= vf / b, g0 + vf * t - b * t * t / 2, g0 + vf * vf / (2 * b))
+    b, vf, g0, t, t2, xe, xend = z3.Reals("b vf gap_lo t t2 x_ego x_end")
+
+    def fpos(tt):
+        if variant == "parabola_forever":
+            return g0 + vf * tt - b * tt * tt / 2
+        return z3.If(tt <= vf / b, g0 + vf * tt - b * tt * tt / 2, g0 + vf * vf / (2 * b))
+
+    dom = [b > 0, vf >= 0, t >= 0]
     return prove_all(
-        [
-            lambda: prove([vfront >= 0], vfront - 0 >= 0),
-            lambda: prove([b > 0, vf >= 0, t >= 0, xe <= xend], fpos - xe >= g0 - xend),
-        ]
+        {
+            "(a) nondecreasing while the ego stands": lambda: prove(dom + [t2 >= t], fpos(t2) - xe >= fpos(t) - xe),
+            "(b) the quick bound": lambda: prove(dom + [xe <= xend], fpos(t) - xe >= g0 - xend),
+        }
+    )
+
+
+@obligation(
+    "front.node_values",
+    solver="z3",
+    statement="the branch and bound's node values are below the exact gap g = F_w - x_ego: "
+    "node = front_position(t) - (position(t) + POSITION_SLACK), rounded down, with "
+    "front_position a lower bound of the worst front F_w (others.front_worst, outward "
+    "rounding) and the evaluated ego position within POSITION_SLACK of the exact one; and the "
+    "interval bound min(nodes) - M w^2/8 rounded down is then below min(g(p), g(q)) - M w^2/8, "
+    "which front.interpolation bounds g by on the interval",
+    assumptions="|evaluated position - exact position| <= POSITION_SLACK (engineering bound E2); "
+    "the code's dn/up roundings move each value in the stated direction (E3)",
+    variants={
+        "slack_subtracted": "node = front_position - (position - POSITION_SLACK)",
+        "bound_from_max": "the interval bound from the larger node",
+    },
+)
+def node_values(variant: str | None) -> Outcome:
+    slack, Fc, Fw, pos, x, node, np_, nq, gp, gq, w, M, bound = z3.Reals(
+        "slack F_code F_w pos x node n_p n_q g_p g_q w M bound"
+    )
+    padded = pos - slack if variant == "slack_subtracted" else pos + slack
+    pick = z3.If(np_ >= nq, np_, nq) if variant == "bound_from_max" else z3.If(np_ <= nq, np_, nq)
+    return prove_all(
+        {
+            "node below the exact gap": lambda: prove(
+                [slack > 0, Fc <= Fw, pos - x <= slack, x - pos <= slack, node <= Fc - padded], node <= Fw - x
+            ),
+            "interval bound below the lemma's": lambda: prove(
+                [M >= 0, w > 0, np_ <= gp, nq <= gq, bound <= pick - M * w * w / 8],
+                bound <= z3.If(gp <= gq, gp, gq) - M * w * w / 8,
+            ),
+        }
     )

@@ -355,3 +355,73 @@ def left_zone(variant: str | None) -> Outcome:
     thr = -L if variant == "no_length" else -(L + ln)
     rear_past = -d2 - ln > L  # rear position beyond the entry, past the far end
     return prove([L > 0, ln > 0, dd <= dhi, dhi < thr, d2 <= dd], rear_past)
+
+
+@obligation(
+    "others.perception_box",
+    solver="z3",
+    statement="perception_box's k-sigma box [d - k sd, d + k sd] x [max(0, v - k sv), v + k sv] "
+    "holds every true state within k sigma of the measurement (H: the truncation k); the "
+    "clip of v_lo at 0 drops no true state since vehicles do not reverse (true speed >= 0). "
+    "Its worst corner for arrivals is (d_lo, v_hi) (others.arrival_monotone); the float "
+    "bounds are rounded outward (tests/test_proofs_drift.py::test_perception_box_is_outward)",
+    assumptions="sd, sv >= 0, k >= 0; |d_true - d| <= k sd, |v_true - v| <= k sv, v_true >= 0",
+    variants={
+        "sigma_without_k": "the box d +- sd, v +- sv (k dropped)",
+        "clip_at_v": "v_lo clipped at the measured v (max(v, v - k sv))",
+    },
+)
+def perception_box(variant: str | None) -> Outcome:
+    d, v, sd, sv, k, dt_, vt = z3.Reals("d v sigma_d sigma_v k d_true v_true")
+    kk = 1 if variant == "sigma_without_k" else k
+    lo = v if variant == "clip_at_v" else z3.RealVal(0)
+    v_lo = z3.If(v - kk * sv > lo, v - kk * sv, lo)
+    hyps = [sd >= 0, sv >= 0, k >= 0, dt_ - d <= k * sd, d - dt_ <= k * sd, vt - v <= k * sv, v - vt <= k * sv, vt >= 0]
+    goal = z3.And(d - kk * sd <= dt_, dt_ <= d + kk * sd, v_lo <= vt, vt <= v + kk * sv)
+    return prove(hyps, goal)
+
+
+@obligation(
+    "others.zone_arrival",
+    solver="z3",
+    statement="verifier.zone_arrival's lower bound on a zone's earliest worst-case arrival: (a) "
+    "the cap max(lane v_max, v_hi) is >= the box's v_hi and every speed H or the box allows, "
+    "so others.arrival_lower_bound applies with it; (b) the pruning is sound: for d_lo > 0, "
+    "T(d_lo, v_hi, cap) >= d_lo / cap (no vehicle arrives sooner than at its cap all the "
+    "way), so a track with dn(d_lo / cap) >= best arrives no sooner than best; (c) the loop "
+    "keeps best <= the bound of the ghost (others.ghost) and of every track processed (pruned "
+    "or not; tracks that have surely left are skipped: others.left_zone), so by induction "
+    "over the tracks the result is the minimum lower bound",
+    assumptions="lane v_max > 0, v_hi >= 0, A > 0; H: true speeds <= lane v_max; the box's "
+    "speeds <= v_hi",
+    variants={
+        "cap_lane_only": "(a) the cap taken as the lane's v_max even when v_hi exceeds it",
+        "prune_with_v_hi": "(b) pruned when d_lo / v_hi >= best",
+        "max_not_min": "(c) best updated with the larger bound",
+    },
+)
+def zone_arrival(variant: str | None) -> Outcome:
+    vl, vhi, u0, u, cap = z3.Reals("lane_vmax v_hi u0 u cap")
+    cap_def = cap == (vl if variant == "cap_lane_only" else z3.If(vl >= vhi, vl, vhi))
+
+    def pruning() -> Outcome:
+        env = Z3Env()
+        d, uu, vc = env(T.d), env(T.u), env(T.vc)
+        code = _arrival_code(env, None)
+        prune = d / uu if variant == "prune_with_v_hi" else d / vc
+        return prove(_arr_dom(env) + [d > 0, uu > 0], code >= prune, env)
+
+    best, best2, Ti, Tn, bnd = z3.Reals("best best_next T_i T_new prune_bound")
+    pruned = z3.Bool("pruned")
+    update = z3.If(best >= Tn, best, Tn) if variant == "max_not_min" else z3.If(best <= Tn, best, Tn)
+    loop = [best <= Ti, bnd <= Tn, pruned == (bnd >= best), best2 == z3.If(pruned, best, update)]
+    return prove_all(
+        {
+            "(a) the cap": lambda: prove(
+                [vl > 0, vhi >= 0, u0 >= 0, u0 <= vhi, u >= 0, z3.Or(u <= vl, u <= vhi), cap_def],
+                z3.And(vhi <= cap, u0 <= cap, u <= cap),
+            ),
+            "(b) pruning": pruning,
+            "(c) the loop invariant": lambda: prove(loop, z3.And(best2 <= Ti, best2 <= Tn, best2 <= best)),
+        }
+    )

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import random
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import sympy as sp
@@ -92,11 +92,16 @@ def stop_flow_invariant(variant: str | None) -> Outcome:
     "sooner: a track below its cap (accelerating the whole step; sqrt(u^2 + 2Ad) is "
     "invariant; both forms, and d - d_cap is invariant so the branch is the same), a track "
     "reaching its cap during the step, a track at its cap, the ghost; a track in the zone "
-    "arrives at 0 before and after (max(0, T - dt)); with others.arrival_monotone any "
+    "arrives at 0 before and after (its predicted distance d - covered <= 0: max(0, T - dt) = 0, "
+    "with the piecewise arrival itself); with others.arrival_monotone any "
     "consistent new box arrives no sooner than T - dt",
     assumptions="dt > 0, A > 0, 0 <= u <= vc, vc > 0, the worst case not yet at the zone "
     "after the step (d' > 0), vl > 0",
-    variants={"no_shift": "claims the arrival time is unchanged by the step"},
+    variants={
+        "no_shift": "claims the arrival time is unchanged by the step",
+        "stale_cap": "the distance to the cap not updated with the new speed",
+        "no_clip": "a track in the zone predicted at T - dt (< 0), not max(0, T - dt) = 0",
+    },
 )
 def arrival_shift(variant: str | None) -> Outcome:
     env = Z3Env()
@@ -119,19 +124,46 @@ def arrival_shift(variant: str | None) -> Outcome:
     dcap = (vc - u) * (vc + u) / (2 * Ao)
     reach = dom + [tc < h, d2 == d - dcap - vc * (h - tc), d2 > 0]
     vis, vl = z3.Reals("vis vl")
+    cap_u = u if variant == "stale_cap" else u2
+
+    def in_zone() -> Outcome:
+        env2 = Z3Env()
+        d_now = env2(T.d)
+        covered, hh = z3.Reals("covered dt")
+        code = _arrival_z3(env2)  # T(d) for the track now
+        env2.side.append(env2.var(sp.Symbol("d_next", real=True)) == d_now - covered)
+        nxt = _arrival_z3_at(env2, sp.Symbol("d_next", real=True))
+        shifted = code - hh if variant == "no_clip" else z3.If(code - hh > 0, code - hh, 0)
+        return prove(_arr_dom_z3(env2) + [d_now <= 0, covered >= 0, hh > 0], nxt == shifted, env2)
+
     return prove_all(
-        [
-            lambda: prove(below, t_acc(d2, u2, sq2) == t_acc(d, u, sq) - shift, env),
-            lambda: prove(below, t_cap(d2, u2) == t_cap(d, u) - shift, env),
-            lambda: prove(below, (d2 - (vc - u2) * (vc + u2) / (2 * Ao)) == d - dcap, env),
-            lambda: prove(reach, d2 / vc == t_cap(d, u) - shift, env),
-            lambda: prove(dom + [u == vc, d2 == d - vc * h, d2 > 0], d2 / vc == d / vc - shift, env),
-            lambda: prove(
+        {
+            "below the cap, accelerating form": lambda: prove(
+                below, t_acc(d2, u2, sq2) == t_acc(d, u, sq) - shift, env
+            ),
+            "below the cap, cruising form": lambda: prove(below, t_cap(d2, u2) == t_cap(d, u) - shift, env),
+            "below the cap, d - d_cap invariant": lambda: prove(
+                below, (d2 - (vc - cap_u) * (vc + cap_u) / (2 * Ao)) == d - dcap, env
+            ),
+            "reaching the cap in the step": lambda: prove(reach, d2 / vc == t_cap(d, u) - shift, env),
+            "at the cap": lambda: prove(
+                dom + [u == vc, d2 == d - vc * h, d2 > 0], d2 / vc == d / vc - shift, env
+            ),
+            "the ghost": lambda: prove(
                 [vis > 0, vl > 0, h > 0, vis - vl * h > 0], (vis - vl * h) / vl == vis / vl - shift
             ),
-            lambda: prove([h > 0], z3.If(0 - h > 0, 0 - h, 0) == 0),
-        ]
+            "a track in the zone": in_zone,
+        }
     )
+
+
+def _arrival_z3_at(env: Z3Env, dsym: sp.Symbol) -> Any:
+    """earliest_arrival's exact value at the distance ``dsym`` (see _arrival_z3)."""
+    d = env(dsym)
+    dpos = sp.Symbol(f"{dsym}_pos", real=True)
+    env.side.append(env.var(dpos) == z3.If(d > 0, d, 0))
+    acc = env(T.T_ACC.subs(T.d, dpos))
+    return z3.If(d <= 0, z3.RealVal(0), z3.If(d <= env(T.D_CAP), acc, env(T.T_CAP.subs(T.d, dsym))))
 
 
 @obligation(
@@ -140,11 +172,14 @@ def arrival_shift(variant: str | None) -> Outcome:
     statement="the leave-then-brake switch n = ceil(T_clear_last / dt) is invariant under one "
     "step of +j_emg: after the step T' = T - dt and n' = n - 1 (or n' = 0 once the last zone "
     "is cleared within the step), so the braking starts at the same time n dt; and it is a "
-    "step boundary no earlier than T and less than one step later",
+    "step boundary no earlier than T and less than one step later; the code's ceiling of an "
+    "outward-rounded T/dt is such an n (n dt >= T: the brake never starts before the last zone "
+    "is cleared; in floats n may exceed ceil(T/dt) by one near an integer, E6)",
     assumptions="dt > 0, T > 0 measured from the current state, n a positive integer",
     variants={
         "instant": "braking starts at the instant T the last zone is cleared (not a "
-        "step boundary, not executable with one constant jerk per step)"
+        "step boundary, not executable with one constant jerk per step)",
+        "floor": "the step count rounded down (floor of the upper bound)",
     },
 )
 def switch_invariance(variant: str | None) -> Outcome:
@@ -157,15 +192,22 @@ def switch_invariance(variant: str | None) -> Outcome:
     def p(hyps, goal):
         return prove(hyps, goal, logic=None)
 
+    # the code: n = ceil(up(up(T_last - t_start)/dt)): the ceiling of an upper bound of T/dt
+    q, m = z3.Real("q"), z3.Int("m")
+    mr = z3.ToReal(m)
+    rounding = [mr <= q, mr > q - 1] if variant == "floor" else [mr >= q, mr < q + 1]
     return prove_all(
-        [
-            lambda: p(
+        {
+            "after a step before the last clearing": lambda: p(
                 ceil_def + [Tl > h],
                 z3.And((nr - 2) * h < Tl - h, Tl - h <= (nr - 1) * h, h + (nr - 1) * h == sw),
             ),
-            lambda: p(ceil_def + [Tl <= h], z3.And(n == 1, h == sw)),
-            lambda: p(ceil_def, z3.And(sw >= Tl, sw < Tl + h, sw == nr * h)),
-        ]
+            "the last clearing within the step": lambda: p(ceil_def + [Tl <= h], z3.And(n == 1, h == sw)),
+            "a step boundary in [T, T + dt)": lambda: p(ceil_def, z3.And(sw >= Tl, sw < Tl + h, sw == nr * h)),
+            "the ceiling of an upper bound": lambda: p(
+                [h > 0, Tl > 0, q >= Tl / h, *rounding], mr * h >= Tl
+            ),
+        }
     )
 
 
@@ -329,10 +371,15 @@ def one_step_soundness(variant: str | None) -> Outcome:
     statement="a zone the ego leaves during the step is clear of every worst-case vehicle "
     "until the ego is out, with the margin: the certified t_out (evaluated position - "
     "POSITION_SLACK >= exit, evaluation error <= POSITION_SLACK) has the true rear out at "
-    "t_out and at every later time, and every vehicle arrives after t_out + sg_t",
+    "t_out and at every later time, and every vehicle arrives after t_out + sg_t; on an endless "
+    "segment of constant speed (pinned or cruising) the cruise form t0 + (goal - s0)/v0 is the "
+    "first crossing",
     assumptions="|float position - true position| <= POSITION_SLACK; positions nondecreasing; "
     "T_v >= T_arr (others.*)",
-    variants={"uncertified": "t_out a float root with position >= exit - slack (no margin)"},
+    variants={
+        "uncertified": "t_out a float root with position >= exit - slack (no margin)",
+        "cruise_from_zero": "the cruise form (goal - s0)/v0 without the segment's start t0",
+    },
 )
 def in_step_zone(variant: str | None) -> Outcome:
     slack, pf, pt, ext, tout, t, xt, tarr, tv, sgt = z3.Reals(
@@ -350,7 +397,55 @@ def in_step_zone(variant: str | None) -> Outcome:
         sgt >= 0,
         tv >= tarr,
     ]
-    return prove(hyps, z3.And(xt >= ext, tv > tout + sgt))
+    # _time_to_reach on an endless segment of constant speed v0 > 0 (pinned, or cruising: see
+    # ego.never_settles): the crossing of goal is t0 + (goal - s0)/v0, and none is earlier
+    t0, s0, v0, goal, tc, y = z3.Reals("t0 s0 v0 goal t_cruise y")
+    t_cruise = (goal - s0) / v0 if variant == "cruise_from_zero" else t0 + (goal - s0) / v0
+    cruise = [v0 > 0, goal > s0, tc == t_cruise]
+    return prove_all(
+        {
+            "certified t_out": lambda: prove(hyps, z3.And(xt >= ext, tv > tout + sgt)),
+            "cruise form": lambda: prove(
+                cruise + [y >= t0, y < tc], z3.And(s0 + v0 * (tc - t0) == goal, s0 + v0 * (y - t0) < goal)
+            ),
+        }
+    )
+
+
+@obligation(
+    "step.zone_classes",
+    solver="z3",
+    statement="which zones the verifier drops, skips or counts as inside: (a) a zone with "
+    "exit <= 0 (dropped by _prepare) has the ego rear out now and at every later time "
+    "(positions nondecreasing); (b) at the predicted position s1 every zone not dropped is "
+    "exactly one of left (exit <= s1: the in-step check covers it), inside (enter <= s1 < "
+    "exit: the stop is infeasible) or ahead (s1 < enter); (c) a stop margin above sg_d against "
+    "the zone ahead with the nearest entry is one against every zone ahead",
+    assumptions="enter < exit for every zone; x(t) >= x(0) = 0 for t >= 0",
+    variants={
+        "drop_below_1": "(a) zones with exit <= 1 m dropped",
+        "inside_strict": "(b) inside taken as enter < s1 < exit (the ego front at the entry "
+        "counted as neither inside nor ahead)",
+        "nearest_by_exit": "(c) the nearest zone taken by exit",
+    },
+)
+def zone_classes(variant: str | None) -> Outcome:
+    ext, ent, xt, s1, en, xn, D, sgd = z3.Reals("exit enter x_t s1 enter_n exit_n D sg_d")
+    behind = ext <= 1 if variant == "drop_below_1" else ext <= 0
+    inside = z3.And(ent < s1, s1 < ext) if variant == "inside_strict" else z3.And(ent <= s1, s1 < ext)
+    left, ahead = ext <= s1, s1 < ent
+    one = z3.Or(z3.And(left, z3.Not(inside), z3.Not(ahead)), z3.And(inside, z3.Not(left), z3.Not(ahead)),
+                z3.And(ahead, z3.Not(left), z3.Not(inside)))
+    nearest = xn <= ext if variant == "nearest_by_exit" else en <= ent
+    return prove_all(
+        {
+            "(a) behind stays behind": lambda: prove([behind, xt >= 0], xt >= ext),
+            "(b) left, inside or ahead": lambda: prove([ent < ext], one),
+            "(c) the nearest zone decides": lambda: prove(
+                [sgd >= 0, D >= 0, ahead, s1 < en, en < xn, nearest, en - s1 - D > sgd], ent - s1 - D > sgd
+            ),
+        }
+    )
 
 
 def _stop_phase_invariance(variant: str | None) -> dict[str, Callable[[], Outcome]]:
@@ -562,58 +657,99 @@ def recursive_feasibility(variant: str | None) -> Outcome:
     return prove_all(parts)
 
 
-def fallback_terms(variant: str | None = None):
-    """The z3 variables and the code's and DESIGN.md's fallback conditions (two zones)."""
-    e1, e2, D, a1, a2, fg = z3.Reals("enter1 enter2 D T_arr1 T_arr2 front_gap")
-    has_front = z3.Bool("has_front")
-    # code: nxt = min(zones, key=enter); cannot_stop = nxt.enter <= 0 or D >= nxt.enter
-    nxt_e = z3.If(e1 <= e2, e1, e2)
-    nxt_a = z3.If(e1 <= e2, a1, a2)
-    # code: zone_free = every zone not yet cleared has its earliest arrival > 0
-    code = z3.And(
-        z3.Or(nxt_e <= 0, nxt_e <= D),
-        (nxt_a > 0) if variant == "only_that_zone" else z3.And(a1 > 0, a2 > 0),
-        z3.Or(z3.Not(has_front), fg > 0),
-    )
-    # DESIGN: some zone not yet cleared cannot be stopped short of (D >= its entry, or the
-    # ego is already in it); "that zone" = the first such zone along the path; no worst-case
-    # vehicle in that zone now - read soundly as: nor in any further zone the leave drives
-    # through (DESIGN.md ranks driving into an occupied zone worst of all)
-    cant1, cant2 = e1 <= D, e2 <= D
-    that_a = z3.If(z3.And(cant1, z3.Or(z3.Not(cant2), e1 <= e2)), a1, a2)
-    design = z3.And(z3.Or(cant1, cant2), that_a > 0, a1 > 0, a2 > 0, z3.Or(z3.Not(has_front), fg > 0))
-    names = {
-        "enter1": e1,
-        "enter2": e2,
-        "D": D,
-        "T_arr1": a1,
-        "T_arr2": a2,
-        "front_gap": fg,
-        "has_front": has_front,
-    }
-    return names, code, design
+def design_fallback_commits(
+    zones: Sequence[tuple[float, float]], stop_distance: float, front_ok: bool
+) -> bool:
+    """DESIGN.md's fallback rule, read soundly, literally over the zones not yet cleared
+    ``(enter, T_arr)``: commit to +j_emg when the stop cannot end short of some zone (ignoring
+    sg_d), no worst-case vehicle is in any zone not yet cleared now (T_arr > 0), and the front
+    gap under the leave stays positive. The drift test compares verifier._fallback with it;
+    step.fallback_rule proves the code's form (the nearest zone, then every zone) equal to it."""
+    if not zones:
+        return False
+    cannot = any(stop_distance >= e for e, _ in zones)
+    return cannot and all(t_arr > 0 for _, t_arr in zones) and front_ok
 
 
 @obligation(
     "step.fallback_rule",
     solver="z3",
-    statement="emergency_action's fallback is DESIGN.md's rule, read soundly: commit to "
-    "+j_emg exactly when the stop cannot end short of a zone not yet cleared (ignoring sg_d) "
-    "- the nearest such zone by entry -, no worst-case vehicle is in that zone nor in any "
-    "further zone not yet cleared now (earliest arrivals > 0), and the front gap under the "
-    "leave stays positive; otherwise brake at -j_emg. Checked for two zones not yet cleared",
-    assumptions="zones listed are those with exit > 0; D = stopping_distance >= 0; front_gap is "
-    "a certified lower bound of the leave's smallest gap (_leave_front_positive, required = 0; "
-    "it was not before shield 2f6b1b6, see README Findings); the last clearing time is finite "
-    "(the leave reaches v_max > 0)",
+    statement="emergency_action's fallback is DESIGN.md's rule, read soundly, for any number of "
+    "zones not yet cleared: (a) the code's test on the nearest zone by entry (enter_n <= 0 or "
+    "D >= enter_n) holds exactly when some zone cannot be stopped short of (D >= its entry; "
+    "an arbitrary zone c, the nearest n with enter_n <= enter_c); (b) the code commits only if "
+    "every zone not yet cleared is free now (an arbitrary zone z: T_arr_z > 0), and T_arr > 0 "
+    "is 'no worst-case vehicle in the zone now': earliest_arrival is > 0 exactly when d_lo > 0 "
+    "(and the ghost's when visible_until > 0); (c) it commits only with a positive certified "
+    "front gap under the leave (one_step_soundness (F1) with sg_d = 0). tests/test_proofs_drift.py "
+    "compares _fallback with design_fallback_commits on random zone lists",
+    assumptions="zones listed are those with exit > 0; D = stopping_distance >= 0; A > 0, "
+    "0 <= u <= vc, vc > 0 for the arrivals; front_gap a certified lower bound "
+    "(_leave_front_positive, required = 0); the last clearing time finite (the leave reaches "
+    "v_max > 0)",
     variants={
-        "only_that_zone": "the zone-free test applied to the nearest zone only (the rule before "
-        "the sound reading)"
+        "nearest_by_exit": "(a) the nearest zone taken by exit",
+        "with_sg_d": "(a) a stop ending within sg_d before the zone counted as failing (DESIGN: ignoring sg_d)",
+        "only_that_zone": "(b) the zone-free test applied to the nearest zone only (the unsound reading)",
+        "in_zone_reads_free": "(b) a zone counted free when T_arr >= 0",
+        "front_nonnegative": "(c) a front gap >= 0 accepted",
     },
 )
 def fallback_rule(variant: str | None) -> Outcome:
-    names, code, design = fallback_terms(variant)
-    return prove([names["D"] >= 0, names["T_arr1"] >= 0, names["T_arr2"] >= 0], code == design)
+    D, en, ec, ez, xn, xc, tn, tz, fg, G = z3.Reals("D enter_n enter_c enter_z exit_n exit_c T_n T_z front_gap G")
+    nearest = xn <= xc if variant == "nearest_by_exit" else en <= ec
+    sgd = z3.Real("sg_d")
+    code_cannot = z3.Or(en <= 0, D >= en - sgd) if variant == "with_sg_d" else z3.Or(en <= 0, D >= en)
+    # the code's zone_free: all(z.t_arr > 0 for z in ahead), instantiated at the arbitrary zone z
+    free_z = tn > 0 if variant == "only_that_zone" else tz > 0
+    free_test = (lambda x: x >= 0) if variant == "in_zone_reads_free" else (lambda x: x > 0)
+    front_test = fg >= 0 if variant == "front_nonnegative" else fg > 0
+
+    def arrival_positive() -> Outcome:
+        env = Z3Env()
+        dom = _arr_dom_z3(env)
+        code = _arrival_z3(env)
+        d = env(T.d)
+        return prove(dom, z3.And(free_test(code) == (d > 0)), env)
+
+    return prove_all(
+        {
+            "(a) some zone cannot be stopped short of => the nearest": lambda: prove(
+                [D >= 0, nearest, xn > en, xc > ec, D >= ec], code_cannot
+            ),
+            "(a) the nearest is such a zone": lambda: prove([D >= 0, sgd > 0, code_cannot], D >= en),
+            "(b) commits only if every zone is free": lambda: prove(
+                [D >= 0, code_cannot, free_z], tz > 0
+            ),
+            "(b) T_arr > 0 iff d_lo > 0": arrival_positive,
+            "(b) the ghost likewise": lambda: _ghost_positive(free_test),
+            "(c) commits only with a positive front gap": lambda: prove(
+                [front_test, G >= fg], G > 0
+            ),
+        }
+    )
+
+
+def _arr_dom_z3(env: Z3Env) -> list[Any]:
+    d, u, vc, Ao = env(T.d), env(T.u), env(T.vc), env(T.Ao)
+    return [u >= 0, vc >= u, vc > 0, Ao > 0, d > -1000, d < 1000]
+
+
+def _arrival_z3(env: Z3Env) -> Any:
+    """earliest_arrival's exact value (0 for d <= 0; accelerating form up to d_cap, evaluated
+    at max(d, 0) so that its root is defined everywhere; cruising form beyond)."""
+    d = env(T.d)
+    dpos = sp.Symbol("d_pos", real=True)
+    env.side.append(env.var(dpos) == z3.If(d > 0, d, 0))
+    acc = env(T.T_ACC.subs(T.d, dpos))
+    return z3.If(d <= 0, z3.RealVal(0), z3.If(d <= env(T.D_CAP), acc, env(T.T_CAP)))
+
+
+def _ghost_positive(free_test: Callable[[Any], Any]) -> Outcome:
+    env = Z3Env()
+    vis, vl = env(T.vis), env(T.vl)
+    ghost = z3.If(vis <= 0, z3.RealVal(0), vis / vl)
+    return prove([vl > 0], free_test(ghost) == (vis > 0), env)
 
 
 @obligation(
