@@ -25,26 +25,38 @@ def _rand_point(rng: random.Random, *syms: sp.Symbol) -> dict[sp.Symbol, sp.Rati
     "(s = v0 t + a0 t^2/2 + j t^3/6), the pinned phase (s' = v_max, v' = 0, the acceleration "
     "state follows j) and the standing phase (s' = v = a = 0)",
     assumptions="none (identities of polynomials in t)",
-    variants={"k2": "s = v0 t + a0 t^2/2 + j t^3/2 (factorial dropped)"},
+    variants={
+        "k2": "s = v0 t + a0 t^2/2 + j t^3/2 (factorial dropped)",
+        "v_k1": "v = v0 + a0 t + j t^2 (the 1/2 dropped)",
+        "a_sign": "a = a0 - j t",
+        "time_shift": "the forms evaluated at t - 1 (a wrong time origin)",
+        "pinned_accelerates": "pinned: s = s0 + v_max t + a t^2/2 (the limiter ignored in s)",
+        "pinned_acc_frozen": "pinned: the acceleration state frozen (a' = 0)",
+    },
 )
 def phase_ode(variant: str | None) -> Outcome:
-    s = T.phase_s(T.v, T.a, T.j, T.t)
+    tt = T.t - 1 if variant == "time_shift" else T.t  # a wrong time origin
+    s = T.phase_s(T.v, T.a, T.j, tt)
     if variant == "k2":
-        s = T.v * T.t + T.a * T.t**2 / 2 + T.j * T.t**3 / 2
-    vv = T.phase_v(T.v, T.a, T.j, T.t)
-    aa = T.phase_a(T.a, T.j, T.t)
+        s = T.v * tt + T.a * tt**2 / 2 + T.j * tt**3 / 2
+    vv = T.phase_v(T.v, T.a, T.j, tt)
+    if variant == "v_k1":
+        vv = T.v + T.a * tt + T.j * tt**2
+    aa = T.phase_a(T.a, -T.j if variant == "a_sign" else T.j, tt)
     smp = lambda r: _rand_point(r, T.v, T.a, T.j, T.t)  # noqa: E731
-    pin_s = s0 + T.VMAX * T.t
-    pin_acc = T.a + T.j * T.t
+    pin_s = s0 + T.VMAX * T.t + (T.a * T.t**2 / 2 if variant == "pinned_accelerates" else 0)
+    pin_acc = T.a + (0 if variant == "pinned_acc_frozen" else T.j) * T.t
     return prove_all(
-        [
-            lambda: sym_identity(sp.diff(s, T.t), vv, smp),
-            lambda: sym_identity(sp.diff(vv, T.t), aa, smp),
-            lambda: sym_identity(sp.diff(aa, T.t), T.j, smp),
-            lambda: sym_identity(s.subs(T.t, 0) + vv.subs(T.t, 0) - T.v, sp.Integer(0), smp),
-            lambda: sym_identity(sp.diff(pin_s, T.t, 2), sp.Integer(0), smp),
-            lambda: sym_identity(sp.diff(pin_acc, T.t), T.j, smp),
-        ]
+        {
+            "s' = v": lambda: sym_identity(sp.diff(s, T.t), vv, smp),
+            "v' = a": lambda: sym_identity(sp.diff(vv, T.t), aa, smp),
+            "a' = j": lambda: sym_identity(sp.diff(aa, T.t), T.j, smp),
+            "initial values": lambda: sym_identity(
+                s.subs(T.t, 0) ** 2 + (vv.subs(T.t, 0) - T.v) ** 2 + (aa.subs(T.t, 0) - T.a) ** 2, sp.Integer(0), smp
+            ),
+            "pinned: s'' = 0": lambda: sym_identity(sp.diff(pin_s, T.t, 2), sp.Integer(0), smp),
+            "pinned: the acceleration state follows j": lambda: sym_identity(sp.diff(pin_acc, T.t), T.j, smp),
+        }
     )
 
 
@@ -59,7 +71,10 @@ def phase_ode(variant: str | None) -> Outcome:
     "of one constant jerk is attainable as whole steps of step_ego",
     assumptions="none (identities); across events see ego.events_first_root and "
     "ego.phase_orders: the phase that follows an event is the same from either start",
-    variants={"stale_a": "the second leg starts from the old acceleration a0 (not a0 + j t1)"},
+    variants={
+        "stale_a": "the second leg starts from the old acceleration a0 (not a0 + j t1)",
+        "linear_stale": "the linear event polynomial not shifted to the intermediate state",
+    },
 )
 def phase_flow(variant: str | None) -> Outcome:
     v1 = T.phase_v(T.v, T.a, T.j, t1)
@@ -77,77 +92,22 @@ def phase_flow(variant: str | None) -> Outcome:
     other_q = -2 * q1 / jz - (tau - s1)
     first_p = z3.Or(other_p <= 0, other_p >= tau)
     shifted_root = q0 + q1 * (tau - s1) + jz * (tau - s1) * (tau - s1) / 2 == 0
+    lin_shift = q0 if variant == "linear_stale" else q0 + q1 * (tau - s1)
     return prove_all(
-        [
-            lambda: prove(root_p + [first_p], z3.And(shifted_root, z3.Or(other_q <= 0, other_q >= tau - s1))),
-            lambda: prove(
-                [jz == 0, p1 != 0, p0 + p1 * tau == 0, s1 > 0, s1 < tau], q0 + q1 * (tau - s1) == 0
+        {
+            "the first root shifts": lambda: prove(
+                root_p + [first_p], z3.And(shifted_root, z3.Or(other_q <= 0, other_q >= tau - s1))
             ),
-            lambda: sym_identity(
+            "the linear root shifts": lambda: prove(
+                [jz == 0, p1 != 0, p0 + p1 * tau == 0, s1 > 0, s1 < tau], lin_shift == 0
+            ),
+            "position": lambda: sym_identity(
                 T.phase_s(T.v, T.a, T.j, t1) + T.phase_s(v1, a1, T.j, t2),
                 T.phase_s(T.v, T.a, T.j, t1 + t2),
                 smp,
             ),
-            lambda: sym_identity(T.phase_v(v1, a1, T.j, t2), T.phase_v(T.v, T.a, T.j, t1 + t2), smp),
-            lambda: sym_identity(T.phase_a(a1, T.j, t2), T.phase_a(T.a, T.j, t1 + t2), smp),
-        ]
-    )
-
-
-@obligation(
-    "ego.first_positive_root",
-    solver="z3",
-    statement="dynamics.first_positive_root's cancellation-free form: with q = -(p1 + "
-    "sign(p1) sqrt(p1^2 - 4 p2 p0))/2, q/p2 and p0/q are roots of p0 + p1 x + p2 x^2, every "
-    "real root is one of them, the smaller positive one is the first positive root, and no "
-    "real root exists when the discriminant is negative; the degenerate forms (p2 = 0: "
-    "-p0/p1; p0 = 0: 0 and -p1/p2) likewise; scaling the coefficients by c > 0 (the code's "
-    "power of two against underflow) keeps the roots",
-    assumptions="p2 != 0 and p0 != 0 for the main form (the code branches on exact zeros)",
-    variants={
-        "vieta": "second root q/p0 instead of p0/q",
-        "drop_root": "q = -p1/2 (the square root dropped)",
-        "largest_root": "the larger positive root chosen",
-        "tangent_no_root": "no real root claimed for a zero discriminant (the tangent double root)",
-        "p0_zero_root": "for p0 = 0 the roots 0 and p1/p2",
-        "linear_sign": "for p2 = 0 the root p0/p1",
-        "scale_p1_only": "the rescaling applied to p1 only",
-    },
-)
-def first_positive_root(variant: str | None) -> Outcome:
-    p0, p1, p2, x, sq, q, c = z3.Reals("p0 p1 p2 x sq q c")
-    disc = p1 * p1 - 4 * p2 * p0
-    sgn = z3.If(p1 >= 0, z3.RealVal(1), z3.RealVal(-1))  # copysign(., 0.0) is +
-    q_def = q == -p1 / 2 if variant == "drop_root" else q == -(p1 + sgn * sq) / 2
-    base = [p2 != 0, p0 != 0, disc >= 0, sq >= 0, sq * sq == disc, q_def]
-    r1 = q / p2
-    r2 = (q / p0) if variant == "vieta" else (p0 / q)
-    poly = lambda y: p0 + p1 * y + p2 * y * y  # noqa: E731
-    # the code's choice: the smaller of the positive ones among r1, r2
-    pos1, pos2 = r1 > 0, z3.And(q != 0, r2 > 0)
-    if variant == "largest_root":
-        best = z3.If(z3.And(pos1, z3.Or(z3.Not(pos2), r1 >= r2)), r1, r2)
-    else:
-        best = z3.If(z3.And(pos1, z3.Or(z3.Not(pos2), r1 <= r2)), r1, r2)
-    no_root = disc <= 0 if variant == "tangent_no_root" else disc < 0
-    lin = -p0 / p1 if variant != "linear_sign" else p0 / p1
-    zero_root = -p1 / p2 if variant != "p0_zero_root" else p1 / p2
-    # the rescaling by a power of two: c p(x) has the roots of p(x)
-    scaled = c * p0 + (p1 if variant == "scale_p1_only" else c * p1) * x + c * p2 * x * x
-    return prove_all(
-        {
-            "q != 0": lambda: prove(base, q != 0),
-            "both are roots": lambda: prove(base, z3.And(poly(r1) == 0, poly(r2) == 0)),
-            "every root is one of them": lambda: prove(base + [poly(x) == 0], z3.Or(x == r1, x == r2)),
-            "the smallest positive one is chosen": lambda: prove(
-                base + [poly(x) == 0, x > 0], z3.And(best > 0, best <= x, poly(best) == 0)
-            ),
-            "no real root when the discriminant is negative": lambda: prove([p2 != 0, no_root], poly(x) != 0),
-            "p0 = 0: the roots 0 and -p1/p2": lambda: prove(
-                [p2 != 0, p0 == 0, poly(x) == 0], z3.Or(x == 0, x == zero_root)
-            ),
-            "p2 = 0: the root -p0/p1": lambda: prove([p2 == 0, p1 != 0, poly(x) == 0], x == lin),
-            "rescaling keeps the roots": lambda: prove([c > 0], (scaled == 0) == (poly(x) == 0)),
+            "speed": lambda: sym_identity(T.phase_v(v1, a1, T.j, t2), T.phase_v(T.v, T.a, T.j, t1 + t2), smp),
+            "acceleration": lambda: sym_identity(T.phase_a(a1, T.j, t2), T.phase_a(T.a, T.j, t1 + t2), smp),
         }
     )
 
@@ -185,7 +145,13 @@ def _below_first_positive_root(p0, p1, p2, tt, tag):
     assumptions="free mode of run: 0 <= v <= v_max, a_min <= a <= a_max, not standing "
     "(v = 0, a <= 0, j <= 0), not pinned (v = v_max and (a > 0 or a = 0 < j)); the held "
     "acceleration uses j = 0",
-    variants={"no_vmax_event": "the v_max event is forgotten (only v = 0 and a bounds)"},
+    variants={
+        "no_vmax_event": "the v_max event is forgotten (only v = 0 and a bounds)",
+        "no_zero_event": "the standstill event is forgotten",
+        "no_a_event": "the events at the acceleration bounds are forgotten",
+        "tangent_ignored": "a < 0 (> 0) claimed at every standstill (limiter) event: the tangent "
+        "touch with a = 0 forgotten",
+    },
 )
 def events_first_root(variant: str | None) -> Outcome:
     v, a, jj, tt, vm, amin, amax = z3.Reals("v a j t vmax amin amax")
@@ -210,16 +176,25 @@ def events_first_root(variant: str | None) -> Outcome:
     evm = _below_first_positive_root(v - vm, a, jj / 2, tt, "m")
     eva = [z3.Implies(jj > 0, tt <= (amax - a) / jj), z3.Implies(jj < 0, tt <= (amin - a) / jj)]
     evm_used = [] if variant == "no_vmax_event" else evm
-    # event claims: at a root of v(t) = 0 reached first, a(t) <= 0; at v_max, a(t) >= 0
+    ev0_used = [] if variant == "no_zero_event" else ev0
+    eva_used = [] if variant == "no_a_event" else eva
+    # event claims: at a root of v(t) = 0 reached first, a(t) <= 0 (= 0 at a tangent touch); at
+    # v_max, a(t) >= 0 (= 0 at a tangent limiter event, which brakes from v_max at once)
     vr = v + a * tt + jj * tt * tt / 2
+    at_stand = at < 0 if variant == "tangent_ignored" else at <= 0
+    at_limit = at > 0 if variant == "tangent_ignored" else at >= 0
     return prove_all(
-        [
-            lambda: prove(dom + ev0 + eva, vt > 0),
-            lambda: prove(dom + evm_used + eva, vt <= vm),
-            lambda: prove(dom + eva, z3.And(at >= amin, at <= amax)),
-            lambda: prove(dom + [vr == 0] + _strictly_first(v, a, jj, tt, "z"), at <= 0),
-            lambda: prove(dom + [vr == vm] + _strictly_first(v - vm, a, jj, tt, "w"), at >= 0),
-        ]
+        {
+            "v > 0 before the first standstill event": lambda: prove(dom + ev0_used + eva, vt > 0),
+            "v <= v_max before the first limiter event": lambda: prove(dom + evm_used + eva, vt <= vm),
+            "a within its bounds before an a-event": lambda: prove(dom + eva_used, z3.And(at >= amin, at <= amax)),
+            "a <= 0 at the standstill event": lambda: prove(
+                dom + [vr == 0] + _strictly_first(v, a, jj, tt, "z"), at_stand
+            ),
+            "a >= 0 at the limiter event": lambda: prove(
+                dom + [vr == vm] + _strictly_first(v - vm, a, jj, tt, "w"), at_limit
+            ),
+        }
     )
 
 
@@ -280,8 +255,8 @@ def longest_phase_order(sign: str) -> int:
     "ego.phase_orders",
     solver="z3",
     statement="every phase order is covered: run's case split (stand / pinned / held at a "
-    "bound / free) is exhaustive and disjoint on the admissible states and obeys DESIGN.md's "
-    "rules (stand only at v = 0 with a <= 0 while j <= 0, so a positive jerk moves off at "
+    "bound / free; exhaustive and disjoint by construction: the modes are the branches of "
+    "run's if-chain, in its order) obeys DESIGN.md's rules (stand only at v = 0 with a <= 0 while j <= 0, so a positive jerk moves off at "
     "once; pinned only at v_max with a >= 0, and always while a > 0: the limiter holds v_max "
     "while a > 0 and lets a follow j; braking starts once a < 0); PHASE_GRAPH, the "
     "successor modes of each event, is acyclic for each jerk sign, so a step has at most 5 "
@@ -290,7 +265,11 @@ def longest_phase_order(sign: str) -> int:
     assumptions="0 <= v <= v_max, a_min <= a <= a_max, constant j; run reads (v = 0, a < 0) as (0, 0)",
     variants={
         "stand_ignores_jerk": "standing decided by v = 0 and a <= 0 alone (a positive "
-        "jerk would not move the car off)"
+        "jerk would not move the car off)",
+        "pin_below_vmax": "pinned from 0.9 v_max",
+        "pin_needs_jerk": "pinned only under a positive jerk (the limiter released by braking jerk)",
+        "pin_while_braking": "pinned at v_max whatever a (braking blocked by the limiter)",
+        "hmax_strict": "held at a_max only above a_max (a = a_max under j > 0 counted interior)",
     },
 )
 def phase_orders(variant: str | None) -> Outcome:
@@ -300,30 +279,36 @@ def phase_orders(variant: str | None) -> Outcome:
         stand = z3.And(v <= 0, a <= 0)
     else:
         stand = z3.And(v <= 0, a <= 0, jj <= 0)
-    pin = z3.And(z3.Not(stand), v >= vm, z3.Or(a > 0, z3.And(a == 0, jj > 0)))
+    if variant == "pin_below_vmax":
+        pin = z3.And(z3.Not(stand), v >= vm * 9 / 10, z3.Or(a > 0, z3.And(a == 0, jj > 0)))
+    elif variant == "pin_needs_jerk":
+        pin = z3.And(z3.Not(stand), v >= vm, jj > 0, a >= 0)
+    elif variant == "pin_while_braking":
+        pin = z3.And(z3.Not(stand), v >= vm)
+    else:
+        pin = z3.And(z3.Not(stand), v >= vm, z3.Or(a > 0, z3.And(a == 0, jj > 0)))
     free = z3.And(z3.Not(stand), z3.Not(pin))
-    hmax = z3.And(free, jj > 0, a >= amax)
+    hmax = z3.And(free, jj > 0, a > amax if variant == "hmax_strict" else a >= amax)
     hmin = z3.And(free, jj < 0, a <= amin)
     interior = z3.And(free, z3.Not(hmax), z3.Not(hmin))
-    modes = [stand, pin, hmax, hmin, interior]
-    pairs = [z3.Not(z3.And(m1, m2)) for i, m1 in enumerate(modes) for m2 in modes[i + 1 :]]
     o = prove_all(
-        [
-            lambda: prove(dom, z3.And(z3.Or(*modes), *pairs)),
-            lambda: prove(dom + [stand], z3.And(v == 0, a == 0, jj <= 0)),
-            lambda: prove(dom + [v == 0, jj > 0], z3.Not(stand)),
-            lambda: prove(dom + [pin], z3.And(v == vm, a >= 0)),
-            lambda: prove(dom + [v == vm, a > 0], pin),
-            lambda: prove(dom + [v == vm, a < 0], free),
-            lambda: prove(dom + [interior, jj != 0], z3.And(a + 0 >= amin, a <= amax)),
-        ]
+        {
+            "stand: v = 0, a = 0, j <= 0": lambda: prove(dom + [stand], z3.And(v == 0, a == 0, jj <= 0)),
+            "a positive jerk moves off at once": lambda: prove(dom + [v == 0, jj > 0], z3.Not(stand)),
+            "pinned only at v_max with a >= 0": lambda: prove(dom + [pin], z3.And(v == vm, a >= 0)),
+            "pinned while a > 0 whatever the jerk": lambda: prove(dom + [v == vm, a > 0], pin),
+            "braking from v_max is free": lambda: prove(dom + [v == vm, a < 0], free),
+            "the jerk acts in the interior": lambda: prove(
+                dom + [interior], z3.And(z3.Implies(jj > 0, a < amax), z3.Implies(jj < 0, a > amin))
+            ),
+        }
     )
     if not o.proved:
         return o
     longest = {s: longest_phase_order(s) for s in "+-0"}
     if max(longest.values()) > 5:
         return Outcome("refuted", f"phase orders too long: {longest}")
-    return Outcome("proved", f"7 parts; longest phase orders {longest}")
+    return Outcome("proved", f"6 parts; longest phase orders {longest}")
 
 
 @obligation(

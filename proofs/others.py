@@ -103,13 +103,16 @@ def accel_form_lower_bound(variant: str | None) -> Outcome:
 
 def _arrival_piecewise(env: Z3Env, dd, uu, cc, variant: str | None):
     sub = {}
-    syms = sp.symbols(f"d{len(env.vars)} u{len(env.vars)} c{len(env.vars)}", real=True)
+    # fresh names (a name shared with a z3 variable of the caller would identify the two: an
+    # earlier version named these d1 u1 c1 and so proved the u and cap parts only for u1 = u2)
+    n = len(env.side)
+    syms = sp.symbols(f"pw{n}_d pw{n}_u pw{n}_c", real=True)
     for s_new, s_old, val in zip(syms, (T.d, T.u, T.vc), (dd, uu, cc), strict=True):
         sub[s_old] = s_new
         env.side.append(env.var(s_new) == val)
     # The accelerating form is used only for d > 0; it is evaluated at max(d, 0) so that its
     # square root is defined at every point (no point may drop out of the claim: core.prove).
-    dpos = sp.Symbol(f"dpos{len(env.vars)}", real=True)
+    dpos = sp.Symbol(f"pw{n}_dpos", real=True)
     env.side.append(env.var(dpos) == z3.If(dd > 0, dd, 0))
     acc = env(t_acc_expr().subs({T.d: dpos, T.u: sub[T.u]}, simultaneous=True))
     cap = env(t_cap_expr(variant).subs(sub, simultaneous=True))
@@ -126,7 +129,11 @@ def _arrival_piecewise(env: Z3Env, dd, uu, cc, variant: str | None):
     "largest cap",
     assumptions="A > 0; 0 <= u1 <= u2 <= vc; 0 < vc1 <= vc2; the cap of a slower vehicle is "
     "max(lane v_max, its speed) <= max(lane v_max, v_hi)",
-    variants={"cap_minus": "cruising form with the sign of its second term flipped"},
+    variants={
+        "cap_minus": "cruising form with the sign of its second term flipped",
+        "reversed_u": "claims T nondecreasing in the speed u",
+        "reversed_c": "claims T nondecreasing in the cap",
+    },
 )
 def arrival_monotone(variant: str | None) -> Outcome:
     def part(which: str):
@@ -147,17 +154,22 @@ def arrival_monotone(variant: str | None) -> Outcome:
                     _arrival_piecewise(env, d1, u2, c1, variant),
                     _arrival_piecewise(env, d1, u1, c1, variant),
                 )
+                if variant == "reversed_u":
+                    lhs, rhs = rhs, lhs
             else:
                 hyps = base + [d1 > 0, u1 >= 0, u1 <= c1, c1 <= c2, c1 > 0]
                 lhs, rhs = (
                     _arrival_piecewise(env, d1, u1, c2, variant),
                     _arrival_piecewise(env, d1, u1, c1, variant),
                 )
+                if variant == "reversed_c":
+                    lhs, rhs = rhs, lhs
             return prove(hyps, lhs <= rhs, env)
 
         return run
 
-    return prove_all([part("d"), part("u"), part("c")])
+    return prove_all({"nondecreasing in d": part("d"), "nonincreasing in u": part("u"),
+                      "nonincreasing in the cap": part("c")})
 
 
 def _arrival_envelope(variant: str | None) -> list[Piece]:

@@ -49,39 +49,72 @@ def rise_for_flow(variant: str | None) -> sp.Expr:
     "(a^2 - 2J (v_max - v) is invariant, so a1 is) and its pinned phase; so the stop margin "
     "enter - s - D is the same after a step of -j_emg",
     assumptions="tau within the phase (identities of the closed forms along the phase)",
-    variants={"k6": "the rise distance with a^3/(6J^2)"},
+    variants={
+        "k6": "the rise distance with a^3/(6J^2)",
+        "ramp_k3": "the ramp term delta w/(3J) instead of /(6J)",
+        "hold_half": "the hold term v1^2/(-A)",
+        "r_k1": "the ramp-stop root's square a^2 + J v",
+        "stop_k3": "the ramp-stop form over 3 J^2",
+        "peak_k1": "the peak v + a^2/J",
+        "a1_k1": "a1^2 = a^2 - J (v_max - v)",
+        "capped_k3": "the capped rise's term over 3J",
+        "pinned_k2": "the pinned part 2 v_max a1/J",
+    },
 )
 def stop_flow_invariant(variant: str | None) -> Outcome:
     J, A = T.J, T.A
+    w = variant or ""
+    # the closed forms, each possibly with a wrong constant (the variants)
+    k_ramp = 3 if w == "ramp_k3" else 6
+    k_hold = -1 if w == "hold_half" else -2
+    k_stop = 3 if w == "stop_k3" else 6
+    k_peak = 1 if w == "peak_k1" else 2
+    k_a1 = 1 if w == "a1_k1" else 2
+    k_cap = 3 if w == "capped_k3" else 6
+    k_pin = 2 if w == "pinned_k2" else 1
+    k_r = 1 if w == "r_k1" else 2
+
+    def ramp_hold_form(vv: sp.Expr, aa: sp.Expr) -> sp.Expr:
+        d = aa - A
+        v1 = vv - d * (-(aa + A)) / (2 * J)
+        return d / J * (v1 + d * (-aa - 2 * A) / (k_ramp * J)) + v1**2 / (k_hold * A)
+
     s, vv, aa = _after(T.v, T.a, -J)
-    ramp_hold_next = T.RAMP_HOLD.subs({T.v: vv, T.a: aa}, simultaneous=True)
+    ramp_hold_next = ramp_hold_form(vv, aa)
     sh, vh, _ = _after(T.v, A, sp.Integer(0))
-    hold_next = T.RAMP_HOLD.subs({T.v: vh, T.a: A}, simultaneous=True)
-    hold_now = T.RAMP_HOLD.subs(T.a, A)
+    hold_next = ramp_hold_form(vh, A)
+    hold_now = ramp_hold_form(T.v, A)
     # ramp stop: with v = (r^2 - a^2)/(2J), the state after tau has the same r
     sub_r = {T.v: (r_**2 - T.a**2) / (2 * J)}
-    stop_with_r = (T.a + r_) ** 2 * (2 * r_ - T.a) / (6 * J**2)
+    stop_with_r = (T.a + r_) ** 2 * (2 * r_ - T.a) / (k_stop * J**2)
     stop_next = stop_with_r.subs(T.a, aa)
     rise = rise_for_flow(variant)
     rise_next = rise.subs({T.v: vv, T.a: aa}, simultaneous=True)
-    peak_next = T.PEAK.subs({T.v: vv, T.a: aa}, simultaneous=True)
-    capped_with_a1 = T.RISE_CAPPED.subs(T.A1, a1_)
+    peak = T.v + T.a**2 / (k_peak * J)
+    peak_next = peak.subs({T.v: vv, T.a: aa}, simultaneous=True)
+    capped_with_a1 = (T.v * (T.a - a1_) + (T.a - a1_) ** 2 * (2 * T.a + a1_) / (k_cap * J)) / J + T.VMAX * a1_ / J
     sub_c = {T.v: T.VMAX - (T.a**2 - a1_**2) / (2 * J)}
     capped_next = capped_with_a1.subs({T.v: vv, T.a: aa}, simultaneous=True)
-    pinned = T.VMAX * a1_ / J  # capped rise from (v_max, a1): only the pinned part
-    pinned_next = T.VMAX * (a1_ - J * tau) / J
+    pinned = k_pin * T.VMAX * a1_ / J  # capped rise from (v_max, a1): only the pinned part
+    pinned_next = k_pin * T.VMAX * (a1_ - J * tau) / J
     return prove_all(
-        [
-            lambda: sym_identity(ramp_hold_next + s, T.RAMP_HOLD, _smp),
-            lambda: sym_identity(hold_next + sh, hold_now, _smp),
-            lambda: sym_identity((aa**2 + 2 * J * vv).subs(sub_r), r_**2, _smp),
-            lambda: sym_identity((stop_next + s).subs(sub_r), stop_with_r, _smp),
-            lambda: sym_identity(peak_next, T.PEAK, _smp),
-            lambda: sym_identity(rise_next + s, rise, _smp),
-            lambda: sym_identity((aa**2 - 2 * J * (T.VMAX - vv)).subs(sub_c), a1_**2, _smp),
-            lambda: sym_identity((capped_next + s).subs(sub_c), capped_with_a1.subs(sub_c), _smp),
-            lambda: sym_identity(pinned_next + T.VMAX * tau, pinned, _smp),
-        ]
+        {
+            "ramp, ramp-and-hold form": lambda: sym_identity(ramp_hold_next + s, ramp_hold_form(T.v, T.a), _smp),
+            "hold at a_min": lambda: sym_identity(hold_next + sh, hold_now, _smp),
+            "ramp: a^2 + 2Jv invariant": lambda: sym_identity(
+                (aa**2 + k_r * J * vv).subs(sub_r), (T.a**2 + k_r * J * T.v).subs(sub_r), _smp
+            ),
+            "ramp, ramp-stop form": lambda: sym_identity((stop_next + s).subs(sub_r), stop_with_r, _smp),
+            "rise: the peak invariant": lambda: sym_identity(peak_next, peak, _smp),
+            "rise": lambda: sym_identity(rise_next + s, rise, _smp),
+            "capped rise: a1 invariant": lambda: sym_identity(
+                (aa**2 - k_a1 * J * (T.VMAX - vv)).subs(sub_c), (T.a**2 - k_a1 * J * (T.VMAX - T.v)).subs(sub_c), _smp
+            ),
+            "capped rise": lambda: sym_identity(
+                (capped_next + s).subs(sub_c), capped_with_a1.subs(sub_c), _smp
+            ),
+            "pinned": lambda: sym_identity(pinned_next + T.VMAX * tau, pinned, _smp),
+        }
     )
 
 

@@ -56,19 +56,26 @@ def ramp_hold_expr(variant: str | None = None) -> sp.Expr:
     "is delta/J (v1 + delta (-a - 2A)/(6J)) + v1^2/(-2A) (integrating a' = -J, then a = A)",
     assumptions="J > 0, A < 0, A <= a <= 0, v1 > 0 (the car still moves when a_min is reached; "
     "else stop.ramp_stop)",
-    variants={"hold_half": "hold distance v1^2/(-A) (factor 2 dropped)"},
+    variants={
+        "hold_half": "hold distance v1^2/(-A) (factor 2 dropped)",
+        "ramp_length_2J": "the ramp to a_min taken as (a - A)/(2J)",
+        "v1_sign": "v1 = v + delta (-(a + A))/(2J) (sign of the ramp's speed change)",
+        "hold_time_2": "the hold taken as v1/(-2A)",
+    },
 )
 def ramp_hold(variant: str | None) -> Outcome:
-    tau1 = T.DELTA / T.J
+    tau1 = T.DELTA / (2 * T.J if variant == "ramp_length_2J" else T.J)
+    v1_claim = T.v + T.DELTA * (-(T.a + T.A)) / (2 * T.J) if variant == "v1_sign" else T.V1
+    hold_time = T.V1 / (-2 * T.A if variant == "hold_time_2" else -T.A)
     s1, v1, a1 = _integrate_phase(T.v, T.a, -T.J, tau1)
-    s2, v2, _ = _integrate_phase(T.V1, T.A, sp.Integer(0), T.V1 / (-T.A))
+    s2, v2, _ = _integrate_phase(v1, T.A, sp.Integer(0), hold_time)
     return prove_all(
-        [
-            lambda: sym_identity(a1, T.A, _stop_sample),
-            lambda: sym_identity(v1, T.V1, _stop_sample),
-            lambda: sym_identity(v2, sp.Integer(0), _stop_sample),
-            lambda: sym_identity(s1 + s2, ramp_hold_expr(variant), _stop_sample),
-        ]
+        {
+            "the ramp ends at a_min": lambda: sym_identity(a1, T.A, _stop_sample),
+            "the speed there is v1": lambda: sym_identity(v1, v1_claim, _stop_sample),
+            "the hold ends at standstill": lambda: sym_identity(v2, sp.Integer(0), _stop_sample),
+            "the distance": lambda: sym_identity(s1 + s2, ramp_hold_expr(variant), _stop_sample),
+        }
     )
 
 
@@ -80,28 +87,38 @@ def ramp_hold(variant: str | None) -> Outcome:
     "(a + r)^2 (2r - a)/(6 J^2); this happens within the ramp (tau <= (a - A)/J) exactly when "
     "v1 <= 0, so the branch of _ramp_stop_distance is the right one",
     assumptions="J > 0, A < 0, A <= a <= 0, v > 0",
-    variants={"root_minus": "tau = (a - r)/J (the wrong root)"},
+    variants={
+        "root_minus": "tau = (a - r)/J (the wrong root)",
+        "root_half": "tau = (a + r)/(2J)",
+        "root_late": "tau = (a + 2r)/J",
+        "branch_strict": "stops in the ramp only when v1 < 0 (the car stopping exactly at a_min)",
+    },
 )
 def ramp_stop(variant: str | None) -> Outcome:
     sub = {T.v: (r_**2 - T.a**2) / (2 * T.J)}
-    tau_s = (T.a + r_) / T.J if variant != "root_minus" else (T.a - r_) / T.J
+    roots = {"root_minus": (T.a - r_) / T.J, "root_half": (T.a + r_) / (2 * T.J), "root_late": (T.a + 2 * r_) / T.J}
+    tau_s = roots.get(variant or "", (T.a + r_) / T.J)
     s_end, v_end, _ = _integrate_phase(T.v, T.a, -T.J, tau_s)
     stop_expr = T.RAMP_STOP.subs(sub)
     env = Z3Env()
     v, a, J, A = env(T.v), env(T.a), env(T.J), env(T.A)
     r = env(T.R)
-    tz = env(T.T_RAMP_STOP) if variant != "root_minus" else (a - r) / J
+    zroots = {"root_minus": (a - r) / J, "root_half": (a + r) / (2 * J), "root_late": (a + 2 * r) / J}
+    tz = zroots.get(variant or "", env(T.T_RAMP_STOP))
     dom = [J > 0, A < 0, a >= A, a <= 0, v > 0]
     vt = lambda tt: v + a * tt - J * tt * tt / 2  # noqa: E731
     y = z3.Real("y")
+    v1_stops = env(T.V1) < 0 if variant == "branch_strict" else env(T.V1) <= 0
     return prove_all(
-        [
-            lambda: sym_identity(sp.simplify(v_end.subs(sub)), sp.Integer(0), _stop_sample),
-            lambda: sym_identity(sp.expand(s_end.subs(sub)), sp.expand(stop_expr), _stop_sample),
-            lambda: prove(dom, z3.And(tz > 0, vt(tz) == 0), env),
-            lambda: prove(dom + [y > 0, y < tz], vt(y) > 0, env),
-            lambda: prove(dom, (env(T.V1) <= 0) == (tz <= (a - A) / J), env),
-        ]
+        {
+            "the speed is 0 at tau": lambda: sym_identity(sp.simplify(v_end.subs(sub)), sp.Integer(0), _stop_sample),
+            "the distance": lambda: sym_identity(sp.expand(s_end.subs(sub)), sp.expand(stop_expr), _stop_sample),
+            "tau is a positive root": lambda: prove(dom, z3.And(tz > 0, vt(tz) == 0), env),
+            "the first one": lambda: prove(dom + [y > 0, y < tz], vt(y) > 0, env),
+            "the branch: v1 <= 0 iff it stops in the ramp": lambda: prove(
+                dom, v1_stops == (tz <= (a - A) / J), env
+            ),
+        }
     )
 
 
@@ -119,21 +136,29 @@ def rise_expr(variant: str | None = None) -> sp.Expr:
     "meanwhile (no standstill), and no limiter event occurs before a/J when the peak is "
     "<= v_max",
     assumptions="J > 0, a > 0, 0 <= v <= v_max",
-    variants={"k6": "a^3/(6 J^2) instead of a^3/(3 J^2)"},
+    variants={
+        "k6": "a^3/(6 J^2) instead of a^3/(3 J^2)",
+        "rise_length_2J": "the rise taken as a/(2J)",
+        "rise_3a_over_J": "the speed claimed to rise until 3a/J",
+        "peak_half": "the uncapped test v + a^2/(4J) <= v_max",
+    },
 )
 def rise(variant: str | None) -> Outcome:
-    s1, v1, a1 = _integrate_phase(T.v, T.a, -T.J, T.a / T.J)
+    length = T.a / (2 * T.J) if variant == "rise_length_2J" else T.a / T.J
+    s1, v1, a1 = _integrate_phase(T.v, T.a, -T.J, length)
     v, a, J, vm, y = z3.Reals("v a J vmax y")
     dom = [J > 0, a > 0, v >= 0, v <= vm]
     vt = v + a * y - J * y * y / 2
+    rises_until = 3 * a / J if variant == "rise_3a_over_J" else a / J
+    peak = v + a * a / (4 * J) if variant == "peak_half" else v + a * a / (2 * J)
     return prove_all(
-        [
-            lambda: sym_identity(a1, sp.Integer(0), _stop_sample),
-            lambda: sym_identity(v1, T.PEAK, _stop_sample),
-            lambda: sym_identity(s1, rise_expr(variant), _stop_sample),
-            lambda: prove(dom + [y > 0, y < a / J], vt > v),
-            lambda: prove(dom + [y > 0, y < a / J, v + a * a / (2 * J) <= vm], vt <= vm),
-        ]
+        {
+            "a = 0 at a/J": lambda: sym_identity(a1, sp.Integer(0), _stop_sample),
+            "the peak": lambda: sym_identity(v1, T.PEAK, _stop_sample),
+            "the distance": lambda: sym_identity(s1, rise_expr(variant), _stop_sample),
+            "the speed rises meanwhile": lambda: prove(dom + [y > 0, y < rises_until], vt > v),
+            "no limiter event below v_max": lambda: prove(dom + [y > 0, y < a / J, peak <= vm], vt <= vm),
+        }
     )
 
 
@@ -152,11 +177,14 @@ def rise_capped_expr(variant: str | None = None) -> sp.Expr:
     "(v (a - a1) + (a - a1)^2 (2a + a1)/(6J))/J + v_max a1/J, and a = 0 is reached at a/J "
     "as without the cap",
     assumptions="J > 0, a > 0, 0 <= v <= v_max < v + a^2/(2J)",
-    variants={"forget_pinned": "the pinned phase v_max a1/J is forgotten"},
+    variants={
+        "forget_pinned": "the pinned phase v_max a1/J is forgotten",
+        "limiter_late": "t_m = (a - a1/2)/J",
+    },
 )
 def rise_capped(variant: str | None) -> Outcome:
     sub = {T.v: T.VMAX - (T.a**2 - a1_**2) / (2 * T.J)}
-    tm = (T.a - a1_) / T.J
+    tm = (T.a - a1_ / 2) / T.J if variant == "limiter_late" else (T.a - a1_) / T.J
     s1, v1, acc1 = _integrate_phase(T.v, T.a, -T.J, tm)
     total = s1 + T.VMAX * a1_ / T.J
     claimed = rise_capped_expr(variant).subs(T.A1, a1_).subs(sub)
@@ -165,16 +193,16 @@ def rise_capped(variant: str | None) -> Outcome:
     a1 = env(T.A1)
     y = z3.Real("y")
     dom = [J > 0, a > 0, v >= 0, v <= vm, v + a * a / (2 * J) > vm]
-    t_m = (a - a1) / J
+    t_m = (a - a1 / 2) / J if variant == "limiter_late" else (a - a1) / J
     vt = lambda tt: v + a * tt - J * tt * tt / 2  # noqa: E731
     return prove_all(
-        [
-            lambda: sym_identity(sp.simplify(v1.subs(sub)), T.VMAX, _stop_sample),
-            lambda: sym_identity(acc1, a1_, _stop_sample),
-            lambda: sym_identity(sp.expand(total.subs(sub)), sp.expand(claimed), _stop_sample),
-            lambda: prove(dom, z3.And(a1 > 0, a1 <= a, t_m >= 0, vt(t_m) == vm), env),
-            lambda: prove(dom + [y >= 0, y < t_m], vt(y) < vm, env),
-        ]
+        {
+            "v_max at t_m": lambda: sym_identity(sp.simplify(v1.subs(sub)), T.VMAX, _stop_sample),
+            "the acceleration there is a1": lambda: sym_identity(acc1, a1_, _stop_sample),
+            "the distance": lambda: sym_identity(sp.expand(total.subs(sub)), sp.expand(claimed), _stop_sample),
+            "t_m is a root, a1 in (0, a]": lambda: prove(dom, z3.And(a1 > 0, a1 <= a, t_m >= 0, vt(t_m) == vm), env),
+            "the first one": lambda: prove(dom + [y >= 0, y < t_m], vt(y) < vm, env),
+        }
     )
 
 
@@ -185,6 +213,9 @@ def _from_rest_forms(variant: str | None):
     if variant == "hold_sign":
         hold = hold - 2 * (w - T.A**2 / (2 * T.J)) ** 2 / (-2 * T.A)
     stop = T.RAMP_STOP.subs({T.a: 0, T.v: w}, simultaneous=True)
+    if variant == "stop_root_minus":  # the ramp-stop distance with the wrong root -r
+        rr = sp.sqrt(2 * T.J * w)
+        stop = (0 - rr) ** 2 * (-2 * rr - 0) / (6 * T.J**2)
     return w, hold, stop
 
 
@@ -195,7 +226,10 @@ def _from_rest_forms(variant: str | None):
     "a_min, i.e. w > A^2/(2J), ramp-stop otherwise) is nondecreasing in w and continuous at "
     "the switch; so a stop from a higher peak speed needs at least as much distance",
     assumptions="J > 0, A < 0, 0 <= w1 <= w2",
-    variants={"hold_sign": "the hold term v1^2/(-2A) with its sign flipped"},
+    variants={
+        "hold_sign": "the hold term v1^2/(-2A) with its sign flipped",
+        "stop_root_minus": "the ramp-stop distance with the wrong root -r",
+    },
 )
 def distance_monotone(variant: str | None) -> Outcome:
     w, hold, stop = _from_rest_forms(variant)
@@ -210,12 +244,12 @@ def distance_monotone(variant: str | None) -> Outcome:
     hs = env(hold.subs(w, T.A**2 / (2 * T.J)))
     ss = env(stop.subs(w, T.A**2 / (2 * T.J)))
     return prove_all(
-        [
-            lambda: prove(dom + [z1 >= sw], h1 <= h2, env),
-            lambda: prove(dom + [z2 <= sw], s1 <= s2, env),
-            lambda: prove(dom + [z1 <= sw, sw <= z2], z3.And(s1 <= ss, hs <= h2), env),
-            lambda: prove(dom, hs == ss, env),
-        ]
+        {
+            "the ramp-and-hold form": lambda: prove(dom + [z1 >= sw], h1 <= h2, env),
+            "the ramp-stop form": lambda: prove(dom + [z2 <= sw], s1 <= s2, env),
+            "across the switch": lambda: prove(dom + [z1 <= sw, sw <= z2], z3.And(s1 <= ss, hs <= h2), env),
+            "continuous at the switch": lambda: prove(dom, hs == ss, env),
+        }
     )
 
 
@@ -247,7 +281,11 @@ def uncapped_bounds_capped(variant: str | None) -> Outcome:
     "a1)/(6J))/J + v_max a1/J is nondecreasing in da and a1 independently",
     assumptions="J > 0, A < 0, a <= 0 (a > 0 for the capped rise), delta, v1, w, da, a1 >= 0, "
     "v >= 0; the inputs v, a themselves are exact floats",
-    variants={"v1_any_sign": "v1 allowed negative (the code guards v1_hi > 0)"},
+    variants={
+        "v1_any_sign": "v1 allowed negative (the code guards v1_hi > 0)",
+        "r_from_zero": "r taken from 0 (not from -a: the root is >= |a|)",
+        "da_any_sign": "da allowed negative (the code's da = up(a - a1_lo) >= 0)",
+    },
 )
 def rounding_monotone(variant: str | None) -> Outcome:
     J, A, a, v, vm = z3.Reals("J A a v vmax")
@@ -256,20 +294,22 @@ def rounding_monotone(variant: str | None) -> Outcome:
     )
     hold = lambda D, V, W: D / J * (V + D * W / (6 * J)) + V * V / (-2 * A)  # noqa: E731
     lo0 = [] if variant == "v1_any_sign" else [v1l >= 0]
+    r_lo = 0 if variant == "r_from_zero" else -a
+    da_lo = [] if variant == "da_any_sign" else [dal >= 0]
     rs = lambda r: (a + r) * (a + r) * (2 * r - a)  # noqa: E731
     cap = lambda D, B: (v * D + D * D * (2 * a + B) / (6 * J)) / J + vm * B / J  # noqa: E731
     return prove_all(
-        [
-            lambda: prove(
+        {
+            "ramp-and-hold in delta, v1, w": lambda: prove(
                 [J > 0, A < 0, dl >= 0, dl <= dh, v1l <= v1h, wl >= 0, wl <= wh] + lo0,
                 hold(dl, v1l, wl) <= hold(dh, v1h, wh),
             ),
-            lambda: prove([a <= 0, -a <= rl, rl <= rh], rs(rl) <= rs(rh)),
-            lambda: prove(
-                [J > 0, a > 0, v >= 0, vm >= 0, dal >= 0, dal <= dah, a1l >= 0, a1l <= a1h],
+            "ramp-stop in r": lambda: prove([a <= 0, r_lo <= rl, rl <= rh], rs(rl) <= rs(rh)),
+            "capped rise in da, a1": lambda: prove(
+                [J > 0, a > 0, v >= 0, vm >= 0, dal <= dah, a1l >= 0, a1l <= a1h] + da_lo,
                 cap(dal, a1l) <= cap(dah, a1h),
             ),
-        ]
+        }
     )
 
 
