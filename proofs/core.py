@@ -429,5 +429,14 @@ def _sym_identity(
     return Outcome("unknown", f"difference not simplified to 0 and no point found: {diff2}")
 
 
+def exact_fact(holds: bool, detail: str = "", witness: dict[str, Any] | None = None) -> Outcome:
+    """A check computed exactly outside the solvers (sympy rationals and algebraic numbers, or a
+    finite graph), recorded as a part like an identity: ``proved`` when it holds, else
+    ``refuted`` with ``witness`` (the numbers that show it)."""
+    out = Outcome("proved", detail) if holds else Outcome("refuted", detail, witness or {"fact": detail})
+    METER.record("identity", out.status)
+    return out
+
+
 def rat(x: float | int | str) -> sp.Rational:
     return sp.Rational(x)

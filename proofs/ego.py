@@ -8,7 +8,7 @@ import sympy as sp
 import z3
 
 from . import terms as T
-from .core import Outcome, obligation, prove, prove_all, sym_identity
+from .core import Outcome, _part, exact_fact, obligation, prove, prove_all, sym_identity
 
 t1, t2 = sp.symbols("t1 t2", real=True)
 s0 = sp.Symbol("s0", real=True)
@@ -242,13 +242,17 @@ PHASE_GRAPH: dict[tuple[str, str], tuple[str, ...]] = {
 }
 
 
-def longest_phase_order(sign: str) -> int:
+def longest_phase_order(
+    sign: str, graph: dict[tuple[str, str], tuple[str, ...]] | None = None
+) -> int:
+    g = PHASE_GRAPH if graph is None else graph
+
     def depth(m: str, seen: tuple[str, ...]) -> int:
         if m in seen:
             raise AssertionError(f"cycle through {m}")
-        return 1 + max((depth(n, seen + (m,)) for n in PHASE_GRAPH[(m, sign)]), default=0)
+        return 1 + max((depth(n, seen + (m,)) for n in g.get((m, sign), ())), default=0)
 
-    return max(depth(m, ()) for (m, s) in PHASE_GRAPH if s == sign)
+    return max(depth(m, ()) for (m, s) in g if s == sign)
 
 
 @obligation(
@@ -270,6 +274,7 @@ def longest_phase_order(sign: str) -> int:
         "pin_needs_jerk": "pinned only under a positive jerk (the limiter released by braking jerk)",
         "pin_while_braking": "pinned at v_max whatever a (braking blocked by the limiter)",
         "hmax_strict": "held at a_max only above a_max (a = a_max under j > 0 counted interior)",
+        "graph_with_cycle": "PHASE_GRAPH with braking from v_max back into the pinned phase",
     },
 )
 def phase_orders(variant: str | None) -> Outcome:
@@ -303,12 +308,20 @@ def phase_orders(variant: str | None) -> Outcome:
             ),
         }
     )
+    graph = dict(PHASE_GRAPH)
+    if variant == "graph_with_cycle":  # braking from v_max back into the pinned phase
+        graph[("FREEB", "-")] = (*graph[("FREEB", "-")], "PIN")
+    try:
+        longest = {s: longest_phase_order(s, graph) for s in "+-0"}
+        acyclic = max(longest.values()) <= 5
+        detail = f"longest phase orders {longest}"
+    except AssertionError as exc:
+        acyclic, detail = False, str(exc)
+    with _part("PHASE_GRAPH acyclic, at most 5 phases"):
+        g = exact_fact(acyclic, detail, {"graph": detail})
     if not o.proved:
         return o
-    longest = {s: longest_phase_order(s) for s in "+-0"}
-    if max(longest.values()) > 5:
-        return Outcome("refuted", f"phase orders too long: {longest}")
-    return Outcome("proved", f"6 parts; longest phase orders {longest}")
+    return g if not g.proved else Outcome("proved", f"7 parts; {detail}")
 
 
 @obligation(

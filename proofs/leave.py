@@ -11,7 +11,7 @@ import sympy as sp
 import z3
 
 from . import terms as T
-from .core import Outcome, Z3Env, obligation, prove, prove_all, sym_identity
+from .core import Outcome, Z3Env, exact_fact, obligation, prove, prove_all, sym_identity
 from .profiles import Piece, integrate_phases, piece_checks, speed_rule, t
 
 # DESIGN.md's example: defaults j_emg = 5, a_max = 2, v_max = 14, a_min = -8; state (6.4, -8).
@@ -376,29 +376,41 @@ def clearing_time_lower(variant: str | None) -> Outcome:
     "0.730 s sooner, within [0.7, 0.8] and within the bound T_m - T_s = 0.8 s of "
     "leave.stop_first_bound",
     assumptions="j_emg = 5, a_max = 2, v_max = 14, a_min = -8 (the defaults; these are numbers)",
-    variants={"leave_soonest": "claims the leave profile is soonest here (advantage <= 0)"},
+    variants={
+        "leave_soonest": "claims the leave profile is soonest here (advantage <= 0)",
+        "single_root": "claims the leave profile crosses v = 0 (no double root)",
+        "late_standstill": "the leave profile's standstill claimed at 1.7 s",
+        "s_l0_doubled": "the distance to it claimed 512/75 m",
+        "t_s_half_second": "the stop claimed at 0.5 s",
+        "bound_0_7": "the bound claimed 0.7 s (the advantage exceeds it)",
+    },
 )
 def example_6_4(variant: str | None) -> Outcome:
     n = example_numbers()
     adv = n["advantage"]
-    lo, hi = (
-        (sp.Integer(-100), sp.Integer(0))
-        if variant == "leave_soonest"
-        else (sp.Rational(7, 10), sp.Rational(8, 10))
-    )
-    checks = {
-        "double root": n["disc"] == 0,
-        "t_l0 = 1.6": sp.simplify(n["t_l0"] - sp.Rational(8, 5)) == 0,
-        "s_l0 = 256/75": sp.simplify(n["s_l0"] - sp.Rational(256, 75)) == 0,
-        "t_s = 0.8": n["t_s"] == sp.Rational(4, 5),
-        "advantage in range": bool(sp.simplify(adv - lo) >= 0) and bool(sp.simplify(hi - adv) >= 0),
-        "within bound": bool(sp.simplify(n["bound"] - adv) >= 0),
+    w = variant or ""
+    lo, hi = (sp.Integer(-100), sp.Integer(0)) if w == "leave_soonest" else (sp.Rational(7, 10), sp.Rational(8, 10))
+    claimed = {
+        "t_l0": sp.Rational(17, 10) if w == "late_standstill" else sp.Rational(8, 5),
+        "s_l0": sp.Rational(256, 75) * (2 if w == "s_l0_doubled" else 1),
+        "t_s": sp.Rational(1, 2) if w == "t_s_half_second" else sp.Rational(4, 5),
+        "bound": sp.Rational(7, 10) if w == "bound_0_7" else n["bound"],
     }
-    bad = [k for k, ok in checks.items() if not ok]
-    if bad:
-        return Outcome(
-            "refuted",
-            f"fails: {bad}; advantage = {sp.N(adv, 6)} s",
-            {"v": 6.4, "a": -8.0, "distance": 40.0, "advantage": float(adv)},
-        )
-    return Outcome("proved", f"advantage {sp.N(adv, 6)} s, bound {n['bound']} s")
+    point = {"v": 6.4, "a": -8.0, "distance": 40.0, "advantage": float(adv)}
+
+    def fact(ok: bool, what: str) -> Callable[[], Outcome]:
+        return lambda: exact_fact(bool(ok), f"{what}; advantage = {sp.N(adv, 6)} s", point)
+
+    disc_zero = n["disc"] != 0 if w == "single_root" else n["disc"] == 0
+    return prove_all(
+        {
+            "a double root": fact(disc_zero, "discriminant a^2 - 2Jv"),
+            "t_l0 = 1.6 s": fact(sp.simplify(n["t_l0"] - claimed["t_l0"]) == 0, "leave standstill"),
+            "s_l0 = 256/75 m": fact(sp.simplify(n["s_l0"] - claimed["s_l0"]) == 0, "distance to it"),
+            "t_s = 0.8 s": fact(n["t_s"] == claimed["t_s"], "stop time"),
+            "advantage in [0.7, 0.8] s": fact(
+                bool(sp.simplify(adv - lo) >= 0) and bool(sp.simplify(hi - adv) >= 0), "advantage"
+            ),
+            "within T_m - T_s": fact(bool(sp.simplify(claimed["bound"] - adv) >= 0), "the bound"),
+        }
+    )

@@ -209,7 +209,7 @@ def _arrival_code(env: Z3Env, variant: str | None) -> Any:
         "early_cap": "(1), (2) the envelope reaches the cap at (vc - v_hi)/(2A)",
         "accel_2A": "(3) the 2A envelope (vehicles accelerating with 2A: arrives before T)",
         "half_root": "(3) T_acc with sqrt(u^2 + A d) (the factor 2 under the root dropped)",
-        "cap_minus": "(3) the cruising form with the sign of its second term flipped",
+        "k1": "(3) the cruising form with (vc - u)^2/(A vc) (factor 2 dropped: too late)",
     },
 )
 def arrival_lower_bound(variant: str | None) -> Outcome:

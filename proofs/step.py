@@ -732,7 +732,7 @@ def fallback_rule(variant: str | None) -> Outcome:
     D, en, ec, ez, xn, xc, tn, tz, fg, G = z3.Reals("D enter_n enter_c enter_z exit_n exit_c T_n T_z front_gap G")
     nearest = xn <= xc if variant == "nearest_by_exit" else en <= ec
     sgd = z3.Real("sg_d")
-    code_cannot = z3.Or(en <= 0, D >= en - sgd) if variant == "with_sg_d" else z3.Or(en <= 0, D >= en)
+    code_cannot = z3.Or(en <= 0, en - sgd <= D) if variant == "with_sg_d" else z3.Or(en <= 0, en <= D)
     # the code's zone_free: all(z.t_arr > 0 for z in ahead), instantiated at the arbitrary zone z
     free_z = tn > 0 if variant == "only_that_zone" else tz > 0
     free_test = (lambda x: x >= 0) if variant == "in_zone_reads_free" else (lambda x: x > 0)
@@ -748,16 +748,16 @@ def fallback_rule(variant: str | None) -> Outcome:
     return prove_all(
         {
             "(a) some zone cannot be stopped short of => the nearest": lambda: prove(
-                [D >= 0, nearest, xn > en, xc > ec, D >= ec], code_cannot
+                [D >= 0, nearest, xn > en, xc > ec, ec <= D], code_cannot
             ),
-            "(a) the nearest is such a zone": lambda: prove([D >= 0, sgd > 0, code_cannot], D >= en),
+            "(a) the nearest is such a zone": lambda: prove([D >= 0, sgd > 0, code_cannot], en <= D),
             "(b) commits only if every zone is free": lambda: prove(
                 [D >= 0, code_cannot, free_z], tz > 0
             ),
             "(b) T_arr > 0 iff d_lo > 0": arrival_positive,
             "(b) the ghost likewise": lambda: _ghost_positive(free_test),
             "(c) commits only with a positive front gap": lambda: prove(
-                [front_test, G >= fg], G > 0
+                [front_test, fg <= G], G > 0
             ),
         }
     )

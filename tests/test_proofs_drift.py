@@ -12,14 +12,13 @@ from fractions import Fraction
 
 import mpmath
 import pytest
-import z3
 from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 
 from proofs import model as M
 from proofs.ego import PHASE_GRAPH
 from proofs.leave import example_numbers
-from proofs.step import fallback_terms
+from proofs.step import design_fallback_commits
 from shield import dynamics, kinematics, verifier
 from shield.dynamics import run
 from shield.types import Config, Ego, FrontVehicle, Lane, Scene, Track, Zone
@@ -432,33 +431,33 @@ def test_arrival_shift(x, dt):
     assert close(T1, T0 - dt, 1e-8, 1e-8)
 
 
-@SET
-@given(st.floats(0.0, 50.0), st.floats(0.0, 1e-6), st.floats(0.0, 40.0))
-def test_fallback_rule_matches_the_proved_rule(enter_far, eps, D_raw):
-    """step.fallback_rule: _fallback follows the z3 term that was proved equal to DESIGN.md."""
+@st.composite
+def fallback_cases(draw: st.DrawFn) -> tuple[Config, Ego, tuple[verifier._ZoneBound, ...]]:
     cfg = Config()
-    names, code, design = fallback_terms()
-    for e1, a1, a2 in ((enter_far * 0.3 - 5, 0.0, 2.0), (enter_far * 0.5, 3.0, 0.0), (enter_far, 1.0, 1.0)):
-        zones = (
-            verifier._ZoneBound(0, e1, e1 + 10.0, a1, "L0", "ghost"),
-            verifier._ZoneBound(1, enter_far + 1.0, enter_far + 12.0, a2, "L1", "ghost"),
-        )
-        ego = Ego(min(D_raw, cfg.v_max), 0.0)
-        prep = verifier._Prepared(cfg, ego, zones, None)
-        got = verifier._fallback(prep)
-        D = kinematics.stopping_distance(ego.v, ego.a, cfg)
-        sub = [
-            (names["enter1"], z3.RealVal(Fraction(e1))),
-            (names["enter2"], z3.RealVal(Fraction(enter_far + 1.0))),
-            (names["D"], z3.RealVal(Fraction(D))),
-            (names["T_arr1"], z3.RealVal(Fraction(a1))),
-            (names["T_arr2"], z3.RealVal(Fraction(a2))),
-            (names["front_gap"], z3.RealVal(1)),
-            (names["has_front"], z3.BoolVal(False)),
-        ]
-        want_leave = z3.is_true(z3.simplify(z3.substitute(design, *sub)))
-        assert (got.jerk == cfg.j_emg) == want_leave
-        assert not got.verified
+    ego = Ego(draw(fl(0.0, cfg.v_max)), draw(fl(cfg.a_min, cfg.a_max)))
+    d = kinematics.stopping_distance(ego.v, ego.a, cfg)
+    zones = []
+    for i in range(draw(st.integers(0, 4))):
+        # entries near the stopping distance (the rule's boundary), inside the zone, or far
+        enter = draw(st.one_of(fl(-5.0, 60.0), st.sampled_from([d, math.nextafter(d, INF), -0.5])))
+        t_arr = draw(st.one_of(st.just(0.0), fl(0.0, 10.0)))
+        zones.append(verifier._ZoneBound(i, enter, enter + draw(fl(0.5, 20.0)), t_arr, f"L{i}", "ghost"))
+    return cfg, ego, tuple(zones)
+
+
+@SET
+@given(fallback_cases())
+def test_fallback_rule_matches_the_proved_rule(case):
+    """step.fallback_rule: _fallback (the nearest zone's test, then every zone free) follows
+    DESIGN.md's rule read soundly (some zone cannot be stopped short of, all zones free), on
+    random lists of up to 4 zones not yet cleared, without a front vehicle."""
+    cfg, ego, zones = case
+    got = verifier._fallback(verifier._Prepared(cfg, ego, zones, None))
+    D = kinematics.stopping_distance(ego.v, ego.a, cfg)
+    leave_ok = verifier._leave_front_positive(verifier._Prepared(cfg, ego, zones, None))
+    want = design_fallback_commits([(z.enter, z.t_arr) for z in zones], D, leave_ok)
+    assert (got.jerk == cfg.j_emg) == want
+    assert not got.verified
 
 
 # ------------------------------------------- behavioural: one step and recursive feasibility

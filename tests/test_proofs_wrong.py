@@ -1,55 +1,103 @@
-"""Proofs that can fail: every deliberately wrong variant of every obligation is refuted with a
-counterexample (a sign flipped, a margin dropped, k = 2 instead of 3, a phase forgotten), and
-every obligation itself is proved, with satisfiable assumptions."""
+"""Proofs that can fail: every obligation is proved (formal, with satisfiable assumptions), and
+every deliberately wrong variant of it is refuted with a counterexample; together its variants
+refute every machine-checked part of it (no part is a tautology). The machinery itself: vacuous
+assumptions, square roots of negative arguments and exhausted resource limits are failures, and
+a query's resource count does not depend on what ran before it."""
 
 from __future__ import annotations
 
 import pytest
+import z3
 
 from proofs import load_all
-from proofs.core import REGISTRY
+from proofs.core import DEFAULT_RLIMIT, REGISTRY, Obligation, Outcome, Z3Env, prove, prove_all
 
 load_all()
 
 NAMES = sorted(REGISTRY)  # a fixed order: xdist workers must collect the same tests
-CASES = [(n, v) for n in NAMES for v in REGISTRY[n].variants]
+CHECKS = ("claim", "witness", "identity")
 
 
-def test_every_obligation_has_a_wrong_variant():
-    assert all(ob.variants for ob in REGISTRY.values()), [n for n, ob in REGISTRY.items() if not ob.variants]
+def test_every_obligation_is_formal_and_has_a_wrong_variant():
+    assert [n for n, ob in REGISTRY.items() if ob.kind != "formal"] == []
+    assert [n for n, ob in REGISTRY.items() if not ob.variants] == []
 
 
 @pytest.mark.parametrize("name", NAMES)
-def test_obligation_is_proved(name):
-    out = REGISTRY[name].check(None)
+def test_obligation(name):
+    """Proved; each variant refuted with a counterexample; every part refuted by some variant;
+    each part one machine check (so that 'refuted' names what it refutes); headroom in rlimit."""
+    ob = REGISTRY[name]
+    out, queries = ob.check_metered(None)
     assert out.status == "proved", out.detail
-
-
-@pytest.mark.parametrize(("name", "variant"), CASES, ids=[f"{n}:{v}" for n, v in CASES])
-def test_wrong_variant_is_refuted(name, variant):
-    out = REGISTRY[name].check(variant)
-    assert out.status == "refuted", f"{REGISTRY[name].variants[variant]}: {out.status} {out.detail}"
-    assert out.counterexample, "a refutation must come with a counterexample"
+    checks = [q.part for q in queries if q.kind in CHECKS]
+    assert len(checks) == len(set(checks)), f"unnamed parts share a path: {checks}"
+    # the largest count any query needs stays far below the fixed limit (z3 upgrades: re-measure)
+    worst = max((q.rlimit_used for q in queries), default=0)
+    assert worst * 10 <= ob.rlimit, f"rlimit headroom below 10x: {worst} of {ob.rlimit}"
+    refuted: set[str] = set()
+    for variant, what in ob.variants.items():
+        o, vq = ob.check_metered(variant)
+        assert o.status == "refuted", f"{variant} ({what}): {o.status} {o.detail}"
+        assert o.counterexample, f"{variant}: a refutation must come with a counterexample"
+        refuted |= {q.part for q in vq if q.kind in CHECKS and q.result == "refuted"}
+    assert set(checks) <= refuted, f"parts no variant refutes: {sorted(set(checks) - refuted)}"
 
 
 def test_vacuous_assumptions_are_a_failure():
-    import z3
-
-    from proofs.core import prove
-
     x = z3.Real("x")
     assert prove([x > 1, x < 0], x == 5).status == "vacuous"
     assert prove([x > 1], x > 0).status == "proved"
     assert prove([x > -1], x > 0).status == "refuted"
 
 
+def test_a_square_root_of_a_negative_argument_is_a_failure():
+    """sqrt(x) is r >= 0, r^2 = x; points where x < 0 would silently drop out of the claim:
+    the domain check reports them (a vacuity check over the whole domain cannot see them)."""
+    import sympy as sp
+
+    env = Z3Env()
+    d = sp.Symbol("d", real=True)
+    r = env(sp.sqrt(d))
+    # "sqrt(d) >= 0 implies d >= 0" would prove with every point d < 0 excluded
+    out = prove([env(d) > -5, r >= 0], env(d) >= 0, env)
+    assert out.status == "excluded" and out.counterexample["d"] < 0
+    assert prove([env(d) >= 0], r * r == env(d), env).status == "proved"
+
+
+def test_an_exhausted_rlimit_is_unknown_and_deterministic():
+    a, b, c = z3.Reals("a b c")
+
+    def hard(variant: str | None) -> Outcome:
+        return prove([a * a + b * b + c * c < 1, a * b * c > 0], a * a * b * b * c * c < z3.RealVal(1) / 27)
+
+    tiny = Obligation("probe", "z3", "formal", "a probe", "none", hard, {}, rlimit=50)
+    first, second = tiny.check(None), tiny.check(None)
+    assert first.status == second.status == "unknown"
+    assert "resource" in first.detail or "canceled" in first.detail
+    assert Obligation("probe", "z3", "formal", "a probe", "none", hard, {}, DEFAULT_RLIMIT).check(None).proved
+
+
+def test_rlimit_counts_do_not_depend_on_what_ran_before():
+    """Each query runs in a fresh context: the same counts alone and after other obligations."""
+    ob = REGISTRY["stop.ramp_stop"]
+    alone = [q.rlimit_used for q in ob.check_metered(None)[1]]
+    for other in ("others.arrival_monotone", "front.interpolation"):
+        REGISTRY[other].check(None)
+    assert [q.rlimit_used for q in ob.check_metered(None)[1]] == alone
+
+
+def test_prove_all_runs_every_part_and_names_the_refuted_ones():
+    x = z3.Real("x")
+    out = prove_all({"good": lambda: prove([x > 1], x > 0), "bad": lambda: prove([x > -1], x > 0)})
+    assert out.status == "refuted" and "bad" in out.detail and "good" not in out.detail
+
+
 def test_python_m_proofs_exits_zero():
     import subprocess
     import sys
 
-    r = subprocess.run(
-        [sys.executable, "-m", "proofs", "-j", "1"], capture_output=True, text=True, timeout=120
-    )
+    r = subprocess.run([sys.executable, "-m", "proofs", "-j", "1"], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     assert "0 failed" in r.stdout
 

@@ -1,0 +1,171 @@
+"""The engineering bounds the proofs assume about floating point (proofs/README.md, "Engineering
+bounds" E1-E10), each a test that can fail, and the findings the proofs led to that shield/ does
+not meet yet (strict xfail: they pass once shield/ is fixed, and then the mark must go)."""
+
+from __future__ import annotations
+
+import math
+from fractions import Fraction
+
+import pytest
+from hypothesis import HealthCheck, example, given, settings
+from hypothesis import strategies as st
+
+from shield import check, dynamics, kinematics, verifier
+from shield.dynamics import Segment, run
+from shield.types import Config, Ego, FrontVehicle, Lane, Scene, Zone
+
+INF = math.inf
+SET = settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+def fl(lo: float, hi: float) -> st.SearchStrategy[float]:
+    return st.floats(lo, hi, allow_nan=False, allow_infinity=False)
+
+
+configs = st.builds(
+    Config,
+    dt=fl(0.05, 1.0),
+    j_emg=fl(0.5, 20.0),
+    a_min=fl(-12.0, -0.5),
+    a_max=fl(0.2, 5.0),
+    v_max=fl(1.0, 40.0),
+)
+
+
+@st.composite
+def states(draw: st.DrawFn) -> tuple[Config, float, float]:
+    cfg = draw(configs)
+    return cfg, draw(fl(0.0, cfg.v_max)), draw(fl(cfg.a_min, cfg.a_max))
+
+
+def exact_position(seg: Segment, t: float) -> Fraction:
+    tau = Fraction(t) - Fraction(seg.t0)
+    v0, a0, j = Fraction(seg.v0), Fraction(seg.a0), Fraction(seg.j)
+    return Fraction(seg.s0) + tau * (v0 + tau * (a0 / 2 + tau * j / 6))
+
+
+@SET
+@given(states(), fl(-25.0, 25.0))
+def test_e1_step_end_position_is_its_segment(cs, jerk):
+    """E1 (eps_s): run's float end position s1 is within 1e-12 (1 + |s1|) of its last segment's
+    polynomial evaluated exactly at dt (the world's continuous trajectory is those segments)."""
+    cfg, v, a = cs
+    segs: list[Segment] = []
+    s1, _, _ = run(v, a, jerk, cfg.dt, cfg, segs)
+    last = segs[-1]
+    assert abs(Fraction(s1) - exact_position(last, cfg.dt)) <= Fraction(1e-12) * (1 + abs(Fraction(s1)))
+
+
+@SET
+@given(fl(0.0, 1e6), fl(0.0, 1e3), fl(-12.0, 12.0), fl(-25.0, 25.0), fl(0.0, 10.0), fl(0.0, 1e4))
+@example(1e6, 1e3, 12.0, 25.0, 10.0, 0.0)  # the largest magnitudes
+def test_e2_position_slack_bounds_the_evaluation_error(s0, v0, a0, j, tau, t0):
+    """E2: Segment.position's float error is below POSITION_SLACK for the magnitudes the contract
+    admits where positions decide safety (scene distances within 1e6 m, speeds within 1e3 m/s;
+    up to 10 s into a segment that starts as late as 1e4 s). Beyond ~1e7 m the error of a float
+    position exceeds 1e-9 m: there the certificate would not hold (README, E2)."""
+    seg = Segment(t0, t0 + tau, s0, v0, a0, j, a0, j)
+    exact = exact_position(seg, t0 + tau)
+    assert abs(Fraction(seg.position(t0 + tau)) - exact) <= Fraction(verifier.POSITION_SLACK)
+
+
+@SET
+@given(states(), fl(0.01, 80.0))
+@example((Config(dt=0.9554460234935906, j_emg=13.6125, a_min=-9.8597, a_max=1.31537, v_max=1.1121069179848422),
+          0.8410171878246999, -2.947279619877728), 57.694594984974785)  # T_clear 52 s: 5e-11 s apart
+def test_e5_certified_times_of_one_trajectory_agree(cs, x):
+    """E5 (gamma): the in-step time t_out = min(t_c, dt) and the clearing time T_clear certified
+    on the leave from now, and the clearing time certified on the leave from dt, differ by at
+    most 1e-11 (1 + T) s (the nudge of _time_to_reach is 1e-12 (1 + t)): recursive feasibility
+    in floats needs that much headway reserve."""
+    cfg, v, a = cs
+    leave = verifier._maneuver(v, a, ((cfg.j_emg, INF),), cfg, 0.0, 0.0)
+    t_clear = verifier._time_to_reach(leave, x)
+    gamma = 1e-11 * (1.0 + t_clear)
+    prefix: list[Segment] = []
+    s1, v1, a1 = run(v, a, cfg.j_emg, cfg.dt, cfg, prefix)
+    if x <= s1:
+        t_out = min(verifier._time_to_reach(prefix, x), cfg.dt)
+        assert t_out <= t_clear + gamma
+    else:
+        from_dt = verifier._maneuver(v1, a1, ((cfg.j_emg, INF),), cfg, cfg.dt, s1)
+        assert abs(verifier._time_to_reach(from_dt, x) - t_clear) <= gamma
+
+
+@SET
+@given(fl(0.0, 100.0), fl(0.0, 50.0), configs)
+@example(0.9, 0.0, Config(dt=0.3))  # 3 steps: 0.9 / 0.3 is 3.0000000000000004 in floats
+@example(0.3, 0.0, Config(dt=0.1))
+def test_e6_the_braking_switch_never_comes_early(t_last, t_start, cfg):
+    """E6: _leave_then_brake's +j_emg phase, a float n * dt, lasts at least t_last - t_start
+    exactly (the brake never starts before the last zone is cleared), and n exceeds the exact
+    ceiling by at most one step."""
+    plan = verifier._leave_then_brake(t_start + t_last, t_start, cfg)
+    if t_start + t_last <= t_start:
+        assert plan == ((-cfg.j_emg, INF),)
+        return
+    need = Fraction(t_start + t_last) - Fraction(t_start)
+    assert Fraction(plan[0][1]) >= need
+    exact_n = math.ceil(need / Fraction(cfg.dt))
+    assert round(plan[0][1] / cfg.dt) <= exact_n + 1
+
+
+@SET
+@given(states(), fl(0.0, 40.0), fl(0.0, 20.0), st.integers(1, 6))
+def test_e7_an_exhausted_branch_and_bound_stays_a_lower_bound(cs, gap, vf, budget):
+    """E7: with a branch-and-bound budget of a few nodes, _front_gap still returns a lower bound of
+    the true smallest gap (exhausting the budget fails closed: incompleteness, never unsoundness)."""
+    cfg, v, a = cs
+    segs = verifier._maneuver(v, a, ((-cfg.j_emg, INF),), cfg, 0.0, 0.0)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(verifier, "_MAX_FRONT_NODES", budget)
+        lo, _ = verifier._front_gap(segs, (gap, vf), cfg, -INF, True)
+    true_min = INF
+    for seg in segs:
+        t1 = seg.t1 if seg.t1 < INF else seg.t0 + 1.0
+        for i in range(101):
+            t = seg.t0 + (t1 - seg.t0) * i / 100
+            true_min = min(true_min, kinematics.front_position(gap, vf, cfg.front_b_max, t) - seg.position(t))
+    assert lo <= true_min + 1e-9
+
+
+@SET
+@given(states(), fl(5.0, 200.0))
+def test_e10_the_stop_margin_drifts_by_less_than_1e_12_per_step(cs, enter):
+    """E10: along the stop maneuver, stepped in floats, the stop margin enter - s - D recomputed
+    at each step stays within 1e-12 (1 + enter) per step of the first one (exactly, it is
+    unchanged: step.recursive_feasibility (S1)), so DESIGN.md's float-drift continuation covers it.
+    (The headway margin's drift is bounded by E5 instead: up to 1e-11 (1 + T) s.)"""
+    cfg, v, a = cs
+    m0 = enter - kinematics.stopping_distance(v, a, cfg)
+    s, ego = 0.0, Ego(v, a)
+    for k in range(1, 80):
+        d, ego = dynamics.advance_ego(ego, -cfg.j_emg, cfg.dt, cfg)
+        s += d
+        mk = enter - s - kinematics.stopping_distance(ego.v, ego.a, cfg)
+        assert abs(mk - m0) <= 1e-12 * k * (1.0 + enter)
+        if ego.v == 0.0:
+            break
+
+
+# ---------------------------------------------------------------- findings (shield/ to fix)
+@pytest.mark.xfail(
+    strict=True,
+    reason="finding 5 (proofs/README.md): _front_gap drops standing segments from its branch and "
+    "bound, so when the ego stands during the step (jerk <= 0 from standstill) and the leave "
+    "moves it later, the gap at t = 0 (the measured gap_lo) is never compared with sg_d: "
+    "PSA(s, 0) is True with a current gap 0.3 m < sg_d = 0.5 m (step.one_step_soundness (F2), "
+    "variant standing_first). Fix: also check the node at the first segment's start.",
+)
+def test_psa_checks_the_front_gap_at_the_start_of_a_standing_step():
+    cfg = Config()
+    scene = Scene(
+        Ego(0.0, 0.0),
+        (Zone(0.1, 0.2, "L"),),
+        (Lane("L", 10.0, INF, ()),),
+        FrontVehicle.from_bounds(0.3, 0.3, 10.0, 10.0),
+    )
+    for jerk in (-1.5, 0.0):
+        verdict = check(scene, jerk, cfg)
+        assert not verdict.safe, f"jerk {jerk}: PSA with the front gap 0.3 m < sg_d at t = 0"
