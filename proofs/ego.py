@@ -52,7 +52,9 @@ def phase_ode(variant: str | None) -> Outcome:
             "v' = a": lambda: sym_identity(sp.diff(vv, T.t), aa, smp),
             "a' = j": lambda: sym_identity(sp.diff(aa, T.t), T.j, smp),
             "initial values": lambda: sym_identity(
-                s.subs(T.t, 0) ** 2 + (vv.subs(T.t, 0) - T.v) ** 2 + (aa.subs(T.t, 0) - T.a) ** 2, sp.Integer(0), smp
+                s.subs(T.t, 0) ** 2 + (vv.subs(T.t, 0) - T.v) ** 2 + (aa.subs(T.t, 0) - T.a) ** 2,
+                sp.Integer(0),
+                smp,
             ),
             "pinned: s'' = 0": lambda: sym_identity(sp.diff(pin_s, T.t, 2), sp.Integer(0), smp),
             "pinned: the acceleration state follows j": lambda: sym_identity(sp.diff(pin_acc, T.t), T.j, smp),
@@ -187,7 +189,9 @@ def events_first_root(variant: str | None) -> Outcome:
         {
             "v > 0 before the first standstill event": lambda: prove(dom + ev0_used + eva, vt > 0),
             "v <= v_max before the first limiter event": lambda: prove(dom + evm_used + eva, vt <= vm),
-            "a within its bounds before an a-event": lambda: prove(dom + eva_used, z3.And(at >= amin, at <= amax)),
+            "a within its bounds before an a-event": lambda: prove(
+                dom + eva_used, z3.And(at >= amin, at <= amax)
+            ),
             "a <= 0 at the standstill event": lambda: prove(
                 dom + [vr == 0] + _strictly_first(v, a, jj, tt, "z"), at_stand
             ),
@@ -242,9 +246,7 @@ PHASE_GRAPH: dict[tuple[str, str], tuple[str, ...]] = {
 }
 
 
-def longest_phase_order(
-    sign: str, graph: dict[tuple[str, str], tuple[str, ...]] | None = None
-) -> int:
+def longest_phase_order(sign: str, graph: dict[tuple[str, str], tuple[str, ...]] | None = None) -> int:
     g = PHASE_GRAPH if graph is None else graph
 
     def depth(m: str, seen: tuple[str, ...]) -> int:
@@ -260,8 +262,9 @@ def longest_phase_order(
     solver="z3",
     statement="every phase order is covered: run's case split (stand / pinned / held at a "
     "bound / free; exhaustive and disjoint by construction: the modes are the branches of "
-    "run's if-chain, in its order) obeys DESIGN.md's rules (stand only at v = 0 with a <= 0 while j <= 0, so a positive jerk moves off at "
-    "once; pinned only at v_max with a >= 0, and always while a > 0: the limiter holds v_max "
+    "run's if-chain, in its order) obeys DESIGN.md's rules (stand only at v = 0 with a <= 0 "
+    "while j <= 0, so a positive jerk moves off at once; pinned only at v_max with a >= 0, "
+    "and always while a > 0: the limiter holds v_max "
     "while a > 0 and lets a follow j; braking starts once a < 0); PHASE_GRAPH, the "
     "successor modes of each event, is acyclic for each jerk sign, so a step has at most 5 "
     "phases (< _MAX_PHASES = 16). tests/test_proofs_drift.py checks that every segment "

@@ -87,7 +87,8 @@ def curvature(variant: str | None) -> Outcome:
     assumptions="b < -a_min, ego faster than the front vehicle, both still moving on [0, w]",
     variants={
         "nodes_only": "M = 0: the minimum of the two node values taken as the bound",
-        "front_brakes_harder": "the witness sought with b >= |a_min| (there the gap is concave: its minimum is at an end)",
+        "front_brakes_harder": "the witness sought with b >= |a_min| (there the gap is concave: "
+        "its minimum is at an end)",
     },
 )
 def min_before_standstill(variant: str | None) -> Outcome:
@@ -131,7 +132,9 @@ def after_standstill(variant: str | None) -> Outcome:
     dom = [b > 0, vf >= 0, t >= 0]
     return prove_all(
         {
-            "(a) nondecreasing while the ego stands": lambda: prove(dom + [t2 >= t], fpos(t2) - xe >= fpos(t) - xe),
+            "(a) nondecreasing while the ego stands": lambda: prove(
+                dom + [t2 >= t], fpos(t2) - xe >= fpos(t) - xe
+            ),
             "(b) the quick bound": lambda: prove(dom + [xe <= xend], fpos(t) - xe >= g0 - xend),
         }
     )

@@ -100,8 +100,15 @@ def _leave_branches(variant: str | None = None) -> list[LeaveBranch]:
 
     def la_hyps(env: Z3Env) -> list[Any]:
         vv, aa, jj, am, vm = env(v), env(a), env(J), env(AM), env(VM)
-        return [jj > 0, am > 0, vv >= 0, vv <= vm, aa <= am, env(v_ta) < vm,
-                z3.Or(aa >= 0, 2 * jj * vv > aa * aa)]  # never stands: min speed v - a^2/(2J) > 0
+        return [
+            jj > 0,
+            am > 0,
+            vv >= 0,
+            vv <= vm,
+            aa <= am,
+            env(v_ta) < vm,
+            z3.Or(aa >= 0, 2 * jj * vv > aa * aa),
+        ]  # never stands: min speed v - a^2/(2J) > 0
 
     out.append(LeaveBranch("a_max first", la, la_hyps, la_a))
     # v_max reached during the ramp, at a = q: with v = v_max - (q^2 - a^2)/(2J), at t_m = (q - a)/J
@@ -114,8 +121,16 @@ def _leave_branches(variant: str | None = None) -> list[LeaveBranch]:
     def lm_hyps(env: Z3Env) -> list[Any]:
         aa, jj, am, vm, q = env(a), env(J), env(AM), env(VM), env(q_)
         vv = env(sub[v])
-        return [jj > 0, am > 0, vm > 0, vv >= 0, q >= aa, q >= -aa, q <= am,
-                z3.Or(aa >= 0, 2 * jj * vv > aa * aa)]
+        return [
+            jj > 0,
+            am > 0,
+            vm > 0,
+            vv >= 0,
+            q >= aa,
+            q >= -aa,
+            q <= am,
+            z3.Or(aa >= 0, 2 * jj * vv > aa * aa),
+        ]
 
     out.append(LeaveBranch("v_max in the ramp", lm, lm_hyps, lm_a))
     # stands on the way: v = (a^2 - p^2)/(2J), 0 <= p < -a; the speed is 0 at T_L0 = (-a - p)/J
@@ -207,8 +222,11 @@ def optimal_nonstanding(variant: str | None) -> Outcome:
     def stands() -> Outcome:
         env = Z3Env()
         end = standing.pieces[0].hi
-        return prove(standing.hyps(env), z3.And(env(standing.pieces[0].v.subs(t, end)) == 0,
-                                                 env(end) <= env(-T.a / T.J)), env)
+        return prove(
+            standing.hyps(env),
+            z3.And(env(standing.pieces[0].v.subs(t, end)) == 0, env(end) <= env(-T.a / T.J)),
+            env,
+        )
 
     parts["(3) stands at T_L0 <= -a/J"] = stands
     J, amax, vm, jj, acc, aL, v, vL, daL = z3.Reals("J amax vmax j a a_leave v v_leave da_leave")
@@ -268,7 +286,10 @@ def stop_first_bound(variant: str | None) -> Outcome:
     # (d): the instances, as values: X = x(t), L(.) = s_L(.), R(.) = s_R(.)
     T1, Ts, Tm, tt, X, L1, Lm, Lt, Ltd, R1, Rs = z3.Reals("T1 T_s T_m t X sL_T1 sL_Tm sL_t sL_td sR_1 sR_s")
     inst = [
-        Ts >= 0, Tm >= 0, Ts <= T1, tt >= T1,  # stop.optimal: the first standstill is no sooner than T_s
+        Ts >= 0,
+        Tm >= 0,
+        Ts <= T1,
+        tt >= T1,  # stop.optimal: the first standstill is no sooner than T_s
         X <= L1 + R1,  # (c) and leave.optimal_nonstanding on [0, T1]
         z3.Implies(Tm >= T1, Lm >= L1),  # s_L nondecreasing (v_L >= 0)
         Lt <= Ltd,  # s_L nondecreasing, delta >= 0
@@ -287,8 +308,12 @@ def stop_first_bound(variant: str | None) -> Outcome:
             ),
             "(b) T_L0 first root, <= T_m": lambda: prove(
                 [J > 0, *stand],
-                z3.And(root >= 0, root <= -a / J, v + a * root + J * root * root / 2 == 0,
-                       z3.Implies(z3.And(u >= 0, u < root), v + a * u + J * u * u / 2 > 0)),
+                z3.And(
+                    root >= 0,
+                    root <= -a / J,
+                    v + a * root + J * root * root / 2 == 0,
+                    z3.Implies(z3.And(u >= 0, u < root), v + a * u + J * u * u / 2 > 0),
+                ),
             ),
             "(c) a reset stays below the restart": lambda: prove(
                 [J > 0, amax > 0, u >= 0], new_a <= mn(J * u, amax)
@@ -299,8 +324,11 @@ def stop_first_bound(variant: str | None) -> Outcome:
 
 
 def _clear_sample(rng: random.Random) -> dict[sp.Symbol, sp.Rational]:
-    return {T.v: sp.Rational(rng.randint(0, 40), 3), T.AMAX: sp.Rational(rng.randint(1, 20), 4),
-            t: sp.Rational(rng.randint(1, 30), 7)}
+    return {
+        T.v: sp.Rational(rng.randint(0, 40), 3),
+        T.AMAX: sp.Rational(rng.randint(1, 20), 4),
+        t: sp.Rational(rng.randint(1, 30), 7),
+    }
 
 
 def clearing_lower_terms(variant: str | None = None) -> tuple[sp.Expr, sp.Expr]:
@@ -389,7 +417,11 @@ def example_6_4(variant: str | None) -> Outcome:
     n = example_numbers()
     adv = n["advantage"]
     w = variant or ""
-    lo, hi = (sp.Integer(-100), sp.Integer(0)) if w == "leave_soonest" else (sp.Rational(7, 10), sp.Rational(8, 10))
+    lo, hi = (
+        (sp.Integer(-100), sp.Integer(0))
+        if w == "leave_soonest"
+        else (sp.Rational(7, 10), sp.Rational(8, 10))
+    )
     claimed = {
         "t_l0": sp.Rational(17, 10) if w == "late_standstill" else sp.Rational(8, 5),
         "s_l0": sp.Rational(256, 75) * (2 if w == "s_l0_doubled" else 1),

@@ -168,8 +168,13 @@ def arrival_monotone(variant: str | None) -> Outcome:
 
         return run
 
-    return prove_all({"nondecreasing in d": part("d"), "nonincreasing in u": part("u"),
-                      "nonincreasing in the cap": part("c")})
+    return prove_all(
+        {
+            "nondecreasing in d": part("d"),
+            "nonincreasing in u": part("u"),
+            "nonincreasing in the cap": part("c"),
+        }
+    )
 
 
 def _arrival_envelope(variant: str | None) -> list[Piece]:
@@ -289,8 +294,12 @@ def f_stand_expr(variant: str | None = None) -> sp.Expr:
 
 
 def _front_sample(rng: random.Random) -> dict[sp.Symbol, sp.Rational]:
-    return {T.gap: sp.Rational(rng.randint(-20, 80), 3), T.vf: sp.Rational(rng.randint(0, 40), 3),
-            T.b: sp.Rational(rng.randint(1, 40), 4), t: sp.Rational(rng.randint(0, 30), 7)}
+    return {
+        T.gap: sp.Rational(rng.randint(-20, 80), 3),
+        T.vf: sp.Rational(rng.randint(0, 40), 3),
+        T.b: sp.Rational(rng.randint(1, 40), 4),
+        t: sp.Rational(rng.randint(0, 30), 7),
+    }
 
 
 @obligation(
@@ -320,21 +329,17 @@ def front_worst(variant: str | None) -> Outcome:
     pieces = integrate_phases(vlo, -b, phases, s0=T.gap)
     env = Z3Env()
     g, vf, bb, tt = env(T.gap), env(T.vf), env(T.b), env(T.t)
-    para, stand = env(f_para_expr(variant)), env(f_stand_expr(variant))
+    para = env(f_para_expr(variant))
     w0, w, dw, V, dV, g2, vf2 = z3.Reals("w0 w dw V dV gap2 vf2")
     dom = [bb > 0, vf >= 0, tt >= 0]
 
     def worst(gg: Any, vv: Any) -> Any:
         return z3.If(tt <= vv / bb, gg + vv * tt - bb * tt * tt / 2, gg + vv * vv / (2 * bb))
 
-    mono = (
-        [g <= g2, vf2 <= vf, vf2 >= 0] if variant == "monotone_reversed" else [g <= g2, vf <= vf2]
-    )
+    mono = [g <= g2, vf2 <= vf, vf2 >= 0] if variant == "monotone_reversed" else [g <= g2, vf <= vf2]
     return prove_all(
         {
-            "(1) V(0) <= w(0)": lambda: prove(
-                dom + [env(vhi) >= vf, w0 >= vf], env(start_speed) <= w0, env
-            ),
+            "(1) V(0) <= w(0)": lambda: prove(dom + [env(vhi) >= vf, w0 >= vf], env(start_speed) <= w0, env),
             "(1) speed": lambda: prove(
                 dom + [w >= 0, dw >= -bb, V >= 0, dV == z3.If(V > 0, -env(decel), 0)],
                 z3.Implies(w < V, dw - dV >= 0),
@@ -388,7 +393,16 @@ def perception_box(variant: str | None) -> Outcome:
     kk = 1 if variant == "sigma_without_k" else k
     lo = v if variant == "clip_at_v" else z3.RealVal(0)
     v_lo = z3.If(v - kk * sv > lo, v - kk * sv, lo)
-    hyps = [sd >= 0, sv >= 0, k >= 0, dt_ - d <= k * sd, d - dt_ <= k * sd, vt - v <= k * sv, v - vt <= k * sv, vt >= 0]
+    hyps = [
+        sd >= 0,
+        sv >= 0,
+        k >= 0,
+        dt_ - d <= k * sd,
+        d - dt_ <= k * sd,
+        vt - v <= k * sv,
+        v - vt <= k * sv,
+        vt >= 0,
+    ]
     goal = z3.And(d - kk * sd <= dt_, dt_ <= d + kk * sd, v_lo <= vt, vt <= v + kk * sv)
     return prove(hyps, goal)
 
@@ -404,8 +418,7 @@ def perception_box(variant: str | None) -> Outcome:
     "keeps best <= the bound of the ghost (others.ghost) and of every track processed (pruned "
     "or not; tracks that have surely left are skipped: others.left_zone), so by induction "
     "over the tracks the result is the minimum lower bound",
-    assumptions="lane v_max > 0, v_hi >= 0, A > 0; H: true speeds <= lane v_max; the box's "
-    "speeds <= v_hi",
+    assumptions="lane v_max > 0, v_hi >= 0, A > 0; H: true speeds <= lane v_max; the box's speeds <= v_hi",
     variants={
         "cap_lane_only": "(a) the cap taken as the lane's v_max even when v_hi exceeds it",
         "prune_with_v_hi": "(b) pruned when d_lo / v_hi >= best",

@@ -92,14 +92,18 @@ def stop_flow_invariant(variant: str | None) -> Outcome:
     rise_next = rise.subs({T.v: vv, T.a: aa}, simultaneous=True)
     peak = T.v + T.a**2 / (k_peak * J)
     peak_next = peak.subs({T.v: vv, T.a: aa}, simultaneous=True)
-    capped_with_a1 = (T.v * (T.a - a1_) + (T.a - a1_) ** 2 * (2 * T.a + a1_) / (k_cap * J)) / J + T.VMAX * a1_ / J
+    capped_with_a1 = (
+        T.v * (T.a - a1_) + (T.a - a1_) ** 2 * (2 * T.a + a1_) / (k_cap * J)
+    ) / J + T.VMAX * a1_ / J
     sub_c = {T.v: T.VMAX - (T.a**2 - a1_**2) / (2 * J)}
     capped_next = capped_with_a1.subs({T.v: vv, T.a: aa}, simultaneous=True)
     pinned = k_pin * T.VMAX * a1_ / J  # capped rise from (v_max, a1): only the pinned part
     pinned_next = k_pin * T.VMAX * (a1_ - J * tau) / J
     return prove_all(
         {
-            "ramp, ramp-and-hold form": lambda: sym_identity(ramp_hold_next + s, ramp_hold_form(T.v, T.a), _smp),
+            "ramp, ramp-and-hold form": lambda: sym_identity(
+                ramp_hold_next + s, ramp_hold_form(T.v, T.a), _smp
+            ),
             "hold at a_min": lambda: sym_identity(hold_next + sh, hold_now, _smp),
             "ramp: a^2 + 2Jv invariant": lambda: sym_identity(
                 (aa**2 + k_r * J * vv).subs(sub_r), (T.a**2 + k_r * J * T.v).subs(sub_r), _smp
@@ -108,7 +112,9 @@ def stop_flow_invariant(variant: str | None) -> Outcome:
             "rise: the peak invariant": lambda: sym_identity(peak_next, peak, _smp),
             "rise": lambda: sym_identity(rise_next + s, rise, _smp),
             "capped rise: a1 invariant": lambda: sym_identity(
-                (aa**2 - k_a1 * J * (T.VMAX - vv)).subs(sub_c), (T.a**2 - k_a1 * J * (T.VMAX - T.v)).subs(sub_c), _smp
+                (aa**2 - k_a1 * J * (T.VMAX - vv)).subs(sub_c),
+                (T.a**2 - k_a1 * J * (T.VMAX - T.v)).subs(sub_c),
+                _smp,
             ),
             "capped rise": lambda: sym_identity(
                 (capped_next + s).subs(sub_c), capped_with_a1.subs(sub_c), _smp
@@ -236,10 +242,10 @@ def switch_invariance(variant: str | None) -> Outcome:
                 z3.And((nr - 2) * h < Tl - h, Tl - h <= (nr - 1) * h, h + (nr - 1) * h == sw),
             ),
             "the last clearing within the step": lambda: p(ceil_def + [Tl <= h], z3.And(n == 1, h == sw)),
-            "a step boundary in [T, T + dt)": lambda: p(ceil_def, z3.And(sw >= Tl, sw < Tl + h, sw == nr * h)),
-            "the ceiling of an upper bound": lambda: p(
-                [h > 0, Tl > 0, q >= Tl / h, *rounding], mr * h >= Tl
+            "a step boundary in [T, T + dt)": lambda: p(
+                ceil_def, z3.And(sw >= Tl, sw < Tl + h, sw == nr * h)
             ),
+            "the ceiling of an upper bound": lambda: p([h > 0, Tl > 0, q >= Tl / h, *rounding], mr * h >= Tl),
         }
     )
 
@@ -467,8 +473,11 @@ def zone_classes(variant: str | None) -> Outcome:
     behind = ext <= 1 if variant == "drop_below_1" else ext <= 0
     inside = z3.And(ent < s1, s1 < ext) if variant == "inside_strict" else z3.And(ent <= s1, s1 < ext)
     left, ahead = ext <= s1, s1 < ent
-    one = z3.Or(z3.And(left, z3.Not(inside), z3.Not(ahead)), z3.And(inside, z3.Not(left), z3.Not(ahead)),
-                z3.And(ahead, z3.Not(left), z3.Not(inside)))
+    one = z3.Or(
+        z3.And(left, z3.Not(inside), z3.Not(ahead)),
+        z3.And(inside, z3.Not(left), z3.Not(ahead)),
+        z3.And(ahead, z3.Not(left), z3.Not(inside)),
+    )
     nearest = xn <= ext if variant == "nearest_by_exit" else en <= ent
     return prove_all(
         {
@@ -566,7 +575,11 @@ def _stop_phase_invariance(variant: str | None) -> dict[str, Callable[[], Outcom
     return {
         "(S1) ramp, then hold": part(ramp_dom, (T.v, T.a), hold_form, (T.a - A) / J, v1_of),
         "(S1) hold at a_min": part(
-            lambda env: [env(A) < 0, env(T.v) >= 0], (T.v, A), hold_form, T.v / (-A), lambda vv, aa: aa,
+            lambda env: [env(A) < 0, env(T.v) >= 0],
+            (T.v, A),
+            hold_form,
+            T.v / (-A),
+            lambda vv, aa: aa,
             hold_piece,
         ),
         "(S1) ramp, stops in it": part(stop_dom, (sub_r[T.v], T.a), stop_form, (T.a + r_) / J, r2_of),
@@ -619,24 +632,34 @@ def recursive_feasibility(variant: str | None) -> Outcome:
     def s2() -> Outcome:
         margin0 = x["enter_n"] - x["d0"]
         hyps = [
-            x["sg_d"] >= 0, x["eps_s"] >= 0, x["delta1"] >= 0,
-            x["enter"] >= x["enter_n"], x["exit"] > x["enter"],  # nearest by entry; any zone
+            x["sg_d"] >= 0,
+            x["eps_s"] >= 0,
+            x["delta1"] >= 0,
+            x["enter"] >= x["enter_n"],
+            x["exit"] > x["enter"],  # nearest by entry; any zone
             x["enter_n"] > 0,  # PSS stop: the ego is inside no zone
-            x["d0"] >= x["D0"], x["D1"] >= 0,  # stop.*: the code's bounds
-            x["D1"] + x["s1"] <= x["D0"], x["s1"] >= 0,  # (S1)
-            x["s1c"] - x["s1"] <= x["eps_s"], x["s1"] - x["s1c"] <= x["eps_s"],  # E1
-            x["d1"] >= x["D1"], x["d1"] <= x["D1"] + x["delta1"],  # E9: tight outward bound
+            x["d0"] >= x["D0"],
+            x["D1"] >= 0,  # stop.*: the code's bounds
+            x["D1"] + x["s1"] <= x["D0"],
+            x["s1"] >= 0,  # (S1)
+            x["s1c"] - x["s1"] <= x["eps_s"],
+            x["s1"] - x["s1c"] <= x["eps_s"],  # E1
+            x["d1"] >= x["D1"],
+            x["d1"] <= x["D1"] + x["delta1"],  # E9: tight outward bound
             margin0 > x["sg_d"] + (x["eps_s"] + x["delta1"] if reserve else 0),
         ]
         goal = z3.And(
-            x["exit"] > x["s1c"], x["enter"] > x["s1c"],  # no zone left or entered in the step
+            x["exit"] > x["s1c"],
+            x["enter"] > x["s1c"],  # no zone left or entered in the step
             x["enter_n"] - x["s1c"] - x["d1"] > x["sg_d"],  # the code's margin at dt
         )
         return prove(hyps, goal)
 
     def l1() -> Outcome:
         hyps = [
-            x["sg_t"] >= 0, x["gamma"] >= 0, x["dt"] > 0,
+            x["sg_t"] >= 0,
+            x["gamma"] >= 0,
+            x["dt"] > 0,
             x["T_arr"] - x["T_clear"] > x["sg_t"] + (x["gamma"] if reserve else 0),  # PSS leave
             x["t_out"] == z3.If(x["t_c"] <= x["dt"], x["t_c"], x["dt"]),
             x["t_out"] <= x["T_clear"] + x["gamma"],  # E5
@@ -645,7 +668,8 @@ def recursive_feasibility(variant: str | None) -> Outcome:
 
     def l2() -> Outcome:
         hyps = [
-            x["sg_t"] >= 0, x["gamma"] >= 0,
+            x["sg_t"] >= 0,
+            x["gamma"] >= 0,
             x["T_arr"] - x["T_clear"] > x["sg_t"] + (x["gamma"] if reserve else 0),
             x["T_clear1"] <= x["T_clear"] + x["gamma"],  # the same first time (ego.phase_flow), E5
         ]
@@ -653,7 +677,9 @@ def recursive_feasibility(variant: str | None) -> Outcome:
 
     def front() -> Outcome:
         hyps = [
-            x["sg_d"] >= 0, x["eps_traj"] >= 0, x["eta"] >= 0,
+            x["sg_d"] >= 0,
+            x["eps_traj"] >= 0,
+            x["eta"] >= 0,
             x["b0"] <= x["gmin0"],  # one_step_soundness (F1), (F2): the PSS bound is sound
             x["b0"] > x["sg_d"] + (x["eps_traj"] + x["eta"] if reserve else 0),
             x["gmin1"] >= x["gmin0"] - x["eps_traj"],  # the same trajectory (ego.phase_flow), E1
@@ -675,7 +701,10 @@ def recursive_feasibility(variant: str | None) -> Outcome:
         k = z3.Int("k")
         eps_max = z3.RealVal("1e-11") if variant == "drift_1e-11" else z3.RealVal("1e-12")
         hyps = [
-            k >= 0, k <= 1000, x["eps"] >= 0, x["eps"] <= eps_max,
+            k >= 0,
+            k <= 1000,
+            x["eps"] >= 0,
+            x["eps"] <= eps_max,
             x["m0"] > x["thr"],  # a margin reached through PSA jerks
             x["m_k"] >= x["m0"] - z3.ToReal(k) * x["eps"],  # at most eps lost per step
         ]
@@ -722,14 +751,17 @@ def design_fallback_commits(
     "v_max > 0)",
     variants={
         "nearest_by_exit": "(a) the nearest zone taken by exit",
-        "with_sg_d": "(a) a stop ending within sg_d before the zone counted as failing (DESIGN: ignoring sg_d)",
+        "with_sg_d": "(a) a stop ending within sg_d before the zone counted as failing "
+        "(DESIGN: ignoring sg_d)",
         "only_that_zone": "(b) the zone-free test applied to the nearest zone only (the unsound reading)",
         "in_zone_reads_free": "(b) a zone counted free when T_arr >= 0",
         "front_nonnegative": "(c) a front gap >= 0 accepted",
     },
 )
 def fallback_rule(variant: str | None) -> Outcome:
-    D, en, ec, ez, xn, xc, tn, tz, fg, G = z3.Reals("D enter_n enter_c enter_z exit_n exit_c T_n T_z front_gap G")
+    D, en, ec, ez, xn, xc, tn, tz, fg, G = z3.Reals(
+        "D enter_n enter_c enter_z exit_n exit_c T_n T_z front_gap G"
+    )
     nearest = xn <= xc if variant == "nearest_by_exit" else en <= ec
     sgd = z3.Real("sg_d")
     code_cannot = z3.Or(en <= 0, en - sgd <= D) if variant == "with_sg_d" else z3.Or(en <= 0, en <= D)
@@ -751,14 +783,10 @@ def fallback_rule(variant: str | None) -> Outcome:
                 [D >= 0, nearest, xn > en, xc > ec, ec <= D], code_cannot
             ),
             "(a) the nearest is such a zone": lambda: prove([D >= 0, sgd > 0, code_cannot], en <= D),
-            "(b) commits only if every zone is free": lambda: prove(
-                [D >= 0, code_cannot, free_z], tz > 0
-            ),
+            "(b) commits only if every zone is free": lambda: prove([D >= 0, code_cannot, free_z], tz > 0),
             "(b) T_arr > 0 iff d_lo > 0": arrival_positive,
             "(b) the ghost likewise": lambda: _ghost_positive(free_test),
-            "(c) commits only with a positive front gap": lambda: prove(
-                [front_test, fg <= G], G > 0
-            ),
+            "(c) commits only with a positive front gap": lambda: prove([front_test, fg <= G], G > 0),
         }
     )
 

@@ -96,7 +96,11 @@ def ramp_hold(variant: str | None) -> Outcome:
 )
 def ramp_stop(variant: str | None) -> Outcome:
     sub = {T.v: (r_**2 - T.a**2) / (2 * T.J)}
-    roots = {"root_minus": (T.a - r_) / T.J, "root_half": (T.a + r_) / (2 * T.J), "root_late": (T.a + 2 * r_) / T.J}
+    roots = {
+        "root_minus": (T.a - r_) / T.J,
+        "root_half": (T.a + r_) / (2 * T.J),
+        "root_late": (T.a + 2 * r_) / T.J,
+    }
     tau_s = roots.get(variant or "", (T.a + r_) / T.J)
     s_end, v_end, _ = _integrate_phase(T.v, T.a, -T.J, tau_s)
     stop_expr = T.RAMP_STOP.subs(sub)
@@ -111,8 +115,12 @@ def ramp_stop(variant: str | None) -> Outcome:
     v1_stops = env(T.V1) < 0 if variant == "branch_strict" else env(T.V1) <= 0
     return prove_all(
         {
-            "the speed is 0 at tau": lambda: sym_identity(sp.simplify(v_end.subs(sub)), sp.Integer(0), _stop_sample),
-            "the distance": lambda: sym_identity(sp.expand(s_end.subs(sub)), sp.expand(stop_expr), _stop_sample),
+            "the speed is 0 at tau": lambda: sym_identity(
+                sp.simplify(v_end.subs(sub)), sp.Integer(0), _stop_sample
+            ),
+            "the distance": lambda: sym_identity(
+                sp.expand(s_end.subs(sub)), sp.expand(stop_expr), _stop_sample
+            ),
             "tau is a positive root": lambda: prove(dom, z3.And(tz > 0, vt(tz) == 0), env),
             "the first one": lambda: prove(dom + [y > 0, y < tz], vt(y) > 0, env),
             "the branch: v1 <= 0 iff it stops in the ramp": lambda: prove(
@@ -199,8 +207,12 @@ def rise_capped(variant: str | None) -> Outcome:
         {
             "v_max at t_m": lambda: sym_identity(sp.simplify(v1.subs(sub)), T.VMAX, _stop_sample),
             "the acceleration there is a1": lambda: sym_identity(acc1, a1_, _stop_sample),
-            "the distance": lambda: sym_identity(sp.expand(total.subs(sub)), sp.expand(claimed), _stop_sample),
-            "t_m is a root, a1 in (0, a]": lambda: prove(dom, z3.And(a1 > 0, a1 <= a, t_m >= 0, vt(t_m) == vm), env),
+            "the distance": lambda: sym_identity(
+                sp.expand(total.subs(sub)), sp.expand(claimed), _stop_sample
+            ),
+            "t_m is a root, a1 in (0, a]": lambda: prove(
+                dom, z3.And(a1 > 0, a1 <= a, t_m >= 0, vt(t_m) == vm), env
+            ),
             "the first one": lambda: prove(dom + [y >= 0, y < t_m], vt(y) < vm, env),
         }
     )
@@ -352,8 +364,16 @@ def _stop_branches(variant: str | None = None) -> list[StopBranch]:
 
     def uh_hyps(env: Z3Env) -> list[Any]:
         vv, aa, jj, aA, vm = env(v), env(a), env(J), env(A), env(VM)
-        return [jj > 0, aA < 0, aa >= aA, vv >= 0, z3.Or(vv > 0, aa > 0), vv <= vm,
-                z3.Or(aa <= 0, env(T.PEAK) <= vm), env(T.V1) > 0]
+        return [
+            jj > 0,
+            aA < 0,
+            aa >= aA,
+            vv >= 0,
+            z3.Or(vv > 0, aa > 0),
+            vv <= vm,
+            z3.Or(aa <= 0, env(T.PEAK) <= vm),
+            env(T.V1) > 0,
+        ]
 
     uh_dist = {", a > 0": rise + hold_form(T.PEAK, sp.Integer(0)), ", a <= 0": hold_form(v, a)}
     out.append(StopBranch("uncapped, hold", uh, t_uh + late, uh_dist, uh_hyps))
@@ -367,20 +387,37 @@ def _stop_branches(variant: str | None = None) -> list[StopBranch]:
         vv = env(sub_r[v])
         peak = env(T.PEAK.subs(sub_r))
         v1 = env(T.V1.subs(sub_r))
-        return [jj > 0, aA < 0, aa >= aA, r > 0, vv >= 0, z3.Or(vv > 0, aa > 0), vv <= vm,
-                z3.Or(aa <= 0, peak <= vm), v1 <= 0]
+        return [
+            jj > 0,
+            aA < 0,
+            aa >= aA,
+            r > 0,
+            vv >= 0,
+            z3.Or(vv > 0, aa > 0),
+            vv <= vm,
+            z3.Or(aa <= 0, peak <= vm),
+            v1 <= 0,
+        ]
 
     ramp_stop = T.RAMP_STOP.subs(sub_r)
-    us_dist = {", a > 0": rise.subs(sub_r) + ramp_stop_at(r_**2 / (2 * J), sp.Integer(0)), ", a <= 0": ramp_stop}
+    us_dist = {
+        ", a > 0": rise.subs(sub_r) + ramp_stop_at(r_**2 / (2 * J), sp.Integer(0)),
+        ", a <= 0": ramp_stop,
+    }
     out.append(StopBranch("uncapped, stops in the ramp", us, t_us + late, us_dist, us_hyps))
     # capped: the limiter engages at t_m = (a - a1)/J, pinned until a = 0 at a/J, then from (v_max, 0)
     sub_c = {v: VM - (a**2 - a1_**2) / (2 * J)}
     t_m, t_z = (a - a1_ / lim_k) / J, a / J + pin_extra
     t_ch = t_z - A / J + (VM - A**2 / (2 * J)) / (-A)
     ch = integrate_phases(
-        sub_c[v], a,
-        [("rise", t_m, "free", -J), ("pinned", t_z, "pinned", -J), ("ramp", t_z - ramp_k * A / J, "free", -J),
-         ("hold", t_ch + late, "free", 0)],
+        sub_c[v],
+        a,
+        [
+            ("rise", t_m, "free", -J),
+            ("pinned", t_z, "pinned", -J),
+            ("ramp", t_z - ramp_k * A / J, "free", -J),
+            ("hold", t_ch + late, "free", 0),
+        ],
     )
 
     def c_hyps(env: Z3Env) -> list[Any]:
@@ -392,12 +429,15 @@ def _stop_branches(variant: str | None = None) -> list[StopBranch]:
         return c_hyps(env) + [env(VM) > env(A**2 / (2 * J))]
 
     capped = capped_rise.subs(T.A1, a1_).subs(sub_c)
-    out.append(StopBranch("capped, hold", ch, t_ch + late, {"": capped + hold_form(VM, sp.Integer(0))}, ch_hyps))
+    out.append(
+        StopBranch("capped, hold", ch, t_ch + late, {"": capped + hold_form(VM, sp.Integer(0))}, ch_hyps)
+    )
     # capped, stops in the ramp from v_max: with v_max = J q^2/2 it stands q after a = 0
     sub_q = {VM: J * _q**2 / 2}
     t_cs = t_z + _q
     cs = integrate_phases(
-        sub_c[v].subs(sub_q), a,
+        sub_c[v].subs(sub_q),
+        a,
         [("rise", t_m, "free", -J), ("pinned", t_z, "pinned", -J), ("ramp", t_cs + late, "free", -J)],
     )
 
@@ -472,7 +512,8 @@ def optimal(variant: str | None) -> Outcome:
     dom = [J > 0, A < 0, vm > 0]
     ramp = -J / 2 if variant == "slow_ramp" else -J
     parts["(1) a >= a_stop"] = lambda: prove(
-        dom + [acc >= A, a_s >= A, jj >= -J, jj <= J, acc < a_s, da_s == z3.If(a_s > A, ramp, 0)], jj - da_s >= 0
+        dom + [acc >= A, a_s >= A, jj >= -J, jj <= J, acc < a_s, da_s == z3.If(a_s > A, ramp, 0)],
+        jj - da_s >= 0,
     )
 
     def f_stop(vv: Any, aa: Any) -> Any:
@@ -481,6 +522,7 @@ def optimal(variant: str | None) -> Outcome:
         return speed_rule(vv, aa, vm)
 
     parts["(2) v >= v_stop"] = lambda: prove(
-        dom + [v > 0, v < v_s, v_s <= vm, v_s >= 0, acc >= a_s], speed_rule(v, acc, vm) - f_stop(v_s, a_s) >= 0
+        dom + [v > 0, v < v_s, v_s <= vm, v_s >= 0, acc >= a_s],
+        speed_rule(v, acc, vm) - f_stop(v_s, a_s) >= 0,
     )
     return prove_all(parts)

@@ -72,8 +72,14 @@ def test_e2_position_slack_bounds_the_evaluation_error(s0, v0, a0, j, tau, t0):
 
 @SET
 @given(states(), fl(0.01, 80.0))
-@example((Config(dt=0.9554460234935906, j_emg=13.6125, a_min=-9.8597, a_max=1.31537, v_max=1.1121069179848422),
-          0.8410171878246999, -2.947279619877728), 57.694594984974785)  # T_clear 52 s: 5e-11 s apart
+@example(
+    (
+        Config(dt=0.9554460234935906, j_emg=13.6125, a_min=-9.8597, a_max=1.31537, v_max=1.1121069179848422),
+        0.8410171878246999,
+        -2.947279619877728,
+    ),
+    57.694594984974785,
+)  # T_clear 52 s: 5e-11 s apart
 def test_e5_certified_times_of_one_trajectory_agree(cs, x):
     """E5 (gamma): the in-step time t_out = min(t_c, dt) and the clearing time T_clear certified
     on the leave from now, and the clearing time certified on the leave from dt, differ by at

@@ -97,7 +97,9 @@ def test_python_m_proofs_exits_zero():
     import subprocess
     import sys
 
-    r = subprocess.run([sys.executable, "-m", "proofs", "-j", "1"], capture_output=True, text=True, timeout=600)
+    r = subprocess.run(
+        [sys.executable, "-m", "proofs", "-j", "1"], capture_output=True, text=True, timeout=600
+    )
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     assert "0 failed" in r.stdout
 
