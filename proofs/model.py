@@ -126,11 +126,10 @@ def leave_position(v: float, a: float, t: float, J: float, amax: float, vmax: fl
         t_, v0_, a0_ = t_ - t0, mpf(0), mpf(0)  # reset at standstill, restart from rest
     v_of = lambda tt: _f("phase_v")(v0_, a0_, jj_, tt)  # noqa: E731
     t1 = (am_ - a0_) / jj_  # end of the ramp to a_max
-    if v_of(t1) >= vm_:  # the limiter engages within the ramp, at its first time tm
-        # the speed is nondecreasing from max(0, -a/J) on (before, with a < 0, it dips: from
-        # (v_max, a < 0) the limiter engages at the later root, not at t = 0)
-        lo = -a0_ / jj_ if a0_ < 0 else mpf(0)
-        tm = _first_root_of_increasing(lambda tt: v_of(tt) - vm_, lo, t1)
+    if v_of(t1) >= vm_:  # the limiter engages within the ramp, at its first time tm:
+        # the larger root of v(t) = v_max (the smaller is <= 0 since v <= v_max; from
+        # (v_max, a < 0) the speed first dips, and the larger root is the return to v_max)
+        tm = (-a0_ + mpmath.sqrt(a0_ * a0_ + 2 * jj_ * (vm_ - v0_))) / jj_
         if t_ <= tm:
             return s_off + _f("phase_s")(v0_, a0_, jj_, t_)
         return s_off + _f("phase_s")(v0_, a0_, jj_, tm) + vm_ * (t_ - tm)

@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 from fractions import Fraction
 
+import oracles as O
 import pytest
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
@@ -16,7 +17,7 @@ from shield.dynamics import Segment, run
 from shield.types import Config, Ego, FrontVehicle, Lane, Scene, Zone
 
 INF = math.inf
-SET = settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+SET = settings(max_examples=O.n_examples(120), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 def fl(lo: float, hi: float) -> st.SearchStrategy[float]:

@@ -27,9 +27,7 @@ from shield.types import Config, Ego, FrontVehicle, Lane, Scene, Track, Zone
 INF = math.inf
 # PROOFS_EXAMPLES scales the example counts down for mutation testing (make mutation)
 _N = int(os.environ.get("PROOFS_EXAMPLES", "0")) or O.n_examples(150)
-SET = settings(
-    max_examples=_N, deadline=None, suppress_health_check=[HealthCheck.too_slow]
-)
+SET = settings(max_examples=_N, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 SET_SLOW = settings(
     max_examples=max(5, _N // 4),
     deadline=None,
