@@ -114,6 +114,64 @@ def phase_flow(variant: str | None) -> Outcome:
     )
 
 
+@obligation(
+    "ego.first_positive_root",
+    solver="z3",
+    statement="dynamics.first_positive_root's cancellation-free form: with q = -(p1 + "
+    "sign(p1) sqrt(p1^2 - 4 p2 p0))/2, q/p2 and p0/q are roots of p0 + p1 x + p2 x^2, every "
+    "real root is one of them, the smaller positive one is the first positive root, and no "
+    "real root exists when the discriminant is negative; the degenerate forms (p2 = 0: "
+    "-p0/p1; p0 = 0: 0 and -p1/p2) likewise; scaling the coefficients by c > 0 (the code's "
+    "power of two against underflow) keeps the roots",
+    assumptions="p2 != 0 and p0 != 0 for the main form (the code branches on exact zeros)",
+    variants={
+        "vieta": "second root q/p0 instead of p0/q",
+        "drop_root": "q = -p1/2 (the square root dropped)",
+        "largest_root": "the larger positive root chosen",
+        "tangent_no_root": "no real root claimed for a zero discriminant (the tangent double root)",
+        "p0_zero_root": "for p0 = 0 the roots 0 and p1/p2",
+        "linear_sign": "for p2 = 0 the root p0/p1",
+        "scale_p1_only": "the rescaling applied to p1 only",
+    },
+)
+def first_positive_root(variant: str | None) -> Outcome:
+    p0, p1, p2, x, sq, q, c = z3.Reals("p0 p1 p2 x sq q c")
+    disc = p1 * p1 - 4 * p2 * p0
+    sgn = z3.If(p1 >= 0, z3.RealVal(1), z3.RealVal(-1))  # copysign(., 0.0) is +
+    q_def = q == -p1 / 2 if variant == "drop_root" else q == -(p1 + sgn * sq) / 2
+    base = [p2 != 0, p0 != 0, disc >= 0, sq >= 0, sq * sq == disc, q_def]
+    r1 = q / p2
+    r2 = (q / p0) if variant == "vieta" else (p0 / q)
+    poly = lambda y: p0 + p1 * y + p2 * y * y  # noqa: E731
+    # the code's choice: the smaller of the positive ones among r1, r2
+    pos1, pos2 = r1 > 0, z3.And(q != 0, r2 > 0)
+    if variant == "largest_root":
+        best = z3.If(z3.And(pos1, z3.Or(z3.Not(pos2), r1 >= r2)), r1, r2)
+    else:
+        best = z3.If(z3.And(pos1, z3.Or(z3.Not(pos2), r1 <= r2)), r1, r2)
+    no_root = disc <= 0 if variant == "tangent_no_root" else disc < 0
+    lin = -p0 / p1 if variant != "linear_sign" else p0 / p1
+    zero_root = -p1 / p2 if variant != "p0_zero_root" else p1 / p2
+    # the rescaling by a power of two: c p(x) has the roots of p(x)
+    scaled = c * p0 + (p1 if variant == "scale_p1_only" else c * p1) * x + c * p2 * x * x
+    return prove_all(
+        {
+            "q != 0": lambda: prove(base, q != 0),
+            "both are roots": lambda: prove(base, z3.And(poly(r1) == 0, poly(r2) == 0)),
+            "every root is one of them": lambda: prove(base + [poly(x) == 0], z3.Or(x == r1, x == r2)),
+            "the smallest positive one is chosen": lambda: prove(
+                base + [poly(x) == 0, x > 0], z3.And(best > 0, best <= x, poly(best) == 0)
+            ),
+            "no real root when the discriminant is negative": lambda: prove([p2 != 0, no_root], poly(x) != 0),
+            "p0 = 0: the roots 0 and -p1/p2": lambda: prove(
+                [p2 != 0, p0 == 0, poly(x) == 0], z3.Or(x == 0, x == zero_root)
+            ),
+            "p2 = 0: the root -p0/p1": lambda: prove([p2 == 0, p1 != 0, poly(x) == 0], x == lin),
+            "rescaling keeps the roots": lambda: prove([c > 0], (scaled == 0) == (poly(x) == 0)),
+        }
+    )
+
+
 def _below_first_positive_root(p0, p1, p2, tt, tag):
     """``tt`` is below every positive root of p0 + p1 x + p2 x^2 (explicit root formulas)."""
     sq = z3.Real(f"sq_{tag}")
