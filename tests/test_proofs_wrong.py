@@ -18,6 +18,58 @@ NAMES = sorted(REGISTRY)  # a fixed order: xdist workers must collect the same t
 CHECKS = ("claim", "witness", "identity")
 
 
+# Every obligation that exists (an edit that drops one must fail here, not pass quietly).
+EXPECTED = (
+    "ego.events_first_root",
+    "ego.first_positive_root",
+    "ego.never_settles",
+    "ego.phase_flow",
+    "ego.phase_ode",
+    "ego.phase_orders",
+    "ego.pinned_phase",
+    "front.after_standstill",
+    "front.curvature",
+    "front.interpolation",
+    "front.min_before_standstill",
+    "front.node_values",
+    "leave.clearing_time_lower",
+    "leave.example_6_4",
+    "leave.optimal_nonstanding",
+    "leave.stop_first_bound",
+    "others.accel_form_lower_bound",
+    "others.arrival_accel",
+    "others.arrival_cap",
+    "others.arrival_lower_bound",
+    "others.arrival_monotone",
+    "others.front_worst",
+    "others.ghost",
+    "others.left_zone",
+    "others.perception_box",
+    "others.zone_arrival",
+    "step.arrival_shift",
+    "step.fallback_rule",
+    "step.front_shift",
+    "step.in_step_zone",
+    "step.one_step_soundness",
+    "step.recursive_feasibility",
+    "step.stop_flow_invariant",
+    "step.switch_invariance",
+    "step.zone_classes",
+    "stop.distance_monotone",
+    "stop.optimal",
+    "stop.ramp_hold",
+    "stop.ramp_stop",
+    "stop.rise",
+    "stop.rise_capped",
+    "stop.rounding_monotone",
+    "stop.uncapped_bounds_capped",
+)
+
+
+def test_no_obligation_is_lost():
+    assert sorted(REGISTRY) == sorted(EXPECTED)
+
+
 def test_every_obligation_is_formal_and_has_a_wrong_variant():
     assert [n for n, ob in REGISTRY.items() if ob.kind != "formal"] == []
     assert [n for n, ob in REGISTRY.items() if not ob.variants] == []
