@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import random
 from collections.abc import Callable, Sequence
+from fractions import Fraction
 from typing import Any
 
 import sympy as sp
 import z3
+
+from shield.verifier import DRIFT_FLOOR, DRIFT_STEP
 
 from . import terms as T
 from .core import Outcome, Z3Env, obligation, prove, prove_all, sym_identity
@@ -610,7 +613,8 @@ def _stop_phase_invariance(variant: str | None) -> dict[str, Callable[[], Outcom
     "next observation (arrivals >= T - dt, front no further back: step.arrival_shift, "
     "step.front_shift, others.arrival_monotone, others.front_worst) keeps every margin (>=). "
     "(D) within the reserve, DESIGN.md's float-drift continuation: a margin that falls by at "
-    "most 1e-12 per step stays within 1e-9 of its threshold for 1000 steps",
+    "most verifier.DRIFT_STEP (1e-12) per step stays within verifier.DRIFT_FLOOR (1e-9) of its "
+    "threshold for 1000 steps (the code's constants, read from shield)",
     assumptions="exact reals for (S1); floats through the stated bounds: eps_s (E1), delta_1 "
     "(E9), gamma (E5), the front resolution eta with the branch and bound's budget not exhausted "
     "(E7; exhausting it fails closed), the drift of 1e-12 per step (E10)",
@@ -618,7 +622,7 @@ def _stop_phase_invariance(variant: str | None) -> dict[str, Callable[[], Outcom
         "double_shift": "(S1) the distance covered counted twice",
         "no_reserve": "(S2), (L1), (L2), (F) the PSS margins without the float reserve",
         "reversed": "(C) a next observation with arrivals <= the predicted ones",
-        "drift_1e-11": "(D) a drift of 1e-11 per step",
+        "drift_1e-11": "(D) a drift of 10 DRIFT_STEP = 1e-11 per step",
     },
 )
 def recursive_feasibility(variant: str | None) -> Outcome:
@@ -699,7 +703,8 @@ def recursive_feasibility(variant: str | None) -> Outcome:
 
     def drift() -> Outcome:
         k = z3.Int("k")
-        eps_max = z3.RealVal("1e-11") if variant == "drift_1e-11" else z3.RealVal("1e-12")
+        step = Fraction(DRIFT_STEP) * (10 if variant == "drift_1e-11" else 1)  # the code's constants
+        eps_max = z3.RealVal(step)
         hyps = [
             k >= 0,
             k <= 1000,
@@ -708,7 +713,7 @@ def recursive_feasibility(variant: str | None) -> Outcome:
             x["m0"] > x["thr"],  # a margin reached through PSA jerks
             x["m_k"] >= x["m0"] - z3.ToReal(k) * x["eps"],  # at most eps lost per step
         ]
-        return prove(hyps, x["m_k"] >= x["thr"] - z3.RealVal("1e-9"), logic=None)
+        return prove(hyps, x["m_k"] >= x["thr"] - z3.RealVal(Fraction(DRIFT_FLOOR)), logic=None)
 
     parts["(S2) zones and margin at dt"] = s2
     parts["(L1) zones left in the step"] = l1

@@ -80,16 +80,31 @@ def test_e2_position_slack_bounds_the_evaluation_error(s0, v0, a0, j, tau, t0):
         -2.947279619877728,
     ),
     57.694594984974785,
-)  # T_clear 52 s: 5e-11 s apart
+)  # T_clear 52 s: 5e-11 s apart before the ulp nudge of main bbdc35b
+@example(
+    (
+        Config(
+            dt=0.4072000006248287,
+            j_emg=5.2573967798519,
+            a_min=-6.997766482582967,
+            a_max=0.2951198782967138,
+            v_max=31.045231872566532,
+        ),
+        3.6878952025381255,
+        -2.8586906653556943,
+    ),
+    57.272570956474915,
+)  # T_clear 12.46 s: 1.0019e-12 s apart (more than DRIFT_STEP)
 def test_e5_certified_times_of_one_trajectory_agree(cs, x):
     """E5 (gamma): the in-step time t_out = min(t_c, dt) and the clearing time T_clear certified
     on the leave from now, and the clearing time certified on the leave from dt, differ by at
-    most 1e-11 (1 + T) s (the nudge of _time_to_reach is 1e-12 (1 + t)): recursive feasibility
-    in floats needs that much headway reserve."""
+    most 1e-12 (1 + T) s (measured: 1e-13 (1 + T), the certified root's ulp-level nudge and the
+    drift of the stepped state): recursive feasibility in floats needs that much headway
+    reserve, more than the continuation's absolute DRIFT_STEP = 1e-12 s once T > ~10 s."""
     cfg, v, a = cs
     leave = verifier._maneuver(v, a, ((cfg.j_emg, INF),), cfg, 0.0, 0.0)
     t_clear = verifier._time_to_reach(leave, x)
-    gamma = 1e-11 * (1.0 + t_clear)
+    gamma = 1e-12 * (1.0 + t_clear)
     prefix: list[Segment] = []
     s1, v1, a1 = run(v, a, cfg.j_emg, cfg.dt, cfg, prefix)
     if x <= s1:
