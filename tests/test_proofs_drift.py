@@ -13,14 +13,13 @@ from fractions import Fraction
 import mpmath
 import oracles as O
 import pytest
-import z3
 from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 
 from proofs import model as M
 from proofs.ego import PHASE_GRAPH
 from proofs.leave import example_numbers
-from proofs.step import fallback_terms
+from proofs.step import design_fallback_commits
 from shield import dynamics, kinematics, verifier
 from shield.dynamics import run
 from shield.types import Config, Ego, FrontVehicle, Lane, Scene, Track, Zone
@@ -28,9 +27,7 @@ from shield.types import Config, Ego, FrontVehicle, Lane, Scene, Track, Zone
 INF = math.inf
 # PROOFS_EXAMPLES scales the example counts down for mutation testing (make mutation)
 _N = int(os.environ.get("PROOFS_EXAMPLES", "0")) or O.n_examples(150)
-SET = settings(
-    max_examples=_N, deadline=None, suppress_health_check=[HealthCheck.too_slow]
-)
+SET = settings(max_examples=_N, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 SET_SLOW = settings(
     max_examples=max(5, _N // 4),
     deadline=None,
@@ -431,33 +428,33 @@ def test_arrival_shift(x, dt):
     assert close(T1, T0 - dt, 1e-8, 1e-8)
 
 
-@SET
-@given(st.floats(0.0, 50.0), st.floats(0.0, 1e-6), st.floats(0.0, 40.0))
-def test_fallback_rule_matches_the_proved_rule(enter_far, eps, D_raw):
-    """step.fallback_rule: _fallback follows the z3 term that was proved equal to DESIGN.md."""
+@st.composite
+def fallback_cases(draw: st.DrawFn) -> tuple[Config, Ego, tuple[verifier._ZoneBound, ...]]:
     cfg = Config()
-    names, code, design = fallback_terms()
-    for e1, a1, a2 in ((enter_far * 0.3 - 5, 0.0, 2.0), (enter_far * 0.5, 3.0, 0.0), (enter_far, 1.0, 1.0)):
-        zones = (
-            verifier._ZoneBound(0, e1, e1 + 10.0, a1, "L0", "ghost"),
-            verifier._ZoneBound(1, enter_far + 1.0, enter_far + 12.0, a2, "L1", "ghost"),
-        )
-        ego = Ego(min(D_raw, cfg.v_max), 0.0)
-        prep = verifier._Prepared(cfg, ego, zones, None)
-        got = verifier._fallback(prep)
-        D = kinematics.stopping_distance(ego.v, ego.a, cfg)
-        sub = [
-            (names["enter1"], z3.RealVal(Fraction(e1))),
-            (names["enter2"], z3.RealVal(Fraction(enter_far + 1.0))),
-            (names["D"], z3.RealVal(Fraction(D))),
-            (names["T_arr1"], z3.RealVal(Fraction(a1))),
-            (names["T_arr2"], z3.RealVal(Fraction(a2))),
-            (names["front_gap"], z3.RealVal(1)),
-            (names["has_front"], z3.BoolVal(False)),
-        ]
-        want_leave = z3.is_true(z3.simplify(z3.substitute(design, *sub)))
-        assert (got.jerk == cfg.j_emg) == want_leave
-        assert not got.verified
+    ego = Ego(draw(fl(0.0, cfg.v_max)), draw(fl(cfg.a_min, cfg.a_max)))
+    d = kinematics.stopping_distance(ego.v, ego.a, cfg)
+    zones = []
+    for i in range(draw(st.integers(0, 4))):
+        # entries near the stopping distance (the rule's boundary), inside the zone, or far
+        enter = draw(st.one_of(fl(-5.0, 60.0), st.sampled_from([d, math.nextafter(d, INF), -0.5])))
+        t_arr = draw(st.one_of(st.just(0.0), fl(0.0, 10.0)))
+        zones.append(verifier._ZoneBound(i, enter, enter + draw(fl(0.5, 20.0)), t_arr, f"L{i}", "ghost"))
+    return cfg, ego, tuple(zones)
+
+
+@SET
+@given(fallback_cases())
+def test_fallback_rule_matches_the_proved_rule(case):
+    """step.fallback_rule: _fallback (the nearest zone's test, then every zone free) follows
+    DESIGN.md's rule read soundly (some zone cannot be stopped short of, all zones free), on
+    random lists of up to 4 zones not yet cleared, without a front vehicle."""
+    cfg, ego, zones = case
+    got = verifier._fallback(verifier._Prepared(cfg, ego, zones, None))
+    D = kinematics.stopping_distance(ego.v, ego.a, cfg)
+    leave_ok = verifier._leave_front_positive(verifier._Prepared(cfg, ego, zones, None))
+    want = design_fallback_commits([(z.enter, z.t_arr) for z in zones], D, leave_ok)
+    assert (got.jerk == cfg.j_emg) == want
+    assert not got.verified
 
 
 # ------------------------------------------- behavioural: one step and recursive feasibility
@@ -597,8 +594,14 @@ def test_no_admissible_history_stops_sooner_or_shorter(cs, fracs, h):
         t += h
 
 
+# Hypothesis found it (issue 10): the tangent case v = a^2/(2J) with the target reached before
+# the standstill made the oracle raise ("target reached before the standstill"). Replayed forever.
+_TANGENT = (Config(dt=1.0, j_emg=1.0, a_min=-2.0, a_max=1.0, v_max=2.0, front_b_max=1.0), 2.0, -2.0)
+
+
 @SET_SLOW
 @given(cfg_state(), st.lists(fl(-1.0, 1.0), min_size=5, max_size=100), fl(0.05, 0.3), fl(0.5, 60.0))
+@example(cs=_TANGENT, fracs=[1.0, -1.0, 0.5, 0.0, 1.0], h=0.05, x=1.0)
 def test_no_admissible_history_leaves_sooner(cs, fracs, h, x):
     """leave.optimal_nonstanding and leave.stop_first_bound: a random admissible history covers
     x no sooner than the exact leave time, less max(0, T_m - T_s) if it stood on the way."""
@@ -613,7 +616,9 @@ def test_no_admissible_history_leaves_sooner(cs, fracs, h, x):
         if any(sg.v0 == 0.0 for sg in segs) or vv == 0.0:
             stood = True
         if s_new >= x:
-            seg = next(sg for sg in segs if sg.t1 == INF or sg.position(sg.t1) >= x)
+            # the first segment that reaches x (run's s and the segment's evaluated end may
+            # differ by an ulp: then the last segment holds it)
+            seg = next((sg for sg in segs if sg.t1 == INF or sg.position(sg.t1) >= x), segs[-1])
             lo, hi = seg.t0, seg.t1
             for _ in range(80):
                 mid = 0.5 * (lo + hi)
@@ -622,6 +627,30 @@ def test_no_admissible_history_leaves_sooner(cs, fracs, h, x):
             assert t_x >= t_leave - (slack if stood else 0.0) - 1e-6, (stood, t_x, t_leave, slack)
             return
         s, t = s_new, t + h
+
+
+@SET
+@given(cfg_state(), st.one_of(fl(0.0, 80.0), st.sampled_from([0.0, 1e-9, 1.0, 4.0 / 3.0])))
+@example(cs=_TANGENT, x=1.0)  # target before the tangent standstill
+@example(cs=_TANGENT, x=4.0 / 3.0)  # at the tangent point
+@example(cs=_TANGENT, x=3.0)  # after it
+@example(cs=(Config(j_emg=2.0, a_min=-4.0, a_max=1.0, v_max=5.0), 0.0, -4.0), x=2.0)  # (0, a < 0) is (0, 0)
+@example(cs=(Config(j_emg=2.0, a_min=-4.0, a_max=1.0, v_max=5.0), 5.0, -1.0), x=30.0)  # dips below v_max
+@example(cs=(Config(j_emg=2.0, a_min=-4.0, a_max=1.0, v_max=5.0), 1.0, -3.0), x=10.0)  # stands, restarts
+def test_leave_oracle_decides_every_admissible_input(cs, x):
+    """The oracle (proofs.model.leave_time / leave_position) decides every admissible input (a
+    raising oracle is a test bug) and agrees with shield's leave maneuver: shield's certified
+    clearing time is no earlier than the exact first time (to 1e-6 s: run detects a tangent
+    standstill with the sqrt(eps) error of a double root) and tight in position."""
+    cfg, v, a = cs
+    t_exact = M.leave_time(v, a, x, cfg.j_emg, cfg.a_max, cfg.v_max)
+    assert t_exact >= 0 and (x > 0 or t_exact == 0)
+    assert M.leave_position(v, a, t_exact, cfg.j_emg, cfg.a_max, cfg.v_max) >= x
+    segs = verifier._maneuver(v, a, ((cfg.j_emg, INF),), cfg, 0.0, 0.0)
+    t_shield = verifier._time_to_reach(segs, x)
+    assert float(t_exact) <= t_shield + 1e-6
+    pos = M.leave_position(v, a, t_shield, cfg.j_emg, cfg.a_max, cfg.v_max)
+    assert mpmath.mpf(x) - 1e-6 * (1 + x) <= pos <= mpmath.mpf(x) + 1e-6 * (1 + x)
 
 
 @SET
