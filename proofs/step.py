@@ -614,7 +614,10 @@ def _stop_phase_invariance(variant: str | None) -> dict[str, Callable[[], Outcom
     "step.front_shift, others.arrival_monotone, others.front_worst) keeps every margin (>=). "
     "(D) within the reserve, DESIGN.md's float-drift continuation: a margin that falls by at "
     "most verifier.DRIFT_STEP (1e-12) per step stays within verifier.DRIFT_FLOOR (1e-9) of its "
-    "threshold for 1000 steps (the code's constants, read from shield)",
+    "threshold for 1000 steps (the code's constants, read from shield; the continuation accepts "
+    "a loss of DRIFT_STEP (1 + scale) per step, scale = the margin's distance or arrival time, "
+    "and checks the floor at every step, so a larger drift ends the continuation, never the "
+    "floor)",
     assumptions="exact reals for (S1); floats through the stated bounds: eps_s (E1), delta_1 "
     "(E9), gamma (E5), the front resolution eta with the branch and bound's budget not exhausted "
     "(E7; exhausting it fails closed), the drift of 1e-12 per step (E10)",

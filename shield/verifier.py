@@ -62,7 +62,7 @@ _MAX_FRONT_NODES = 2000  # branch-and-bound budget; exhausting it fails closed
 _MIN_FRONT_WIDTH = 1e-7  # [s] narrowest interval the branch and bound splits
 FRONT_TOLERANCE = 1e-2  # [m] how close to the true minimum gap ``check`` reports it
 EMERGENCY_GRID = 0.01  # [m/s^3] resolution of the emergency jerk search
-DRIFT_STEP = 1e-12  # a continued step may lose this much of any margin (m or s) ...
+DRIFT_STEP = 1e-12  # a continued step may lose this much of any margin, per m or s of its scale ...
 DRIFT_FLOOR = 1e-9  # ... and no margin may fall more than this below its threshold
 
 
@@ -778,8 +778,12 @@ def emergency_action(scene: Scene, config: Config | None = None) -> EmergencyAct
 # margins do not change, but margins recomputed from the float-stepped state err by ~1e-15,
 # so a state within that of a threshold can be PSS with no PSA jerk. emergency_action then
 # takes the gentlest jerk whose successor keeps every margin of a maneuver that held (within
-# DRIFT_FLOOR of its threshold) no more than DRIFT_STEP below this state's own and no more than
-# DRIFT_FLOOR below its threshold. In exact arithmetic the maneuver's own first jerk qualifies.
+# DRIFT_FLOOR of its threshold) no more than DRIFT_STEP (1 + scale) below this state's own and
+# no more than DRIFT_FLOOR below its threshold. In exact arithmetic the maneuver's own first
+# jerk qualifies. The scale is the margin's own magnitude: the zone's distance [m] for the stop,
+# its worst-case arrival time [s] for a headway, the gap [m] for the front; recomputed margins
+# err in proportion to it (measured: up to 1e-13 (1 + T) s for a headway, proofs' bound E5), so
+# an absolute 1e-12 would refuse the leave's own first jerk once clearing times exceed ~10 s.
 
 
 class _Margins(NamedTuple):
@@ -803,7 +807,7 @@ def _drift_front(
     cfg = prep.config
     if own is None:
         return _front_gap(segs, prep.front, cfg, cfg.sg_d - DRIFT_FLOOR, True, DRIFT_STEP)[0]
-    need = max(own - DRIFT_STEP, cfg.sg_d - DRIFT_FLOOR)
+    need = max(own - _allowance(own), cfg.sg_d - DRIFT_FLOOR)
     gap = _front_gap(segs, prep.front, cfg, need, False)[0]
     return gap if gap > need else -INF
 
@@ -860,21 +864,27 @@ def _held_within_drift(margins: _Margins | None, threshold: float, cfg: Config) 
     return margins.front is None or margins.front >= cfg.sg_d - DRIFT_FLOOR
 
 
-def _kept(margin: float, own: float | None, threshold: float) -> bool:
-    """A successor's margin no more than DRIFT_STEP below this state's own (when it has one
-    for the same zone) and no more than DRIFT_FLOOR below the threshold (NaN: not kept)."""
+def _allowance(scale: float) -> float:
+    """How much of a margin of magnitude ``scale`` (m or s) a continued step may lose."""
+    return DRIFT_STEP * (1.0 + abs(scale))
+
+
+def _kept(margin: float, own: float | None, threshold: float, scale: float) -> bool:
+    """A successor's margin no more than ``DRIFT_STEP (1 + scale)`` below this state's own
+    (when it has one for the same zone) and no more than DRIFT_FLOOR below the threshold
+    (NaN: not kept)."""
     need = threshold - DRIFT_FLOOR
-    if own is not None and own - DRIFT_STEP > need:
-        need = own - DRIFT_STEP
+    if own is not None and own - _allowance(scale) > need:
+        need = own - _allowance(scale)
     return margin >= need
 
 
-def _keeps(succ: _Margins | None, own: _Margins, threshold: float) -> bool:
-    """Whether the successor keeps every margin of ``own`` (see :func:`_kept`); a zone the
-    successor no longer sees was checked during the step."""
+def _keeps(succ: _Margins | None, own: _Margins, threshold: float, scales: dict[int, float]) -> bool:
+    """Whether the successor keeps every margin of ``own`` (see :func:`_kept`; ``scales``: each
+    zone's); a zone the successor no longer sees was checked during the step."""
     if succ is None:
         return False
-    if not all(_kept(m, own.zones.get(zone), threshold) for zone, m in succ.zones.items()):
+    if not all(_kept(m, own.zones.get(zone), threshold, scales[zone]) for zone, m in succ.zones.items()):
         return False
     return succ.front is None or succ.front > -INF
 
@@ -895,6 +905,10 @@ def _continue_within_drift(prep: _Prepared) -> EmergencyAction | None:
         held.append(("leave", leave_own, cfg.sg_t))
     if not held:
         return None
+    scales = {  # each margin's magnitude: the zone's distance (stop), its arrival time (leave)
+        "stop": {z.zone: z.enter for z in prep.zones},
+        "leave": {z.zone: z.t_arr for z in prep.zones},
+    }
     for j in emergency_candidates(cfg):
         step: list[Segment] = []
         s1, v1, a1 = run(ego.v, ego.a, j, cfg.dt, cfg, step)
@@ -903,19 +917,17 @@ def _continue_within_drift(prep: _Prepared) -> EmergencyAction | None:
             # zones left during the step: their headway at the moment the rear is out
             left = [z for z in prep.zones if z.exit <= s1]
             refs = own.zones if name == "leave" else {}
-            if not all(
-                _kept(dn(z.t_arr - min(_time_to_reach(step, z.exit), cfg.dt)), refs.get(z.zone), cfg.sg_t)
-                for z in left
-            ):
+            headways = [(z, dn(z.t_arr - min(_time_to_reach(step, z.exit), cfg.dt))) for z in left]
+            if not all(_kept(h, refs.get(z.zone), cfg.sg_t, z.t_arr) for z, h in headways):
                 continue
             margins = _stop_margins if name == "stop" else _leave_margins
-            if _keeps(margins(prep, state, step, own), own, threshold):
+            if _keeps(margins(prep, state, step, own), own, threshold, scales[name]):
                 return EmergencyAction(
                     j,
                     True,
                     f"PSA within float drift: continued the {name} maneuver (no jerk is PSA by its "
-                    f"recomputed margins; every margin stays within {DRIFT_STEP:g} of this state's "
-                    f"and {DRIFT_FLOOR:g} of its threshold)",
+                    f"recomputed margins; every margin stays within {DRIFT_STEP:g} (1 + its scale) of "
+                    f"this state's and {DRIFT_FLOOR:g} of its threshold)",
                 )
     return None
 

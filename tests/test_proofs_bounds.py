@@ -94,13 +94,14 @@ def test_e2_position_slack_bounds_the_evaluation_error(s0, v0, a0, j, tau, t0):
         -2.8586906653556943,
     ),
     57.272570956474915,
-)  # T_clear 12.46 s: 1.0019e-12 s apart (more than DRIFT_STEP)
+)  # T_clear 12.46 s: 1.0019e-12 s apart (more than an absolute 1e-12)
 def test_e5_certified_times_of_one_trajectory_agree(cs, x):
     """E5 (gamma): the in-step time t_out = min(t_c, dt) and the clearing time T_clear certified
     on the leave from now, and the clearing time certified on the leave from dt, differ by at
     most 1e-12 (1 + T) s (measured: 1e-13 (1 + T), the certified root's ulp-level nudge and the
     drift of the stepped state): recursive feasibility in floats needs that much headway
-    reserve, more than the continuation's absolute DRIFT_STEP = 1e-12 s once T > ~10 s."""
+    reserve, which is why the continuation allows a loss of DRIFT_STEP (1 + T) per step (an
+    absolute 1e-12 s was exceeded once T > ~10 s: finding 7, fixed)."""
     cfg, v, a = cs
     leave = verifier._maneuver(v, a, ((cfg.j_emg, INF),), cfg, 0.0, 0.0)
     t_clear = verifier._time_to_reach(leave, x)
@@ -171,15 +172,11 @@ def test_e10_the_stop_margin_drifts_by_less_than_1e_12_per_step(cs, enter):
             break
 
 
-# ---------------------------------------------------------------- findings (shield/ to fix)
-@pytest.mark.xfail(
-    strict=True,
-    reason="finding 5 (proofs/README.md): _front_gap drops standing segments from its branch and "
-    "bound, so when the ego stands during the step (jerk <= 0 from standstill) and the leave "
-    "moves it later, the gap at t = 0 (the measured gap_lo) is never compared with sg_d: "
-    "PSA(s, 0) is True with a current gap 0.3 m < sg_d = 0.5 m (step.one_step_soundness (F2), "
-    "variant standing_first). Fix: also check the node at the first segment's start.",
-)
+# ---------------------------------------------------------------- findings (fixed in shield/)
+# finding 5 (proofs/README.md): _front_gap dropped standing segments from its branch and bound,
+# so when the ego stands during the step (jerk <= 0 from standstill) and the leave moves it
+# later, the gap at t = 0 was never compared with sg_d. Fixed: the first segment's start is a
+# node (step.one_step_soundness (F2), variant standing_first).
 def test_psa_checks_the_front_gap_at_the_start_of_a_standing_step():
     cfg = Config()
     scene = Scene(
