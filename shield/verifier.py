@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -520,6 +520,24 @@ def _front_verdict(
     return ok, gap, t_min
 
 
+def _front_reached(
+    segments: list[Segment], front: tuple[float, float], config: Config, below: float
+) -> float | None:
+    """A gap [m] to the worst-case front vehicle at or below ``below`` that the ego along
+    ``segments`` actually reaches (a node of the fast branch and bound, re-evaluated at its
+    time), or ``None`` when the search finds none (the gap then exceeds ``below`` everywhere,
+    or an interval was left undecided)."""
+    gap, t = _front_gap(segments, front, config, below, False)
+    if not gap <= below or not t < INF:
+        return None
+    gap_lo, v_lo = front
+    for sg in segments:
+        if sg.t0 <= t <= sg.t1:
+            at = dn(front_position(gap_lo, v_lo, config.front_b_max, t) - up(sg.position(t) + POSITION_SLACK))
+            return at if at <= below else None
+    return None
+
+
 def _headway_witness(maneuver: str, t: float, headway: float, cfg: Config, z: _ZoneBound) -> Witness:
     """The worst case of zone ``z`` reaches it only ``headway`` [s] after the ego rear leaves
     it at ``t`` [s]."""
@@ -753,20 +771,22 @@ def emergency_candidates(config: Config) -> tuple[float, ...]:
 
 def emergency_action(scene: Scene, config: Config | None = None) -> EmergencyAction:
     """The PSA jerk of smallest magnitude on the 0.01 m/s^3 grid of ``[-j_emg, j_emg]``
-    (ties: the negative), ``verified=True``. The PSA set need not be an interval, so every
-    candidate is checked in order of magnitude.
+    (ties: the negative), ``verified=True``: the first of :func:`emergency_candidates` that is
+    PSA. The PSA set need not be an interval; the search (:func:`_grid_first`) decides every
+    candidate it skips by a certificate over an interval of jerks (``proofs/monotone.py``) and
+    checks the candidate it returns, so its answer is the scan's.
 
-    When none is PSA: brake at ``-j_emg`` (``verified=False``), except when the emergency stop
-    can no longer end short of the next zone not yet cleared (ignoring ``sg_d``), no
-    worst-case vehicle is in that zone (nor in any further zone not yet cleared) now, and the
-    front gap under the leave maneuver stays positive: then commit to leaving at ``+j_emg``
-    (still ``verified=False``).
+    When none is PSA: the float-drift continuation (below); failing that, brake at ``-j_emg``
+    (``verified=False``), except when the emergency stop can no longer end short of the next
+    zone not yet cleared (ignoring ``sg_d``), no worst-case vehicle is in that zone (nor in any
+    further zone not yet cleared) now, and the front gap under the leave maneuver stays
+    positive: then commit to leaving at ``+j_emg`` (still ``verified=False``).
     """
     cfg = DEFAULT_CONFIG if config is None else config
     prep = _prepare(scene, cfg)
-    for j in emergency_candidates(cfg):
-        if _evaluate(prep, j, explain=False).safe:
-            return EmergencyAction(j, True, "PSA")
+    j = _GridSearch(prep).first(lambda j: _evaluate(prep, j, explain=False).safe, _psa_alternatives(cfg))
+    if j is not None:
+        return EmergencyAction(j, True, "PSA")
     continued = _continue_within_drift(prep)
     if continued is not None:
         return continued
@@ -806,17 +826,28 @@ def _drift_front(
         return None
     cfg = prep.config
     if own is None:
-        return _front_gap(segs, prep.front, cfg, cfg.sg_d - DRIFT_FLOOR, True, DRIFT_STEP)[0]
+        floor = cfg.sg_d - DRIFT_FLOOR
+        # A gap the worst case reaches below the floor settles that the maneuver did not hold
+        # (the tight bound is below it too); only a maneuver that may hold needs the tight one.
+        reached = _front_reached(segs, prep.front, cfg, floor - _band(floor, prep.front[0]))
+        if reached is not None:
+            return reached
+        return _front_gap(segs, prep.front, cfg, floor, True, DRIFT_STEP)[0]
     need = max(own - _allowance(own), cfg.sg_d - DRIFT_FLOOR)
     gap = _front_gap(segs, prep.front, cfg, need, False)[0]
     return gap if gap > need else -INF
 
 
 def _stop_margins(
-    prep: _Prepared, state: tuple[float, float, float, float], prefix: list[Segment], own: _Margins | None
+    prep: _Prepared,
+    state: tuple[float, float, float, float],
+    prefix: list[Segment],
+    own: _Margins | None,
+    threshold: float | None = None,
 ) -> _Margins | None:
     """The emergency stop's margins from ``state = (s1, v1, a1, t1)`` (``None`` when the ego is
-    inside a zone there: no stop)."""
+    inside a zone there: no stop). With ``threshold``, the front margin is left out (``None``)
+    when a zone margin is already more than DRIFT_FLOOR below it."""
     s1, v1, a1, t1 = state
     cfg = prep.config
     ahead = [z for z in prep.zones if z.exit > s1]
@@ -827,14 +858,21 @@ def _stop_margins(
     if ahead:
         nearest = min(ahead, key=lambda z: z.enter)
         zones[nearest.zone] = dn(dn(nearest.enter - s1) - d_stop)
+    if threshold is not None and not _zones_held(zones, threshold):
+        return _Margins(zones, None)
     segs = prefix + _maneuver(v1, a1, ((-cfg.j_emg, INF),), cfg, t1, s1)
     return _Margins(zones, _drift_front(segs, prep, None if own is None else own.front))
 
 
 def _leave_margins(
-    prep: _Prepared, state: tuple[float, float, float, float], prefix: list[Segment], own: _Margins | None
+    prep: _Prepared,
+    state: tuple[float, float, float, float],
+    prefix: list[Segment],
+    own: _Margins | None,
+    threshold: float | None = None,
 ) -> _Margins | None:
-    """The emergency leave's margins from ``state`` (``None`` when it never clears a zone)."""
+    """The emergency leave's margins from ``state`` (``None`` when it never clears a zone;
+    ``threshold`` as for :func:`_stop_margins`)."""
     s1, v1, a1, t1 = state
     cfg = prep.config
     remaining = [z for z in prep.zones if z.exit > s1]
@@ -849,17 +887,20 @@ def _leave_margins(
             zones[z.zone] = dn(z.t_arr - t_clear)
             t_last = max(t_last, t_clear)
     front = None
-    if prep.front is not None:
+    if prep.front is not None and (threshold is None or _zones_held(zones, threshold)):
         segs = prefix + _maneuver(v1, a1, _leave_then_brake(t_last, t1, cfg), cfg, t1, s1)
         front = _drift_front(segs, prep, None if own is None else own.front)
     return _Margins(zones, front)
 
 
+def _zones_held(zones: dict[int, float], threshold: float) -> bool:
+    """Whether every zone margin is within ``DRIFT_FLOOR`` of ``threshold`` or above it."""
+    return all(m >= threshold - DRIFT_FLOOR for m in zones.values())
+
+
 def _held_within_drift(margins: _Margins | None, threshold: float, cfg: Config) -> bool:
     """Whether every margin is within ``DRIFT_FLOOR`` of its threshold or above it."""
-    if margins is None:
-        return False
-    if any(not m >= threshold - DRIFT_FLOOR for m in margins.zones.values()):
+    if margins is None or not _zones_held(margins.zones, threshold):
         return False
     return margins.front is None or margins.front >= cfg.sg_d - DRIFT_FLOOR
 
@@ -869,14 +910,19 @@ def _allowance(scale: float) -> float:
     return DRIFT_STEP * (1.0 + abs(scale))
 
 
-def _kept(margin: float, own: float | None, threshold: float, scale: float) -> bool:
-    """A successor's margin no more than ``DRIFT_STEP (1 + scale)`` below this state's own
-    (when it has one for the same zone) and no more than DRIFT_FLOOR below the threshold
-    (NaN: not kept)."""
+def _need(own: float | None, threshold: float, scale: float) -> float:
+    """What a successor's margin must reach: no more than ``DRIFT_STEP (1 + scale)`` below this
+    state's own (when it has one for the same zone) and no more than DRIFT_FLOOR below the
+    threshold."""
     need = threshold - DRIFT_FLOOR
     if own is not None and own - _allowance(scale) > need:
         need = own - _allowance(scale)
-    return margin >= need
+    return need
+
+
+def _kept(margin: float, own: float | None, threshold: float, scale: float) -> bool:
+    """A successor's margin kept (:func:`_need`; NaN: not kept)."""
+    return margin >= _need(own, threshold, scale)
 
 
 def _keeps(succ: _Margins | None, own: _Margins, threshold: float, scales: dict[int, float]) -> bool:
@@ -889,47 +935,102 @@ def _keeps(succ: _Margins | None, own: _Margins, threshold: float, scales: dict[
     return succ.front is None or succ.front > -INF
 
 
-def _continue_within_drift(prep: _Prepared) -> EmergencyAction | None:
-    """The float-drift continuation (above), or ``None`` when no maneuver held within drift."""
+class _Held(NamedTuple):
+    """A maneuver that held within drift at this state: its name, its own margins, the
+    threshold of its zone margins and each zone's scale (:func:`_allowance`)."""
+
+    name: str
+    own: _Margins
+    threshold: float
+    scales: dict[int, float]
+
+
+def _held_maneuvers(prep: _Prepared) -> list[_Held]:
+    """The maneuvers that held within drift at this state (stop first)."""
     cfg = prep.config
     ego = prep.ego
     now = (0.0, ego.v, ego.a, 0.0)
-    held: list[tuple[str, _Margins, float]] = []
-    stop_own = _stop_margins(prep, now, [], None)
-    if _held_within_drift(stop_own, cfg.sg_d, cfg):
-        assert stop_own is not None
-        held.append(("stop", stop_own, cfg.sg_d))
-    leave_own = _leave_margins(prep, now, [], None)
-    if _held_within_drift(leave_own, cfg.sg_t, cfg):
-        assert leave_own is not None
-        held.append(("leave", leave_own, cfg.sg_t))
+    held: list[_Held] = []
+    stop_own = _stop_margins(prep, now, [], None, cfg.sg_d)
+    if stop_own is not None and _held_within_drift(stop_own, cfg.sg_d, cfg):
+        held.append(_Held("stop", stop_own, cfg.sg_d, {z.zone: z.enter for z in prep.zones}))
+    leave_own = _leave_margins(prep, now, [], None, cfg.sg_t)
+    if leave_own is not None and _held_within_drift(leave_own, cfg.sg_t, cfg):
+        held.append(_Held("leave", leave_own, cfg.sg_t, {z.zone: z.t_arr for z in prep.zones}))
+    return held
+
+
+def _continued_by(prep: _Prepared, held: list[_Held], j: float) -> str | None:
+    """The first held maneuver whose margins the successor of jerk ``j`` keeps (DESIGN.md,
+    "Float drift"), or ``None``."""
+    cfg = prep.config
+    ego = prep.ego
+    step: list[Segment] = []
+    s1, v1, a1 = run(ego.v, ego.a, j, cfg.dt, cfg, step)
+    state = (s1, v1, a1, cfg.dt)
+    for h in held:
+        # zones left during the step: their headway at the moment the rear is out
+        left = [z for z in prep.zones if z.exit <= s1]
+        refs = h.own.zones if h.name == "leave" else {}
+        headways = [(z, dn(z.t_arr - min(_time_to_reach(step, z.exit), cfg.dt))) for z in left]
+        if not all(_kept(hw, refs.get(z.zone), cfg.sg_t, z.t_arr) for z, hw in headways):
+            continue
+        margins = _stop_margins if h.name == "stop" else _leave_margins
+        if _keeps(margins(prep, state, step, h.own), h.own, h.threshold, h.scales):
+            return h.name
+    return None
+
+
+def _drift_alternatives(prep: _Prepared, held: list[_Held]) -> list[_Alternative]:
+    """What each held maneuver's continuation requires, as the grid search's thresholds."""
+    cfg = prep.config
+    out = []
+    for h in held:
+        own = h.own
+        refs = own.zones if h.name == "leave" else {}
+        front = -INF
+        if own.front is not None:
+            front = max(own.front - _allowance(own.front), cfg.sg_d - DRIFT_FLOOR)
+        scale = (lambda z: z.t_arr) if h.name == "leave" else (lambda z: z.enter)
+        out.append(
+            _Alternative(
+                h.name,
+                functools.partial(_step_need, refs, cfg.sg_t),
+                functools.partial(_zone_need, own.zones, h.threshold, scale),
+                front,
+            )
+        )
+    return out
+
+
+def _step_need(refs: dict[int, float], threshold: float, z: _ZoneBound) -> float:
+    return _need(refs.get(z.zone), threshold, z.t_arr)
+
+
+def _zone_need(
+    own: dict[int, float], threshold: float, scale: Callable[[_ZoneBound], float], z: _ZoneBound
+) -> float:
+    return _need(own.get(z.zone), threshold, scale(z))
+
+
+def _continue_within_drift(prep: _Prepared) -> EmergencyAction | None:
+    """The float-drift continuation (above), or ``None`` when no maneuver held within drift:
+    the first jerk of :func:`emergency_candidates` whose successor keeps the margins of a
+    maneuver that held, found by the grid search."""
+    held = _held_maneuvers(prep)
     if not held:
         return None
-    scales = {  # each margin's magnitude: the zone's distance (stop), its arrival time (leave)
-        "stop": {z.zone: z.enter for z in prep.zones},
-        "leave": {z.zone: z.t_arr for z in prep.zones},
-    }
-    for j in emergency_candidates(cfg):
-        step: list[Segment] = []
-        s1, v1, a1 = run(ego.v, ego.a, j, cfg.dt, cfg, step)
-        state = (s1, v1, a1, cfg.dt)
-        for name, own, threshold in held:
-            # zones left during the step: their headway at the moment the rear is out
-            left = [z for z in prep.zones if z.exit <= s1]
-            refs = own.zones if name == "leave" else {}
-            headways = [(z, dn(z.t_arr - min(_time_to_reach(step, z.exit), cfg.dt))) for z in left]
-            if not all(_kept(h, refs.get(z.zone), cfg.sg_t, z.t_arr) for z, h in headways):
-                continue
-            margins = _stop_margins if name == "stop" else _leave_margins
-            if _keeps(margins(prep, state, step, own), own, threshold, scales[name]):
-                return EmergencyAction(
-                    j,
-                    True,
-                    f"PSA within float drift: continued the {name} maneuver (no jerk is PSA by its "
-                    f"recomputed margins; every margin stays within {DRIFT_STEP:g} (1 + its scale) of "
-                    f"this state's and {DRIFT_FLOOR:g} of its threshold)",
-                )
-    return None
+    j = _GridSearch(prep).first(lambda j: _continued_by(prep, held, j) is not None, _drift_alternatives(prep, held))
+    if j is None:
+        return None
+    name = _continued_by(prep, held, j)
+    return EmergencyAction(
+        j,
+        True,
+        f"PSA within float drift: continued the {name} maneuver (no jerk is PSA by its "
+        f"recomputed margins; every margin stays within {DRIFT_STEP:g} (1 + its scale) of "
+        f"this state's and {DRIFT_FLOOR:g} of its threshold)",
+    )
 
 
 def _fallback(prep: _Prepared) -> EmergencyAction:
@@ -962,3 +1063,452 @@ def _leave_front_positive(prep: _Prepared) -> bool:
     plan = _leave_then_brake(t_last, 0.0, cfg)
     gap, _ = _front_gap(_maneuver(ego.v, ego.a, plan, cfg, 0.0, 0.0), prep.front, cfg, 0.0, False)
     return gap > 0.0
+
+
+# ----------------------------------------------------------------------------------------
+# The emergency grid search: the first candidate of emergency_candidates (in order of
+# magnitude, the negative first) that a predicate accepts (PSA, or the drift continuation),
+# with the same answer as scanning them all. Candidates it skips are decided by certificates
+# over intervals of jerks; the candidate it returns is checked by the predicate itself.
+#
+# Why a certificate holds (proofs/monotone.py, the obligations monotone.*): along a jerk
+# program the ego's (a, v, s) are ordered by the program (a higher jerk at every instant gives
+# a higher acceleration, speed and position) until the lower trajectory first comes to a
+# standstill after moving; a trajectory that then stands forever stays below. Every maneuver
+# the verifier checks is such a program: the step's jerk j, then -j_emg (stop), +j_emg
+# (leave), or +j_emg for whole steps then -j_emg (the leave's front check). So for grid jerks
+# ja <= j <= jb of one side of 0:
+#
+# * lower envelope (any family): ja's trajectory, standing forever from its first standstill;
+# * upper envelope: jb's trajectory when no member goes again after standing; when every
+#   member does (a stop inside the step followed by j > 0, or the leave's dip to a standstill
+#   from a hard-braking state), jb's trajectory until ja's standstill time, then from rest at
+#   jb's standstill position under jb's program (the stand positions and times are ordered);
+#   mixed intervals get no certificate (they are split).
+#
+# Position envelopes bound the quantities every check reads: the position after the step
+# (zone classes), the time the rear leaves a zone (step and leave headways: the upper
+# envelope reaches it first), the stopping point (stop margin: the lower one ends first) and
+# the front gap (the lower one is behind at every instant). A check that fails on an envelope
+# by more than its band fails at every jerk between: the band exceeds the float error of the
+# recomputed margins. SEARCH_BAND (relative) covers trajectories that move again after a
+# standstill, whose float reset time errs by up to ~1e-8 s at a tangent touch (proofs finding
+# 6); SEARCH_BAND_TIGHT the stop's distances for jerks <= 0, which never move again after a
+# standstill (their error is a few ulps; E9 bounds the stopping distance's by 1e-10).
+
+SEARCH_BAND = 1e-6
+SEARCH_BAND_TIGHT = 1e-9
+
+
+def _band(*scales: float, rel: float = SEARCH_BAND) -> float:
+    """The certificates' band [m or s] for quantities of the given magnitudes."""
+    return rel * (1.0 + sum(abs(x) for x in scales))
+
+
+class _Alternative(NamedTuple):
+    """One way a jerk is accepted: the step's zones left during it keep ``step_need`` (s) and
+    the maneuver ``maneuver`` ("stop" or "leave") holds: its zone margins keep ``zone_need``
+    (m for the stop's nearest zone, s for the leave's headways) and its front gap exceeds
+    ``front_need`` (m)."""
+
+    maneuver: str
+    step_need: Callable[[_ZoneBound], float]
+    zone_need: Callable[[_ZoneBound], float]
+    front_need: float
+
+
+def _psa_alternatives(cfg: Config) -> tuple[_Alternative, _Alternative]:
+    """PSA: the step's headways above sg_t, then the stop or the leave."""
+    t = cfg.sg_t
+    return (
+        _Alternative("stop", lambda z: t, lambda z: cfg.sg_d, cfg.sg_d),
+        _Alternative("leave", lambda z: t, lambda z: t, cfg.sg_d),
+    )
+
+
+def _first_stand(segs: list[Segment]) -> int | None:
+    """Index of the first segment that starts at a standstill after the trajectory moved."""
+    moved = False
+    for k, sg in enumerate(segs):
+        if moved and sg.v0 == 0.0 and sg.a0 == 0.0:
+            return k
+        if sg.t1 > sg.t0 and (sg.v0 > 0.0 or sg.a0 > 0.0 or sg.j > 0.0):
+            moved = True
+    return None
+
+
+def _moves_from(segs: list[Segment], k: int) -> bool:
+    """Whether the trajectory moves at or after segment ``k``."""
+    return any(sg.t1 > sg.t0 and (sg.v0 > 0.0 or sg.a0 > 0.0 or sg.j > 0.0) for sg in segs[k:])
+
+
+def _go_time(segs: list[Segment], k: int) -> float:
+    """When the trajectory first moves at or after segment ``k`` [s] (``inf``: never)."""
+    return next((sg.t0 for sg in segs[k:] if sg.t1 > sg.t0 and (sg.v0 > 0.0 or sg.a0 > 0.0 or sg.j > 0.0)), INF)
+
+
+def _end(segs: list[Segment]) -> float:
+    """The final position [m] of a trajectory that ends standing (or its last finite one)."""
+    last = segs[-1]
+    return last.position(last.t1) if last.t1 < INF else last.s0
+
+
+def _until(segs: list[Segment], t: float) -> list[Segment]:
+    """The part of ``segs`` before time ``t``."""
+    return [sg if sg.t1 <= t else sg._replace(t1=t) for sg in segs if sg.t0 < t]
+
+
+class _Probe:
+    """One grid jerk's step and maneuvers, computed on demand (the search's view of it)."""
+
+    __slots__ = ("_clear", "_d_stop", "_front", "_leave", "a1", "j", "prep", "s1", "step", "v1")
+
+    def __init__(self, prep: _Prepared, j: float) -> None:
+        cfg = prep.config
+        self.prep = prep
+        self.j = j
+        self.step: list[Segment] = []
+        self.s1, self.v1, self.a1 = run(prep.ego.v, prep.ego.a, j, cfg.dt, cfg, self.step)
+        self._d_stop: float | None = None
+        self._leave: list[Segment] | None = None
+        self._clear: dict[int, float] = {}
+        self._front: dict[int, list[Segment]] = {}
+
+    def d_stop(self) -> float:
+        if self._d_stop is None:
+            self._d_stop = stopping_distance(self.v1, self.a1, self.prep.config)
+        return self._d_stop
+
+    def stop(self) -> list[Segment]:
+        """The step, then the emergency stop."""
+        return self.leave_front(0)
+
+    def leave(self) -> list[Segment]:
+        """The step, then the emergency leave (+j_emg for ever)."""
+        if self._leave is None:
+            cfg = self.prep.config
+            self._leave = self.step + _maneuver(self.v1, self.a1, ((cfg.j_emg, INF),), cfg, cfg.dt, self.s1)
+        return self._leave
+
+    def leave_front(self, n: int) -> list[Segment]:
+        """The step, then +j_emg for ``n`` whole steps, then -j_emg (n = 0: the stop)."""
+        got = self._front.get(n)
+        if got is None:
+            cfg = self.prep.config
+            plan = ((cfg.j_emg, n * cfg.dt), (-cfg.j_emg, INF)) if n else ((-cfg.j_emg, INF),)
+            got = self.step + _maneuver(self.v1, self.a1, plan, cfg, cfg.dt, self.s1)
+            self._front[n] = got
+        return got
+
+    def clear(self, z: _ZoneBound) -> float:
+        """The certified time [s] the leave clears zone ``z`` (as ``_leave_check`` computes it)."""
+        got = self._clear.get(z.zone)
+        if got is None:
+            got = _time_to_reach(self.leave(), z.exit)
+            self._clear[z.zone] = got
+        return got
+
+
+@functools.lru_cache(maxsize=16)
+def _grid_sides(config: Config) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """:func:`emergency_candidates` split by sign: ``(0, -0.01, -0.02, ...)`` and
+    ``(0.01, 0.02, ...)``, each in order of magnitude."""
+    cands = emergency_candidates(config)
+    return tuple(c for c in cands if c <= 0.0), tuple(c for c in cands if c > 0.0)
+
+
+class _GridSearch:
+    """The first of :func:`emergency_candidates` that a predicate accepts (:meth:`first`).
+    Probes are shared between searches on the same scene; ``evaluations`` counts the calls of
+    the predicate and ``probes`` the jerks whose trajectories were computed."""
+
+    def __init__(self, prep: _Prepared) -> None:
+        self.prep = prep
+        self.neg, self.pos = _grid_sides(prep.config)
+        self._probes: dict[float, _Probe] = {}
+        self.evaluations = 0
+
+    @property
+    def probes(self) -> int:
+        return len(self._probes)
+
+    def probe(self, j: float) -> _Probe:
+        got = self._probes.get(j)
+        if got is None:
+            got = self._probes[j] = _Probe(self.prep, j)
+        return got
+
+    def first(self, accept: Callable[[float], bool], alternatives: Sequence[_Alternative]) -> float | None:
+        """The first candidate ``accept`` takes (None: none). ``alternatives`` state what
+        ``accept`` requires (a jerk it accepts satisfies one of them), for the certificates."""
+        memo: dict[float, bool] = {}
+
+        def acc(j: float) -> bool:
+            got = memo.get(j)
+            if got is None:
+                self.evaluations += 1
+                got = memo[j] = accept(j)
+            return got
+
+        n = self._side(self.neg, len(self.neg), acc, alternatives, True)
+        # positive candidates of smaller magnitude than neg[n]: pos[:n - 1] (ties go negative)
+        p = self._side(self.pos, len(self.pos) if n is None else n - 1, acc, alternatives, False)
+        if p is not None:
+            return self.pos[p]
+        return None if n is None else self.neg[n]
+
+    def _side(
+        self,
+        seq: Sequence[float],
+        limit: int,
+        acc: Callable[[float], bool],
+        alts: Sequence[_Alternative],
+        down: bool,
+    ) -> int | None:
+        """First index in ``seq[:limit]`` accepted; ``down``: jerks decrease along ``seq``."""
+        if limit <= 0:
+            return None
+
+        def search(lo: int, hi: int, kept_lo: int, kept_hi: int) -> int | None:
+            """``kept_*``: how many splits in a row kept that end (Illinois: its margin is
+            halved from the second on, so that interpolation cannot stall at one end)."""
+            if hi > lo and self._excluded(seq[hi] if down else seq[lo], seq[lo] if down else seq[hi], alts):
+                return None
+            if acc(seq[lo]):
+                return lo
+            if hi <= lo + 1:
+                return hi if hi > lo and acc(seq[hi]) else None
+            w = (0.5 ** max(0, kept_lo - 1), 0.5 ** max(0, kept_hi - 1))
+            mid = self._split(seq, lo, hi, alts, w)
+            got = search(lo, mid, kept_lo + 1, 0)
+            return got if got is not None else search(mid, hi, 0, kept_hi + 1)
+
+        return search(0, limit - 1, 0, 0)
+
+    # ---- certificates ---------------------------------------------------------------------
+    def _prefix_bounds(self, A: _Probe, B: _Probe) -> tuple[float, float, float, list[Segment], bool] | None:
+        """Bounds over the interval on the position after the step (lower, upper), the speed
+        after it (upper), the step's upper envelope and whether every member stands and goes
+        again inside the step; ``None`` when the members differ in that."""
+        ka, kb = _first_stand(A.step), _first_stand(B.step)
+        goes_a = ka is not None and _moves_from(A.step, ka)
+        goes_b = kb is not None and _moves_from(B.step, kb)
+        if not goes_a and not goes_b:
+            return A.s1, B.s1, B.v1, B.step, False
+        if not (goes_a and goes_b) or ka is None or kb is None:
+            return None
+        cfg = self.prep.config
+        t_a = A.step[ka].t0
+        upper = _until(B.step, t_a)
+        s, v, _ = run(0.0, 0.0, B.j, cfg.dt - t_a, cfg, upper, t_start=t_a, s_start=B.step[kb].s0)
+        lower = self._lower(A.step, B.step, A.j, ())
+        return _end(lower), s, v, upper, True
+
+    def _leave_upper(self, A: _Probe, B: _Probe) -> list[Segment] | None:
+        """The leave family's upper envelope (``B.leave()`` when no member stands), or None
+        when only some members stand."""
+        la, lb = A.leave(), B.leave()
+        ka, kb = _first_stand(la), _first_stand(lb)
+        if ka is None and kb is None:
+            return lb
+        if ka is None or kb is None:
+            return None
+        cfg = self.prep.config
+        t_a, p_b = la[ka].t0, lb[kb].s0
+        upper = _until(lb, t_a)
+        t, s = t_a, p_b
+        v, a = 0.0, 0.0
+        if t < cfg.dt:
+            s, v, a = run(v, a, B.j, cfg.dt - t, cfg, upper, t_start=t, s_start=s)
+            t = cfg.dt
+        run(v, a, cfg.j_emg, INF, cfg, upper, t_start=t, s_start=s)
+        return upper
+
+    def _lower(
+        self, segs: list[Segment], go_ref: list[Segment], jerk: float, tail: tuple[tuple[float, float], ...]
+    ) -> list[Segment]:
+        """The lower envelope of a family from its lowest member's trajectory ``segs``: that
+        trajectory until its first standstill, standing until the latest time any member moves
+        again (the go time of ``go_ref``, the highest member's trajectory of the same family
+        with the maneuver it goes on with; go times are ordered like stand times), then from
+        rest under the lowest program: ``jerk`` until dt, then ``tail`` = ((jerk, until
+        [s]), ...). Without a standstill that is followed by a move: ``segs`` itself."""
+        k = _first_stand(segs)
+        if k is None or not _moves_from(segs, k):
+            return segs
+        kb = _first_stand(go_ref)
+        go = _go_time(go_ref, kb) if kb is not None else INF
+        t_a, p_a = segs[k].t0, segs[k].s0
+        if go < t_a:
+            go = t_a
+        out = [*segs[:k], Segment(t_a, go, p_a, 0.0, 0.0, 0.0, 0.0, 0.0)]
+        if go == INF:
+            return out
+        cfg = self.prep.config
+        t, s, v, a = go, p_a, 0.0, 0.0
+        for jk, until in ((jerk, cfg.dt), *tail):
+            if until > t:
+                s, v, a = run(v, a, jk, until - t, cfg, out, t_start=t, s_start=s)
+                t = until
+        return out
+
+    def _front_fails(self, segs: list[Segment], need: float) -> bool:
+        """Whether the worst-case front gap along ``segs`` actually falls to ``need`` less the
+        band at some instant."""
+        prep = self.prep
+        assert prep.front is not None
+        moving = [sg for sg in segs if sg.t1 < INF]
+        far = moving[-1].position(moving[-1].t1) if moving else 0.0
+        below = need - _band(prep.front[0], far)
+        return _front_reached(segs, prep.front, prep.config, below) is not None
+
+    def _excluded(self, ja: float, jb: float, alts: Sequence[_Alternative]) -> bool:
+        """Whether no jerk of the grid in ``[ja, jb]`` (one side of 0) satisfies any of
+        ``alts``: each alternative fails at every such jerk by a certificate."""
+        A, B = self.probe(ja), self.probe(jb)
+        bounds = self._prefix_bounds(A, B)
+        if bounds is None:
+            return False
+        s_lo, s_hi, v_hi, step_upper, goes = bounds
+        zones = self.prep.zones
+        rel = SEARCH_BAND_TIGHT if jb <= 0.0 else SEARCH_BAND  # jerks <= 0: no move after a stop
+        passed = [z for z in zones if s_lo >= z.exit + _band(z.exit, rel=rel)]  # left in the step, always
+        never = [z for z in zones if s_hi < z.exit - _band(z.exit, rel=rel)]  # never left in the step
+        step_out: dict[int, float] = {}
+        for alt in alts:
+            if self._step_fails(passed, step_upper, alt, step_out):
+                continue
+            if alt.maneuver == "stop":
+                if not self._stop_fails(A, B, s_lo, goes, passed, never, alt, rel):
+                    return False
+            elif not self._leave_fails(A, B, s_hi, v_hi, never, alt):
+                return False
+        return True
+
+    def _step_fails(
+        self, passed: list[_ZoneBound], upper: list[Segment], alt: _Alternative, out: dict[int, float]
+    ) -> bool:
+        """A zone left during the step at every jerk, too early at every jerk (the upper
+        envelope leaves it first)."""
+        dt = self.prep.config.dt
+        for z in passed:
+            t_out = out.get(z.zone)
+            if t_out is None:
+                t_out = out[z.zone] = min(_time_to_reach(upper, z.exit), dt)
+            if z.t_arr - t_out <= alt.step_need(z) - _band(z.t_arr):
+                return True
+        return False
+
+    def _stop_fails(
+        self,
+        A: _Probe,
+        B: _Probe,
+        s_lo: float,
+        goes: bool,
+        passed: list[_ZoneBound],
+        never: list[_ZoneBound],
+        alt: _Alternative,
+        rel: float,
+    ) -> bool:
+        """The stop fails at every jerk: the ego inside a zone after the step, a stopping point
+        too close to the nearest zone not left in the step (the lower envelope stops first),
+        or the front gap."""
+        prep = self.prep
+        stop_tail = ((-prep.config.j_emg, INF),)
+        ahead = [z for z in prep.zones if z not in passed]
+        if any(s_lo >= z.enter + _band(z.enter, rel=rel) for z in ahead if z in never):
+            return True  # inside that zone at every jerk
+        if ahead:
+            near = min(ahead, key=lambda z: z.enter)
+            if near in never:  # at every jerk the nearest zone not yet cleared (or the ego is in it)
+                # the lower envelope's stopping point
+                end = _end(self._lower(A.stop(), B.step, A.j, stop_tail)) if goes else A.s1 + A.d_stop()
+                if near.enter - end <= alt.zone_need(near) - _band(near.enter, end, rel=rel):
+                    return True
+        if prep.front is not None:
+            return self._front_fails(self._lower(A.stop(), B.step, A.j, stop_tail), alt.front_need)
+        return False
+
+    def _leave_fails(
+        self, A: _Probe, B: _Probe, s_hi: float, v_hi: float, never: list[_ZoneBound], alt: _Alternative
+    ) -> bool:
+        """The leave fails at every jerk: a zone never left in the step is cleared too late
+        (no history from the upper envelope's state after the step clears it sooner, nor the
+        upper envelope itself), or the front gap under the leave (the lower envelope, with the
+        fewest whole steps of +j_emg any member takes)."""
+        cfg = self.prep.config
+        t_lo: dict[int, float] = {}
+        for z in never:
+            t = dn(cfg.dt + _clearing_time_lower(dn(z.exit - s_hi), v_hi, cfg))
+            t_lo[z.zone] = t
+            if z.t_arr - t <= alt.zone_need(z) - _band(z.t_arr, t):
+                return True
+        if never:
+            upper = self._leave_upper(A, B)
+            if upper is not None:
+                for z in never:
+                    t = B.clear(z) if upper is B.leave() else _time_to_reach(upper, z.exit)
+                    t_lo[z.zone] = max(t_lo[z.zone], t)
+                    if z.t_arr - t <= alt.zone_need(z) - _band(z.t_arr, t):
+                        return True
+        if self.prep.front is None:
+            return False
+        t_last = max([cfg.dt, *t_lo.values()])
+        n = max(0, math.ceil((t_last - cfg.dt) / cfg.dt - 1e-6)) if t_last > cfg.dt else 0
+        J = cfg.j_emg
+        lower = self._lower(A.leave_front(n), B.leave(), A.j, ((J, cfg.dt + n * cfg.dt), (-J, INF)))
+        return self._front_fails(lower, alt.front_need)
+
+    def _split(
+        self, seq: Sequence[float], lo: int, hi: int, alts: Sequence[_Alternative], weights: tuple[float, float]
+    ) -> int:
+        """Where to split ``seq[lo..hi]``: where the stop's zone margin, or else the leave's
+        smallest headway, crosses its need, by linear interpolation between the ends (both are
+        smooth in the jerk), else the middle."""
+        mid = (lo + hi) // 2
+        ends = (self.probe(seq[lo]), self.probe(seq[hi]))
+        tests: list[Callable[[_Probe], float | None]] = [self._step_stand_excess, self._leave_stand_excess]
+        for alt in alts:
+            tests.append(functools.partial(self._stop_excess if alt.maneuver == "stop" else self._leave_excess, alt=alt))
+        for test in tests:
+            fa, fb = (test(p) for p in ends)
+            if fa is None or fb is None or not (fa > 0.0) != (fb > 0.0) or fa == fb:
+                continue
+            fa, fb = fa * weights[0], fb * weights[1]
+            x = lo + (hi - lo) * fa / (fa - fb)
+            if x == x:
+                return min(max(int(x), lo + 1), hi - 1)
+        return mid
+
+    def _step_stand_excess(self, p: _Probe) -> float | None:
+        """The smallest speed [m/s] of the step without its acceleration bounds (<= 0: it
+        stands): where members change from standing to not, no envelope spans both."""
+        cfg = self.prep.config
+        v, a = self.prep.ego.v, self.prep.ego.a
+        if v <= 0.0:
+            return None
+        times = [0.0, cfg.dt] + ([-a / p.j] if p.j > 0.0 and 0.0 < -a / p.j < cfg.dt else [])
+        return min(v + t * (a + 0.5 * p.j * t) for t in times)
+
+    def _leave_stand_excess(self, p: _Probe) -> float | None:
+        """As :meth:`_step_stand_excess` for the leave: the step's, or when the step does not
+        stand, the smallest speed of the leave's dip from the state after it."""
+        low = self._step_stand_excess(p)
+        if low is not None and low <= 0.0:
+            return low
+        return p.v1 - (p.a1 * p.a1 / (2.0 * self.prep.config.j_emg) if p.a1 < 0.0 else 0.0)
+
+    def _stop_excess(self, p: _Probe, alt: _Alternative) -> float | None:
+        """The stop's zone margin at ``p`` less its need (None without a zone ahead)."""
+        ahead = [z for z in self.prep.zones if z.exit > p.s1]
+        if not ahead:
+            return None
+        near = min(ahead, key=lambda z: z.enter)
+        return near.enter - (p.s1 + p.d_stop()) - alt.zone_need(near)
+
+    def _leave_excess(self, p: _Probe, alt: _Alternative) -> float | None:
+        """The leave's smallest headway at ``p`` less its need (None without a zone ahead)."""
+        ahead = [z for z in self.prep.zones if z.exit > p.s1]
+        if not ahead:
+            return None
+        return min(z.t_arr - p.clear(z) - alt.zone_need(z) for z in ahead)
