@@ -105,7 +105,8 @@ def main() -> None:
         f"emergency_action on {len(scenes)} emergency scenes of bench_env.py (--steps {args.steps} --seed "
         f"{args.seed}; shield from {args.root}): cost in safe_actions calls on the same scene: median "
         f"{statistics.median(ratios):.1f}, p90 {q[-1]:.1f}, worst {max(ratios):.1f}; "
-        f"{1e3 * statistics.mean(cpu):.3f} ms CPU per call (mean; median {1e3 * statistics.median(cpu):.3f}); "
+        f"{1e3 * statistics.mean(cpu):.3f} ms CPU per call "
+        f"(mean; median {1e3 * statistics.median(cpu):.3f}); "
         f"PSA checks per call median {statistics.median(evals):.0f}, worst {max(evals)}; "
         f"ended: {ends}"
     )

@@ -1020,7 +1020,8 @@ def _continue_within_drift(prep: _Prepared) -> EmergencyAction | None:
     held = _held_maneuvers(prep)
     if not held:
         return None
-    j = _GridSearch(prep).first(lambda j: _continued_by(prep, held, j) is not None, _drift_alternatives(prep, held))
+    alts = _drift_alternatives(prep, held)
+    j = _GridSearch(prep).first(lambda j: _continued_by(prep, held, j) is not None, alts)
     if j is None:
         return None
     name = _continued_by(prep, held, j)
@@ -1126,25 +1127,30 @@ def _psa_alternatives(cfg: Config) -> tuple[_Alternative, _Alternative]:
     )
 
 
+def _moving(sg: Segment) -> bool:
+    """Whether the ego moves during the segment."""
+    return sg.t1 > sg.t0 and (sg.v0 > 0.0 or sg.a0 > 0.0 or sg.j > 0.0)
+
+
 def _first_stand(segs: list[Segment]) -> int | None:
     """Index of the first segment that starts at a standstill after the trajectory moved."""
     moved = False
     for k, sg in enumerate(segs):
         if moved and sg.v0 == 0.0 and sg.a0 == 0.0:
             return k
-        if sg.t1 > sg.t0 and (sg.v0 > 0.0 or sg.a0 > 0.0 or sg.j > 0.0):
+        if _moving(sg):
             moved = True
     return None
 
 
 def _moves_from(segs: list[Segment], k: int) -> bool:
     """Whether the trajectory moves at or after segment ``k``."""
-    return any(sg.t1 > sg.t0 and (sg.v0 > 0.0 or sg.a0 > 0.0 or sg.j > 0.0) for sg in segs[k:])
+    return any(_moving(sg) for sg in segs[k:])
 
 
 def _go_time(segs: list[Segment], k: int) -> float:
     """When the trajectory first moves at or after segment ``k`` [s] (``inf``: never)."""
-    return next((sg.t0 for sg in segs[k:] if sg.t1 > sg.t0 and (sg.v0 > 0.0 or sg.a0 > 0.0 or sg.j > 0.0)), INF)
+    return next((sg.t0 for sg in segs[k:] if _moving(sg)), INF)
 
 
 def _end(segs: list[Segment]) -> float:
@@ -1460,7 +1466,12 @@ class _GridSearch:
         return self._front_fails(lower, alt.front_need)
 
     def _split(
-        self, seq: Sequence[float], lo: int, hi: int, alts: Sequence[_Alternative], weights: tuple[float, float]
+        self,
+        seq: Sequence[float],
+        lo: int,
+        hi: int,
+        alts: Sequence[_Alternative],
+        weights: tuple[float, float],
     ) -> int:
         """Where to split ``seq[lo..hi]``: where the stop's zone margin, or else the leave's
         smallest headway, crosses its need, by linear interpolation between the ends (both are
@@ -1469,10 +1480,11 @@ class _GridSearch:
         ends = (self.probe(seq[lo]), self.probe(seq[hi]))
         tests: list[Callable[[_Probe], float | None]] = [self._step_stand_excess, self._leave_stand_excess]
         for alt in alts:
-            tests.append(functools.partial(self._stop_excess if alt.maneuver == "stop" else self._leave_excess, alt=alt))
+            excess = self._stop_excess if alt.maneuver == "stop" else self._leave_excess
+            tests.append(functools.partial(excess, alt=alt))
         for test in tests:
             fa, fb = (test(p) for p in ends)
-            if fa is None or fb is None or not (fa > 0.0) != (fb > 0.0) or fa == fb:
+            if fa is None or fb is None or (fa > 0.0) == (fb > 0.0) or fa == fb:
                 continue
             fa, fb = fa * weights[0], fb * weights[1]
             x = lo + (hi - lo) * fa / (fa - fb)
