@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 from fractions import Fraction
 
+import mpmath
 import oracles as O
 import pytest
 from hypothesis import HealthCheck, example, given, settings
@@ -170,6 +171,61 @@ def test_e10_the_stop_margin_drifts_by_less_than_1e_12_per_step(cs, enter):
         assert abs(mk - m0) <= 1e-12 * k * (1.0 + enter)
         if ego.v == 0.0:
             break
+
+
+@st.composite
+def search_states(draw: st.DrawFn) -> tuple[Config, float, float, float]:
+    """A state and a grid jerk where the emergency search's envelopes are hardest: braking hard
+    at low speed (a stop inside the step, the leave's dip to a standstill, tangent touches
+    v = a^2 / (2 j_emg) within 1e-15 relative), at rest, at the limiter, or anywhere."""
+    cfg = draw(configs)
+    kind = draw(st.sampled_from(("dip", "tangent", "rest", "limiter", "any")))
+    if kind == "tangent":
+        a = draw(fl(cfg.a_min, cfg.a_min / 10.0))
+        v = min(cfg.v_max, a * a / (2.0 * cfg.j_emg) * (1.0 + draw(fl(-1e-15, 1e-15))))
+    elif kind == "dip":
+        v, a = draw(fl(0.0, min(3.0, cfg.v_max))), draw(fl(cfg.a_min, cfg.a_min / 3.0))
+    elif kind == "rest":
+        v, a = 0.0, 0.0
+    elif kind == "limiter":
+        v, a = cfg.v_max, draw(fl(0.0, cfg.a_max))
+    else:
+        v, a = draw(fl(0.0, cfg.v_max)), draw(fl(cfg.a_min, cfg.a_max))
+    return cfg, v, a, round(draw(fl(-cfg.j_emg, cfg.j_emg)), 2)
+
+
+@SET
+@given(search_states(), fl(0.5, 80.0))
+def test_e11_the_search_margins_err_by_less_than_half_its_band(cs, x):
+    """E11 (monotone.certificates): the margins the emergency search certifies, recomputed in
+    floats, are within half its band of the exact DESIGN.md trajectories (tests/oracles.mp_run,
+    50 digits): the position after the step and the stopping point (SEARCH_BAND_TIGHT for jerks
+    <= 0, which never move again after a standstill; SEARCH_BAND otherwise), the time the leave
+    reaches x and the positions along it (SEARCH_BAND; a tangent standstill errs by ~1e-8 s)."""
+    cfg, v, a, j = cs
+    lim = O.Limits.of(cfg)
+    J, dt = cfg.j_emg, cfg.dt
+    step: list[Segment] = []
+    s1, v1, a1 = run(v, a, j, dt, cfg, step)
+    rel = verifier.SEARCH_BAND_TIGHT if j <= 0.0 else verifier.SEARCH_BAND
+    half, band = rel / 2, verifier.SEARCH_BAND / 2
+    stop = O.mp_run(v, a, [(j, dt), (-J, INF)], lim)
+    exact_s1 = O.mp_run(v, a, [(j, dt)], lim).s
+    leave = step + verifier._maneuver(v1, a1, ((J, INF),), cfg, dt, s1)
+    exact = O.mp_run(v, a, [(j, dt), (J, INF)], lim)
+    t = verifier._time_to_reach(leave, x)
+    t_exact = exact.time_to_reach(x + verifier.POSITION_SLACK)
+    mpf = mpmath.mpf
+    with mpmath.workdps(50):
+        end = mpf(s1) + mpf(kinematics.stopping_distance(v1, a1, cfg))
+        assert abs(end - stop.s) <= half * (1 + abs(end))
+        assert abs(mpf(s1) - exact_s1) <= half * (1 + abs(s1))
+        assert abs(mpf(t) - t_exact) <= band * (1 + t)
+        for k in range(1, 6):
+            tk = t * k / 5
+            seg = next(sg for sg in leave if sg.t0 <= tk <= sg.t1)
+            exact_x = exact.piece_at(mpf(tk)).at(mpf(tk))[0]
+            assert abs(mpf(seg.position(tk)) - exact_x) <= band * (1 + x)
 
 
 # ---------------------------------------------------------------- findings (fixed in shield/)
