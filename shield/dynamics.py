@@ -28,6 +28,7 @@ INF = math.inf
 _TINY = sys.float_info.min  # smallest normal float
 _SMALL_DISC = 1e-250  # below this a discriminant may have lost digits to underflow
 _MAX_PHASES = 16  # a step has at most ~5 phases; the bound only guards against a logic error
+_FAST = True  # run's one-phase fast path (tests switch it off to compare with the loop)
 
 
 class Segment(NamedTuple):
@@ -124,6 +125,54 @@ def run(
         a = 0.0
     if v > v_max:
         v = v_max
+    if _FAST and duration < INF and v > 0.0 and not (v >= v_max and (a > 0.0 or (a == 0.0 and jerk > 0.0))):
+        # The common step: one free phase that certainly outlasts the duration, computed
+        # without the loop's roots. The acceleration bound is not reached (the loop's own
+        # comparison) and the speed stays away from 0 and v_max over 1.001 duration by 1e-6 of
+        # its scale, far beyond the float error of the loop's roots, which are then beyond the
+        # duration (~1e-8 relative even at a near-double root; a spurious root of a negative
+        # discriminant needs a speed within about 1e-16 a^2 / j of 0). The operations are the
+        # loop's, so the result is too, bit for bit (tests/test_dynamics.py).
+        jk = jerk
+        if jk > 0.0 and a >= a_max:
+            jk, a = 0.0, a_max
+        elif jk < 0.0 and a <= a_min:
+            jk, a = 0.0, a_min
+        if jk > 0.0:
+            quiet = (a_max - a) / jk > duration
+        elif jk < 0.0:
+            quiet = (a_min - a) / jk > duration
+        else:
+            quiet = True
+        if quiet:
+            h = duration * 1.001
+            v_end = v + h * (a + 0.5 * jk * h)
+            lo, hi = (v, v_end) if v < v_end else (v_end, v)
+            if jk != 0.0 and 0.0 < -a / jk < h:  # the speed turns inside: its extremum
+                vv = v - a * a / (2.0 * jk)
+                if vv < lo:
+                    lo = vv
+                elif vv > hi:
+                    hi = vv
+            margin = 1e-6 * (1.0 + v + (a if a > 0.0 else -a) * h + (jk if jk > 0.0 else -jk) * h * h)
+            quiet = lo > margin and hi < v_max - margin
+        if quiet:
+            if segments is not None:
+                segments.append(Segment(t_start, t_start + duration, s_start, v, a, jk, a, jk))
+            s = s_start
+            s += duration * (v + duration * (0.5 * a + duration * jk / 6.0))
+            v_new = v + duration * (a + 0.5 * jk * duration)
+            a_new = a + jk * duration
+            # min(max(x, lo), hi) without the calls (same result, NaN and -0.0 included)
+            v = v_new if not v_new < 0.0 else 0.0
+            v = v if not v_max < v else v_max
+            a = a_new if not a_min > a_new else a_min
+            a = a if not a_max < a else a_max
+            if v < _TINY:
+                v = 0.0
+            if -_TINY < a < _TINY:
+                a = 0.0
+            return s, v, a
     t = 0.0
     s = s_start
     for _ in range(_MAX_PHASES):

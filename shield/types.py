@@ -632,12 +632,11 @@ def validate_scene(scene: Any, config: Config) -> None:
         raise ShieldInputError("scene", f"expected Scene, got {type(scene).__name__}")
     validate_ego(scene.ego, config)
     k = config.k
-    for i, lane in enumerate(scene.lanes):
-        for m, t in enumerate(lane.tracks):
+    for lane in scene.lanes:
+        for t in lane.tracks:
             if t.bounds is None and not t.v + k * t.sigma_v >= 0.0:
-                raise ShieldInputError(
-                    f"lanes[{i}].tracks[{m}].v", f"v + k*sigma_v = {t.v + k * t.sigma_v!r} < 0"
-                )
+                where = f"lanes[{scene.lanes.index(lane)}].tracks[{lane.tracks.index(t)}].v"
+                raise ShieldInputError(where, f"v + k*sigma_v = {t.v + k * t.sigma_v!r} < 0")
     f = scene.front
     if f is not None and f.bounds is None and not f.v + k * f.sigma_v >= 0.0:
         raise ShieldInputError("front.v", f"v + k*sigma_v = {f.v + k * f.sigma_v!r} < 0")

@@ -29,7 +29,7 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import NamedTuple
 
 from .dynamics import Segment, run
@@ -46,8 +46,14 @@ from .kinematics import (
 )
 from .types import (
     DEFAULT_CONFIG,
+    LIMITS,
+    MAX_ACCEL,
+    MAX_DISTANCE,
+    MAX_SPEED,
+    MIN_RATE,
     Config,
     Ego,
+    Lane,
     LaneId,
     Scene,
     VehicleId,
@@ -57,6 +63,7 @@ from .types import (
 )
 
 INF = math.inf
+_nx = math.nextafter  # called directly on the hot paths (a wrapper call costs as much as it)
 POSITION_SLACK = 1e-9  # [m] allowance for float error of ego positions along a maneuver
 _MAX_FRONT_NODES = 2000  # branch-and-bound budget; exhausting it fails closed
 _MIN_FRONT_WIDTH = 1e-7  # [s] narrowest interval the branch and bound splits
@@ -256,25 +263,104 @@ class EmergencyAction:
 # Scene preparation: everything that does not depend on the jerk, computed once.
 
 
-class _ZoneBound(NamedTuple):
-    zone: int  # index in scene.zones
-    enter: float
-    exit: float
-    t_arr: float  # lower bound [s] on the earliest worst-case arrival at the zone entry
-    lane: LaneId
-    vehicle: str  # which worst case arrives first: "ghost" or "track i"
-    vehicle_id: VehicleId | None = None  # the caller's id of that track
-    note: str = ""  # e.g. a track counted as inside the zone for lack of a length
+class _ZoneBound:
+    """A zone not yet cleared and its earliest worst-case arrival (H1, H2).
+
+    ``zone``: index in scene.zones; ``enter``, ``exit`` [m]; ``lane``: its lane's id;
+    ``t_arr``: lower bound [s] on the earliest worst-case arrival at the zone entry;
+    ``vehicle``: which worst case arrives first (``"ghost"`` or ``"track i"``); ``vehicle_id``:
+    the caller's id of that track; ``note``: e.g. a track counted as inside the zone for lack of
+    a length.
+
+    :func:`_prepare` defers the arrival (:meth:`deferred`) when every number of the lane and its
+    tracks lies in its validated range: no formula can then produce a NaN, nothing can raise, and
+    the arrival is computed on first use by :func:`_zone_bound` itself (most verdicts never read
+    it: a stop that holds does not). A lane with a number outside its range (a NaN or an infinity
+    written into a validated object) is computed at once, so its error is raised where it always
+    was (the NaN detection of issue 10)."""
+
+    __slots__ = ("_pending", "enter", "exit", "lane", "note", "t_arr", "vehicle", "vehicle_id", "zone")
+
+    def __init__(
+        self,
+        zone: int,
+        enter: float,
+        exit: float,
+        t_arr: float,
+        lane: LaneId,
+        vehicle: str,
+        vehicle_id: VehicleId | None = None,
+        note: str = "",
+    ) -> None:
+        self.zone, self.enter, self.exit, self.lane = zone, enter, exit, lane
+        self.t_arr, self.vehicle, self.vehicle_id, self.note = t_arr, vehicle, vehicle_id, note
+        self._pending: tuple[Scene, Config] | None = None
+
+    @classmethod
+    def deferred(cls, scene: Scene, zone_index: int, config: Config) -> _ZoneBound:
+        """The zone with its arrival left for :func:`_zone_bound` to compute on first use."""
+        out = cls.__new__(cls)
+        zone = scene.zones[zone_index]
+        out.zone, out.enter, out.exit, out.lane = zone_index, zone.enter, zone.exit, zone.lane
+        out._pending = (scene, config)
+        return out
+
+    def __getattr__(self, name: str) -> object:  # only reached for a deferred arrival's fields
+        pending = object.__getattribute__(self, "_pending")
+        if pending is None or name not in ("t_arr", "vehicle", "vehicle_id", "note"):
+            raise AttributeError(name)
+        b = _zone_bound(pending[0], self.zone, pending[1])
+        self.t_arr, self.vehicle, self.vehicle_id, self.note = b.t_arr, b.vehicle, b.vehicle_id, b.note
+        self._pending = None
+        return getattr(self, name)
+
+    def __repr__(self) -> str:
+        fields = ("zone", "enter", "exit", "t_arr", "lane", "vehicle", "vehicle_id", "note")
+        return "_ZoneBound(" + ", ".join(f"{f}={getattr(self, f)!r}" for f in fields) + ")"
 
 
-@dataclass(frozen=True)
-class _Prepared:
+_K_RANGE = LIMITS["config.k"][:2]
+
+
+def _in_range(lane: Lane, config: Config) -> bool:
+    """Whether every number :func:`_zone_bound` reads for this lane lies in its validated range
+    (``shield.types.LIMITS``): then its formulas stay finite and cannot raise."""
+    if not (MIN_RATE <= lane.v_max <= MAX_SPEED) or not (
+        lane.visible_until == INF or -MAX_DISTANCE <= lane.visible_until <= MAX_DISTANCE
+    ):
+        return False
+    if not (_K_RANGE[0] <= config.k <= _K_RANGE[1] and MIN_RATE <= config.other_a_max <= MAX_ACCEL):
+        return False
+    for t in lane.tracks:
+        b = t.bounds
+        if b is not None:
+            if not (
+                -MAX_DISTANCE <= b[0] <= MAX_DISTANCE
+                and -MAX_DISTANCE <= b[1] <= MAX_DISTANCE
+                and -MAX_SPEED <= b[3] <= MAX_SPEED
+            ):
+                return False
+        elif not (
+            -MAX_DISTANCE <= t.d <= MAX_DISTANCE
+            and -MAX_SPEED <= t.v <= MAX_SPEED
+            and 0.0 <= t.sigma_d <= MAX_DISTANCE
+            and 0.0 <= t.sigma_v <= MAX_SPEED
+        ):
+            return False
+        if t.length is not None and not 0.0 < t.length <= MAX_DISTANCE:
+            return False
+    return True
+
+
+class _Prepared(NamedTuple):
+    """What every check of one scene reads, computed once (built on every call: a frozen
+    dataclass costs a microsecond more to build)."""
+
     config: Config
     ego: Ego
     zones: tuple[_ZoneBound, ...]  # zones not yet cleared (exit > 0), in scene order
     front: tuple[float, float] | None  # (gap_lo [m], v_lo [m/s]) of the worst-case front vehicle
     front_id: VehicleId | None = None
-    stop_segments: list[Segment] = field(default_factory=list)
 
 
 def zone_arrival(scene: Scene, zone_index: int, config: Config) -> tuple[float, str]:
@@ -291,32 +377,62 @@ def _zone_bound(scene: Scene, zone_index: int, config: Config) -> _ZoneBound:
     ``ShieldInputError`` naming the field: it never drops a worst case."""
     zone = scene.zones[zone_index]
     lane = scene.lane_of(zone_index)
-    best, who, vid = ghost_arrival(lane.visible_until, lane.v_max), "ghost", None
+    lane_v_max = lane.v_max
+    best, source = ghost_arrival(lane.visible_until, lane_v_max), -1  # source: track index, -1 the ghost
     if best != best:
         raise ShieldInputError(f"lanes[{_lane_index(scene, lane.id)}]", "NaN in v_max or visible_until")
+    k, a_other, length_on_lane = config.k, config.other_a_max, zone.length_on_lane
     for m, t in enumerate(lane.tracks):
         if t.bounds is not None:
             d_lo, d_hi, _, v_hi = t.bounds
         else:
-            d_lo, d_hi, _, v_hi = perception_box(t.d, t.v, t.sigma_d, t.sigma_v, config.k)
-        if has_left_zone(d_hi, zone.length_on_lane, t.length):
+            if _surely_later(t.d, t.v, t.sigma_d, t.sigma_v, k, lane_v_max, best):
+                continue  # the pruning below holds for its box: skip the box itself
+            d_lo, d_hi, _, v_hi = perception_box(t.d, t.v, t.sigma_d, t.sigma_v, k)
+        if has_left_zone(d_hi, length_on_lane, t.length):
             continue
-        v_cap = lane.v_max if lane.v_max > v_hi else v_hi
-        if d_lo > 0.0 and dn(d_lo / v_cap) >= best:
+        v_cap = lane_v_max if lane_v_max > v_hi else v_hi
+        if d_lo > 0.0 and _nx(d_lo / v_cap, -INF) >= best:
             continue  # even at its top speed all the way it comes no sooner than ``best``
-        arr = earliest_arrival(d_lo, v_hi, v_cap, config.other_a_max)
+        arr = earliest_arrival(d_lo, v_hi, v_cap, a_other)
         if arr < best:
-            best, who, vid = arr, f"track {m}", t.id
+            best, source = arr, m
         elif arr != arr:  # NaN: d_lo > 0.0 failed above, so it reaches here
             raise ShieldInputError(
                 f"lanes[{_lane_index(scene, lane.id)}].tracks[{m}]", "NaN in the track or in config.k"
             )
+    if source < 0:
+        return _ZoneBound(zone_index, zone.enter, zone.exit, best, lane.id, "ghost")
     note = ""
-    if best == 0.0 and who != "ghost":
-        blocking = lane.tracks[int(who.split()[1])]
-        if zone.length_on_lane is None or blocking.length is None:
-            note = "counted as inside the zone until removed: no length known to tell it has left"
-    return _ZoneBound(zone_index, zone.enter, zone.exit, best, lane.id, who, vid, note)
+    blocking = lane.tracks[source]
+    if best == 0.0 and (length_on_lane is None or blocking.length is None):
+        note = "counted as inside the zone until removed: no length known to tell it has left"
+    return _ZoneBound(zone_index, zone.enter, zone.exit, best, lane.id, f"track {source}", blocking.id, note)
+
+
+def _surely_later(
+    d: float, v: float, sigma_d: float, sigma_v: float, k: float, lane_v_max: float, best: float
+) -> bool:
+    """Whether the pruning of :func:`_zone_bound` (``d_lo > 0`` and ``dn(d_lo / v_cap) >= best``)
+    certainly holds for the measurement's k-sigma box, decided without the box's outward
+    rounding: ``d - k sigma_d`` less ``1e-12 (1 + |d| + k sigma_d)`` is below the box's
+    ``d_lo`` (which errs by a few ulps) and ``v + k sigma_v`` plus ``1e-12 (1 + |v| + k
+    sigma_v)`` above its ``v_hi``, and a quotient ``1e-12`` relative above ``best`` stays above
+    it after the division's and ``dn``'s rounding. NaN anywhere: False (the full path decides
+    and raises). tests/test_verifier_unit.py checks the implication."""
+    kd = k * sigma_d
+    x = d - kd
+    if not x > 0.0:
+        return False
+    kv = k * sigma_v
+    vc = v + kv
+    if vc != vc:
+        return False
+    if lane_v_max > vc:  # v_cap as _zone_bound takes it (a NaN lane v_max: the box's v_hi)
+        vc = lane_v_max
+    x_lo = x - 1e-12 * (1.0 + (d if d > 0.0 else -d) + kd)
+    vc_hi = vc + 1e-12 * (1.0 + (v if v > 0.0 else -v) + kv)
+    return x_lo > 0.0 and x_lo / vc_hi >= best * (1.0 + 1e-12)
 
 
 def _lane_index(scene: Scene, lane_id: LaneId) -> int:
@@ -342,7 +458,10 @@ def _prepare(scene: Scene, config: Config) -> _Prepared:
             raise ShieldInputError(f"zones[{i}]", f"needs enter < exit, got {z.enter!r}, {z.exit!r}")
         if z.exit <= 0.0:
             continue  # behind the ego: no longer counts
-        zones.append(_zone_bound(scene, i, config))
+        if _in_range(scene.lane_of(i), config):
+            zones.append(_ZoneBound.deferred(scene, i, config))
+        else:
+            zones.append(_zone_bound(scene, i, config))
     front = None
     front_id = None
     f = scene.front
@@ -557,10 +676,11 @@ def _clearing_time_lower(distance: float, v: float, config: Config) -> float:
     exceeds ``a_max``, so ``s(T) <= min(v_max T, v T + a_max T^2 / 2)``."""
     if distance <= 0.0:
         return 0.0
-    at_v_max = dn(distance / config.v_max)
+    at_v_max = _nx(distance / config.v_max, -INF)
     # (sqrt(v^2 + 2 a d) - v) / a = 2 d / (v + sqrt(v^2 + 2 a d)), a form without cancellation
     a2 = 2.0 * config.a_max
-    accelerating = dn(2.0 * distance / up(v + up(math.sqrt(up(up(v * v) + up(a2 * distance))))))
+    root = _nx(math.sqrt(_nx(_nx(v * v, INF) + _nx(a2 * distance, INF), INF)), INF)
+    accelerating = _nx(2.0 * distance / _nx(v + root, INF), -INF)
     return at_v_max if at_v_max > accelerating else accelerating
 
 
@@ -570,9 +690,11 @@ def _stop_check(
     v1: float,
     a1: float,
     t1: float,
-    prefix: Callable[[], list[Segment]],
+    jerk: float | None,
     explain: bool,
 ) -> ManeuverCheck:
+    """The emergency stop from the state ``(s1, v1, a1)`` at ``t1`` after the step of ``jerk``
+    (``None``: the current state)."""
     cfg = prep.config
     witnesses: list[Witness] = []
     margin = INF
@@ -582,6 +704,8 @@ def _stop_check(
         if z.exit <= s1:
             continue
         if z.enter <= s1:
+            if not explain:
+                return _FAST_FAIL
             feasible = False
             witnesses.append(Witness("stop", "inside_zone", t1, -INF, cfg.sg_d, z.zone, z.lane, None))
             margin = -INF
@@ -589,21 +713,22 @@ def _stop_check(
             nearest = z
     d_stop = stopping_distance(v1, a1, cfg)
     if feasible and nearest is not None:
-        margin = dn(dn(nearest.enter - s1) - d_stop)
+        margin = _nx(_nx(nearest.enter - s1, -INF) - d_stop, -INF)
         if not margin > cfg.sg_d:
+            if not explain:
+                return _FAST_FAIL
             feasible = False
             witnesses.append(Witness("stop", "zone_ahead", t1, margin, cfg.sg_d, nearest.zone, nearest.lane))
-    if not feasible and not explain:
-        return _FAST_FAIL
     front_gap = None
-    if prep.front is not None:
+    front = prep.front
+    if front is not None:
         # The front vehicle never goes back and the ego never passes its stopping point: when
         # that bound already holds, the gap holds at every instant.
-        quick = dn(prep.front[0] - up(up(s1 + d_stop) + POSITION_SLACK))
+        quick = _nx(front[0] - _nx(_nx(s1 + d_stop, INF) + POSITION_SLACK, INF), -INF)
         if not explain and quick > cfg.sg_d:
             return _FAST_PASS  # feasible: an infeasible fast check has returned above
-        segs = prefix() + _maneuver(v1, a1, ((-cfg.j_emg, INF),), cfg, t1, s1)
-        front_ok, front_gap, t_min = _front_verdict(segs, prep.front, cfg, explain)
+        segs = _step_segments(prep, jerk) + _maneuver(v1, a1, ((-cfg.j_emg, INF),), cfg, t1, s1)
+        front_ok, front_gap, t_min = _front_verdict(segs, front, cfg, explain)
         if not front_ok:
             feasible = False
             witnesses.append(_front_witness("stop", t_min, front_gap, prep))
@@ -627,9 +752,10 @@ def _leave_check(
     v1: float,
     a1: float,
     t1: float,
-    prefix: Callable[[], list[Segment]],
+    jerk: float | None,
     explain: bool,
 ) -> ManeuverCheck:
+    """The emergency leave from the state after the step (as :func:`_stop_check`)."""
     cfg = prep.config
     witnesses: list[Witness] = []
     headways: list[tuple[int, float]] = []
@@ -641,7 +767,8 @@ def _leave_check(
         for z in remaining:
             # No history covers the distance sooner than at v_max, or than from v1 at a_max:
             # when even that is too late, the certified clearing time is too (same verdict).
-            if not up(z.t_arr - dn(t1 + _clearing_time_lower(dn(z.exit - s1), v1, cfg))) > cfg.sg_t:
+            lower = _clearing_time_lower(_nx(z.exit - s1, -INF), v1, cfg)
+            if not _nx(z.t_arr - _nx(t1 + lower, -INF), INF) > cfg.sg_t:
                 return _FAST_FAIL
     if remaining:
         leave = _maneuver(v1, a1, ((cfg.j_emg, INF),), cfg, t1, s1)
@@ -662,7 +789,8 @@ def _leave_check(
         if t_last == INF:
             feasible = False  # the leave never clears the last zone
         else:
-            segs = prefix() + _maneuver(v1, a1, _leave_then_brake(t_last, t1, cfg), cfg, t1, s1)
+            plan = _leave_then_brake(t_last, t1, cfg)
+            segs = _step_segments(prep, jerk) + _maneuver(v1, a1, plan, cfg, t1, s1)
             front_ok, front_gap, t_min = _front_verdict(segs, prep.front, cfg, explain)
             if not front_ok:
                 feasible = False
@@ -679,38 +807,42 @@ _FAST_SAFE = Verdict(True, None, "stop", _FAST_PASS, _FAST_FAIL, ())
 _FAST_UNSAFE = Verdict(False, None, None, _FAST_FAIL, _FAST_FAIL, ())
 
 
+def _step_segments(prep: _Prepared, jerk: float | None) -> list[Segment]:
+    """The step's own segments (none for the current state), computed only where a check needs
+    them (most do not)."""
+    segs: list[Segment] = []
+    if jerk is not None:
+        run(prep.ego.v, prep.ego.a, jerk, prep.config.dt, prep.config, segs)
+    return segs
+
+
 def _evaluate(prep: _Prepared, jerk: float | None, explain: bool) -> Verdict:
     """PSA of ``jerk`` (``None``: PSS of the current state). With ``explain=False`` only
     ``.safe`` of the result means anything (see ``_FAST_SAFE``)."""
     cfg = prep.config
     ego = prep.ego
     step_witnesses: list[Witness] = []
-    step_segments: list[Segment] = []
-
-    def prefix() -> list[Segment]:
-        """The step's own segments, computed only when a check needs them (most don't)."""
-        if jerk is not None and not step_segments:
-            run(ego.v, ego.a, jerk, cfg.dt, cfg, step_segments)
-        return step_segments
-
     if jerk is None:
         s1, v1, a1, t1 = 0.0, ego.v, ego.a, 0.0
     else:
         s1, v1, a1 = run(ego.v, ego.a, jerk, cfg.dt, cfg)
         t1 = cfg.dt
         # Zones the ego leaves during the step: PSS at dt no longer sees them.
+        step: list[Segment] | None = None
         for z in prep.zones:
             if z.exit <= s1:
-                t_out = min(_time_to_reach(prefix(), z.exit), cfg.dt)
-                headway = dn(z.t_arr - t_out)
+                if step is None:
+                    step = _step_segments(prep, jerk)
+                t_out = min(_time_to_reach(step, z.exit), cfg.dt)
+                headway = _nx(z.t_arr - t_out, -INF)
                 if not headway > cfg.sg_t:
+                    if not explain:
+                        return _FAST_UNSAFE
                     step_witnesses.append(_headway_witness("step", t_out, headway, cfg, z))
-        if step_witnesses and not explain:
-            return _FAST_UNSAFE
-    stop = _stop_check(prep, s1, v1, a1, t1, prefix, explain)
-    if stop.feasible and not explain and not step_witnesses:
-        return _FAST_SAFE
-    leave = _leave_check(prep, s1, v1, a1, t1, prefix, explain)
+    stop = _stop_check(prep, s1, v1, a1, t1, jerk, explain)
+    if stop.feasible and not explain:
+        return _FAST_SAFE  # (a failed step has returned above)
+    leave = _leave_check(prep, s1, v1, a1, t1, jerk, explain)
     held = "stop" if stop.feasible else ("leave" if leave.feasible else None)
     safe = held is not None and not step_witnesses
     return Verdict(safe, jerk, held if safe else None, stop, leave, tuple(step_witnesses))
@@ -743,14 +875,14 @@ def safe_actions(scene: Scene, config: Config | None = None) -> tuple[float, ...
     """The proactively safe actions (PSA) among ``config.actions``, in order."""
     cfg = DEFAULT_CONFIG if config is None else config
     prep = _prepare(scene, cfg)
-    return tuple(j for j in cfg.actions if _evaluate(prep, j, explain=False).safe)
+    return tuple([j for j in cfg.actions if _evaluate(prep, j, False).safe])
 
 
 def safe_action_mask(scene: Scene, config: Config | None = None) -> tuple[bool, ...]:
     """PSA of each of ``config.actions``, in order."""
     cfg = DEFAULT_CONFIG if config is None else config
     prep = _prepare(scene, cfg)
-    return tuple(_evaluate(prep, j, explain=False).safe for j in cfg.actions)
+    return tuple([_evaluate(prep, j, False).safe for j in cfg.actions])
 
 
 @functools.lru_cache(maxsize=16)

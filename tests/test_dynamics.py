@@ -20,7 +20,7 @@ import math
 import mpmath
 import oracles as O  # noqa: E402
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 
 import shield  # noqa: E402
@@ -544,3 +544,59 @@ def test_underflowing_discriminant_reverses_by_a_hair():
     cfg = Config(v_max=1.0, a_max=1.0, a_min=-1.0)
     d, e = shield.advance_ego(Ego(2.5079800497671827e-301, 0.0), -6.529417523540845e-272, 0.3, cfg)
     assert d >= 0.0, d  # is -2.94e-274
+
+
+# ---------------------------------------------------------------- run's one-phase fast path
+@st.composite
+def fast_path_inputs(draw: st.DrawFn) -> tuple[float, float, float, float, Config]:
+    """States at and near every edge of the fast path: speeds near 0 and v_max, accelerations
+    at and near their bounds, the speed's turning point inside or just outside the duration,
+    subnormal values, zero jerk; random limits."""
+    fl = lambda lo, hi: st.floats(lo, hi, allow_nan=False, allow_infinity=False)  # noqa: E731
+    cfg = Config(
+        dt=draw(fl(0.05, 2.0)),
+        j_emg=draw(fl(0.5, 20.0)),
+        a_min=draw(fl(-12.0, -0.5)),
+        a_max=draw(fl(0.2, 5.0)),
+        v_max=draw(fl(1.0, 40.0)),
+    )
+    tiny = st.sampled_from([0.0, 5e-324, 1e-300, 1e-12, 1e-9, 1e-6])
+    v = draw(st.one_of(fl(0.0, cfg.v_max), tiny, st.just(cfg.v_max), fl(cfg.v_max * (1 - 1e-6), cfg.v_max)))
+    a = draw(st.one_of(fl(cfg.a_min, cfg.a_max), st.sampled_from([cfg.a_min, cfg.a_max, 0.0]), tiny))
+    j = draw(st.one_of(fl(-20.0, 20.0), st.just(0.0), st.just(-a / cfg.dt if a else 1.0)))
+    duration = draw(st.one_of(st.just(cfg.dt), fl(1e-6, 3.0)))
+    return v, a, j, duration, cfg
+
+
+@settings(max_examples=O.n_examples(3000), deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(fast_path_inputs())
+@example((0.5, -4.0, 0.0, 0.3, Config()))  # stands inside the step (the margin's case below)
+@example((14.0 - 1e-7, 1.0, 0.0, 0.3, Config()))  # reaches v_max inside the step
+def test_the_fast_path_is_the_loop_bit_for_bit(case):
+    """run's one-phase fast path (no roots computed when the speed stays clear of 0 and v_max)
+    returns the loop's (s, v, a) and segments, bit for bit; a broken fast path (its margin
+    dropped) is caught below."""
+    v, a, j, duration, cfg = case
+    segs_fast: list = []
+    fast = shield.dynamics.run(v, a, j, duration, cfg, segs_fast, 0.7, 1.5)
+    shield.dynamics._FAST = False
+    try:
+        segs_loop: list = []
+        loop = shield.dynamics.run(v, a, j, duration, cfg, segs_loop, 0.7, 1.5)
+    finally:
+        shield.dynamics._FAST = True
+    assert fast == loop and segs_fast == segs_loop
+
+
+def test_the_fast_path_comparison_catches_a_missing_margin():
+    """Without the speed margin (the fast path taken whenever the acceleration bound is not
+    reached) a phase that meets a standstill inside the step would be integrated through it;
+    the comparison above, on its first @example, would then fail."""
+    cfg = Config()
+    v, a, j = 0.5, -4.0, 0.0  # stands after 0.125 s, within the 0.3 s step
+    shield.dynamics._FAST = False
+    loop = shield.dynamics.run(v, a, j, cfg.dt, cfg)
+    shield.dynamics._FAST = True
+    s = v * cfg.dt + 0.5 * a * cfg.dt**2  # what a fast path without the margin would return
+    assert loop[1] == 0.0 and abs(loop[0] - v * v / (2 * -a)) < 1e-12 and abs(s - loop[0]) > 0.01
+    assert shield.dynamics.run(v, a, j, cfg.dt, cfg) == loop

@@ -77,7 +77,8 @@ def random_scene(rng: random.Random, cfg: Config) -> Scene:
             d = rng.uniform(-3.0, 80.0)
             v = rng.uniform(0.0, 12.0)
             if rng.random() < 0.5:
-                tracks.append(Track.from_bounds(d, d + rng.uniform(0.0, 3.0), v, v + rng.uniform(0.0, 2.0), 4.5))
+                box = (d, d + rng.uniform(0.0, 3.0), v, v + rng.uniform(0.0, 2.0))
+                tracks.append(Track.from_bounds(*box, 4.5))
             else:
                 tracks.append(Track(d, v, rng.uniform(0.0, 0.5), rng.uniform(0.0, 1.0), 4.5))
         vis = INF if rng.random() < 0.2 else rng.uniform(-2.0, 90.0)

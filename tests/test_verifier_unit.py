@@ -900,3 +900,83 @@ def test_front_gap_oracle_catches_a_bound_that_skips_the_standing_start():
     broken, _ = verifier._front_gap(segs[1:], (gap_lo, v_lo), CFG, CFG.sg_d, True)
     assert broken > true_min + 2 * verifier.POSITION_SLACK + 1e-9  # the soundness check would fail
     assert true_min < CFG.sg_d < broken  # and the verdict with it
+
+
+# ---------------------------------------------------------------- zone bounds: shortcuts
+fin = lambda lo, hi: st.floats(lo, hi, allow_nan=False, allow_infinity=False)  # noqa: E731
+
+
+@settings(max_examples=O.n_examples(2000), deadline=None)
+@given(
+    fin(-100.0, 100.0), fin(-5.0, 30.0), fin(0.0, 3.0), fin(0.0, 3.0), fin(0.0, 10.0), fin(1e-3, 30.0),
+    st.one_of(fin(0.0, 20.0), st.just(0.0), st.just(1.7976931348623157e308)), fin(-1e-11, 1e-11),
+)
+def test_surely_later_implies_the_pruning_of_the_box(d, v, sd, sv, k, lane_v_max, best, nudge):
+    """_zone_bound skips a track's box when _surely_later says its pruning holds: for every
+    measurement it accepts, the box's d_lo > 0 and dn(d_lo / v_cap) >= best (the skip the full
+    path would take); the draws sit on the pruning's edge (best = the track's own estimate
+    nudged by up to 1e-11 relative)."""
+    assume(v + k * sv >= 0.0)
+    if best and best < 1e300 and d - k * sd > 0.0:
+        best = (d - k * sd) / max(lane_v_max, v + k * sv) * (1.0 + nudge)
+    if verifier._surely_later(d, v, sd, sv, k, lane_v_max, best):
+        d_lo, _, _, v_hi = shield.kinematics.perception_box(d, v, sd, sv, k)
+        v_cap = lane_v_max if lane_v_max > v_hi else v_hi
+        assert d_lo > 0.0 and math.nextafter(d_lo / v_cap, -math.inf) >= best
+
+
+def test_surely_later_refuses_nan_and_accepts_a_clear_case():
+    nan = math.nan
+    for args in ((nan, 5.0, 0.1, 0.1), (50.0, nan, 0.1, 0.1), (50.0, 5.0, nan, 0.1), (50.0, 5.0, 0.1, nan)):
+        assert not verifier._surely_later(*args, 3.0, 10.0, 1.0)
+    assert not verifier._surely_later(50.0, 5.0, 0.1, 0.1, nan, 10.0, 1.0)
+    assert verifier._surely_later(50.0, 5.0, 0.1, 0.1, 3.0, 10.0, 1.0)  # 49.7 m at 10 m/s: 4.97 s > 1 s
+    assert not verifier._surely_later(50.0, 5.0, 0.1, 0.1, 3.0, 10.0, 5.0)
+
+
+def _random_lane_scene(rng: random.Random) -> Scene:
+    zones, lanes = [], []
+    for i in range(rng.choice((1, 2, 3))):
+        enter = rng.uniform(-5.0, 40.0)
+        zones.append(Zone(enter, enter + rng.uniform(1.0, 10.0), i, rng.choice((None, 4.0))))
+        tracks = []
+        for _ in range(rng.choice((0, 1, 2, 4))):
+            d, v = rng.uniform(-15.0, 90.0), rng.uniform(0.0, 14.0)
+            length = rng.choice((None, 4.5))
+            if rng.random() < 0.3:
+                tracks.append(Track.from_bounds(d, d + rng.uniform(0, 3), v, v + rng.uniform(0, 2), length))
+            else:
+                tracks.append(Track(d, v, rng.uniform(0, 1), rng.uniform(0, 2), length))
+        vis = rng.choice((INF, rng.uniform(-3.0, 90.0)))
+        lanes.append(Lane(i, rng.uniform(4.0, 15.0), vis, tuple(tracks)))
+    return Scene(Ego(rng.uniform(0, 14), rng.uniform(-8, 2)), tuple(zones), tuple(lanes))
+
+
+def test_deferred_arrivals_are_the_eager_ones():
+    """_prepare defers the arrival bounds of lanes whose numbers are all in range; read later,
+    they are _zone_bound's, field for field (zone_arrival computes them at once)."""
+    rng = random.Random(5)
+    deferred = 0
+    for _ in range(400):
+        scene = _random_lane_scene(rng)
+        prep = verifier._prepare(scene, CFG)
+        for z in prep.zones:
+            deferred += z._pending is not None
+            eager = verifier._zone_bound(scene, z.zone, CFG)
+            fields = ("t_arr", "vehicle", "vehicle_id", "note", "enter", "exit", "lane")
+            assert [getattr(z, f) for f in fields] == [getattr(eager, f) for f in fields]
+    assert deferred > 300
+
+
+def test_out_of_range_numbers_written_into_a_lane_are_decided_at_once():
+    """A number outside its validated range (validation bypassed) makes _prepare compute the
+    lane's arrival at once, so its error is raised there whatever the verdict would read: an
+    infinite d with an infinite sigma_d (inf - inf is NaN) raises although the ego can stop."""
+    track = Track(30.0, 5.0, 0.5, 0.5)
+    scene = Scene(Ego(2.0, 0.0), (Zone(40.0, 45.0, 0),), (Lane(0, 10.0, 50.0, (track,)),))
+    assert shield.safe_actions(scene) == CFG.actions  # the stop holds: no arrival is read
+    object.__setattr__(track, "d", INF)
+    object.__setattr__(track, "sigma_d", INF)
+    with pytest.raises(shield.ShieldInputError, match=r"lanes\[0\]\.tracks\[0\]"):
+        shield.safe_actions(scene)
+    assert not verifier._in_range(scene.lanes[0], CFG)
