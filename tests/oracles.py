@@ -317,7 +317,10 @@ def fine_run(
 ) -> tuple[float, float, float, list[tuple[float, float, float, float]]]:
     """Sub-steps of ``h`` (each ``(jerk, duration)`` entry is cut into ``round(duration/h)``
     sub-steps, at least 1); returns the final ``(s, v, a)`` and samples ``(t, s, v, a)``
-    every ``sample_every`` sub-steps (and at the end of every plan entry)."""
+    every ``sample_every`` sub-steps (and at the end of every plan entry). Its admissible
+    input is a finite plan (a fixed-step integrator cannot run for ever: ``mp_run`` can)."""
+    if not all(math.isfinite(dur) and dur >= 0 for _, dur in plan):
+        raise ValueError("fine_run integrates finite, non-negative durations only (use mp_run)")
     vmax, amax, amin = lim.v_max, lim.a_max, lim.a_min
     if v <= 0.0:
         v = 0.0
