@@ -255,3 +255,10 @@ def test_probe_cli_exits_2_with_one_line_never_a_traceback(tmp_path: Path, capsy
 def test_probe_fuzz_refuses_arguments_that_ran_forever_or_tested_nothing(args, capsys):
     assert main(["fuzz", "--no-progress", *args]) == 2
     assert "error: --" in capsys.readouterr().err
+
+
+def test_the_user_documentation_lists_every_range_as_the_code_has_it():
+    """docs/contract.md's range table is the code's LIMITS, row for row."""
+    text = (Path(__file__).parents[1] / "docs" / "contract.md").read_text()
+    for name, (lo, hi, what) in shield.types.LIMITS.items():
+        assert f"| `{name}` | {lo:g} | {hi:g} | {what} |" in text, name
