@@ -262,3 +262,17 @@ def test_the_user_documentation_lists_every_range_as_the_code_has_it():
     text = (Path(__file__).parents[1] / "docs" / "contract.md").read_text()
     for name, (lo, hi, what) in shield.types.LIMITS.items():
         assert f"| `{name}` | {lo:g} | {hi:g} | {what} |" in text, name
+
+
+def test_the_gate_draws_no_constants_from_loaded_modules():
+    """Determinism of the gate: Hypothesis's local-constant pool depends on which modules the
+    tests that ran before happened to import (pytest-xdist distributes them dynamically), so
+    conftest empties it under the gate profile."""
+    import conftest
+    from hypothesis.internal.conjecture import providers
+
+    if conftest.PROFILE != "gate":
+        pytest.skip("the random exploration keeps Hypothesis's constants")
+    import examples.sim.env  # noqa: F401  (a module full of numeric literals)
+
+    assert len(providers._get_local_constants()) == 0
