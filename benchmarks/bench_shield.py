@@ -2,7 +2,9 @@
 
 Scenes: 2 zones, 2 lanes, 6 tracks (3 per lane) with perception noise, finite visibility
 (ghosts on both lanes) and a front vehicle. Every call gets a fresh scene (no caching across
-calls); the scalar path is the one the tests verify. Run: ``python benchmarks/bench_shield.py``.
+calls); the scalar path is the one the tests verify. ``shield.Tracker.update`` is timed per
+measured track on sequences of fresh-noise measurements of the same crossing (ids on every
+track). Run: ``python benchmarks/bench_shield.py``.
 """
 
 from __future__ import annotations
@@ -64,6 +66,55 @@ def bench_scalar(n: int, seed: int) -> list[float]:
     return times
 
 
+def tracked_sequence(rng: random.Random, steps: int, config: shield.Config) -> list[tuple[shield.Scene, float]]:
+    """``steps`` measurements of one crossing (2 zones, 2 lanes, 3 tracks each with ids, fresh
+    noise every step, a front vehicle) and the jerk executed before each (``None`` first)."""
+    base = random_scene(rng)
+    ego = base.ego
+    moved = 0.0
+    out: list[tuple[shield.Scene, float]] = []
+    jerk: float | None = None
+    truth = {(ln.id, i): (t.d, min(t.v, ln.v_max)) for ln in base.lanes for i, t in enumerate(ln.tracks)}
+    for _ in range(steps):
+        lanes = []
+        for ln in base.lanes:
+            tracks = []
+            for i in range(3):
+                d, v = truth[(ln.id, i)]
+                sd, sv = 0.4, 0.3
+                noisy_v = max(v + rng.uniform(-2.0, 2.0) * sv, -2.9 * sv)
+                tracks.append(shield.Track(d + rng.uniform(-2.0, 2.0) * sd, noisy_v, sd, sv, 4.5, id=i))
+            lanes.append(shield.Lane(ln.id, ln.v_max, ln.visible_until, tuple(tracks)))
+        zones = tuple(shield.Zone(z.enter - moved, z.exit - moved, z.lane, z.length_on_lane) for z in base.zones)
+        front = base.front
+        assert front is not None
+        f = shield.FrontVehicle(front.gap + 30.0, front.v, front.sigma_d, front.sigma_v, id="front")
+        out.append((shield.Scene(ego, zones, tuple(lanes), f), jerk))
+        jerk = rng.choice(config.actions)
+        dist, ego = shield.advance_ego(ego, jerk, config.dt, config)
+        moved += dist
+        truth = {key: (d - v * config.dt, v) for key, (d, v) in truth.items()}
+    return out
+
+
+def bench_tracker(n: int, seed: int) -> list[float]:
+    """Microseconds per measured track of ``Tracker.update`` (6 tracks and a front vehicle
+    per scene), one value per update."""
+    rng = random.Random(seed)
+    config = shield.Config()
+    sequences = [tracked_sequence(rng, 20, config) for _ in range(max(1, n // 20))]
+    clock = time.perf_counter_ns
+    per_track = []
+    for k, seq in enumerate(sequences):
+        tracker = shield.Tracker(config)
+        for scene, jerk in seq:
+            t0 = clock()
+            tracker.update(scene, jerk)
+            if k > 0:  # the first sequence warms up
+                per_track.append((clock() - t0) / 1e3 / 6)
+    return per_track
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--n", type=int, default=5000, help="scenes for the scalar latency")
@@ -76,6 +127,13 @@ def main() -> None:
         f"safe_actions (3 actions, 2 zones, 2 lanes, 6 tracks, ghosts, front): "
         f"median {statistics.median(times):.1f} us, p5 {q[0]:.1f} us, p95 {q[-1]:.1f} us"
         f" over {len(times)} scenes"
+    )
+    per_track = bench_tracker(args.n, args.seed)
+    q = statistics.quantiles(per_track, n=20)
+    print(
+        f"Tracker.update (2 lanes, 6 tracks with ids, fresh noise, front): "
+        f"median {statistics.median(per_track):.1f} us per track, p5 {q[0]:.1f}, p95 {q[-1]:.1f}"
+        f" over {len(per_track)} updates"
     )
     try:
         from benchmarks.bench_batch import bench_batch  # type: ignore[import-not-found]

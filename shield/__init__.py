@@ -2,13 +2,16 @@
 
 ``shield.safe_actions(scene)`` returns the proactively safe subset of the configured jerk
 actions; ``shield.emergency_action(scene)`` the gentlest safe emergency jerk; ``shield.check``
-explains one verdict. Only numpy is needed at run time; see DESIGN.md for the contract.
+explains one verdict; ``shield.Tracker`` keeps the boxes across steps (the stateful shield:
+each new observation only narrows what the last one could reach). Only numpy is needed at
+run time; see DESIGN.md for the contract.
 """
 
 from __future__ import annotations
 
 from .dynamics import Segment, Trajectory, advance_ego, ego_trajectory, step_ego
 from .errors import ShieldInputError
+from .tracker import Tracker
 from .types import DEFAULT_CONFIG, Config, Ego, FrontVehicle, Lane, Scene, Track, Zone
 from .verifier import (
     EmergencyAction,
@@ -38,6 +41,7 @@ __all__ = [
     "Segment",
     "ShieldInputError",
     "Track",
+    "Tracker",
     "Trajectory",
     "Verdict",
     "Witness",
