@@ -6,16 +6,23 @@
     PSS verdict of the state itself and the emergency action. ``--jerk`` checks that one jerk
     instead of the configured actions. ``SCENE.json`` may be ``-`` (standard input) or a
     counterexample record written by ``fuzz --out`` (its ``scene`` and ``shield_config`` are
-    used). Input the shield cannot check: exit status 2, the ``ShieldInputError`` message on
-    standard error.
+    used), or a tracked record (``{"config": ..., "steps": [{"scene": ..., "executed_jerk":
+    ...}, ...]}``, written by ``fuzz --noise fresh --out``): its measurements are replayed
+    through a ``shield.Tracker`` and the last tracked scene is checked (the report adds
+    ``tracked``: that scene, the hidden tracks and the inconsistencies). Input the shield
+    cannot check: exit status 2, the ``ShieldInputError`` message on standard error.
 
-``fuzz --budget SECONDS --seed S [--config CONFIG.json] [--jobs N] [--out DIR]``
+``fuzz --budget SECONDS --seed S [--config CONFIG.json] [--jobs N] [--out DIR] [--noise fresh]``
     Runs the closed-loop falsification campaign of :mod:`shield.falsify` against the installed
     shield (random scenes, scenes on the shield's own decision boundary, noisy re-observation)
     with a progress bar (when tqdm is installed), prints the scenes tried, decisions checked,
     collisions, margin violations and unverified emergencies, and the first counterexample as a
     JSON scene (exit status 1; 0 when none was found). ``--out DIR`` writes each counterexample
     record (scene, jerk, world, seed and index to replay it) as its own JSON file in DIR.
+    ``--noise fresh``: every closed loop observes with fresh truncated-normal k-sigma noise
+    at every step, with visibility that shrinks behind seen vehicles and comes back, through a
+    ``shield.Tracker``; a run fails on any unverified emergency after a PSA start (and on every
+    promise of the consistent modes); its records are tracked records (see ``check``).
 
 Exit status: 0 = done (``check``: verdicts printed; ``fuzz``: no counterexample), 1 = ``fuzz``
 found a counterexample, 2 = usage or input error (bad arguments, a file that cannot be read,
@@ -41,6 +48,7 @@ from .errors import ShieldInputError
 from .types import DEFAULT_CONFIG, Config, Scene, json_safe
 
 EXIT_OK, EXIT_COUNTEREXAMPLE, EXIT_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
+FRESH_KINDS = (("random", 0.55), ("boundary", 0.45))  # fuzz --noise fresh: every run tracked
 
 
 def _dump(obj: Any) -> str:
@@ -120,6 +128,19 @@ def check_report(scene: Scene, config: Config, jerk: float | None = None) -> dic
 def _cmd_check(args: argparse.Namespace) -> int:
     data = _load_json(args.scene)
     config = _load_config(args.config)
+    if isinstance(data, dict) and "steps" in data and "ego" not in data:  # a tracked record
+        record_config, steps = falsify.tracked_record(data)
+        config = config or record_config
+        tracker, tracked = falsify.replay_tracked(config, steps)
+        report = check_report(tracked[-1], config, args.jerk)
+        report["tracked"] = {
+            "steps": len(steps),
+            "scene": tracked[-1].to_dict(),
+            "inconsistencies": tracker.inconsistencies,
+            "hidden": [[lane, vid] for lane, vid in tracker.hidden],
+        }
+        print(_dump(report))
+        return 0
     if isinstance(data, dict) and "scene" in data and "ego" not in data:  # a fuzz counterexample
         if config is None and isinstance(data.get("shield_config"), dict):
             config = Config.from_dict(data["shield_config"])
@@ -165,6 +186,9 @@ def _cmd_fuzz(args: argparse.Namespace) -> int:
         "max_scenes": args.max_scenes,
         "stop_at_first": args.stop_at_first,
     }
+    if args.noise == "fresh":  # every run observes with fresh noise, through a shield.Tracker
+        base["kinds"] = FRESH_KINDS
+        base["modes"] = ("tracked",)
     t0 = time.monotonic()
 
     def advance() -> None:
@@ -202,7 +226,7 @@ def _cmd_fuzz(args: argparse.Namespace) -> int:
     if bar is not None:
         bar.update(bar.total - bar.n)
         bar.close()
-    print(f"seed {args.seed}, budget {args.budget:g} s, {jobs} job(s)")
+    print(f"seed {args.seed}, budget {args.budget:g} s, {jobs} job(s), noise {args.noise}")
     print(result.stats.summary())
     if args.out:
         _write_records(args.out, result.counterexamples)
@@ -214,6 +238,8 @@ def _cmd_fuzz(args: argparse.Namespace) -> int:
         f"first counterexample (scene {first.index} of seed {first.seed}, {first.mode} observations): "
         f"{first.kind}: {first.detail}"
     )
+    if first.measurements is not None:
+        print(f"({len(first.measurements)} tracked steps; --out writes them, check replays them)")
     print(
         f"the ego took jerk {first.jerk!r} at step {first.step} "
         f"({'PSA' if first.verified else 'not PSA'}) in:"
@@ -260,6 +286,13 @@ def _parser() -> argparse.ArgumentParser:
     f.add_argument("--stop-at-first", action="store_true", help="stop at the first counterexample")
     f.add_argument(
         "--out", metavar="DIR", help="write each counterexample record (JSON, readable by check) into DIR"
+    )
+    f.add_argument(
+        "--noise",
+        choices=("none", "fresh"),
+        default="none",
+        help="fresh: every run observes with fresh k-sigma noise each step and changing occlusion, "
+        "through a shield.Tracker, and fails on any unverified emergency after a PSA start",
     )
     f.add_argument("--no-progress", action="store_true", help="no progress bar")
     f.set_defaults(func=_cmd_fuzz)

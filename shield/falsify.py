@@ -16,13 +16,22 @@ plays them adversarially, then checks the promises of DESIGN.md "Soundness" in c
   action is safe) ``emergency_action``.
 * the observations: mode ``"exact"`` (the true state, sigmas 0), ``"box"`` (perception boxes
   advanced consistently: each new box lies inside the set the previous box could reach, and
-  contains the truth) or ``"noisy"`` (fresh perception noise at every step).
+  contains the truth), ``"noisy"`` (fresh perception noise at every step) or ``"tracked"``
+  (``python -m shield fuzz --noise fresh``: fresh truncated-normal k-sigma noise at every
+  step, visibility that shrinks behind seen vehicles and comes back, the front vehicle
+  sometimes not measured, ids on every vehicle, every measurement passed through a
+  :class:`shield.Tracker` whose scenes the shield decides on; the world keeps H strictly:
+  speeds within their lane's ``v_max``).
 * the checks (modes ``"exact"`` and ``"box"``): no collision; every vehicle that reaches a
   zone's entry after the ego entered it arrives more than ``sg_t`` after the ego's rear left
   it; the front gap stays above ``sg_d`` at every instant; a zone in which a vehicle is (that
   entered it before the ego) is never approached closer than ``sg_d``; after every PSA step
   ``emergency_action(...).verified`` (recursive feasibility). In mode ``"noisy"`` collisions
-  may only begin during unverified steps; those are counted, with the interference.
+  may only begin during unverified steps; those are counted, with the interference. Mode
+  ``"tracked"`` checks everything the consistent modes check, as long as the tracker's promise
+  holds its premise (DESIGN.md: no vehicle is first seen on a lane while another vehicle seen
+  on it before is hidden); a run that breaks the premise is counted, and from then on it is
+  judged like a noisy run.
 
 *Boundary scenes* (:func:`boundary_setup`) put the scene on the shield's own decision
 boundary: a knob that makes the scene monotonically safer (a lane's traffic pushed away, the
@@ -47,7 +56,9 @@ import numpy as np
 
 from . import verifier as _verifier
 from .dynamics import Segment, Trajectory, advance_ego, ego_trajectory
-from .types import DEFAULT_CONFIG, Config, Ego, FrontVehicle, Lane, LaneId, Scene, Track, Zone
+from .errors import ShieldInputError
+from .tracker import Tracker
+from .types import DEFAULT_CONFIG, Config, Ego, FrontVehicle, Lane, LaneId, Scene, Track, Zone, read_jerk
 
 INF = math.inf
 Profile = Sequence[tuple[float, float]]
@@ -55,9 +66,12 @@ Profile = Sequence[tuple[float, float]]
 acceleration is commanded from its start time until the next one (the first also before it).
 The world saturates the speed in ``[0, v_cap]``."""
 
-MODES = ("exact", "box", "noisy")
+MODES = ("exact", "box", "noisy", "tracked")
 BOUNDARY_SLACK = 0.01  # [m] slack added back past the shield's decision boundary
 FRONT_MAX_ACCEL = 2.0  # [m/s^2] how hard the front vehicle accelerates when it does (not in H)
+OCCLUSION_START = 0.08  # tracked mode: per lane and step, the chance an occlusion hides a seen vehicle
+FRONT_DROPOUT = 0.1  # tracked mode: per step, the chance the front vehicle is not measured
+FRONT_ID = "front"
 SPAWN_BEHIND = 50.0  # [m] tracks this far past their zone are dropped from the observation
 
 
@@ -960,10 +974,11 @@ class Violation:
 
 @dataclass
 class StepRecord:
-    scene: Scene
+    scene: Scene  # what the shield decided on (the tracked scene in mode "tracked")
     jerk: float
     verified: bool
     safe: tuple[float, ...]
+    measured: Scene | None = None  # mode "tracked": the measurement handed to the tracker
 
 
 @dataclass
@@ -978,6 +993,9 @@ class RunResult:
     collisions: int = 0
     collisions_after_verified: int = 0
     collisions_after_unverified: int = 0
+    premise_broken_at: int | None = None  # mode "tracked": the step a vehicle was first seen
+    # on a lane while another vehicle seen on it before was hidden (the tracker's premise)
+    inconsistencies: int = 0  # mode "tracked": boxes the tracker returned as a hull
 
     @property
     def decisions(self) -> int:
@@ -1079,8 +1097,16 @@ def run_setup(
     kw = cfg.k
     result = RunResult(mode)
 
+    tracked = mode == "tracked"
+    tracker = Tracker(scfg) if tracked else None
     vehs: list[_Veh] = []
     for spec in setup.vehicles:
+        if tracked:  # H strictly: every speed within its lane's v_max (the tracker cuts there)
+            lane_v_max = lanes[spec.lane].v_max
+            spec = replace(spec, v=min(spec.v, lane_v_max), v_cap=lane_v_max)
+            if spec.box is not None and not spec.box[2] <= spec.v:
+                result.discarded = True  # the first box holds no speed within H
+                return result
         vh = _Veh(spec, spec.x, spec.v, active=spec.spawn <= 0.0 and not spec.ghost)
         if not spec.ghost:
             vh.seen = True
@@ -1120,9 +1146,23 @@ def run_setup(
             return INF
         return ln.visible_until + setup.zones[zone_of_lane[lane_id]].vis_gain * S
 
+    occlusion = _Occlusions(rng) if tracked else None
+    measured: Scene | None = None
+    prev_jerk: float | None = None
     for k in range(n_steps):
         # ---- observation ----
-        if k == 0:
+        if tracked:
+            assert tracker is not None and occlusion is not None
+            if k == 0:
+                measured = _with_ids(scene0, vehs, front is not None)
+                occlusion.first(measured, vehs)
+            else:
+                measured = occlusion.observe(setup, vehs, S, ego, fx, fv, front, vis_at, rng, kw, k)
+            if occlusion.premise_broken and result.premise_broken_at is None:
+                result.premise_broken_at = k
+            obs = tracker.update(measured, prev_jerk)
+            result.inconsistencies = tracker.inconsistencies
+        elif k == 0:
             obs = scene0
         else:
             obs = _observe(setup, mode, vehs, S, ego, fx, fv, fbox, front, vis_at, vis_prev, rng, kw, cfg)
@@ -1145,6 +1185,7 @@ def run_setup(
                 return result
         # After a PSA step the state is PSS (item 1), so a PSA jerk must exist (item 2).
         must_check = (prev_verified if k > 0 else pss0) and mode != "noisy"
+        must_check = must_check and result.premise_broken_at is None
         em = None
         if use_emergency or (must_check and rng.random() < emergency_check):
             em = shield.emergency_action(obs, scfg)
@@ -1168,7 +1209,8 @@ def run_setup(
             jerk, verified = float(em.jerk), bool(em.verified)
         if not verified:
             result.unverified_steps += 1
-        result.steps.append(StepRecord(obs, jerk, verified, tuple(safe)))
+        result.steps.append(StepRecord(obs, jerk, verified, tuple(safe), measured))
+        prev_jerk = jerk
         # ---- world step ----
         traj = ego_trajectory(ego, [jerk], dt, cfg)
         dist, ego_next = advance_ego(ego, jerk, dt, cfg)
@@ -1404,6 +1446,117 @@ def _observe(
     return Scene(ego, zones, tuple(lanes), fo)
 
 
+def _with_ids(scene: Scene, vehs: list[_Veh], has_front: bool) -> Scene:
+    """``scene`` (the first observation) with every track named by its vehicle's index in
+    ``vehs`` and the front vehicle named ``FRONT_ID``: the ids of mode ``"tracked"``."""
+    ids = {(vh.spec.lane, vh.spec.track): i for i, vh in enumerate(vehs) if vh.spec.track is not None}
+    lanes = tuple(
+        replace(ln, tracks=tuple(replace(t, id=ids[(ln.id, m)]) for m, t in enumerate(ln.tracks)))
+        for ln in scene.lanes
+    )
+    front = replace(scene.front, id=FRONT_ID) if has_front and scene.front is not None else scene.front
+    return replace(scene, lanes=lanes, front=front)
+
+
+class _Occlusions:
+    """Mode ``"tracked"``: what each step measures. Fresh truncated-normal k-sigma noise on
+    every track and on the front vehicle (sometimes not measured at all); the visibility of a
+    lane is its own, or, for 1-12 steps, an occlusion that ends just before a vehicle seen on
+    it (hiding it and everything beyond) and then comes back. Keeps the premise of the
+    tracker's promise: :attr:`premise_broken` once a vehicle is first seen on a lane while
+    another vehicle seen on it before is hidden (and not surely gone)."""
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self.rng = rng
+        self.active: dict[LaneId, tuple[float, int]] = {}  # occlusion level [m], its last step
+        self.ever: dict[LaneId, set[int]] = {}  # vehicles reported on each lane so far
+        self.now: dict[LaneId, set[int]] = {}  # reported at the latest step
+        self.last_hi: dict[int, float] = {}  # the upper end of each vehicle's last measured box
+        self.premise_broken = False
+
+    def first(self, scene: Scene, vehs: list[_Veh]) -> None:
+        for ln in scene.lanes:
+            ids = {int(t.id) for t in ln.tracks if isinstance(t.id, int)}
+            self.ever[ln.id] = set(ids)
+            self.now[ln.id] = set(ids)
+            for t in ln.tracks:
+                if isinstance(t.id, int):
+                    self.last_hi[t.id] = t.bounds[1] if t.bounds is not None else t.d + 10.0 * t.sigma_d
+
+    def visibility(self, lane_id: LaneId, base: float, vehs: list[_Veh], k: int) -> float:
+        occ = self.active.get(lane_id)
+        if occ is not None and k > occ[1]:
+            del self.active[lane_id]
+            occ = None
+        if occ is None and self.rng.random() < OCCLUSION_START:
+            now = self.now.get(lane_id, ())
+            seen = [-vehs[i].x for i in now if 0.05 < -vehs[i].x <= base and not vehs[i].removed]
+            if seen:
+                d_v = float(seen[int(self.rng.integers(len(seen)))])
+                level = float(self.rng.uniform(max(0.0, d_v - 6.0), d_v - 0.05))
+                occ = (level, k + int(self.rng.integers(1, 13)) - 1)
+                self.active[lane_id] = occ
+        return base if occ is None or occ[0] >= base else occ[0]
+
+    def observe(
+        self,
+        setup: WorldSetup,
+        vehs: list[_Veh],
+        S: float,
+        ego: Ego,
+        fx: float,
+        fv: float,
+        front: FrontTruth | None,
+        vis_at: Callable[[LaneId], float],
+        rng: np.random.Generator,
+        kw: float,
+        k: int,
+    ) -> Scene:
+        scene0 = setup.scene
+        zones = tuple(Zone(z.enter - S, z.exit - S, z.lane, z.length_on_lane) for z in scene0.zones)
+        lanes = []
+        for zi in range(len(scene0.zones)):
+            ln = scene0.lane_of(zi)
+            zt = setup.zones[zi]
+            vis = self.visibility(ln.id, vis_at(ln.id), vehs, k)
+            tracks: list[Track] = []
+            reported: set[int] = set()
+            for i, vh in enumerate(vehs):
+                spec = vh.spec
+                if spec.lane != ln.id or not vh.active or vh.removed:
+                    continue
+                past = vh.x - (zt.length + spec.length)
+                if (past > 0.0 and not (spec.length_known and zt.length_known)) or past > SPAWN_BEHIND:
+                    vh.removed = True  # the caller removes tracks that have left
+                    continue
+                if -vh.x > vis:
+                    continue  # hidden
+                d_m = -vh.x + _trunc_normal(rng, spec.sigma_d, kw)
+                v_m = vh.v + _trunc_normal(rng, spec.sigma_v, kw)
+                length = spec.length if spec.length_known else None
+                tracks.append(Track(d_m, v_m, spec.sigma_d, spec.sigma_v, length, id=i))
+                reported.add(i)
+                self.last_hi[i] = d_m + kw * spec.sigma_d
+            ever = self.ever.setdefault(ln.id, set())
+            if reported - ever:
+                hidden = [i for i in ever - reported if not (vehs[i].removed and self.last_hi[i] < vis)]
+                if hidden:
+                    self.premise_broken = True
+            ever |= reported
+            self.now[ln.id] = reported
+            lanes.append(Lane(ln.id, ln.v_max, vis, tuple(tracks)))
+        fo = None
+        if front is not None and rng.random() >= FRONT_DROPOUT:
+            fo = FrontVehicle(
+                fx - S + _trunc_normal(rng, front.sigma_d, kw),
+                fv + _trunc_normal(rng, front.sigma_v, kw),
+                front.sigma_d,
+                front.sigma_v,
+                id=FRONT_ID,
+            )
+        return Scene(ego, zones, tuple(lanes), fo)
+
+
 def _new_box(
     vh: _Veh, vis_prev: float, v_max: float, cfg: Config, rng: np.random.Generator
 ) -> tuple[float, float, float, float]:
@@ -1427,6 +1580,11 @@ def _check_run(
 ) -> None:
     dt = cfg.dt
     noisy = result.mode == "noisy"
+    broken = result.premise_broken_at
+
+    def lenient(k: int) -> bool:
+        """Judged like a noisy run: the noisy mode, or a tracked run past a broken premise."""
+        return noisy or (broken is not None and k >= broken)
 
     def step_of(t: float) -> int:
         if t <= 0.0:
@@ -1456,7 +1614,7 @@ def _check_run(
             result.violations.append(Violation(kind, when, k, detail))
         else:
             result.collisions_after_unverified += 1
-            if not noisy:
+            if not lenient(k):
                 result.violations.append(Violation(kind, when, k, detail))
 
     zone_of_lane = {z.lane: i for i, z in enumerate(zones)}
@@ -1482,7 +1640,7 @@ def _check_run(
         if noisy:
             continue
         if te <= ta:
-            if not ta > tx + cfg.sg_t:
+            if not ta > tx + cfg.sg_t and not lenient(step_of(ta)):
                 result.violations.append(
                     Violation(
                         "headway",
@@ -1495,7 +1653,8 @@ def _check_run(
         else:
             limit = z.enter - cfg.sg_d
             t_close = max(ego_reach(limit), ta, 0.0)
-            if t_close < min(tl, t_end + dt) and ego_at(min(tl, t_end)) >= limit:
+            approached = ego_at(min(tl, t_end)) >= limit
+            if t_close < min(tl, t_end + dt) and approached and not lenient(step_of(t_close)):
                 result.violations.append(
                     Violation(
                         "blocked_zone",
@@ -1515,7 +1674,7 @@ def _check_run(
                 k,
             )
             break
-        if not noisy and not g > cfg.sg_d:
+        if not lenient(k) and not g > cfg.sg_d:
             result.violations.append(
                 Violation(
                     "front_gap",
@@ -1557,8 +1716,33 @@ class Counterexample:
     seed: int | None = None
     index: int | None = None
     after: Scene | None = None  # unverified emergencies: the state without a PSA jerk
+    # mode "tracked": every measurement up to the failing state, with the jerk executed before it
+    measurements: list[tuple[Scene, float | None]] | None = None
 
     def to_dict(self) -> dict[str, Any]:
+        """The record ``fuzz --out`` writes and ``check`` reads. Mode ``"tracked"``:
+        ``{"config": the shield's config, "steps": [{"scene": measurement, "executed_jerk":
+        jerk}, ...]}`` up to the failing state (replayed through a ``shield.Tracker``, its last
+        tracked scene is that state), plus the metadata below; other modes: the decisive
+        scene, the step before it and the state after it."""
+        if self.measurements is not None:
+            return {
+                "config": self.shield_config.to_dict(),
+                "steps": [{"scene": sc.to_dict(), "executed_jerk": j} for sc, j in self.measurements],
+                "kind": self.kind,
+                "detail": self.detail,
+                "time": _json_num(self.time),
+                "step": self.step,
+                "jerk": self.jerk,
+                "verified": self.verified,
+                "mode": self.mode,
+                "world_config": self.config.to_dict(),
+                "policy": self.policy,
+                "world": _jsonable(self.world),
+                "jerks": self.jerks,
+                "seed": self.seed,
+                "index": self.index,
+            }
         return {
             "after": None if self.after is None else self.after.to_dict(),
             "kind": self.kind,
@@ -1601,6 +1785,13 @@ def counterexample_of(
         k -= 1
     rec = result.steps[k]
     prev = (result.steps[k - 1].scene, result.steps[k - 1].jerk) if k > 0 else None
+    measurements = None
+    if result.mode == "tracked":
+        last = min(v.step, len(result.steps) - 1)
+        measurements = []
+        for i, st in enumerate(result.steps[: last + 1]):
+            assert st.measured is not None
+            measurements.append((st.measured, None if i == 0 else result.steps[i - 1].jerk))
     return Counterexample(
         v.kind,
         v.detail,
@@ -1620,7 +1811,41 @@ def counterexample_of(
         seed,
         index,
         after,
+        measurements,
     )
+
+
+def tracked_record(data: Any) -> tuple[Config, list[tuple[Scene, float | None]]]:
+    """The config and the steps ``(measurement, executed jerk)`` of a tracked record (the
+    ``{"config": ..., "steps": [{"scene": ..., "executed_jerk": ...}, ...]}`` that
+    ``fuzz --noise fresh --out`` writes); errors name the place (``steps[3].scene.ego.v``)."""
+    if not isinstance(data, dict) or "steps" not in data or "config" not in data:
+        raise ShieldInputError("record", 'expected {"config": ..., "steps": [...]}')
+    config = Config.from_dict(data["config"])
+    steps_in = data["steps"]
+    if not isinstance(steps_in, list) or not steps_in:
+        raise ShieldInputError("steps", "expected a non-empty JSON array")
+    steps: list[tuple[Scene, float | None]] = []
+    for i, st in enumerate(steps_in):
+        where = f"steps[{i}]"
+        if not isinstance(st, dict) or set(st) != {"scene", "executed_jerk"}:
+            raise ShieldInputError(where, 'expected {"scene": ..., "executed_jerk": ...}')
+        try:
+            scene = Scene.from_dict(st["scene"])
+        except ShieldInputError as exc:
+            raise exc.at(f"{where}.scene") from None
+        j = st["executed_jerk"]
+        steps.append((scene, None if j is None else read_jerk(j, f"{where}.executed_jerk")))
+    return config, steps
+
+
+def replay_tracked(
+    config: Config, steps: Sequence[tuple[Scene, float | None]]
+) -> tuple[Tracker, list[Scene]]:
+    """The tracker and its tracked scenes after feeding it ``steps`` (measurement, executed
+    jerk) in order (a tracked record's replay)."""
+    tracker = Tracker(config)
+    return tracker, [tracker.update(scene, jerk) for scene, jerk in steps]
 
 
 @dataclass
@@ -1638,6 +1863,11 @@ class CampaignStats:
     noisy_unverified_steps: int = 0  # interference: steps without a PSA jerk (noisy mode)
     noisy_decisions: int = 0
     restricted_steps: int = 0
+    tracked_runs: int = 0  # fresh noise through a shield.Tracker (fuzz --noise fresh)
+    tracked_decisions: int = 0
+    tracked_unverified_steps: int = 0  # steps whose jerk was not PSA (after a broken premise)
+    tracked_premise_broken: int = 0  # runs in which a vehicle was first seen while one was hidden
+    tracked_inconsistencies: int = 0  # boxes the tracker returned as a hull (the world broke H)
     failed_runs: int = 0
     by_kind: dict[str, int] = field(default_factory=dict)
     seconds: float = 0.0
@@ -1657,6 +1887,12 @@ class CampaignStats:
             self.noisy_collisions_after_verified += r.collisions_after_verified
             self.noisy_unverified_steps += r.unverified_steps
         else:
+            if r.mode == "tracked":
+                self.tracked_runs += 1
+                self.tracked_decisions += r.decisions
+                self.tracked_unverified_steps += r.unverified_steps
+                self.tracked_premise_broken += int(r.premise_broken_at is not None)
+                self.tracked_inconsistencies += r.inconsistencies
             self.collisions += r.collisions
             self.unverified_emergencies += r.unverified_after_psa
             self.margin_violations += sum(
@@ -1695,6 +1931,9 @@ class CampaignStats:
             f"noisy re-observation:      {self.noisy_runs} runs, {self.noisy_decisions} decisions, "
             f"{self.noisy_unverified_steps} unverified steps (interference), {self.noisy_collisions} "
             f"collisions ({self.noisy_collisions_after_verified} after a verified step)",
+            f"fresh noise, tracked:      {self.tracked_runs} runs, {self.tracked_decisions} decisions, "
+            f"{self.tracked_unverified_steps} unverified steps, {self.tracked_premise_broken} runs broke the "
+            f"tracker's premise, {self.tracked_inconsistencies} inconsistent boxes",
             f"failed runs:               {self.failed_runs} {self.by_kind if self.by_kind else ''}",
             f"time:                      {self.seconds:.1f} s",
         ]
@@ -1906,8 +2145,10 @@ __all__ = [
     "random_policy",
     "random_scene",
     "replay",
+    "replay_tracked",
     "run_campaign",
     "run_case",
     "run_setup",
     "setup_from_scene",
+    "tracked_record",
 ]
