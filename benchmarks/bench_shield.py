@@ -66,7 +66,9 @@ def bench_scalar(n: int, seed: int) -> list[float]:
     return times
 
 
-def tracked_sequence(rng: random.Random, steps: int, config: shield.Config) -> list[tuple[shield.Scene, float]]:
+def tracked_sequence(
+    rng: random.Random, steps: int, config: shield.Config
+) -> list[tuple[shield.Scene, float]]:
     """``steps`` measurements of one crossing (2 zones, 2 lanes, 3 tracks each with ids, fresh
     noise every step, a front vehicle) and the jerk executed before each (``None`` first)."""
     base = random_scene(rng)
@@ -85,7 +87,9 @@ def tracked_sequence(rng: random.Random, steps: int, config: shield.Config) -> l
                 noisy_v = max(v + rng.uniform(-2.0, 2.0) * sv, -2.9 * sv)
                 tracks.append(shield.Track(d + rng.uniform(-2.0, 2.0) * sd, noisy_v, sd, sv, 4.5, id=i))
             lanes.append(shield.Lane(ln.id, ln.v_max, ln.visible_until, tuple(tracks)))
-        zones = tuple(shield.Zone(z.enter - moved, z.exit - moved, z.lane, z.length_on_lane) for z in base.zones)
+        zones = tuple(
+            shield.Zone(z.enter - moved, z.exit - moved, z.lane, z.length_on_lane) for z in base.zones
+        )
         front = base.front
         assert front is not None
         f = shield.FrontVehicle(front.gap + 30.0, front.v, front.sigma_d, front.sigma_v, id="front")

@@ -996,6 +996,7 @@ class RunResult:
     premise_broken_at: int | None = None  # mode "tracked": the step a vehicle was first seen
     # on a lane while another vehicle seen on it before was hidden (the tracker's premise)
     inconsistencies: int = 0  # mode "tracked": boxes the tracker returned as a hull
+    hidden_tracks: int = 0  # mode "tracked": hidden tracks over all steps (the occlusions at work)
 
     @property
     def decisions(self) -> int:
@@ -1162,6 +1163,7 @@ def run_setup(
                 result.premise_broken_at = k
             obs = tracker.update(measured, prev_jerk)
             result.inconsistencies = tracker.inconsistencies
+            result.hidden_tracks += len(tracker.hidden)
         elif k == 0:
             obs = scene0
         else:
@@ -1868,6 +1870,7 @@ class CampaignStats:
     tracked_unverified_steps: int = 0  # steps whose jerk was not PSA (after a broken premise)
     tracked_premise_broken: int = 0  # runs in which a vehicle was first seen while one was hidden
     tracked_inconsistencies: int = 0  # boxes the tracker returned as a hull (the world broke H)
+    tracked_hidden_tracks: int = 0  # hidden tracks over all tracked steps
     failed_runs: int = 0
     by_kind: dict[str, int] = field(default_factory=dict)
     seconds: float = 0.0
@@ -1893,6 +1896,7 @@ class CampaignStats:
                 self.tracked_unverified_steps += r.unverified_steps
                 self.tracked_premise_broken += int(r.premise_broken_at is not None)
                 self.tracked_inconsistencies += r.inconsistencies
+                self.tracked_hidden_tracks += r.hidden_tracks
             self.collisions += r.collisions
             self.unverified_emergencies += r.unverified_after_psa
             self.margin_violations += sum(
@@ -1932,8 +1936,9 @@ class CampaignStats:
             f"{self.noisy_unverified_steps} unverified steps (interference), {self.noisy_collisions} "
             f"collisions ({self.noisy_collisions_after_verified} after a verified step)",
             f"fresh noise, tracked:      {self.tracked_runs} runs, {self.tracked_decisions} decisions, "
-            f"{self.tracked_unverified_steps} unverified steps, {self.tracked_premise_broken} runs broke the "
-            f"tracker's premise, {self.tracked_inconsistencies} inconsistent boxes",
+            f"{self.tracked_hidden_tracks} hidden tracks, {self.tracked_unverified_steps} unverified steps, "
+            f"{self.tracked_premise_broken} runs broke the tracker's premise, "
+            f"{self.tracked_inconsistencies} inconsistent boxes",
             f"failed runs:               {self.failed_runs} {self.by_kind if self.by_kind else ''}",
             f"time:                      {self.seconds:.1f} s",
         ]

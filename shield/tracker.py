@@ -174,6 +174,14 @@ def front_box_after(box: Box, b_max: float, dt: float, ego_distance: float) -> B
 # ---- the tracker -----------------------------------------------------------------------
 
 
+_Remembered = tuple[VehicleId | None, Box, float | None, Box | None]
+"""A returned track as the tracker remembers it: ``(id, box, length, reach)``. ``reach`` is
+``None`` while the box is the set the vehicle can be in; for a hidden track that a track not
+matched by id could have been (a new id, none), the box covers only "it was hidden", and
+``reach`` the set it can be in either way (uncut by visibility): the id, seen again, is
+intersected with the reach, and the new-id bound uses it."""
+
+
 class _LaneMemory:
     """What the tracker keeps of one returned lane."""
 
@@ -183,13 +191,13 @@ class _LaneMemory:
         self,
         v_max: float,
         visible_until: float,
-        tracks: list[tuple[VehicleId | None, Box, float | None]],
+        tracks: list[_Remembered],
         enter: float,
         exit: float,
     ) -> None:
         self.v_max = v_max
         self.visible_until = visible_until
-        self.tracks = tracks  # (id, box, length) of every returned track, in order
+        self.tracks = tracks  # every returned track, in order
         self.enter = enter
         self.exit = exit
 
@@ -311,7 +319,7 @@ class Tracker:
         if prev_front is not None and prev_front[1] is not None:
             known.add(prev_front[1])
         for remembered in prev_lanes.values():
-            known.update(vid for vid, _, _ in remembered.tracks if vid is not None)
+            known.update(entry[0] for entry in remembered.tracks if entry[0] is not None)
         # A lane track of last step that is this step's front vehicle (a merge): not hidden.
         to_front: VehicleId | None = None
         if (
@@ -338,26 +346,29 @@ class Tracker:
                     if t.id in measured_ids:
                         raise ShieldInputError(f"{where}.tracks[{m}].id", f"duplicate id {t.id!r}")
                     measured_ids.add(t.id)
-            same: dict[VehicleId, tuple[Box, float | None]] = {}  # propagated boxes by id
-            vanished: list[tuple[VehicleId | None, Box, float | None]] = []
+            same: dict[VehicleId, tuple[Box, float | None]] = {}  # reach by id
+            vanished: list[tuple[VehicleId | None, Box, float | None, bool]] = []
             if mem is None:
                 v_reach = v_max
                 vis = lane.visible_until
             else:
                 self._check_zone(zone, mem, moved, zi)
                 v_reach = v_max if mem.v_max <= v_max else mem.v_max
-                for vid, box, length in mem.tracks:
-                    pbox = self.propagate(box, v_reach)
+                for vid, box, length, reach in mem.tracks:
+                    # the set the vehicle can be in now: from its box, or from its reach while it
+                    # may have been reported under another id (``_Remembered``)
+                    pbox = self.propagate(box if reach is None else reach, v_reach)
                     if vid is not None and vid in measured_ids:
                         same[vid] = (pbox, length)
                     elif vid is not None and vid == to_front:
                         merged_speed = pbox[3] if merged_speed is None else min(merged_speed, pbox[3])
                     else:
-                        vanished.append((vid, pbox, length))
+                        vanished.append((vid, pbox, length, reach is None))
                 vis = self.occlusion_memory(lane.visible_until, mem.visible_until, v_reach)
             bound: float | None = None
             tracks: list[Track] = []
-            kept: list[tuple[VehicleId | None, Box, float | None]] = []
+            kept: list[_Remembered] = []
+            unmatched: list[Box] = []  # measured boxes of tracks not matched by id: new, no id
             for m, t in enumerate(lane.tracks):
                 mbox = _track_box(t, cfg.k)
                 length = t.length
@@ -370,26 +381,30 @@ class Tracker:
                         narrowed = _hull(mbox, prev[0])
                         notes.append(f"{where} track {t.id!r}: measured {mbox} outside {prev[0]}")
                 else:
+                    unmatched.append(mbox)
                     half_line = (-INF, INF, 0.0, INF)
                     if mem is not None and not (t.id is not None and t.id in known):
                         if bound is None:
-                            bound = self.new_id_bound(mem.visible_until, v_reach, [b for _, b, _ in vanished])
+                            bound = self.new_id_bound(mem.visible_until, v_reach, [v[1] for v in vanished])
                         half_line = (bound, INF, 0.0, INF)
                     narrowed = self._narrowed(mbox, half_line, v_max)
                     if narrowed is None:
                         narrowed = mbox  # the hull with a half-line is the measured box
                         notes.append(f"{where} track {t.id!r}: new, measured {mbox}, bound {half_line[0]!r}")
-                kept.append((t.id, narrowed, length))
+                kept.append((t.id, narrowed, length, None))
                 tracks.append(_emit_track(narrowed, length, t.id, where, m))
-            for vid, pbox, length in vanished:
+            for vid, pbox, length, certain in vanished:
                 if has_left_zone(pbox[1], zone.length_on_lane, length):
                     continue  # surely gone
                 hbox = self.hidden_box(pbox, lane.visible_until)
                 if hbox is None:
-                    continue  # it would be seen: it is among this step's tracks
+                    continue  # it would be seen: it is among this step's tracks under another id
                 cut = self._cut_speed(hbox, v_max)
                 hbox = hbox if cut is None else cut
-                kept.append((vid, hbox, length))
+                # If a track not matched by id could be this vehicle, it may not be hidden: its
+                # box then covers only the hidden case, and what it can be in is kept apart.
+                reach = None if certain and not any(_meet(pbox, u) for u in unmatched) else pbox
+                kept.append((vid, hbox, length, reach))
                 tracks.append(_emit_track(hbox, length, vid, where, len(tracks)))
                 hidden.append((lane.id, vid))
             out_lanes[lane.id] = Lane(lane.id, v_max, vis, tuple(tracks))
@@ -530,6 +545,11 @@ def _trusted(cls: type[_V], box: Box, **extra: object) -> _V:
     else:
         fields.update(gap=centre, v=speed, sigma_d=0.0, sigma_v=0.0, **extra, bounds=box)
     return obj
+
+
+def _meet(a: Box, b: Box) -> bool:
+    """Whether two boxes overlap (distance and speed)."""
+    return a[0] <= b[1] and b[0] <= a[1] and a[2] <= b[3] and b[2] <= a[3]
 
 
 def _hull(a: Box, b: Box) -> Box:
