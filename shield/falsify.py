@@ -1720,6 +1720,7 @@ class Counterexample:
     after: Scene | None = None  # unverified emergencies: the state without a PSA jerk
     # mode "tracked": every measurement up to the failing state, with the jerk executed before it
     measurements: list[tuple[Scene, float | None]] | None = None
+    premise_broken_at: int | None = None  # mode "tracked": the step its premise broke, if it did
 
     def to_dict(self) -> dict[str, Any]:
         """The record ``fuzz --out`` writes and ``check`` reads. Mode ``"tracked"``:
@@ -1738,6 +1739,7 @@ class Counterexample:
                 "jerk": self.jerk,
                 "verified": self.verified,
                 "mode": self.mode,
+                "premise_broken_at": self.premise_broken_at,
                 "world_config": self.config.to_dict(),
                 "policy": self.policy,
                 "world": _jsonable(self.world),
@@ -1814,6 +1816,7 @@ def counterexample_of(
         index,
         after,
         measurements,
+        result.premise_broken_at,
     )
 
 

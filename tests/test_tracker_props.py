@@ -138,3 +138,37 @@ def test_the_propagated_box_holds_every_state_reachable_from_the_box(d_lo, width
         v0 = Q(v_hi) * Q(rng.random()) if rng.random() < 0.7 else Q(v_hi)
         dist, v1 = random_history(rng, v0, Q(cap), Q(a), Q(-50), Q(dt))
         assert Q(lo) <= d0 - dist <= Q(hi) and Q(v_lo2) <= v1 <= Q(v_hi2)
+
+
+# ---- no drift between the proved terms (proofs/tracker.py) and the code -----------------
+
+
+def _term(expr, **values):
+    import sympy as sp
+
+    syms = {str(s): s for s in expr.free_symbols}
+    return Q(sp.Rational(expr.subs({syms[k]: sp.Rational(Q(v)) for k, v in values.items() if k in syms})))
+
+
+@settings(max_examples=O.n_examples(100))
+@given(st.floats(0.0, 40.0), st.floats(0.0, 40.0), st.floats(1e-3, 5.0), st.floats(1e-3, 10.0))
+def test_reach_distance_computes_the_proved_terms(v_hi, v_cap, a, dt):
+    from proofs import tracker as P
+
+    v_cap = max(v_cap, v_hi)
+    below = Q(a) * Q(dt) <= Q(v_cap) - Q(v_hi)
+    exact = _term(P.REACH_BELOW if below else P.REACH_CAPPED, u=v_hi, vc=v_cap, Ao=a, h=dt)
+    got = Q(reach_distance(v_hi, v_cap, a, dt))
+    assert got >= exact and float(got - exact) <= 1e-12 * (1.0 + float(exact))
+
+
+@settings(max_examples=O.n_examples(100))
+@given(st.floats(-100.0, 100.0), st.floats(0.0, 40.0), st.floats(0.5, 12.0), st.floats(1e-3, 10.0))
+def test_front_box_after_computes_the_proved_terms(gap, v_lo, b, dt):
+    from proofs import tracker as P
+
+    moving = Q(v_lo) >= Q(b) * Q(dt)
+    travel = _term(P.TRAVEL_BRAKING if moving else P.TRAVEL_STOPPED, vf=v_lo, b=b, h=dt)
+    lo = Q(front_box_after((gap, gap, v_lo, v_lo), b, dt, 0.0)[0])
+    exact = Q(gap) + travel
+    assert lo <= exact and float(exact - lo) <= 1.01e-9 + 1e-12 * (1.0 + abs(float(exact)))
