@@ -40,3 +40,15 @@ def test_the_replay_fails_the_shield_it_was_found_against(monkeypatch: pytest.Mo
     record = json.loads((DIRECTORY / "found-against-a-ghost-blind-shield-seed2029-scene0.json").read_text())
     problems = record_problems(record)
     assert any("called PSA" in p for p in problems), problems
+
+
+def test_the_tracked_replay_fails_the_tracker_it_was_found_against(monkeypatch: pytest.MonkeyPatch):
+    """The tracked replay can fail: the first tracker never asked whether a track not matched by
+    id could be a vanished one (so it kept no reach apart), and on the record the exact-rational
+    oracle found it reports the inconsistency again."""
+    import shield.tracker
+
+    monkeypatch.setattr(shield.tracker, "_meet", lambda a, b: False)
+    record = json.loads((DIRECTORY / "tracked-id-lapse-seed3.json").read_text())
+    problems = record_problems(record)
+    assert any("inconsistent" in p for p in problems), problems
