@@ -134,7 +134,7 @@ def test_the_propagated_box_holds_every_state_reachable_from_the_box(d_lo, width
     cap = max(v_max, v_hi)
     rng = random.Random(seed)
     for _ in range(8):
-        d0 = Q(d_lo) + Q(width) * Q(rng.random())
+        d0 = Q(box[0]) + (Q(box[1]) - Q(box[0])) * Q(rng.random())  # in the (float) box
         v0 = Q(v_hi) * Q(rng.random()) if rng.random() < 0.7 else Q(v_hi)
         dist, v1 = random_history(rng, v0, Q(cap), Q(a), Q(-50), Q(dt))
         assert Q(lo) <= d0 - dist <= Q(hi) and Q(v_lo2) <= v1 <= Q(v_hi2)
