@@ -36,7 +36,7 @@ rounded outward (``math.nextafter``):
   of the lane not measured now under its own id)`` (:meth:`Tracker.new_id_bound`).
 * **Front vehicle**, same id: ``gap_lo`` and ``v_lo`` from last step's box braking at ``b``
   (``kinematics.front_position`` at ``dt``, less the ego's displacement from
-  ``advance_ego(previous ego, executed_jerk)`` and ``POSITION_SLACK``), intersected with the
+  ``advance_ego(previous ego, executed_jerk)``, which is the world's), intersected with the
   measurement. Not measured now: kept, propagated. A different id: the measurement alone.
 * **Inconsistency**: an intersection empty by more than float error (``TOLERANCE`` relative)
   means the world broke H (or a box missed the truth): the hull of the measured and the
@@ -102,7 +102,6 @@ from .types import (
     read_jerk,
     validate_scene,
 )
-from .verifier import POSITION_SLACK
 
 INF = math.inf
 _nx = math.nextafter
@@ -162,11 +161,18 @@ def front_box_after(box: Box, b_max: float, dt: float, ego_distance: float) -> B
     [s] in which the ego covered ``ego_distance`` [m]: the rear no closer than the worst case
     braking with ``b_max`` [m/s^2] from ``(gap_lo, v_lo)`` (``kinematics.front_position``),
     the speed no lower than ``max(0, v_lo - b_max dt)``; the upper ends unbounded (H bounds no
-    front acceleration: ``MAX_DISTANCE``, ``MAX_SPEED``)."""
+    front acceleration: ``MAX_DISTANCE``, ``MAX_SPEED``).
+
+    ``ego_distance`` is ``advance_ego``'s float, which *is* the world's ego displacement (the
+    world runs the same function), so no allowance is subtracted for it: the verifier's own
+    ``POSITION_SLACK`` on the ego's positions, subtracted again here, would put the tracked
+    successor 1e-9 m behind the state PSA predicted at every step (found by ``fuzz --noise
+    fresh``: an ego waiting behind a stopped car at the margin lost its PSA jerk). Exact where
+    nothing moves: a standing front vehicle stays where it is, a standing ego subtracts 0."""
     gap_lo, _, v_lo, _ = box
     v_lo = v_lo if v_lo > 0.0 else 0.0
-    rear = front_position(gap_lo, v_lo, b_max, dt)
-    lo = _nx(rear - _nx(ego_distance + POSITION_SLACK, INF), -INF)
+    rear = gap_lo if v_lo == 0.0 else front_position(gap_lo, v_lo, b_max, dt)
+    lo = rear if ego_distance == 0.0 else _nx(rear - ego_distance, -INF)
     u = _nx(v_lo - _nx(b_max * dt, INF), -INF)
     return (lo if lo > -MAX_DISTANCE else -MAX_DISTANCE, MAX_DISTANCE, u if u > 0.0 else 0.0, MAX_SPEED)
 

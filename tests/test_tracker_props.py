@@ -105,7 +105,7 @@ def test_the_front_box_after_a_step_holds_every_admissible_front_vehicle(gap, u_
         assert Q(lo) <= Q(gap) + dist - Q(ego_dist) and Q(v_lo) <= u1
     worst, u_w = W.drive(Q(0), Q(u_lo), -Q(b), Q(dt), Q(10**4))  # braking at b attains them
     exact = Q(gap) + worst - Q(ego_dist)
-    assert float(exact - Q(lo)) <= 1.01e-9 + 1e-12 * abs(float(exact))  # POSITION_SLACK, rounded
+    assert float(exact - Q(lo)) <= 1e-12 * (1.0 + abs(float(exact)))  # outward rounding only
     assert float(u_w - Q(v_lo)) <= 1e-12 * (1 + float(u_w))
 
 
@@ -171,4 +171,4 @@ def test_front_box_after_computes_the_proved_terms(gap, v_lo, b, dt):
     travel = _term(P.TRAVEL_BRAKING if moving else P.TRAVEL_STOPPED, vf=v_lo, b=b, h=dt)
     lo = Q(front_box_after((gap, gap, v_lo, v_lo), b, dt, 0.0)[0])
     exact = Q(gap) + travel
-    assert lo <= exact and float(exact - lo) <= 1.01e-9 + 1e-12 * (1.0 + abs(float(exact)))
+    assert lo <= exact and float(exact - lo) <= 1e-12 * (1.0 + abs(float(exact)))

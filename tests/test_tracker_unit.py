@@ -197,7 +197,7 @@ def test_the_front_vehicle_brakes_at_most_front_b_max():
     b = out.front.bounds
     # braking from 10 m/s at 10 m/s^2 for 0.3 s covers 3 - 0.45 = 2.55 m; the ego covered `moved`
     exact_gap = Q(20) + Q(10) * DT - B * DT * DT / 2 - Q(moved)
-    assert Q(b[0]) <= exact_gap and float(exact_gap - Q(b[0])) < 2e-9  # POSITION_SLACK = 1e-9
+    assert close_below(b[0], exact_gap)
     assert close_below(b[2], Q(10) - B * DT) and b[1] == 30.0 and b[3] == 12.0
     assert out.front.id == "f"
 
@@ -207,7 +207,7 @@ def test_a_front_vehicle_not_measured_is_kept():
     _, _, out, moved = two_steps(first, (), front=None)
     b = out.front.bounds
     exact = Q(20) + Q(2) ** 2 / (2 * B) - Q(moved)  # it stops within the step
-    assert Q(b[0]) <= exact and float(exact - Q(b[0])) < 2e-9 and b[2] == 0.0
+    assert close_below(b[0], exact) and b[2] == 0.0
     assert out.front.id == "f"
 
 
@@ -371,3 +371,41 @@ def test_a_tracked_scene_survives_json():
     )
     _, _, out, _ = two_steps(first, (lane(30.5),), front=None)
     assert Scene.from_dict(out.to_dict()) == out
+
+
+def _wait_behind_a_stopped_car(steps: int) -> list[bool]:
+    """The ego stands behind a stopped car 1e-10 m beyond what PSA needs (sg_d plus the
+    verifier's POSITION_SLACK), measured with a fresh box every step (always holding the true
+    gap): PSA of jerk 0 at each step (fuzz --noise fresh found this state)."""
+    cfg = Config(sg_d=0.5)
+    ego = Ego(0.0, 0.0)
+    gap = 0.5 + 1e-9 + 1e-10
+    tr = Tracker(cfg)
+    out = []
+    for k in range(steps):
+        below = (0.0, 0.3, 2.0)[k % 3]
+        f = FrontVehicle.from_bounds(gap - below, gap + 1.0, 0.0, 0.5, "car")
+        tracked = tr.update(Scene(ego, (), (), f), None if k == 0 else 0.0)
+        out.append(0.0 in shield.safe_actions(tracked, replace(cfg, actions=(0.0,))))
+    return out
+
+
+def test_a_standing_ego_behind_a_stopped_car_keeps_its_psa_jerk():
+    assert all(_wait_behind_a_stopped_car(200))
+
+
+def test_an_ego_allowance_subtracted_again_loses_it(monkeypatch):
+    """The first tracker subtracted the verifier's POSITION_SLACK from the ego's displacement
+    at every step: the tracked gap fell 1e-9 m per step below what PSA had predicted."""
+    import shield.tracker as T
+    from shield.kinematics import front_position
+    from shield.verifier import POSITION_SLACK
+
+    def with_slack(box, b_max, dt, ego_distance):
+        gap_lo, _, v_lo, _ = box
+        rear = front_position(gap_lo, max(v_lo, 0.0), b_max, dt)
+        lo = math.nextafter(rear - math.nextafter(ego_distance + POSITION_SLACK, math.inf), -math.inf)
+        return (lo, 1e6, max(0.0, v_lo - b_max * dt), 1e3)
+
+    monkeypatch.setattr(T, "front_box_after", with_slack)
+    assert not all(_wait_behind_a_stopped_car(200))
