@@ -57,6 +57,19 @@ Where DESIGN.md is silent or needed a sound reading (each also in the report):
   lane, the front vehicle) but not on this lane gets the measurement alone (the new-id bound's
   premise, "it was hidden on this lane or one of its tracks", does not hold). Vehicles enter a
   lane only from its far end (beyond ``visible_until``) or under an id the tracker knows.
+* **A hidden track that a track not matched by id could have been** (a measured track with a
+  new id, or none, whose box meets the hidden track's propagated box) may not be hidden at
+  all: its returned box (cut to the visibility) covers only "it is hidden", so the tracker
+  keeps the set it can reach apart (uncut, propagated each step: ``_Remembered``). When its id
+  is seen again, the measurement is intersected with that set, and the new-id bound uses it.
+  The contract's cut alone loses such a vehicle (reported once without its id while the
+  visibility ended inside its box, then seen again under its id below the cut: found by the
+  exact-rational history oracle of ``tests/tracker_world.py``). While ids are stable and no
+  vehicle is first seen on a lane while another is hidden (the promise's premise), no track is
+  ambiguous and the rule is the contract's.
+* The front box subtracts ``advance_ego``'s displacement as it is (it is the world's); the
+  verifier's ``POSITION_SLACK`` subtracted again would put the tracked successor 1e-9 m per step
+  behind PSA's prediction (found by ``fuzz --noise fresh``).
 * A track without an id is new at every step, and the box it had is a vanished track
   (kept hidden while its cut is non-empty): its vehicle may be hidden now.
 * A merge-zone track that becomes the front vehicle (the front's id was a lane track's id last
