@@ -9,18 +9,17 @@ from ``v_lo = vf`` (``kinematics.front_position`` at ``dt``, which ``tracker.fro
 uses). They live here, not in ``proofs/terms.py``, because they are the tracker's alone.
 
 Histories. The claims about "every admissible history" rest on the comparison lemma (Lemma C
-of proofs/README.md): for absolutely continuous ``x``, ``y`` on ``[0, T]`` with ``x(0) <= y(0)``
-and ``x' <= y'`` almost everywhere where ``x > y``, ``x <= y`` on ``[0, T]`` (if ``x > y``
-somewhere, take the last time before it with ``x = y``: on the interval after it ``x' <= y'``,
-so ``x - y`` cannot grow, a contradiction). The envelope is explicit (its pieces integrated by
-sympy); z3 checks the lemma's hypothesis on each piece with the time a free variable, and the
-inequality the claim needs. Every part has a wrong variant that changes the claim.
+of proofs/README.md: ``x(0) <= y(0)`` and ``x' <= y'`` almost everywhere where ``x > y`` give
+``x <= y``). The envelope is explicit (its pieces integrated by sympy); z3 checks the lemma's
+hypothesis on each piece with the time a free variable (as an implication, so that a piece
+where it cannot apply proves rather than reads as vacuous), and the inequality the claim needs.
+Every part is named and refuted by a named wrong variant that changes the claim.
 """
 
 from __future__ import annotations
 
 import random
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from fractions import Fraction
 from typing import Any
 
@@ -112,22 +111,28 @@ def _worst_distance(r: dict[str, Any], uu: Any, cc: Any, tt: Any) -> Any:
     "covers in dt = h at most u h + A h^2/2 when A h <= vc - u, else vc h - (vc - u)^2/(2A), and "
     "the worst case (accelerate at A to vc, then cruise) covers exactly that. Machine-checked: "
     "(1) sympy integrates the envelope U = u + A t until tc = (vc - u)/A, then vc, to each closed "
-    "form (the branch tc >= h being the code's A h <= vc - u); (2) Lemma C's hypothesis on each "
-    "piece, t free: U(0) = u >= the speed at 0, and where the speed exceeds U its derivative is "
-    "<= U' (<= A on the ramp; above vc impossible on the cruise); (3) the worst case is "
-    "admissible (U <= vc, U' <= A); (4) the uncapped form bounds the capped one, so the code may "
-    "use it whenever the branch is uncertain",
+    "form (the branch tc >= h being the code's A h <= vc - u); (2) Lemma C's hypothesis, t free: "
+    "U(0) = u >= the speed at 0; on the ramp, where the speed exceeds U, its derivative is <= U' "
+    "= A; on the cruise likewise (U' = 0: it cannot exceed vc); (3) the worst case is admissible "
+    "(0 <= U <= vc); (4) the uncapped form bounds the capped one, so the code may use it whenever "
+    "the branch is uncertain",
     assumptions="A = other_a_max > 0, h = dt > 0, 0 <= u <= vc; speeds absolutely continuous, "
-    "acceleration <= A a.e. (H), no reversing; Lemma C (module docstring)",
+    "acceleration <= A a.e. (H), no reversing; Lemma C",
     variants={
         "no_accel": "(1) the reach u h (the acceleration term dropped)",
         "cap_sign": "(1) the capped form vc h + (vc - u)^2/(2A) (its sign flipped)",
+        "from_half": "(2) an envelope that starts at u/2",
+        "slow_envelope": "(2) an envelope that accelerates at A/2",
         "early_cap": "(2) an envelope that reaches the cap at (vc - u)/(2A)",
+        "late_cap": "(3) an envelope that reaches the cap at 2 (vc - u)/A (it overshoots vc)",
+        "capped_bounds": "(4) claims the capped form bounds the uncapped one",
     },
 )
 def reach_distance(variant: str | None) -> Outcome:
     below, capped = reach_terms(variant)
-    tc = TC / 2 if variant == "early_cap" else TC
+    tc = TC / 2 if variant == "early_cap" else 2 * TC if variant == "late_cap" else TC
+    start = u / 2 if variant == "from_half" else u
+    slope = Ao / 2 if variant == "slow_envelope" else Ao
 
     def sample(rng: random.Random) -> dict[sp.Symbol, sp.Rational]:
         p = _rational_sample(rng)
@@ -144,31 +149,35 @@ def reach_distance(variant: str | None) -> Outcome:
     r = _reals("u", "vc", "Ao", "h", "t", "w", "dw", "w0")
     dom = [r["Ao"] > 0, r["h"] > 0, r["u"] >= 0, r["u"] <= r["vc"]]
     t_, w, dw, w0 = r["t"], r["w"], r["dw"], r["w0"]
-    tcz = _z(tc, r)
+    tcz, u0, slz = _z(tc, r), _z(start, r), _z(slope, r)
 
-    def ramp_barrier() -> Outcome:  # on [0, tc): U = u + A t, U' = A
-        env_u = r["u"] + r["Ao"] * t_
+    def ramp(tt: Any) -> Any:  # the envelope's speed on its ramp
+        return u0 + slz * tt
+
+    def ramp_barrier() -> Outcome:  # on [0, tc): U = u0 + slope t
         hyp = [*dom, t_ >= 0, t_ < tcz, dw <= r["Ao"], w >= 0, w <= r["vc"]]
-        return prove(hyp, z3.Implies(w > env_u, r["Ao"] - dw >= 0))
+        return prove(hyp, z3.Implies(w > ramp(t_), slz - dw >= 0))
 
-    def cruise_barrier() -> Outcome:  # on [tc, oo): U = its value at tc (vc at the true cap), U' = 0
-        env_u = r["u"] + r["Ao"] * tcz
+    def cruise_barrier() -> Outcome:  # on [tc, oo): U = its value at tc, U' = 0
         hyp = [*dom, t_ >= tcz, dw <= r["Ao"], w >= 0, w <= r["vc"]]
-        return prove(hyp, z3.Implies(w > env_u, 0 - dw >= 0))
+        return prove(hyp, z3.Implies(w > ramp(tcz), 0 - dw >= 0))
 
     def admissible() -> Outcome:
-        env_u = z3.If(t_ < tcz, r["u"] + r["Ao"] * t_, r["vc"])
+        env_u = z3.If(t_ < tcz, ramp(t_), ramp(tcz))
         return prove([*dom, t_ >= 0], z3.And(env_u <= r["vc"], env_u >= 0))
 
-    parts: list[Callable[[], Outcome]] = [
-        lambda: sym_identity(integral_below, below, sample),
-        lambda: sym_identity(integral_capped, capped, sample_capped),
-        lambda: prove([*dom, w0 >= 0, w0 <= r["u"]], r["u"] >= w0),
-        ramp_barrier,
-        cruise_barrier,
-        admissible,
-        lambda: prove(dom, _z(REACH_CAPPED, r) <= _z(REACH_BELOW, r)),
-    ]
+    uncapped, capped_z = _z(REACH_BELOW, r), _z(REACH_CAPPED, r)
+    parts: Mapping[str, Callable[[], Outcome]] = {
+        "(1) integral below the cap": lambda: sym_identity(integral_below, below, sample),
+        "(1) integral capped": lambda: sym_identity(integral_capped, capped, sample_capped),
+        "(2) U(0) >= speed(0)": lambda: prove([*dom, w0 >= 0, w0 <= r["u"]], u0 >= w0),
+        "(2) ramp": ramp_barrier,
+        "(2) cruise": cruise_barrier,
+        "(3) admissible": admissible,
+        "(4) uncapped bounds capped": lambda: prove(
+            dom, (uncapped <= capped_z) if variant == "capped_bounds" else (capped_z <= uncapped)
+        ),
+    }
     return prove_all(parts)
 
 
@@ -178,17 +187,20 @@ def reach_distance(variant: str | None) -> Outcome:
     statement="the front vehicle's minimum travel: starting at a speed >= v_lo = vf, braking with "
     "at most b, never reversing, it covers in dt = h at least vf h - b h^2/2 when vf >= b h, else "
     "vf^2/(2b), and ends no slower than max(0, vf - b h); the worst case (brake at b to "
-    "standstill) attains both. So front_box_after's gap_lo' = gap_lo + travel - (ego's "
+    "standstill) attains both. So front_box_after's gap_lo' = gap_lo + travel - (the ego's "
     "displacement) bounds the rear after the step. Machine-checked: (1) sympy integrates the "
-    "envelope L = vf - b t until vf/b, then 0, to each form; (2) Lemma C on each piece, t free: "
-    "L(0) <= the speed at 0; where the speed is below L, its derivative is >= L' = -b (the "
-    "standing piece: L = 0 <= the speed); (3) the braking parabola bounds the stopped form "
-    "below (kinematics.front_position's uncertain branch); (4) the gap after the step",
+    "envelope L = vf - b t until vf/b, then 0, to each form; (2) Lemma C, t free: L(0) <= the "
+    "speed at 0; while braking, where the speed is below L its derivative is >= L' = -b; "
+    "standing, where the speed is below L = 0 (impossible) likewise; (3) the braking parabola "
+    "bounds the stopped form below (kinematics.front_position's uncertain branch)",
     assumptions="b = front_b_max > 0, h = dt > 0, vf >= 0; the front vehicle's speed absolutely "
-    "continuous, >= 0, its derivative >= -b a.e. (H); Lemma C (module docstring)",
+    "continuous, >= 0, its derivative >= -b a.e. (H); Lemma C",
     variants={
         "no_braking": "(1) the travel vf h (the front vehicle never brakes)",
-        "soft_envelope": "(2) an envelope braking at b/2 (not a lower bound: harder braking is admissible)",
+        "from_double": "(2) an envelope that starts at 2 vf",
+        "soft_envelope": "(2) an envelope braking at b/2 (harder braking is admissible)",
+        "creeps": "(2) an envelope that moves off again after its stop, at b",
+        "parabola_above": "(3) claims the parabola bounds the stopped form above",
     },
 )
 def front_min_travel(variant: str | None) -> Outcome:
@@ -204,33 +216,35 @@ def front_min_travel(variant: str | None) -> Outcome:
         p[h] = p[vf] / p[b] + p[h]
         return p
 
-    r = _reals("vf", "b", "h", "t", "w", "dw", "w0", "g", "s", "travel")
+    r = _reals("vf", "b", "h", "t", "w", "dw", "w0")
     dom = [r["b"] > 0, r["h"] > 0, r["vf"] >= 0]
     t_, w, dw = r["t"], r["w"], r["dw"]
+    start = 2 * r["vf"] if variant == "from_double" else r["vf"]
+    slope = r["b"] / 2 if variant == "soft_envelope" else r["b"]
+    t_stop = start / slope
 
-    def braking_barrier() -> Outcome:  # on [0, vf/b): L = vf - b t, L' = -b
-        s_ = r["b"] / 2 if variant == "soft_envelope" else r["b"]
-        env_now = r["vf"] - s_ * t_
-        hyp = [*dom, t_ >= 0, t_ < r["vf"] / s_, dw >= -r["b"], w >= 0]
-        return prove(hyp, z3.Implies(w < env_now, dw - (-s_) >= 0))
+    def braking_barrier() -> Outcome:  # on [0, t_stop): L = start - slope t, L' = -slope
+        hyp = [*dom, t_ >= 0, t_ < t_stop, dw >= -r["b"], w >= 0]
+        return prove(hyp, z3.Implies(w < start - slope * t_, dw + slope >= 0))
 
-    def standing_barrier() -> Outcome:  # on [vf/b, oo): L = 0
-        hyp = [*dom, t_ >= r["vf"] / r["b"], w >= 0, dw >= -r["b"]]
-        return prove(hyp, z3.Implies(w < 0, dw >= 0))
+    def standing_barrier() -> Outcome:  # on [t_stop, oo): L = 0 (creeps: b (t - t_stop), L' = b)
+        rate = r["b"] if variant == "creeps" else z3.RealVal(0)
+        hyp = [*dom, t_ >= t_stop, w >= 0, dw >= -r["b"]]
+        return prove(hyp, z3.Implies(w < rate * (t_ - t_stop), dw - rate >= 0))
 
-    travel = z3.If(r["vf"] >= r["b"] * r["h"], _z(braking, r), _z(stopped, r))
-    parts: list[Callable[[], Outcome]] = [
-        lambda: sym_identity(sp.integrate(vf - b * x, (x, 0, h)), braking, sample),
-        lambda: sym_identity(sp.integrate(vf - b * x, (x, 0, TF)), stopped, sample_stopped),
-        lambda: prove([*dom, r["w0"] >= r["vf"]], r["vf"] <= r["w0"]),
-        braking_barrier,
-        standing_barrier,
-        lambda: prove(dom, _z(TRAVEL_BRAKING, r) <= _z(TRAVEL_STOPPED, r)),
-        lambda: prove(
-            [*dom, r["travel"] >= travel],  # any admissible travel (by (1), (2))
-            r["g"] + r["travel"] - r["s"] >= r["g"] + travel - r["s"],
+    para, stand = _z(TRAVEL_BRAKING, r), _z(TRAVEL_STOPPED, r)
+    parts: Mapping[str, Callable[[], Outcome]] = {
+        "(1) integral braking": lambda: sym_identity(sp.integrate(vf - b * x, (x, 0, h)), braking, sample),
+        "(1) integral stopped": lambda: sym_identity(
+            sp.integrate(vf - b * x, (x, 0, TF)), stopped, sample_stopped
         ),
-    ]
+        "(2) L(0) <= speed(0)": lambda: prove([*dom, r["w0"] >= r["vf"]], start <= r["w0"]),
+        "(2) braking": braking_barrier,
+        "(2) standing": standing_barrier,
+        "(3) parabola below": lambda: prove(
+            dom, (stand <= para) if variant == "parabola_above" else (para <= stand)
+        ),
+    }
     return prove_all(parts)
 
 
@@ -241,8 +255,8 @@ def front_min_travel(variant: str | None) -> Outcome:
     "last step's returned visible_until V) and drives at most the lane's v_max lies beyond "
     "max(M, V - v_max dt) now, M the measured visible_until (it is hidden: d >= M); and the ghost "
     "there arrives no sooner than last step's ghost less dt: max(M, V - v_max dt)/v_max >= "
-    "V/v_max - dt. Machine-checked with the covered distance bounded by v_max dt (Lemma C with "
-    "the envelope v_max, as others.ghost)",
+    "V/v_max - dt. The covered distance is bounded by v_max dt (Lemma C with the envelope v_max, "
+    "as others.ghost)",
     assumptions="vl = lane v_max > 0, h = dt > 0; d_prev >= V; covered distance in [0, vl h]; "
     "hidden now: d >= M",
     variants={
@@ -258,10 +272,12 @@ def occlusion_bound(variant: str | None) -> Outcome:
     true_returned = z3.If(V - vl * hh <= M, M, V - vl * hh)
     shift = 0 if variant == "ghost_no_shift" else hh
     return prove_all(
-        [
-            lambda: prove(hyp, dd >= returned),
-            lambda: prove([vl > 0, hh > 0], true_returned / vl >= V / vl - shift),
-        ]
+        {
+            "the vehicle is beyond the returned visibility": lambda: prove(hyp, dd >= returned),
+            "the ghost there arrives no sooner than the last one less dt": lambda: prove(
+                [vl > 0, hh > 0], true_returned / vl >= V / vl - shift
+            ),
+        }
     )
 
 
@@ -271,8 +287,8 @@ def occlusion_bound(variant: str | None) -> Outcome:
     statement="the new-id bound: a vehicle measured now under an id that was not in last step's "
     "returned scene was hidden then (beyond V) or it is one of last step's tracks x not measured "
     "now under its own id (its front at >= d_x, its speed <= u_x); so its front is now at >= "
-    "min(V - v_max dt, d_x - reach(u_x, vc_x, A, dt)) (reach: tracker.reach_distance's bound, "
-    "tracker.reach_distance); an id from another lane is excluded from it (its premise fails)",
+    "min(V - v_max dt, d_x - reach(u_x, vc_x, A, dt)) (the reach bounds its distance: "
+    "tracker.reach_distance)",
     assumptions="vl = lane v_max > 0, A > 0, h = dt > 0, 0 <= u_x <= vc_x; either d_prev >= V and "
     "covered in [0, vl h], or d_prev >= d_x and covered in [0, reach] (tracker.reach_distance)",
     variants={"without_vanished": "claims d >= V - v_max dt (the vanished tracks left out)"},
@@ -283,55 +299,46 @@ def new_id_bound(variant: str | None) -> Outcome:
     reach = _reach_z3(r, r["u"], r["vc"], r["h"])
     ghost_side = V - vl * r["h"]
     track_side = dx - reach
-    bound = (
-        ghost_side
-        if variant == "without_vanished"
-        else z3.If(ghost_side <= track_side, ghost_side, track_side)
-    )
+    least = z3.If(ghost_side <= track_side, ghost_side, track_side)
+    bound = ghost_side if variant == "without_vanished" else least
     hidden = z3.And(dprev >= V, cov >= 0, cov <= vl * r["h"])
     vanished = z3.And(dprev >= dx, cov >= 0, cov <= reach)
-    hyp = [
-        vl > 0,
-        r["Ao"] > 0,
-        r["h"] > 0,
-        r["u"] >= 0,
-        r["u"] <= r["vc"],
-        dd == dprev - cov,
-        z3.Or(hidden, vanished),
-    ]
-    return prove(hyp, dd >= bound)
+    hyp = [vl > 0, r["Ao"] > 0, r["h"] > 0, r["u"] >= 0, r["u"] <= r["vc"], dd == dprev - cov]
+    return prove([*hyp, z3.Or(hidden, vanished)], dd >= bound)
 
 
 @obligation(
     "tracker.composition",
     solver="z3",
-    statement="tracked successor inside the set the previous box could reach => PSA implies the successor "
-    "is PSS. (a) a track's new box (d' >= d - reach, v_hi' <= min(u + A dt, vc), cap vc' <= vc, "
-    "as the same id, a hidden track or a new id bounded by it gives): for every t >= 0 with W(u, "
-    "vc, t + dt) < d (t + dt before the previous worst case arrives), W(v_hi', vc', t) < d', so "
-    "its worst case arrives no sooner than the previous one less dt; (b) the ghost at max(M, V - "
-    "v_max dt) and a new id bounded by V - v_max dt likewise against the previous ghost, and the "
-    "min over a zone's sources (each new source no sooner than the previous zone arrival less dt)"
-    " likewise; (c) the front box after the step (gap' >= gap + travel - s, v_lo' >= max(0, vf - "
-    "b dt)): its worst-case rear at every t >= 0 is no closer than the previous worst case's at t"
-    " + dt less s; (d) PSS is monotone in those: every leave headway T_arr - T_clear > sg_t and "
-    "every front gap F - x > sg_d of the predicted state (PSA) holds on the tracked successor, "
-    "the stop margin does not depend on them; (e) the float-drift continuation: margins of the "
-    "tracked successor are >= the predicted successor's, so a continuation that kept every "
-    "predicted margin >= this state's - 1e-12 and >= its threshold - 1e-9 keeps them on the "
-    "tracked one. W(u, vc, t): the worst case's distance (accelerate at A to vc, then cruise)",
+    statement="tracked successor inside the set the previous box could reach => PSA implies the "
+    "successor is PSS, and the float-drift continuation carries over. Machine-checked, with W(u, "
+    "vc, t) the worst case's distance by t (accelerate at A to vc, then cruise): (a) a track's new "
+    "box (d' >= d - reach, v_hi' <= min(u + A dt, vc), cap vc' <= vc: the same id, a hidden "
+    "track, or a new id bounded by it) has W(v_hi', vc', t) < d' for every t >= 0 with W(u, vc, t "
+    "+ dt) < d, i.e. it arrives no sooner than the previous worst case less dt (three cases: the "
+    "previous worst case below its cap at t + dt, capped by then but not within the step, capped "
+    "within the step); (b) the ghost at max(M, V - v_max dt) and a new id bounded by V - v_max dt "
+    "likewise against the previous ghost; (c) the minimum over a zone's sources (each no sooner "
+    "than the previous zone arrival less dt) likewise; (d) the front box after the step (gap' >= "
+    "gap + travel - s, v_lo' >= max(0, vf - b dt)): its worst-case rear at every t >= 0 is no "
+    "closer than the previous worst case's at t + dt less s. So the tracked successor is a "
+    "consistent next observation (arrivals >= those PSA predicted, the front no closer), and "
+    "step.recursive_feasibility's (C) (a consistent observation keeps every margin of the "
+    "predicted state: PSA => PSS) and (D) (the float-drift continuation) apply to it; the "
+    "tracker's own outward rounding moves a bound by at most 1e-12 relative (tests/"
+    "test_tracker_props.py), within (D)'s 1e-12 per step",
     assumptions="A = other_a_max > 0, dt > 0, 0 <= u <= vc, b = front_b_max > 0, vl = lane v_max > 0; "
     "the successor's ego is step_ego's (the tracker checks it within 1e-6; the verifier's margins "
     "are on that ego); tracker.reach_distance, tracker.front_min_travel, tracker.occlusion_bound, "
-    "tracker.new_id_bound give the hypotheses",
+    "tracker.new_id_bound give the hypotheses; step.recursive_feasibility (C), (D)",
     variants={
         "no_shift": "(a) claims the new worst case arrives no sooner than the previous one (no - dt)",
         "hidden_as_ghost": "(a) a hidden track returned as a ghost at the measured visibility M "
-        "(driving at v_max): claims it arrives no sooner than its own prediction",
+        "(driving at v_max): claims it arrives no sooner than its own prediction less dt",
         "no_memory": "(b) the ghost at the measured visibility M (no occlusion memory)",
-        "front_no_shift": "(c) claims the rear no closer than the previous worst case's (the ego's s dropped "
-        "from it)",
-        "drift_own": "(e) claims the tracked margins keep this state's own (no 1e-12 allowance)",
+        "min_no_shift": "(c) claims the zone's minimum no sooner than the previous one (no - dt)",
+        "front_no_shift": "(d) claims the rear no closer than the previous worst case's (the ego's "
+        "displacement dropped)",
     },
 )
 def composition(variant: str | None) -> Outcome:
@@ -340,32 +347,39 @@ def composition(variant: str | None) -> Outcome:
     t_, dd, d2, u2, c2, M, vl, V = z3.Reals("t d d2 u2 c2 M vl V")
     dom = [A_ > 0, hh > 0, uu >= 0, uu <= cc, t_ >= 0]
     reach = _reach_z3(r, uu, cc, hh)
-    before = _worst_distance(r, uu, cc, t_ + hh) < dd  # t + dt is before the previous arrival
+    tc = (cc - uu) / A_
+    cases = {
+        "below the cap at t + dt": [tc >= t_ + hh],
+        "capped by t + dt, not within the step": [tc < t_ + hh, tc >= hh],
+        "capped within the step": [tc < hh],
+    }
 
-    def track_part() -> Outcome:
-        u_next = z3.If(uu + A_ * hh <= cc, uu + A_ * hh, cc)
-        box = [d2 >= dd - reach, u2 >= 0, u2 <= u_next, c2 >= u2, c2 <= cc]
-        if variant == "no_shift":  # the claim without - dt: for t before the previous arrival
-            before_now = _worst_distance(r, uu, cc, t_) < dd
-            return prove([*dom, *box, before_now], _worst_distance(r, u2, c2, t_) < d2)
-        if variant == "hidden_as_ghost":  # the vanished track replaced by a ghost at M (M >= 0)
-            hyp = [*dom, vl > 0, vl >= cc, M >= 0, dd - reach >= M, before]
-            return prove(hyp, vl * t_ < M)
-        return prove([*dom, *box, before], _worst_distance(r, u2, c2, t_) < d2)
+    def track_case(case: list[Any]) -> Callable[[], Outcome]:
+        def run() -> Outcome:
+            u_next = z3.If(uu + A_ * hh <= cc, uu + A_ * hh, cc)
+            box = [d2 >= dd - reach, u2 >= 0, u2 <= u_next, c2 >= u2, c2 <= cc]
+            when = t_ if variant == "no_shift" else t_ + hh  # no_shift: before the previous arrival
+            before = _worst_distance(r, uu, cc, when) < dd
+            if variant == "hidden_as_ghost":  # the vanished track replaced by a ghost at M >= 0
+                hyp = [*dom, *case, vl > 0, vl >= cc, M >= 0, dd - reach >= M, before]
+                return prove(hyp, vl * t_ < M)
+            return prove([*dom, *case, *box, before], _worst_distance(r, u2, c2, t_) < d2)
+
+        return run
 
     def ghost_part() -> Outcome:
         carried = V - vl * hh
         returned = M if variant == "no_memory" else z3.If(carried <= M, M, carried)
         # t + dt before the previous ghost arrives; a new id's box: d2 >= carried, speeds <= vl
         hyp = [*dom, vl > 0, vl * (t_ + hh) < V, M <= V, d2 >= carried, u2 >= 0, u2 <= c2, c2 <= vl]
-        ghost = vl * t_ < returned
-        return prove(hyp, z3.And(ghost, _worst_distance(r, u2, c2, t_) < d2))
+        return prove(hyp, z3.And(vl * t_ < returned, _worst_distance(r, u2, c2, t_) < d2))
 
-    def min_part() -> Outcome:  # a zone's arrival is the min over its sources
+    def min_part() -> Outcome:
         n1, n2, o1, o2 = z3.Reals("new1 new2 old1 old2")
         least = z3.If(o1 <= o2, o1, o2)
+        shift = 0 if variant == "min_no_shift" else hh
         hyp = [hh > 0, n1 >= least - hh, n2 >= least - hh]
-        return prove(hyp, z3.If(n1 <= n2, n1, n2) >= least - hh)
+        return prove(hyp, z3.If(n1 <= n2, n1, n2) >= least - shift)
 
     def front_part() -> Outcome:
         f = _reals("vf", "b", "h")
@@ -380,26 +394,8 @@ def composition(variant: str | None) -> Outcome:
         hyp = [bb > 0, hf > 0, vv >= 0, tt >= 0, s >= 0, g2 >= g + travel - s, v2 >= 0, v2 >= vv - bb * hf]
         return prove(hyp, rear(g2, v2, tt) >= rear(g, vv, tt + hf) - ego_moved)
 
-    def pss_part() -> Outcome:
-        T_pred, T_new, T_clear, sg_t, F_pred, F_new, xe, sg_d = z3.Reals(
-            "T_pred T_new T_clear sg_t F_pred F_new x sg_d"
-        )
-        hyp = [
-            sg_t >= 0,
-            sg_d >= 0,
-            T_new >= T_pred,
-            F_new >= F_pred,
-            T_pred - T_clear > sg_t,
-            F_pred - xe > sg_d,
-        ]
-        return prove(hyp, z3.And(T_new - T_clear > sg_t, F_new - xe > sg_d))
-
-    def drift_part() -> Outcome:
-        m_own, m_pred, m_new, thr = z3.Reals("m_own m_pred m_new thr")
-        eps = z3.RealVal("1/1000000000000")
-        tol = z3.RealVal("1/1000000000")
-        hyp = [m_new >= m_pred, m_pred >= m_own - eps, m_pred >= thr - tol]
-        claim = m_new >= m_own if variant == "drift_own" else m_new >= m_own - eps
-        return prove(hyp, z3.And(claim, m_new >= thr - tol))
-
-    return prove_all([track_part, ghost_part, min_part, front_part, pss_part, drift_part])
+    parts: dict[str, Callable[[], Outcome]] = {f"(a) {k}": track_case(c) for k, c in cases.items()}
+    parts["(b) ghost and new id"] = ghost_part
+    parts["(c) minimum over sources"] = min_part
+    parts["(d) front vehicle"] = front_part
+    return prove_all(parts)

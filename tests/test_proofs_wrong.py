@@ -63,6 +63,11 @@ EXPECTED = (
     "stop.rise_capped",
     "stop.rounding_monotone",
     "stop.uncapped_bounds_capped",
+    "tracker.composition",
+    "tracker.front_min_travel",
+    "tracker.new_id_bound",
+    "tracker.occlusion_bound",
+    "tracker.reach_distance",
 )
 
 
