@@ -326,7 +326,7 @@ def new_id_bound(variant: str | None) -> Outcome:
     "step.recursive_feasibility's (C) (a consistent observation keeps every margin of the "
     "predicted state: PSA => PSS) and (D) (the float-drift continuation) apply to it; the "
     "tracker's own outward rounding moves a bound by at most 1e-12 relative (tests/"
-    "test_tracker_props.py), within (D)'s 1e-12 per step",
+    "test_tracker_props.py), within (D)'s allowance of 1e-12 (1 + scale) per step",
     assumptions="A = other_a_max > 0, dt > 0, 0 <= u <= vc, b = front_b_max > 0, vl = lane v_max > 0; "
     "the successor's ego is step_ego's (the tracker checks it within 1e-6; the verifier's margins "
     "are on that ego); tracker.reach_distance, tracker.front_min_travel, tracker.occlusion_bound, "
