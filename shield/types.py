@@ -71,6 +71,68 @@ LIMITS: dict[str, tuple[float, float, str]] = {
 }
 
 
+# Every number field of a scene: the LIMITS row that bounds it and how ("closed": lo <= x <= hi;
+# "or inf": also +inf; "positive": 0 < x <= hi; "nonnegative": 0 <= x <= hi) and whether it is
+# optional (None; NaN in the batch arrays). The one declaration of the field rules: the scalar
+# constructors below (``_field``) and the batch validator (``shield.batch.types``, through
+# ``field_ok``) both read it.
+FIELDS: dict[str, tuple[str, str, bool]] = {
+    "ego.v": ("ego.v", "closed", False),
+    "ego.a": ("ego.a", "closed", False),
+    "zone.enter": ("zone.enter, zone.exit", "closed", False),
+    "zone.exit": ("zone.enter, zone.exit", "closed", False),
+    "zone.length_on_lane": ("zone.length_on_lane", "positive", True),
+    "lane.v_max": ("lane.v_max", "closed", False),
+    "lane.visible_until": ("lane.visible_until", "or inf", False),
+    "track.d": ("track.d, front.gap", "closed", False),
+    "track.v": ("track.v, front.v", "closed", False),
+    "track.sigma_d": ("track.sigma_d, front.sigma_d", "closed", False),
+    "track.sigma_v": ("track.sigma_v, front.sigma_v", "closed", False),
+    "track.length": ("track.length", "positive", True),
+    "front.gap": ("track.d, front.gap", "closed", False),
+    "front.v": ("track.v, front.v", "closed", False),
+    "front.sigma_d": ("track.sigma_d, front.sigma_d", "closed", False),
+    "front.sigma_v": ("track.sigma_v, front.sigma_v", "closed", False),
+    "bounds.x": ("bounds (d_lo, d_hi, gap_lo, gap_hi)", "closed", False),  # d_lo, d_hi, gap_lo, gap_hi
+    "bounds.v_lo": ("bounds (v_lo, v_hi)", "closed", False),
+    "bounds.v_hi": ("bounds (v_lo, v_hi)", "nonnegative", False),
+}
+
+
+def field_rule(name: str) -> tuple[float, float, str, bool]:
+    """``(lo, hi, kind, optional)`` of a scene field (:data:`FIELDS`, :data:`LIMITS`)."""
+    row, kind, optional = FIELDS[name]
+    lo, hi, _ = LIMITS[row]
+    return lo, hi, kind, optional
+
+
+def field_ok(x: Any, name: str) -> Any:
+    """Whether ``x`` obeys the field's rule: a float gives a bool, a numpy array a bool array
+    (NaN fails, except that it stands for None where the field is optional)."""
+    lo, hi, kind, optional = field_rule(name)
+    if kind == "positive":
+        ok = (x > 0.0) & (x <= hi)
+    elif kind == "nonnegative":
+        ok = (x >= 0.0) & (x <= hi)
+    else:
+        ok = (x >= lo) & (x <= hi)
+        if kind == "or inf":
+            ok = ok | (x == INF)
+    return ok | (x != x) if optional else ok
+
+
+def _field(value: Any, name: str) -> Any:
+    """``value`` read as the field ``name`` by its rule (:data:`FIELDS`), or raise."""
+    lo, hi, kind, optional = field_rule(name)
+    if optional and value is None:
+        return None
+    if kind == "positive":
+        return _positive(value, name, hi)
+    if kind == "nonnegative":
+        return _real(value, name, 0.0, hi)
+    return _real(value, name, lo, hi, allow_inf=kind == "or inf")
+
+
 def _real(value: Any, name: str, lo: float = -INF, hi: float = INF, *, allow_inf: bool = False) -> float:
     """``value`` as a float in ``[lo, hi]`` (or ``+inf`` when ``allow_inf``), or raise.
 
@@ -121,6 +183,9 @@ def _set(obj: object, name: str, value: object) -> None:
     object.__setattr__(obj, name, value)
 
 
+_BOX_FIELDS = ("bounds.x", "bounds.x", "bounds.v_lo", "bounds.v_hi")  # (x_lo, x_hi, v_lo, v_hi)
+
+
 def _box(
     values: Any, name: str, names: tuple[str, str, str, str]
 ) -> tuple[float, float, float, float]:
@@ -128,12 +193,11 @@ def _box(
     the bound by its index, as in the JSON array (``track.bounds[2]``), and say which it is."""
     if isinstance(values, str | bytes) or not isinstance(values, Sequence) or len(values) != 4:
         raise ShieldInputError(name, f"must be ({', '.join(names)})")
-    distance, speed = (-MAX_DISTANCE, MAX_DISTANCE), (-MAX_SPEED, MAX_SPEED)
-    ranges = (distance, distance, speed, (0.0, MAX_SPEED))
     box = []
-    for i, (x, what, (lo, hi)) in enumerate(zip(values, names, ranges, strict=True)):
+    for i, (x, what, rule) in enumerate(zip(values, names, _BOX_FIELDS, strict=True)):
+        lo, hi, kind, _ = field_rule(rule)
         try:
-            box.append(_real(x, f"{name}[{i}]", lo, hi))
+            box.append(_real(x, f"{name}[{i}]", 0.0 if kind == "nonnegative" else lo, hi))
         except ShieldInputError as exc:
             raise ShieldInputError(exc.field, f"{what} {exc.message}") from None
     x_lo, x_hi, v_lo, v_hi = box
@@ -152,8 +216,8 @@ class Ego:
     a: float
 
     def __post_init__(self) -> None:
-        _set(self, "v", _real(self.v, "ego.v", 0.0, MAX_SPEED))
-        _set(self, "a", _real(self.a, "ego.a", -MAX_ACCEL, MAX_ACCEL))
+        _set(self, "v", _field(self.v, "ego.v"))
+        _set(self, "a", _field(self.a, "ego.a"))
 
 
 @dataclass(frozen=True)
@@ -171,12 +235,12 @@ class Zone:
     length_on_lane: float | None = None
 
     def __post_init__(self) -> None:
-        _set(self, "enter", _real(self.enter, "zone.enter", -MAX_DISTANCE, MAX_DISTANCE))
-        _set(self, "exit", _real(self.exit, "zone.exit", -MAX_DISTANCE, MAX_DISTANCE))
+        _set(self, "enter", _field(self.enter, "zone.enter"))
+        _set(self, "exit", _field(self.exit, "zone.exit"))
         if not self.exit > self.enter:
             raise ShieldInputError("zone.exit", f"must be > enter ({self.exit!r} <= {self.enter!r})")
         _set(self, "lane", _lane_id(self.lane, "zone.lane"))
-        _set(self, "length_on_lane", _opt_positive(self.length_on_lane, "zone.length_on_lane", MAX_DISTANCE))
+        _set(self, "length_on_lane", _field(self.length_on_lane, "zone.length_on_lane"))
 
 
 @dataclass(frozen=True)
@@ -206,11 +270,11 @@ class Track:
         if self.bounds is not None:
             box = _box(self.bounds, "track.bounds", ("d_lo", "d_hi", "v_lo", "v_hi"))
             _set(self, "bounds", box)
-        _set(self, "d", _real(self.d, "track.d", -MAX_DISTANCE, MAX_DISTANCE))
-        _set(self, "v", _real(self.v, "track.v", -MAX_SPEED, MAX_SPEED))
-        _set(self, "sigma_d", _real(self.sigma_d, "track.sigma_d", 0.0, MAX_DISTANCE))
-        _set(self, "sigma_v", _real(self.sigma_v, "track.sigma_v", 0.0, MAX_SPEED))
-        _set(self, "length", _opt_positive(self.length, "track.length", MAX_DISTANCE))
+        _set(self, "d", _field(self.d, "track.d"))
+        _set(self, "v", _field(self.v, "track.v"))
+        _set(self, "sigma_d", _field(self.sigma_d, "track.sigma_d"))
+        _set(self, "sigma_v", _field(self.sigma_v, "track.sigma_v"))
+        _set(self, "length", _field(self.length, "track.length"))
         _set(self, "id", _opt_id(self.id, "track.id"))
 
     @classmethod
@@ -244,11 +308,11 @@ class Lane:
 
     def __post_init__(self) -> None:
         _set(self, "id", _lane_id(self.id, "lane.id"))
-        _set(self, "v_max", _real(self.v_max, "lane.v_max", MIN_RATE, MAX_SPEED))
+        _set(self, "v_max", _field(self.v_max, "lane.v_max"))
         _set(
             self,
             "visible_until",
-            _real(self.visible_until, "lane.visible_until", -MAX_DISTANCE, MAX_DISTANCE, allow_inf=True),
+            _field(self.visible_until, "lane.visible_until"),
         )
         _set(self, "tracks", _tuple_of(self.tracks, Track, "lane.tracks"))
 
@@ -270,10 +334,10 @@ class FrontVehicle:
     def __post_init__(self) -> None:
         if self.bounds is not None:
             _set(self, "bounds", _box(self.bounds, "front.bounds", ("gap_lo", "gap_hi", "v_lo", "v_hi")))
-        _set(self, "gap", _real(self.gap, "front.gap", -MAX_DISTANCE, MAX_DISTANCE))
-        _set(self, "v", _real(self.v, "front.v", -MAX_SPEED, MAX_SPEED))
-        _set(self, "sigma_d", _real(self.sigma_d, "front.sigma_d", 0.0, MAX_DISTANCE))
-        _set(self, "sigma_v", _real(self.sigma_v, "front.sigma_v", 0.0, MAX_SPEED))
+        _set(self, "gap", _field(self.gap, "front.gap"))
+        _set(self, "v", _field(self.v, "front.v"))
+        _set(self, "sigma_d", _field(self.sigma_d, "front.sigma_d"))
+        _set(self, "sigma_v", _field(self.sigma_v, "front.sigma_v"))
         _set(self, "id", _opt_id(self.id, "front.id"))
 
     @classmethod
@@ -613,15 +677,27 @@ def read_duration(value: Any, name: str = "dt") -> float:
     return _real(value, name, 0.0, MAX_DURATION)
 
 
+def ego_ok(v: Any, a: Any, config: Config) -> Any:
+    """Whether the ego state lies within the config's limits (floats: a bool; numpy arrays: a
+    bool array; NaN fails): the rule ``validate_ego`` and the batch validator both apply."""
+    return (v >= 0.0) & (v <= config.v_max) & (a >= config.a_min) & (a <= config.a_max)
+
+
+def speed_box_ok(v: Any, sigma_v: Any, k: float) -> Any:
+    """Whether a measured speed's box ``v + k sigma_v`` reaches 0 (DESIGN.md: only a box
+    entirely below 0 is invalid; floats or arrays as :func:`ego_ok`)."""
+    return v + k * sigma_v >= 0.0
+
+
 def validate_ego(ego: Any, config: Config) -> None:
     """``ego`` is an :class:`Ego` within the config's limits (NaN fails: written so)."""
     if not isinstance(ego, Ego):
         raise ShieldInputError("ego", f"expected Ego, got {type(ego).__name__}")
     if not isinstance(config, Config):
         raise ShieldInputError("config", f"expected Config, got {type(config).__name__}")
-    if not 0.0 <= ego.v <= config.v_max:
-        raise ShieldInputError("ego.v", f"{ego.v!r} outside [0, config.v_max = {config.v_max!r}]")
-    if not config.a_min <= ego.a <= config.a_max:
+    if not ego_ok(ego.v, ego.a, config):
+        if not 0.0 <= ego.v <= config.v_max:
+            raise ShieldInputError("ego.v", f"{ego.v!r} outside [0, config.v_max = {config.v_max!r}]")
         raise ShieldInputError("ego.a", f"{ego.a!r} outside [config.a_min, config.a_max]")
 
 
@@ -634,15 +710,16 @@ def validate_scene(scene: Any, config: Config) -> None:
     k = config.k
     for lane in scene.lanes:
         for t in lane.tracks:
-            if t.bounds is None and not t.v + k * t.sigma_v >= 0.0:
+            if t.bounds is None and not speed_box_ok(t.v, t.sigma_v, k):
                 where = f"lanes[{scene.lanes.index(lane)}].tracks[{lane.tracks.index(t)}].v"
                 raise ShieldInputError(where, f"v + k*sigma_v = {t.v + k * t.sigma_v!r} < 0")
     f = scene.front
-    if f is not None and f.bounds is None and not f.v + k * f.sigma_v >= 0.0:
+    if f is not None and f.bounds is None and not speed_box_ok(f.v, f.sigma_v, k):
         raise ShieldInputError("front.v", f"v + k*sigma_v = {f.v + k * f.sigma_v!r} < 0")
 
 
 __all__ = [
+    "FIELDS",
     "Config",
     "DEFAULT_CONFIG",
     "Ego",
@@ -657,10 +734,14 @@ __all__ = [
     "Track",
     "VehicleId",
     "Zone",
+    "ego_ok",
+    "field_ok",
+    "field_rule",
     "json_number",
     "json_safe",
     "read_duration",
     "read_jerk",
+    "speed_box_ok",
     "validate_ego",
     "validate_scene",
 ]

@@ -29,7 +29,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from shield import Config, Ego, FrontVehicle, Lane, Scene, ShieldInputError, Track, Zone
-from shield.batch import BatchScenes, _run, safe_action_masks
+from shield.batch import BatchScenes, safe_action_masks
+from shield.batch.dynamics import run as batch_run
+from shield.batch.dynamics import step_ego as batch_step
 from shield.dynamics import run
 from shield.types import validate_scene
 from shield.verifier import safe_action_mask
@@ -672,7 +674,7 @@ def _adversarial_states(rng: np.random.Generator, n: int, cfg: Config) -> tuple[
 def test_vectorised_run_is_bit_exact(cfg: Config) -> None:
     rng = np.random.default_rng(1)
     v, a, j, dur = _adversarial_states(rng, 30000, cfg)
-    s_b, v_b, a_b, slots = _run(v, a, j, dur, cfg, 0.3, 1.5, record=True)
+    s_b, v_b, a_b, slots = batch_run(v, a, j, dur, cfg, 0.3, 1.5, record=True)
     per_row: list[list[tuple[float, ...]]] = [[] for _ in range(v.size)]
     for sl in slots:
         for r, t0, t1, s0, v0, a0, jj in zip(sl.rows, sl.t0, sl.t1, sl.s0, sl.v0, sl.a0, sl.j, strict=True):
@@ -690,11 +692,9 @@ def test_vectorised_run_is_bit_exact(cfg: Config) -> None:
 @pytest.mark.parametrize("cfg", [DEFAULT, OTHER])
 def test_vectorised_step_is_bit_exact(cfg: Config) -> None:
     """The per-action fast path of the step (no event during it) against ``run``."""
-    from shield.batch import _step
-
     rng = np.random.default_rng(2)
     v, a, _, _ = _adversarial_states(rng, 20000, cfg)
-    s3, v3, a3 = _step(v, a, cfg.actions, cfg)
+    s3, v3, a3 = batch_step(v, a, cfg.actions, cfg)
     for i in range(v.size):
         for c, j in enumerate(cfg.actions):
             ref = run(float(v[i]), float(a[i]), float(j), cfg.dt, cfg)
@@ -751,7 +751,7 @@ def test_front_budget_bound(monkeypatch: pytest.MonkeyPatch, budget: int) -> Non
     """The vectorised front check calls a maneuver front-safe only when the scalar branch and
     bound cannot run out of nodes; with a tiny scalar budget that bound binds often (without
     it these batches disagree with the scalar API)."""
-    import shield.batch as batch_mod
+    import shield.batch.verifier as batch_mod
     import shield.verifier as verifier_mod
 
     monkeypatch.setattr(verifier_mod, "_MAX_FRONT_NODES", budget)
