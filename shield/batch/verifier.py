@@ -580,7 +580,8 @@ def _leave_check(p: _Pairs, need: BArr, stop_y: BArr, stop_n: BArr) -> tuple[BAr
     t_last = np.zeros(p.m)
     t_err = np.zeros(p.m)
     p.need_arrivals(rl)
-    for q in _pieces(rl):
+    lz_n[rl] = _leave_rejected(p, rl)
+    for q in _pieces(rl[~lz_n[rl]]):
         rr = p.rows_of(q)
         sel = p.remz[:, q]
         goal = np.where(sel, p.exit_t[:, rr], np.nan)
@@ -617,6 +618,30 @@ def _leave_check(p: _Pairs, need: BArr, stop_y: BArr, stop_n: BArr) -> tuple[BAr
     lv_y[rl] = lz_y[rl] & lf_y[rl]
     lv_n[rl] = lz_n[rl] | lf_n[rl]
     return lv_y, lv_n
+
+
+def _clearing_time_lower(distance: FArr, v: FArr, cfg: Config) -> FArr:
+    """``verifier._clearing_time_lower``: no admissible history from speed ``v`` [m/s] covers
+    ``distance`` [m] sooner than at v_max, nor than from ``v`` at a_max (0 for distance <= 0)."""
+    at_v_max = distance / cfg.v_max
+    accelerating = 2.0 * distance / (v + np.sqrt(v * v + 2.0 * cfg.a_max * distance))
+    out: FArr = np.where(distance <= 0.0, 0.0, np.maximum(at_v_max, accelerating))
+    return out
+
+
+def _leave_rejected(p: _Pairs, pairs: IArr) -> BArr:
+    """The scalar ``_leave_check``'s early reject for ``pairs``: some zone not yet cleared
+    cannot be cleared more than sg_t before its worst case arrives even by the bound of
+    :func:`_clearing_time_lower` (the certified clearing time is no sooner)."""
+    out = np.zeros(pairs.size, dtype=bool)
+    for k, q in enumerate(_pieces(pairs)):
+        rr = p.rows_of(q)
+        sel = p.remz[:, q]
+        lower = p.cfg.dt + _clearing_time_lower(p.exit_t[:, rr] - p.s1[q], p.v1[q], p.cfg)
+        ta = p.arrivals.of(rr)
+        _, no = _decide(ta - lower, p.cfg.sg_t, _REL * (1.0 + np.abs(ta) + np.abs(lower)))
+        out[k * _CHUNK : k * _CHUNK + q.size] = _any0(no & sel)
+    return out
 
 
 def _front_verdict(
