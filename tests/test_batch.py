@@ -758,3 +758,15 @@ def test_front_budget_bound(monkeypatch: pytest.MonkeyPatch, budget: int) -> Non
     monkeypatch.setattr(batch_mod, "_FRONT_BUDGET", budget - 1)
     stats = assert_same(random_batch(np.random.default_rng(budget), 3000), DEFAULT)
     assert stats["fallback_rows"] > 0 or budget > 8
+
+
+def test_a_track_a_subnormal_distance_from_the_zone_is_not_dropped() -> None:
+    """Found by the drift test over both twins: with other_a_max = 0.25 the batch twin of
+    earliest_arrival computed 2 A d = 0 for d = 5e-324 m and divided by 0, so a car standing at
+    the zone entry arrived "never" and every action of an ego inside the zone came out PSA (the
+    scalar API: none). Fixed: such a distance arrives at once."""
+    cfg = Config(other_a_max=0.25)
+    stalled = Track.from_bounds(5e-324, 5e-324, 0.0, 0.0, 4.0)
+    scene = Scene(Ego(8.0, 0.0), (Zone(-1.0, 6.0, "A", 4.0),), (Lane("A", 10.0, math.inf, (stalled,)),))
+    assert safe_action_mask(scene, cfg) == (False, False, False)
+    assert not safe_action_masks(BatchScenes.from_scenes([scene]), cfg).any()

@@ -1,7 +1,12 @@
 """No drift between proof and code: each test evaluates the very terms the obligations prove
 (proofs.terms, lambdified by proofs.model at 50 digits, or the z3 terms themselves) and the
 function in shield/ on many random inputs, and asserts they agree to rounding, with shield's
-outward-rounded result on the safe side."""
+outward-rounded result on the safe side.
+
+The formulas with a batch twin (shield/batch/, the same formula in plain floating point) are
+checked over both twins (``twin``): the scalar one on the safe side and tight, the batch one
+inside its stated band (``TWIN_BAND``: a hundredth of the band ``REL`` within which the batch
+never decides, so that its decisions are the proved formula's)."""
 
 from __future__ import annotations
 
@@ -11,6 +16,7 @@ import sys
 from fractions import Fraction
 
 import mpmath
+import numpy as np
 import oracles as O
 import pytest
 from hypothesis import HealthCheck, assume, example, given, settings
@@ -21,6 +27,9 @@ from proofs.ego import PHASE_GRAPH
 from proofs.leave import example_numbers
 from proofs.step import design_fallback_commits
 from shield import dynamics, kinematics, verifier
+from shield.batch import dynamics as batch_dynamics
+from shield.batch import kinematics as batch_kinematics
+from shield.batch import verifier as batch_verifier
 from shield.dynamics import run
 from shield.types import Config, Ego, FrontVehicle, Lane, Scene, Track, Zone
 
@@ -60,6 +69,20 @@ def cfg_state(draw: st.DrawFn) -> tuple[Config, float, float]:
 
 def close(x: float, y: float, rel: float = 1e-9, abs_: float = 1e-9) -> bool:
     return abs(x - y) <= abs_ + rel * max(abs(x), abs(y))
+
+
+TWINS = ("scalar", "batch")
+TWIN_BAND = batch_kinematics.REL / 100  # relative: where the batch twin must lie
+
+
+def a1(*xs: float) -> list[np.ndarray]:
+    """Scalars as one-element arrays (the batch twins' arguments)."""
+    return [np.array([x], dtype=float) for x in xs]
+
+
+def in_band(got: float, exact: object) -> bool:
+    """The batch twin's value within TWIN_BAND (1 + |exact|) of the proved value."""
+    return abs(mpmath.mpf(got) - exact) <= TWIN_BAND * (1 + abs(exact))  # type: ignore[operator]
 
 
 # ---------------------------------------------------------------- ego.* -----------------
@@ -177,13 +200,18 @@ def test_phase_orders_are_paths_of_the_graph(cs, jerk, dur):
         assert m2 in PHASE_GRAPH[key] or (m2 == "FREE" and "FREE0" in PHASE_GRAPH[key]), (modes, sign)
 
 
+@pytest.mark.parametrize("twin", TWINS)
 @SET
 @given(fl(-100, 100), fl(-100, 100), fl(-100, 100))
-def test_first_positive_root(p0, p1, p2):
+def test_first_positive_root(twin, p0, p1, p2):
     """ego.first_positive_root: the float function returns the smallest positive root of the
-    proved pair q/p2, p0/q (evaluated at 50 digits)."""
+    proved pair q/p2, p0/q (evaluated at 50 digits); the batch twin is the same operations,
+    bit for bit."""
     assume(abs(p2) > 1e-6 and abs(p0) > 1e-6)
     got = dynamics.first_positive_root(p0, p1, p2)
+    if twin == "batch":
+        assert float(batch_dynamics.first_positive_root(*a1(p0, p1, p2))[0]) == got
+        return
     P0, P1, P2 = (mpmath.mpf(x) for x in (p0, p1, p2))
     disc = P1 * P1 - 4 * P2 * P0
     if disc < 0:
@@ -199,13 +227,18 @@ def test_first_positive_root(p0, p1, p2):
 
 
 # ---------------------------------------------------------------- stop.* ----------------
+@pytest.mark.parametrize("twin", TWINS)
 @SET
 @given(cfg_state())
-def test_stopping_distance_is_the_proved_form(cs):
+def test_stopping_distance_is_the_proved_form(twin, cs):
     """stop.*: kinematics.stopping_distance >= the proved closed form (outward rounding), tight,
-    and the closed form is the standstill position of run under -j_emg (the stop profile)."""
+    and the closed form is the standstill position of run under -j_emg (the stop profile); the
+    batch twin within its band."""
     cfg, v, a = cs
     exact = M.stopping_distance(v, a, cfg.j_emg, cfg.a_min, cfg.v_max)
+    if twin == "batch":
+        assert in_band(float(batch_kinematics.stopping_distance(*a1(v, a), cfg)[0]), exact)
+        return
     got = kinematics.stopping_distance(v, a, cfg)
     assert mpmath.mpf(got) >= exact
     assert got <= float(exact) * (1 + 1e-10) + 1e-12
@@ -214,12 +247,16 @@ def test_stopping_distance_is_the_proved_form(cs):
     assert close(s_run, float(exact), 1e-9, 1e-9)
 
 
+@pytest.mark.parametrize("twin", TWINS)
 @SET
 @given(cfg_state())
-def test_ramp_stop_distance_is_the_proved_form(cs):
+def test_ramp_stop_distance_is_the_proved_form(twin, cs):
     cfg, v, a = cs
     a = min(a, 0.0)
     exact = M.ramp_stop_distance(v, a, cfg.j_emg, cfg.a_min)
+    if twin == "batch":
+        assert in_band(float(batch_kinematics._ramp_stop_distance(*a1(v, a), cfg)[0]), exact)
+        return
     got = kinematics._ramp_stop_distance(v, a, cfg)
     assert mpmath.mpf(got) >= exact
     assert got <= float(exact) * (1 + 1e-10) + 1e-12
@@ -246,11 +283,16 @@ def arrivals(draw: st.DrawFn) -> tuple[float, float, float, float]:
     return d, u, max(lane, u), Ao
 
 
+@pytest.mark.parametrize("twin", TWINS)
 @SET
 @given(arrivals())
-def test_earliest_arrival_is_the_proved_form(x):
+@example((5e-324, 0.0, 1.0, 0.25))  # the batch twin's 2 A d underflowed: inf ("never") once
+def test_earliest_arrival_is_the_proved_form(twin, x):
     d, u, vc, Ao = x
     exact = M.earliest_arrival(d, u, vc, Ao)
+    if twin == "batch":
+        assert in_band(float(batch_kinematics.earliest_arrival(*a1(d, u, vc), Ao)[0]), exact)
+        return
     got = kinematics.earliest_arrival(d, u, vc, Ao)
     assert mpmath.mpf(got) <= exact
     assert got >= float(exact) * (1 - 1e-10) - 1e-12
@@ -284,9 +326,17 @@ def test_no_admissible_trajectory_arrives_sooner(x, accs, vfrac, extra_d):
         pos, v, t = pos + dist, v_new, t + h
 
 
+@pytest.mark.parametrize("twin", TWINS)
 @SET
 @given(st.one_of(fl(-5.0, 500.0), st.just(INF)), fl(0.5, 40.0))
-def test_ghost_arrival_is_the_proved_form(vis, vl):
+def test_ghost_arrival_is_the_proved_form(twin, vis, vl):
+    if twin == "batch":
+        got = float(batch_kinematics.ghost_arrival(*a1(vis, vl))[0])
+        if vis <= 0 or vis == INF:
+            assert got == 0.0 if vis <= 0 else got > 1e300
+        else:
+            assert in_band(got, M.ev("t_ghost", vis, vl))
+        return
     got = kinematics.ghost_arrival(vis, vl)
     if vis <= 0:
         assert got == 0.0
@@ -309,9 +359,19 @@ def test_front_position_is_the_proved_form(gap, vf, b, t):
     assert M.ev("f_para", gap, vf, b, t) <= M.ev("f_stand", gap, vf, b) + mpmath.mpf(10) ** -40
 
 
+@pytest.mark.parametrize("twin", TWINS)
 @SET
 @given(fl(-100.0, 10.0), st.one_of(st.none(), fl(0.5, 30.0)), st.one_of(st.none(), fl(0.5, 20.0)))
-def test_has_left_zone_is_the_proved_threshold(d_hi, L, ln):
+def test_has_left_zone_is_the_proved_threshold(twin, d_hi, L, ln):
+    if twin == "batch":  # decided outside its band, and then as the proved threshold
+        nan = math.nan
+        lengths = (nan if L is None else L, nan if ln is None else ln)
+        left, close_call = (bool(x[0]) for x in batch_kinematics.has_left_zone(*a1(d_hi, *lengths)))
+        if L is None or ln is None:
+            assert not left
+        elif not close_call:
+            assert left == (Fraction(d_hi) < -(Fraction(L) + Fraction(ln)))
+        return
     got = kinematics.has_left_zone(d_hi, L, ln)
     if L is None or ln is None:
         assert got is False
@@ -322,11 +382,17 @@ def test_has_left_zone_is_the_proved_threshold(d_hi, L, ln):
         assert got
 
 
+@pytest.mark.parametrize("twin", TWINS)
 @SET
 @given(fl(-1.0, 50.0), fl(0.0, 40.0), fl(0.0, 5.0), fl(0.0, 5.0), fl(0.0, 3.0))
-def test_perception_box_is_outward(d, v, sd, sv, k):
-    d_lo, d_hi, v_lo, v_hi = kinematics.perception_box(d, v, sd, sv, k)
+def test_perception_box_is_outward(twin, d, v, sd, sv, k):
     D, V, SD, SV, K = (Fraction(x) for x in (d, v, sd, sv, k))
+    if twin == "batch":
+        got = [float(x[0]) for x in batch_kinematics.perception_box(*a1(d, v, sd, sv), k)]
+        for x, want in zip(got, (D - K * SD, D + K * SD, V + K * SV), strict=True):
+            assert abs(Fraction(x) - want) <= Fraction(TWIN_BAND) * (1 + abs(want))
+        return
+    d_lo, d_hi, v_lo, v_hi = kinematics.perception_box(d, v, sd, sv, k)
     assert Fraction(d_lo) <= D - K * SD and Fraction(d_hi) >= D + K * SD
     assert Fraction(v_hi) >= V + K * SV and Fraction(v_lo) <= max(Fraction(0), V - K * SV)
     assert v_lo >= 0.0
@@ -375,16 +441,25 @@ def test_leave_example_matches_shield():
     assert 0.7 <= t_leave - t_sf <= float(n["bound"])
 
 
+@pytest.mark.parametrize("twin", TWINS)
 @SET
 @given(cfg_state(), st.one_of(fl(0.0, 300.0), st.sampled_from([0.0, 1e-9, 1e3])))
 @example((Config(v_max=40.0, a_max=1.0), 0.0, 0.0), 1.0)  # the accelerating bound decides
 @example((Config(v_max=10.0, a_max=5.0), 9.0, 0.0), 200.0)  # the v_max bound decides
-def test_clearing_time_lower_is_the_proved_bound(cs, d):
+def test_clearing_time_lower_is_the_proved_bound(twin, cs, d):
     """leave.clearing_time_lower: shield's early-reject bound is at most the proved
     max(d/v_max, 2d/(v + sqrt(v^2 + 2 a_max d))) (50 digits), to rounding, and at most the
     certified clearing time of the leave profile itself (so the early reject never rejects
-    a zone the full check would accept)."""
+    a zone the full check would accept); the batch twin within its band."""
     cfg, v, a = cs
+    if twin == "batch":
+        got = float(batch_verifier._clearing_time_lower(*a1(d, v), cfg)[0])
+        if d == 0.0:
+            assert got == 0.0
+            return
+        exact = max(M.ev("t_clear_cruise", d, cfg.v_max), M.ev("t_clear_acc", d, v, cfg.a_max))
+        assert in_band(got, exact)
+        return
     lower = verifier._clearing_time_lower(d, v, cfg)
     if d == 0.0:
         assert lower == 0.0

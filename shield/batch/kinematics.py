@@ -101,7 +101,10 @@ def earliest_arrival(d_lo: FArr, v_hi: FArr, v_cap: FArr, a_other: float) -> FAr
         t_acc = 2.0 * d_lo / (v_hi + np.sqrt(v_hi * v_hi + 2.0 * a_other * d_lo))
         arr = np.where(d_lo > d_cap, t_cap, t_acc)
         arr = np.where(v_hi >= v_cap, d_lo / v_cap, arr)
-        out: FArr = np.where(d_lo <= 0.0, 0.0, arr)
+        # a distance below 1e-300 m (its 2 A d may underflow to 0 and the accelerating form
+        # divide by 0: inf, "never") arrives at once: 0 is a lower bound, within the band of
+        # the scalar's outward-rounded ~1e-150 s (found by the drift test over both twins)
+        out: FArr = np.where(d_lo <= 1e-300, 0.0, arr)
     return out
 
 

@@ -623,9 +623,10 @@ def _leave_check(p: _Pairs, need: BArr, stop_y: BArr, stop_n: BArr) -> tuple[BAr
 def _clearing_time_lower(distance: FArr, v: FArr, cfg: Config) -> FArr:
     """``verifier._clearing_time_lower``: no admissible history from speed ``v`` [m/s] covers
     ``distance`` [m] sooner than at v_max, nor than from ``v`` at a_max (0 for distance <= 0)."""
-    at_v_max = distance / cfg.v_max
-    accelerating = 2.0 * distance / (v + np.sqrt(v * v + 2.0 * cfg.a_max * distance))
-    out: FArr = np.where(distance <= 0.0, 0.0, np.maximum(at_v_max, accelerating))
+    with np.errstate(all="ignore"):
+        at_v_max = distance / cfg.v_max
+        accelerating = 2.0 * distance / (v + np.sqrt(v * v + 2.0 * cfg.a_max * distance))
+        out: FArr = np.where(distance <= 1e-300, 0.0, np.maximum(at_v_max, accelerating))
     return out
 
 
