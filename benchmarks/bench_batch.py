@@ -175,6 +175,34 @@ def bench_batch(
     return out
 
 
+def break_even(seed: int = 0, sizes: tuple[int, ...] = (1, 8, 64, 512, 4096)) -> None:
+    """Per-scene cost of the batch API against the scalar ``safe_action_mask`` on the same
+    scenes (crossing distribution, ``Scene`` objects packed with ``from_scenes`` as a caller
+    holding scenes must): where vectorising pays."""
+    import random
+
+    from benchmarks.bench_shield import random_scene  # type: ignore[import-not-found]
+
+    rng = random.Random(seed)
+    cfg = Config()
+    for n in sizes:
+        scenes = [random_scene(rng) for _ in range(n)]
+        reps = max(1, 4096 // n)
+        t0 = time.thread_time()
+        for _ in range(reps):
+            for sc in scenes:
+                safe_action_mask(sc, cfg)
+        scalar = (time.thread_time() - t0) / (reps * n)
+        t0 = time.thread_time()
+        for _ in range(reps):
+            safe_action_masks(BatchScenes.from_scenes(scenes), cfg)
+        batch = (time.thread_time() - t0) / (reps * n)
+        print(
+            f"N={n:5d}: scalar {scalar * 1e6:8.1f} us/scene, batch (from_scenes + masks) "
+            f"{batch * 1e6:8.1f} us/scene: batch/scalar {batch / scalar:6.2f}"
+        )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -184,7 +212,11 @@ def main() -> None:
     parser.add_argument("--dist", choices=["crossing", "mixed", "both"], default="both")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--verify", type=int, default=2000, help="rows cross-checked with the scalar API")
+    parser.add_argument("--break-even", action="store_true", help="per-scene cost against the scalar API")
     args = parser.parse_args()
+    if args.break_even:
+        break_even(args.seed)
+        return
     for dist in ("crossing", "mixed") if args.dist == "both" else (args.dist,):
         bench_batch(args.n, args.seed, dist, args.repeats, args.verify)
 
