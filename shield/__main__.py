@@ -13,7 +13,7 @@
     cannot check: exit status 2, the ``ShieldInputError`` message on standard error.
 
 ``fuzz --budget SECONDS --seed S [--config CONFIG.json] [--jobs N] [--out DIR] [--noise fresh]``
-    Runs the closed-loop falsification campaign of :mod:`shield.falsify` against the installed
+    Runs the closed-loop falsification campaign of :mod:`shield.testing.falsify` against the installed
     shield (random scenes, scenes on the shield's own decision boundary, noisy re-observation)
     with a progress bar (when tqdm is installed), prints the scenes tried, decisions checked,
     collisions, margin violations and unverified emergencies, and the first counterexample as a
@@ -40,12 +40,14 @@ import multiprocessing as mp
 import sys
 import time
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from . import falsify
 from . import verifier as _verifier
 from .errors import ShieldInputError
 from .types import DEFAULT_CONFIG, Config, Scene, json_safe
+
+if TYPE_CHECKING:  # the engine (shield.testing.falsify) is imported only by the commands that run it
+    from .testing import falsify
 
 EXIT_OK, EXIT_COUNTEREXAMPLE, EXIT_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
 FRESH_KINDS = (("random", 0.55), ("boundary", 0.45))  # fuzz --noise fresh: every run tracked
@@ -129,6 +131,8 @@ def _cmd_check(args: argparse.Namespace) -> int:
     data = _load_json(args.scene)
     config = _load_config(args.config)
     if isinstance(data, dict) and "steps" in data and "ego" not in data:  # a tracked record
+        from .testing import falsify
+
         record_config, steps = falsify.tracked_record(data)
         config = config or record_config
         tracker, tracked = falsify.replay_tracked(config, steps)
@@ -169,6 +173,8 @@ def _progress_bar(enabled: bool, budget: float) -> Any:
 
 
 def _cmd_fuzz(args: argparse.Namespace) -> int:
+    from .testing import falsify
+
     config = _load_config(args.config)
     if not 0.0 < args.budget < math.inf:  # NaN fails too (it would run forever)
         raise ShieldInputError("--budget", f"must be a positive finite number of seconds, got {args.budget}")

@@ -1556,16 +1556,22 @@ class _GridSearch:
         ahead = [z for z in prep.zones if z not in passed]
         if any(s_lo >= z.enter + _band(z.enter, rel=rel) for z in ahead if z in never):
             return True  # inside that zone at every jerk
+        # the lower envelope's stopping point (no member stops sooner)
+        end = _end(self._lower(A.stop(), B.step, A.j, stop_tail)) if goes else A.s1 + A.d_stop()
         if ahead:
             near = min(ahead, key=lambda z: z.enter)
             if near in never:  # at every jerk the nearest zone not yet cleared (or the ego is in it)
-                # the lower envelope's stopping point
-                end = _end(self._lower(A.stop(), B.step, A.j, stop_tail)) if goes else A.s1 + A.d_stop()
                 if near.enter - end <= alt.zone_need(near) - _band(near.enter, end, rel=rel):
                     return True
-        if prep.front is not None:
-            return self._front_fails(self._lower(A.stop(), B.step, A.j, stop_tail), alt.front_need)
-        return False
+        if prep.front is None:
+            return False
+        # _stop_check's quick bound (gap_lo less the stopping point) must fail at every member
+        # too; it does wherever the gap does (it is a lower bound of it), and reading it here
+        # keeps the search the scan of the computed verdict whatever the stopping distance
+        quick = prep.front[0] - end - POSITION_SLACK
+        if quick > alt.front_need - _band(prep.front[0], end, rel=rel):
+            return False
+        return self._front_fails(self._lower(A.stop(), B.step, A.j, stop_tail), alt.front_need)
 
     def _leave_fails(
         self, A: _Probe, B: _Probe, s_hi: float, v_hi: float, never: list[_ZoneBound], alt: _Alternative

@@ -2,7 +2,7 @@
 
 Every campaign here runs on the tests' own world integration (``tests/world.py``): the other
 vehicles are never moved by shield's kinematics; the ego moves by ``shield.ego_trajectory``
-(the contract makes it the world's dynamics). The engine is ``shield.falsify`` (the same one
+(the contract makes it the world's dynamics). The engine is ``shield.testing.falsify`` (the same one
 ``python -m shield fuzz`` runs). Campaigns are seeded and sized by scene counts, so they are
 deterministic.
 
@@ -26,8 +26,8 @@ from world import ReferenceWorld
 
 import shield
 import shield.verifier as verifier
-from shield import falsify as F
 from shield.strategies import configs, configured_scenes, scenes
+from shield.testing import falsify as F
 
 WORLD = ReferenceWorld()
 HORIZON = 8.0  # [s] per run (the CLI's campaign runs 12 s)
@@ -50,7 +50,7 @@ def _assert_clean(result: F.CampaignResult) -> None:
         pytest.fail(
             f"{len(result.counterexamples)} failing runs; first: {first.kind}: {first.detail}\n"
             f"scene (jerk {first.jerk}): {json.dumps(first.scene.to_dict())}\n"
-            f"replay: shield.falsify.replay({first.seed}, {first.index})"
+            f"replay: shield.testing.falsify.replay({first.seed}, {first.index})"
         )
 
 

@@ -15,8 +15,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import shield
-from shield import falsify
 from shield import strategies as S
+from shield.testing import falsify
 from shield.types import validate_scene
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -36,7 +36,7 @@ FAST = examples(60)
 
 def test_import_shield_does_not_import_hypothesis() -> None:
     code = (
-        "import sys, shield, shield.falsify, shield.__main__\n"
+        "import sys, shield, shield.testing.falsify, shield.__main__\n"
         "assert 'hypothesis' not in sys.modules, 'hypothesis imported'\n"
         "import shield.strategies\n"
         "assert 'hypothesis' in sys.modules\n"

@@ -2,7 +2,7 @@
 fresh k-sigma noise at every step, visibility that shrinks behind seen vehicles and comes back,
 stable ids, through a ``shield.Tracker``: a run that starts with a PSA action never meets a
 step without a PSA jerk (``emergency_action(...).verified``), and keeps every promise of the
-consistent modes. The engine is ``shield.falsify``'s mode ``"tracked"`` (the one
+consistent modes. The engine is ``shield.testing.falsify``'s mode ``"tracked"`` (the one
 ``python -m shield fuzz --noise fresh`` runs), here on the tests' own world integration.
 
 Broken trackers must lose the PSA jerk; raw measurements (no tracker) too. Tracked
@@ -21,8 +21,8 @@ import tracker_broken as B
 from world import ReferenceWorld
 
 import shield
-from shield import falsify as F
 from shield.__main__ import _write_records, main
+from shield.testing import falsify as F
 
 WORLD = ReferenceWorld()
 KINDS = (("random", 0.5), ("boundary", 0.5))

@@ -1,6 +1,6 @@
 """The tests' own world integration of the other vehicles (independent of shield's code).
 
-It implements the ``shield.falsify.World`` protocol with different numerics from the engine's
+It implements the ``shield.testing.falsify.World`` protocol with different numerics from the engine's
 ``ExactWorld``, so a campaign run on it does not trust any of shield's arithmetic for the other
 vehicles:
 
@@ -20,7 +20,7 @@ import bisect
 import math
 from collections.abc import Sequence
 
-from shield.falsify import EgoStep
+from shield.testing.falsify import EgoStep
 
 INF = math.inf
 GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0

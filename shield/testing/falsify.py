@@ -54,11 +54,11 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from . import verifier as _verifier
-from .dynamics import Segment, Trajectory, advance_ego, ego_trajectory
-from .errors import ShieldInputError
-from .tracker import Tracker
-from .types import DEFAULT_CONFIG, Config, Ego, FrontVehicle, Lane, LaneId, Scene, Track, Zone, read_jerk
+from .. import verifier as _verifier
+from ..dynamics import Segment, Trajectory, advance_ego, ego_trajectory
+from ..errors import ShieldInputError
+from ..tracker import Tracker
+from ..types import DEFAULT_CONFIG, Config, Ego, FrontVehicle, Lane, LaneId, Scene, Track, Zone, read_jerk
 
 INF = math.inf
 Profile = Sequence[tuple[float, float]]
@@ -749,7 +749,7 @@ def _front_behaviour(rng: np.random.Generator, config: Config, worst: bool) -> B
 
 
 # ======================================================================================
-# Random scenes and configs (numpy; the Hypothesis strategies live in shield.strategies).
+# Random scenes and configs (numpy; the Hypothesis strategies live in shield.testing.strategies).
 
 
 def random_config(rng: np.random.Generator) -> Config:
