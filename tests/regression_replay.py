@@ -11,7 +11,8 @@ from typing import Any
 from psa_oracle import oracle_psa
 
 import shield
-from shield import Config, Scene, falsify
+from shield import Config, Scene
+from shield.testing import falsify
 
 ORACLE_TOLERANCE = 1e-9  # [m or s] the oracle's slack below which a "PSA" is wrong
 
