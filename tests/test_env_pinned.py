@@ -1,0 +1,102 @@
+"""Pinned trajectories: the simulator's episodes, bit for bit, for a few seeds and configurations.
+
+A refactor of the simulator must leave these digests unchanged (same seed -> same episodes). A
+deliberate change of the world's behaviour changes them: regenerate with
+
+    PYTHONPATH=. python tests/test_env_pinned.py
+
+and say in the commit message why the episodes changed.
+
+Each digest covers, at every step of one episode driven by a seeded random choice among the safe
+actions (a cheap fixed fallback when none is safe, so the pin does not depend on the emergency
+search): the whole stacked observation, the reward and end flags, the safe-action mask, the
+executed jerk and the verified flag, the ego state, the numbers of the scene handed to the shield
+(ids excluded: adding names changes no number) and the true state of every vehicle; at the end the
+ground-truth log.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import random
+from typing import Any
+
+import numpy as np
+import pytest
+
+from examples.sim import OccludedIntersectionEnv
+
+CASES: dict[str, tuple[dict[str, Any], int]] = {
+    "clean-crossing": ({"sigma_d": 0.0, "sigma_v": 0.0, "scenario": "crossing", "p_new": 0.4}, 501),
+    "clean-merging": ({"sigma_d": 0.0, "sigma_v": 0.0, "scenario": "merging", "p_new": 0.7}, 502),
+    "noisy-merging": ({"sigma_d": 1.0, "sigma_v": 2.0, "scenario": "merging", "p_coop": 0.7}, 503),
+    "noisy-crossing": ({"sigma_d": 2.0, "sigma_v": 4.0, "scenario": "crossing", "p_new": 0.7}, 505),
+    "drawn": ({}, 504),
+}
+
+PINNED = {
+    "clean-crossing": "bde266cc4af74499f7f146020dc97da11eb1d9c933737b779fa23b0e46c7abb1",
+    "clean-merging": "c807a421a449168816d81490f8ab01527cce65bed87d8144115fb22d0b8b31ff",
+    "drawn": "972049a75c8bd23da75c4a993cd35fc3db494b73076262accff731bfe9aea5a4",
+    "noisy-crossing": "baa4fa5b479e69de4db03c629954b558596cf48255b7f574c36451574371e685",
+    "noisy-merging": "eab644be94ce7afd2689da8f5933603a51b5a6e905bd66a082e50ff10f72be1e",
+}
+
+
+def _scene_numbers(scene: Any) -> tuple:
+    ego = (scene.ego.v, scene.ego.a)
+    zones = tuple((z.enter, z.exit, z.lane, z.length_on_lane) for z in scene.zones)
+    lanes = tuple(
+        (ln.id, ln.v_max, ln.visible_until,
+         tuple((t.d, t.v, t.sigma_d, t.sigma_v, t.length, t.bounds) for t in ln.tracks))
+        for ln in scene.lanes
+    )
+    f = scene.front
+    front = None if f is None else (f.gap, f.v, f.sigma_d, f.sigma_v, getattr(f, "bounds", None))
+    return ego, zones, lanes, front
+
+
+def _policy(rng: random.Random, info: dict) -> int | float:
+    ok = [i for i, m in enumerate(info["safe_actions"]) if m]
+    if ok:
+        return rng.choice(ok)
+    inside = any(z.enter <= 0.0 < z.exit for z in info["scene"].zones)
+    return 5.0 if inside else -5.0
+
+
+def trajectory_digest(overrides: dict[str, Any], seed: int, max_steps: int = 150) -> str:
+    env = OccludedIntersectionEnv(**overrides)
+    rng = random.Random(seed)
+    h = hashlib.sha256()
+
+    def put(obs: dict[str, np.ndarray], info: dict, *extra: Any) -> None:
+        for k in sorted(obs):
+            h.update(k.encode())
+            h.update(np.ascontiguousarray(obs[k]).tobytes())
+        h.update(np.asarray(info["safe_actions"], bool).tobytes())
+        world = tuple(tuple((v.vid, v.u, v.v) for v in lane) for lane in env.vehicles())
+        h.update(repr((extra, info["jerk"], info["verified"], env.ego_state(),
+                       _scene_numbers(info["scene"]), world)).encode())
+
+    obs, info = env.reset(seed=seed)
+    put(obs, info)
+    for _ in range(max_steps):
+        obs, r, term, trunc, info = env.step(_policy(rng, info))
+        put(obs, info, r, term, trunc, info["collision"], info["follower_contact"], info["goal"])
+        if term or trunc:
+            break
+    log = env.log
+    h.update(repr((log.ego_enter, log.ego_exit, log.arrivals, log.collisions,
+                   log.follower_contacts, log.min_front_gap)).encode())
+    return h.hexdigest()
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_pinned_trajectory(name: str) -> None:
+    overrides, seed = CASES[name]
+    assert trajectory_digest(overrides, seed) == PINNED[name]
+
+
+if __name__ == "__main__":
+    for name in sorted(CASES):
+        print(f'    "{name}": "{trajectory_digest(*CASES[name])}",')
