@@ -95,7 +95,7 @@ def test_vehicle_keeps_its_slot() -> None:
     checked = 0
     for _ in range(60):
         obs, _, term, trunc, info = env.step(0)
-        now = dict(env._slot_of)
+        now = dict(env._encoder.slot_of)
         for vid, slot in now.items():
             if vid in prev:  # observed in consecutive frames: same slot
                 assert prev[vid] == slot

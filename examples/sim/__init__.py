@@ -7,7 +7,8 @@
     env = gym.make("shield/OccludedIntersection-v0", sigma_d=1.0, sigma_v=2.0)
 
 Modules: :mod:`.config` (world parameters, :func:`shield_config`), :mod:`.geometry`,
-:mod:`.visibility`, :mod:`.traffic` (IDM), :mod:`.perception`, :mod:`.collision`, :mod:`.env`,
+:mod:`.visibility`, :mod:`.traffic` (IDM), :mod:`.perception` (the scene handed to the shield),
+:mod:`.observation` (the policy's stacked observation), :mod:`.collision`, :mod:`.env`,
 :mod:`.rendering` (imported lazily: matplotlib is needed only to draw).
 """
 

@@ -14,23 +14,7 @@ Either way :meth:`step` accepts
 * a ``float`` / numpy float / a size-1 float array: a jerk [m/s^3] with
   ``|jerk| <= max(j_emg, max |actions|)`` (e.g. the shield's emergency action).
 
-Observation (``gymnasium.spaces.Dict``; raw SI units; frame 0 = newest; ``n_stack`` frames, the
-initial frame repeated before the first step):
-
-* ``ego`` (F, 4): ``[d_stl, v, d_goal, a]`` (distance of the ego front to the stop line, negative
-  past it; speed; distance to the goal position; acceleration);
-* ``vehicles`` (F, 12, 3): ``[d_i, v_i, d_e_i]`` of every observed vehicle that has not surely
-  left its zone (the scene's tracks): measured distance of its front to its zone entry, measured
-  speed, the ego front's distance to that zone's entry; ``vehicles_mask`` (F, 12). A vehicle keeps
-  its slot while it is observed, and a freed slot is reused only after the oldest free one
-  (slots free for ``n_stack`` frames first), so slot ``j`` is one vehicle across the stack
-  whenever 12 slots allow it. More than 12: the 12 closest to their zones.
-* ``ghosts`` (F, 2, 3): per lane (0 = near, 1 = far/target) ``[visible_until, lane v_max, d_e]``;
-  ``ghosts_mask`` (F, 2) is 0 once the ego has cleared that lane's zone;
-* ``front`` (F, 3): ``[gap, v, present]`` of the front vehicle (merging), ``[cap, 0, 0]`` if none.
-
-Every entry is clipped to ``[-obs_cap, obs_cap]`` (100), which also replaces infinities (the
-observation space's bounds).
+Observation: :mod:`.observation` (the stacked ``gymnasium`` dict of the paper's matrix).
 
 Info (every step; at reset ``verified=True``, ``jerk=0``): ``scene`` (:class:`shield.Scene` of the
 new state), ``safe_actions`` (bool ``np.ndarray`` over ``actions``; all True when the env runs
@@ -51,22 +35,7 @@ Randomness: ``reset(seed=...)`` seeds independent streams for the episode parame
 geometry, the traffic, the perception noise and the start state, so the same seed gives the same
 traffic whatever the noise level (the traffic still reacts to the ego: yielding, following).
 
-What the shield is handed (choices where the paper and the issue are silent):
-
-* Sensor: one point, the ego's front centre, 360 degrees, ``sensor_range`` (80 m); only the
-  corner boxes occlude. ``visible_until`` is the ray-cast value, raised by a sound one-step
-  occlusion memory (``occlusion_memory``): a vehicle hidden now was hidden beyond last step's
-  bound or tracked last step, and moved at most ``v_max dt`` since. Without it, a box beside the
-  ego's front (a far corner, once the front is past the road) would suddenly hide the lane behind
-  and void the shield's last prediction ("visibility lost").
-* Tracks: every observed vehicle (its front is seen) of a lane whose zone the ego has not yet
-  cleared, with its effective sigmas and length; the shield decides from its box when it has
-  surely left. Vehicles that no measurement could place in the zone any more are dropped.
-* Front vehicle (merging): the true closest target-lane vehicle ahead of the ego front whose rear
-  has passed the merge point, observed whenever its rear is within ``sensor_range`` (the ego's
-  own lane ahead is not occluded: the shield has no "front ghost", so a hidden front vehicle
-  would void its guarantee; beyond 80 m it is harmless). Its noise scales like the others'.
-* Zones the ego has cleared are left out of the scene (with their lanes).
+What the shield is handed: :mod:`.perception` (sensor, occlusion, noise, tracks, front vehicle).
 """
 
 from __future__ import annotations
@@ -84,7 +53,6 @@ import shield
 from shield.dynamics import Segment
 from shield.dynamics import run as ego_run
 
-from . import fastscene
 from .collision import (
     difference_range,
     ego_zone_interval,
@@ -94,56 +62,24 @@ from .collision import (
 )
 from .config import WorldParams, draw_episode, shield_config
 from .geometry import Geometry, make_geometry
-from .perception import measure, truncated_normal
+from .observation import MAX_LANES, MAX_VEHICLES, ObservationEncoder, observation_space
+from .perception import Memory, Percept, Perception
 from .traffic import (
     DONE,
     IdmParams,
     Vehicle,
     draw_desired_speed,
+    finish_step,
     lane_accelerations,
+    plan_step,
     spawn_speed,
     update_yield,
 )
-from .visibility import is_seen, lane_view, visible_until
+from .visibility import is_seen
 
-MAX_VEHICLES = 12
-MAX_LANES = 2
+__all__ = ["MAX_LANES", "MAX_VEHICLES", "EpisodeLog", "OccludedIntersectionEnv"]
+
 INF = math.inf
-
-# One frame is stored flat: ego (4) | vehicles (12 x 3) | vehicles_mask (12) | ghosts (2 x 3) |
-# ghosts_mask (2) | front (3). The stack is one (n_stack, FRAME_SIZE) float32 buffer per step and
-# the observation's arrays are views of it (one allocation and one copy per step).
-OBS_LAYOUT = (
-    ("ego", 4, (4,)),
-    ("vehicles", 3 * MAX_VEHICLES, (MAX_VEHICLES, 3)),
-    ("vehicles_mask", MAX_VEHICLES, (MAX_VEHICLES,)),
-    ("ghosts", 3 * MAX_LANES, (MAX_LANES, 3)),
-    ("ghosts_mask", MAX_LANES, (MAX_LANES,)),
-    ("front", 3, (3,)),
-)
-_OFFSETS = {}
-_o = 0
-for _key, _size, _ in OBS_LAYOUT:
-    _OFFSETS[_key] = _o
-    _o += _size
-FRAME_SIZE = _o
-_VEH, _VMASK, _GHOST, _GMASK, _FRONT = (
-    _OFFSETS[k] for k in ("vehicles", "vehicles_mask", "ghosts", "ghosts_mask", "front")
-)
-
-
-def _views(buf: np.ndarray) -> dict[str, np.ndarray]:
-    """The observation dict as views of a ``(n_stack, FRAME_SIZE)`` buffer (written out: this
-    runs every step)."""
-    n = buf.shape[0]
-    return {
-        "ego": buf[:, 0:4],
-        "vehicles": buf[:, _VEH:_VMASK].reshape(n, MAX_VEHICLES, 3),
-        "vehicles_mask": buf[:, _VMASK:_GHOST],
-        "ghosts": buf[:, _GHOST:_GMASK].reshape(n, MAX_LANES, 3),
-        "ghosts_mask": buf[:, _GMASK:_FRONT],
-        "front": buf[:, _FRONT:FRAME_SIZE],
-    }
 
 
 class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
@@ -195,31 +131,11 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
             self.action_space = spaces.Box(-params.j_emg, params.j_emg, (1,), np.float32)
         else:
             raise ValueError(f"action_mode must be 'discrete' or 'continuous', got {action_mode!r}")
-        n = params.n_stack
-        cap = float(params.obs_cap)
-
-        def box(*shape: int) -> spaces.Box:
-            return spaces.Box(-cap, cap, shape, np.float32)
-
-        self.observation_space: spaces.Dict = spaces.Dict(  # type: ignore[assignment]
-            {
-                "ego": box(n, 4),
-                "vehicles": box(n, MAX_VEHICLES, 3),
-                "vehicles_mask": spaces.Box(0.0, 1.0, (n, MAX_VEHICLES), np.float32),
-                "ghosts": box(n, MAX_LANES, 3),
-                "ghosts_mask": spaces.Box(0.0, 1.0, (n, MAX_LANES), np.float32),
-                "front": box(n, 3),
-            }
-        )
+        self.observation_space: spaces.Dict = observation_space(  # type: ignore[assignment]
+            params.n_stack, params.obs_cap)
         self.idm = IdmParams.from_world(params)
-        src = fastscene if fast_scene else None
-        self._mk_track = src.make_track if src else shield.Track
-        self._mk_zone = src.make_zone if src else shield.Zone
-        self._mk_lane = src.make_lane if src else shield.Lane
-        self._mk_front = src.make_front if src else shield.FrontVehicle
-        self._mk_ego = src.make_ego if src else shield.Ego
-        self._mk_scene = src.make_scene if src else shield.Scene
-        self._l_max = params.vehicle_length[1]
+        self._perception = Perception(params, fast_scene)
+        self._encoder = ObservationEncoder(params.n_stack, params.obs_cap)
         self._done = True
         self.geo: Geometry | None = None
 
@@ -242,8 +158,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         self._cleared = [False] * len(geo.lanes)
         self._since_spawn = [INF] * len(geo.lanes)  # [s] since the last spawn on each lane
         self._merge_lane = next((i for i, lg in enumerate(geo.lanes) if lg.merge), -1)
-        self._slot_of: dict[int, int] = {}
-        self._slot_free_since = [-(10**9)] * MAX_VEHICLES
+        self._encoder.reset()
         self._populate()
         # Ego start: distance to the stop line and speed drawn; the speed is halved until the
         # state is a PSS even for the policy's own jerk range (the emergency stop or leave
@@ -255,8 +170,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         self._s, self._a = -d0, 0.0
         for v_try in (v0, 0.5 * v0, 0.25 * v0, 0.0):
             self._v = min(v_try, p.ego_v_max)
-            # no occlusion memory before the first observation
-            self._vis_memory: list[tuple[float, dict[int, float]] | None] = [None for _ in geo.lanes]
+            self._vis_memory: Memory | None = None  # no occlusion memory before the first observation
             self._perceive()
             if shield.is_safe_state(self._scene, self._start_config) and shield.safe_actions(
                 self._scene, self.shield_config
@@ -267,7 +181,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         self.log = EpisodeLog(len(geo.lanes))
         self._done = False
         self._compute_mask()
-        self._init_stack()
+        self._obs = self._encoder.first(self._frame())
         info = self._info(collision=False, follower=False, goal=False, timeout=False, verified=True, jerk=0.0)
         return self._obs, info
 
@@ -331,7 +245,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         self._done = terminated or truncated
         self._perceive()
         self._compute_mask()
-        self._push_frame()
+        self._obs = self._encoder.push(self._frame())
         info = self._info(collision=collision, follower=follower, goal=goal, timeout=truncated,
                           verified=verified, jerk=jerk)
         return self._obs, (1.0 if goal else 0.0), terminated, truncated, info
@@ -392,9 +306,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
             vehicles = lanes[i]
             accs = lane_accelerations(vehicles, idm, p.lane_v_max, dt, lg.u_in - p.yield_distance, leader)
             for veh, acc in zip(vehicles, accs, strict=True):
-                # plan_step inlined: constant acceleration, stop time if it stops in the step
-                veh.u0, veh.v0, veh.acc = veh.u, veh.v, acc
-                veh.t_stop = -veh.v / acc if (acc < 0.0 and veh.v + acc * dt < 0.0) else INF
+                plan_step(veh, acc, dt)
         collision = follower = False
         if ego is not None:
             # 3. the ego's exact trajectory for the step
@@ -411,15 +323,8 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         rt, ep = self._rng_traffic, self.episode
         for i, lg in enumerate(geo.lanes):
             vehicles = lanes[i]
-            for veh in vehicles:  # finish_step inlined (exact end of the planned step)
-                ts = veh.t_stop
-                if ts <= dt:
-                    veh.u = veh.u0 + ts * (veh.v0 + 0.5 * veh.acc * ts)
-                    veh.v = 0.0
-                else:
-                    veh.u = veh.u0 + dt * (veh.v0 + 0.5 * veh.acc * dt)
-                    vn = veh.v0 + veh.acc * dt
-                    veh.v = vn if vn > 0.0 else 0.0
+            for veh in vehicles:
+                finish_step(veh, dt)
             while vehicles and vehicles[0].u - vehicles[0].length > lg.u_remove:
                 vehicles.pop(0)
             self._since_spawn[i] += dt
@@ -518,117 +423,22 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
 
     # ------------------------------------------------------------------ perception
     def _perceive(self) -> None:
-        """Build the shield scene of the current state (and what the observation needs).
-
-        Tracks: every observed vehicle (front seen) on a lane whose zone the ego has not
-        cleared, unless its *true* front is so far past the zone that no measurement could
-        place it inside (``d + 2 k sigma < -(length_on_lane + length)``); the shield itself
-        decides, from the measured box, when a vehicle has surely left."""
-        geo, p, ep = self.geo, self.params, self.episode
+        """Build the scene of the current state (:mod:`.perception`) and keep what the
+        observation, the contact checks and the introspection need."""
+        geo = self.geo
         assert geo is not None
         s = self._s
-        sx, sy = geo.path.point(s)
-        rp, k = self._rng_percep, p.noise_k
-        sig_d, sig_v = ep.sigma_d / p.noise_ref_distance, ep.sigma_v / p.noise_ref_distance
-        two_k_sd_max = 2.0 * k * sig_d * p.sensor_range
-        mk_track, mk_zone, mk_lane = self._mk_track, self._mk_zone, self._mk_lane
-        hypot = math.hypot
-        zones, lanes = [], []
-        memory = self._vis_memory if p.occlusion_memory else None
-        new_memory: list[tuple[float, dict[int, float]] | None] = [None for _ in geo.lanes]
-        v_max_dt = p.lane_v_max * p.dt * (1.0 + 1e-12)
-        clip_box, v_lane = p.speed_box_clip, p.lane_v_max
-        items: list[tuple[float, float, float, Vehicle]] = []
-        truth: list[list[Vehicle]] = []
-        ghosts: list[tuple[float, float, float] | None] = []
-        views = []
-        for i, lg in enumerate(geo.lanes):
-            rng_iv, shadows = lane_view(sx, sy, geo.occluders, lg.y, lg.direction, p.sensor_range)
-            views.append((rng_iv, shadows))
-            if self._cleared[i]:
-                ghosts.append(None)
-                continue
-            enter = lg.s_enter - s
-            u_in, zl, y, dirn = lg.u_in, lg.zone_len, lg.y, lg.direction
-            vu = visible_until(u_in, u_in + zl + self._l_max, rng_iv, shadows)
-            box_lo: dict[int, float] = {}
-            r_lo, r_hi = rng_iv if rng_iv is not None else (INF, -INF)
-            tracks = []
-            tv: list[Vehicle] = []
-            dy2 = (y - sy) ** 2
-            seen_ids = set()
-            for veh in self._lanes[i]:
-                u = veh.u
-                if u < r_lo:
-                    break  # out of range, and so is every vehicle behind it
-                if u > r_hi:
-                    continue
-                d = u_in - u
-                gone = -zl - veh.length  # d below this: surely left the zone
-                if d + two_k_sd_max < gone:
-                    continue
-                hidden = False
-                for a_, b_ in shadows:
-                    if a_ < u < b_:
-                        hidden = True
-                        break
-                if hidden:
-                    continue
-                seen_ids.add(veh.vid)
-                r = math.sqrt((dirn * u - sx) ** 2 + dy2)
-                sd, sv = sig_d * r, sig_v * r
-                if d + 2.0 * k * sd < gone:
-                    continue
-                dm = d + sd * truncated_normal(rp, k) if sd > 0.0 else d
-                vm = veh.v + sv * truncated_normal(rp, k) if sv > 0.0 else veh.v
-                if clip_box and vm + k * sv > v_lane:
-                    # the world's vehicles never exceed the lane limit (tested): the true speed
-                    # lies in the k-sigma box cut to [0, v_lane]
-                    tracks.append(shield.Track.from_bounds(
-                        dm - k * sd, dm + k * sd, min(max(0.0, vm - k * sv), v_lane), v_lane, veh.length))
-                else:
-                    tracks.append(mk_track(dm, vm, sd, sv, veh.length))
-                box_lo[veh.vid] = dm - k * sd
-                tv.append(veh)
-                items.append((dm, vm, enter, veh))
-            mem = memory[i] if memory is not None else None
-            if mem is not None:
-                # One-step occlusion memory (sound): a vehicle hidden now was either hidden
-                # beyond last step's bound, or tracked last step (then its box is known); in
-                # dt it covers at most v_max dt. So nothing hidden is closer than this bound.
-                vu_prev, lost_lo = mem[0], mem[1]
-                bound = vu_prev
-                for vid, d_lo in lost_lo.items():
-                    if d_lo < bound and vid not in seen_ids:  # tracked last step, hidden now
-                        bound = d_lo
-                bound -= v_max_dt
-                if bound > vu:
-                    vu = bound
-            new_memory[i] = (vu, box_lo)
-            zones.append(mk_zone(enter, lg.s_exit - s, lg.id, zl))
-            lanes.append(mk_lane(lg.id, p.lane_v_max, vu, tuple(tracks)))
-            truth.append(tv)
-            ghosts.append((vu, p.lane_v_max, enter))
-        front = None
-        self._front_truth: Vehicle | None = None
         fv = self._front_vehicle(s)
         self._front_cache = (s, fv)  # the state does not change until the next step begins
-        if fv is not None:
-            lg = geo.lanes[self._merge_lane]
-            rear = fv.u - fv.length
-            r = hypot(lg.u_to_x(rear) - sx, lg.y - sy)
-            if r <= p.sensor_range:
-                sd, sv = sig_d * r, sig_v * r
-                gm = measure(rp, rear - geo.ego_u(s), sd, k)
-                vm = measure(rp, fv.v, sv, k)
-                front = self._mk_front(gm, vm, sd, sv)
-                self._front_truth = fv
-        self._scene = self._mk_scene(self._mk_ego(self._v, self._a), tuple(zones), tuple(lanes), front)
-        self._scene_truth = truth
-        self._views = views
-        self._vis_memory = new_memory
-        self._obs_items = items
-        self._ghost_items = ghosts
+        pc = self._perception.perceive(geo, self.episode, (s, self._v, self._a), self._lanes,
+                                       self._cleared, fv, self._merge_lane, self._rng_percep,
+                                       self._vis_memory)
+        self._percept: Percept = pc
+        self._scene = pc.scene
+        self._scene_truth = pc.truth
+        self._front_truth = pc.front_truth
+        self._views = pc.views
+        self._vis_memory = pc.memory
 
     def _compute_mask(self) -> None:
         if self.use_shield:
@@ -639,69 +449,12 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
 
     # ------------------------------------------------------------------ observation
     def _frame(self) -> list[float]:
-        """The newest frame as one flat list in the layout of :data:`OBS_LAYOUT`, every entry
-        clipped to ``[-obs_cap, obs_cap]`` (speeds and accelerations are far inside)."""
-        geo, p = self.geo, self.params
+        """The newest observation frame (:mod:`.observation`)."""
+        geo = self.geo
         assert geo is not None
-        cap = p.obs_cap
-        ncap = -cap
         s = self._s
-        row = [0.0] * FRAME_SIZE
-        d_stl, d_goal = -s, geo.s_goal - s
-        row[0:4] = (ncap if d_stl < ncap else (cap if d_stl > cap else d_stl), self._v,
-                    ncap if d_goal < ncap else (cap if d_goal > cap else d_goal), self._a)
-        items = self._obs_items
-        if len(items) > MAX_VEHICLES:
-            items = sorted(items, key=lambda it: it[0])[:MAX_VEHICLES]
-        slot_of, free_since = self._slot_of, self._slot_free_since
-        now = self._step_count
-        if len(slot_of) > len(items) or any(it[3].vid not in slot_of for it in items):
-            keep = {it[3].vid for it in items}
-            for vid in [vid for vid in slot_of if vid not in keep]:
-                free_since[slot_of.pop(vid)] = now
-        for dm, vm, de, vh in items:
-            j = slot_of.get(vh.vid)
-            if j is None:
-                used = set(slot_of.values())
-                # the slot free for longest: a vehicle never inherits a slot whose previous
-                # owner is still in the stacked frames while another slot is available
-                j = min((x for x in range(MAX_VEHICLES) if x not in used), key=free_since.__getitem__)
-                slot_of[vh.vid] = j
-            o = _VEH + 3 * j
-            row[o] = ncap if dm < ncap else (cap if dm > cap else dm)
-            row[o + 1] = ncap if vm < ncap else (cap if vm > cap else vm)
-            row[o + 2] = ncap if de < ncap else (cap if de > cap else de)
-            row[_VMASK + j] = 1.0
-        for i, g in enumerate(self._ghost_items):
-            if g is not None:
-                o = _GHOST + 3 * i
-                row[o] = ncap if g[0] < ncap else (cap if g[0] > cap else g[0])
-                row[o + 1] = g[1] if g[1] < cap else cap
-                row[o + 2] = ncap if g[2] < ncap else (cap if g[2] > cap else g[2])
-                row[_GMASK + i] = 1.0
-        f = self._scene.front
-        if f is None:
-            row[_FRONT] = cap
-        else:
-            gap, fv = f.gap, f.v
-            row[_FRONT : _FRONT + 3] = (ncap if gap < ncap else (cap if gap > cap else gap),
-                                        ncap if fv < ncap else (cap if fv > cap else fv), 1.0)
-        return row
-
-    def _init_stack(self) -> None:
-        row = np.asarray(self._frame(), np.float32)
-        self._buf = np.tile(row, (self.params.n_stack, 1))
-        self._obs = _views(self._buf)
-
-    def _push_frame(self) -> None:
-        """Shift the stack by one frame into a *new* buffer (returned observations are never
-        mutated afterwards, so agents may keep them)."""
-        old = self._buf
-        buf = np.empty(old.shape, np.float32)
-        buf[1:] = old[:-1]
-        buf[0] = self._frame()  # already clipped to [-obs_cap, obs_cap]
-        self._buf = buf
-        self._obs = _views(buf)
+        return self._encoder.frame(-s, self._v, geo.s_goal - s, self._a, self._percept,
+                                   self._step_count)
 
     def _info(self, *, collision: bool, follower: bool, goal: bool, timeout: bool,
               verified: bool | None, jerk: float) -> dict[str, Any]:

@@ -11,7 +11,8 @@ unvalidated).
 Safety net: at import the fast path is compared with the validated constructors on sample values
 (same class, same ``vars()``); if the shield's types ever change shape (new fields, ``slots``,
 normalisation) the check fails and every ``make_*`` falls back to the validated constructor.
-``tests/test_env_scene.py`` also compares both paths on many simulated scenes.
+``tests/test_env_api.py::test_fast_scene_equals_validated_scene`` also compares both paths on
+simulated scenes.
 """
 
 from __future__ import annotations

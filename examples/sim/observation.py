@@ -1,0 +1,172 @@
+"""The observation the policy sees: the paper's matrix (III-C) as a stacked ``gymnasium`` dict.
+
+Raw SI units; frame 0 = newest; ``n_stack`` frames, the initial frame repeated before the first
+step:
+
+* ``ego`` (F, 4): ``[d_stl, v, d_goal, a]`` (distance of the ego front to the stop line, negative
+  past it; speed; distance to the goal position; acceleration);
+* ``vehicles`` (F, 12, 3): ``[d_i, v_i, d_e_i]`` of every observed vehicle that has not surely
+  left its zone (the scene's tracks): measured distance of its front to its zone entry, measured
+  speed, the ego front's distance to that zone's entry; ``vehicles_mask`` (F, 12). A vehicle keeps
+  its slot while it is observed, and a freed slot is reused only after the oldest free one
+  (slots free for ``n_stack`` frames first), so slot ``j`` is one vehicle across the stack
+  whenever 12 slots allow it. More than 12: the 12 closest to their zones.
+* ``ghosts`` (F, 2, 3): per lane (0 = near, 1 = far/target) ``[visible_until, lane v_max, d_e]``;
+  ``ghosts_mask`` (F, 2) is 0 once the ego has cleared that lane's zone;
+* ``front`` (F, 3): ``[gap, v, present]`` of the front vehicle (merging), ``[cap, 0, 0]`` if none.
+
+Every entry is clipped to ``[-obs_cap, obs_cap]`` (100), which also replaces infinities (the
+observation space's bounds).
+
+One frame is stored flat (:data:`OBS_LAYOUT`); the stack is one ``(n_stack, FRAME_SIZE)`` float32
+buffer per step and the observation's arrays are views of it (one allocation and one copy per
+step; returned observations are never mutated afterwards, so agents may keep them).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from gymnasium import spaces
+
+from .perception import Percept
+from .traffic import Vehicle
+
+MAX_VEHICLES = 12
+MAX_LANES = 2
+
+# ego (4) | vehicles (12 x 3) | vehicles_mask (12) | ghosts (2 x 3) | ghosts_mask (2) | front (3)
+OBS_LAYOUT = (
+    ("ego", 4, (4,)),
+    ("vehicles", 3 * MAX_VEHICLES, (MAX_VEHICLES, 3)),
+    ("vehicles_mask", MAX_VEHICLES, (MAX_VEHICLES,)),
+    ("ghosts", 3 * MAX_LANES, (MAX_LANES, 3)),
+    ("ghosts_mask", MAX_LANES, (MAX_LANES,)),
+    ("front", 3, (3,)),
+)
+_OFFSETS = {}
+_o = 0
+for _key, _size, _ in OBS_LAYOUT:
+    _OFFSETS[_key] = _o
+    _o += _size
+FRAME_SIZE = _o
+_VEH, _VMASK, _GHOST, _GMASK, _FRONT = (
+    _OFFSETS[k] for k in ("vehicles", "vehicles_mask", "ghosts", "ghosts_mask", "front")
+)
+
+
+def observation_space(n_stack: int, cap: float) -> spaces.Dict:
+    """The ``gymnasium`` space of the stacked observation (bounds ``[-cap, cap]``, masks [0, 1])."""
+
+    def box(*shape: int) -> spaces.Box:
+        return spaces.Box(-cap, cap, shape, np.float32)
+
+    n = n_stack
+    return spaces.Dict(
+        {
+            "ego": box(n, 4),
+            "vehicles": box(n, MAX_VEHICLES, 3),
+            "vehicles_mask": spaces.Box(0.0, 1.0, (n, MAX_VEHICLES), np.float32),
+            "ghosts": box(n, MAX_LANES, 3),
+            "ghosts_mask": spaces.Box(0.0, 1.0, (n, MAX_LANES), np.float32),
+            "front": box(n, 3),
+        }
+    )
+
+
+def views(buf: np.ndarray) -> dict[str, np.ndarray]:
+    """The observation dict as views of a ``(n_stack, FRAME_SIZE)`` buffer (written out: this
+    runs every step)."""
+    n = buf.shape[0]
+    return {
+        "ego": buf[:, 0:4],
+        "vehicles": buf[:, _VEH:_VMASK].reshape(n, MAX_VEHICLES, 3),
+        "vehicles_mask": buf[:, _VMASK:_GHOST],
+        "ghosts": buf[:, _GHOST:_GMASK].reshape(n, MAX_LANES, 3),
+        "ghosts_mask": buf[:, _GMASK:_FRONT],
+        "front": buf[:, _FRONT:FRAME_SIZE],
+    }
+
+
+class ObservationEncoder:
+    """Encodes each step's :class:`~.perception.Percept` into the stacked observation, keeping
+    the vehicles' slots across frames (see module docstring). One per env; :meth:`reset` at the
+    start of every episode.
+
+    ``slot_of``: vehicle id -> slot of the vehicles observed in the newest frame.
+    """
+
+    def __init__(self, n_stack: int, cap: float) -> None:
+        self.n_stack = n_stack
+        self.cap = float(cap)
+        self.reset()
+
+    def reset(self) -> None:
+        self.slot_of: dict[int, int] = {}
+        self._free_since = [-(10**9)] * MAX_VEHICLES
+        self._buf = np.zeros((self.n_stack, FRAME_SIZE), np.float32)
+        self.obs = views(self._buf)
+
+    def frame(self, d_stl: float, v: float, d_goal: float, a: float, percept: Percept,
+              step: int) -> list[float]:
+        """The newest frame as one flat list in the layout of :data:`OBS_LAYOUT`, every entry
+        clipped to ``[-obs_cap, obs_cap]`` (speeds and accelerations are far inside); ``step``
+        = the decision step (it orders the freed slots)."""
+        cap = self.cap
+        ncap = -cap
+        row = [0.0] * FRAME_SIZE
+        row[0:4] = (ncap if d_stl < ncap else (cap if d_stl > cap else d_stl), v,
+                    ncap if d_goal < ncap else (cap if d_goal > cap else d_goal), a)
+        items: Sequence[tuple[float, float, float, Vehicle]] = percept.items
+        if len(items) > MAX_VEHICLES:
+            items = sorted(items, key=lambda it: it[0])[:MAX_VEHICLES]
+        slot_of, free_since = self.slot_of, self._free_since
+        if len(slot_of) > len(items) or any(it[3].vid not in slot_of for it in items):
+            keep = {it[3].vid for it in items}
+            for vid in [vid for vid in slot_of if vid not in keep]:
+                free_since[slot_of.pop(vid)] = step
+        for dm, vm, de, vh in items:
+            j = slot_of.get(vh.vid)
+            if j is None:
+                used = set(slot_of.values())
+                # the slot free for longest: a vehicle never inherits a slot whose previous
+                # owner is still in the stacked frames while another slot is available
+                j = min((x for x in range(MAX_VEHICLES) if x not in used), key=free_since.__getitem__)
+                slot_of[vh.vid] = j
+            o = _VEH + 3 * j
+            row[o] = ncap if dm < ncap else (cap if dm > cap else dm)
+            row[o + 1] = ncap if vm < ncap else (cap if vm > cap else vm)
+            row[o + 2] = ncap if de < ncap else (cap if de > cap else de)
+            row[_VMASK + j] = 1.0
+        for i, g in enumerate(percept.ghosts):
+            if g is not None:
+                o = _GHOST + 3 * i
+                row[o] = ncap if g[0] < ncap else (cap if g[0] > cap else g[0])
+                row[o + 1] = g[1] if g[1] < cap else cap
+                row[o + 2] = ncap if g[2] < ncap else (cap if g[2] > cap else g[2])
+                row[_GMASK + i] = 1.0
+        f = percept.scene.front
+        if f is None:
+            row[_FRONT] = cap
+        else:
+            gap, fv = f.gap, f.v
+            row[_FRONT : _FRONT + 3] = (ncap if gap < ncap else (cap if gap > cap else gap),
+                                        ncap if fv < ncap else (cap if fv > cap else fv), 1.0)
+        return row
+
+    def first(self, row: list[float]) -> dict[str, np.ndarray]:
+        """The episode's first observation: ``row`` repeated in every frame."""
+        self._buf = np.tile(np.asarray(row, np.float32), (self.n_stack, 1))
+        self.obs = views(self._buf)
+        return self.obs
+
+    def push(self, row: list[float]) -> dict[str, np.ndarray]:
+        """Shift the stack by one frame into a *new* buffer, ``row`` the newest."""
+        old = self._buf
+        buf = np.empty(old.shape, np.float32)
+        buf[1:] = old[:-1]
+        buf[0] = row  # already clipped to [-obs_cap, obs_cap]
+        self._buf = buf
+        self.obs = views(buf)
+        return self.obs
