@@ -237,9 +237,9 @@ def test_fast_constructors_guard_bad_values() -> None:
 
     assert fastscene.FAST_OK
     with pytest.raises(ValueError):
-        fastscene.make_track(float("nan"), 1.0, 0.0, 0.0, 4.0)
+        fastscene.make_track(float("nan"), 1.0, 0.0, 0.0, 4.0, 1)
     with pytest.raises(ValueError):
-        fastscene.make_track(1.0, 1.0, -0.1, 0.0, 4.0)
+        fastscene.make_track(1.0, 1.0, -0.1, 0.0, 4.0, 1)
     with pytest.raises(ValueError):
         fastscene.make_zone(3.0, 2.0, "near", 1.8)
     with pytest.raises(ValueError):

@@ -62,6 +62,8 @@ def _check_step(env: OccludedIntersectionEnv, info: dict, known: set[int]) -> No
         i, gl = by_id[lane.id]
         assert zone.enter == pytest.approx(gl.s_enter - s) and zone.exit == pytest.approx(gl.s_exit - s)
         assert zone.length_on_lane == gl.zone_len and lane.v_max == p.lane_v_max
+        # vehicles enter at the spawn point: the ghost is never farther (DESIGN.md, Scene)
+        assert lane.visible_until <= gl.u_in - gl.u_spawn
         tracked = set()
         for track, veh in zip(lane.tracks, tvs, strict=True):
             d_true = gl.u_in - veh.u

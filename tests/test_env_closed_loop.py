@@ -1,11 +1,13 @@
 """Closed loop: a random choice among the shield's safe actions (else its emergency action).
 
-With noise-free perception (sigma = 0) every new observation is consistent with the last
-worst-case prediction (the occlusion memory keeps visibility from shrinking faster than a ghost
-drives), so DESIGN.md's guarantees must hold: no collision with a modelled vehicle after a
-verified step, and the margins themselves: every vehicle reaching a zone after the ego entered it
-arrives more than ``sg_t`` after the ego's rear has left it, and the true gap to the front vehicle
-stays above ``sg_d`` at every instant.
+Every scene is sound for its own step (the truth lies in its boxes or beyond its
+``visible_until``), so a verified step never ends in a collision with a modelled vehicle, at any
+noise level. With noise-free perception the episodes whose steps were all verified must also keep
+DESIGN.md's margins: every vehicle reaching a zone after the ego entered it arrives more than
+``sg_t`` after the ego's rear has left it, and the true gap to the front vehicle stays above
+``sg_d`` at every instant. (Without a tracker, visibility that shrinks, e.g. a box beside the
+ego's front that hides the lane behind once the front is past the road, can leave a step with no
+PSA jerk: the fallback then counts as unverified.)
 """
 
 from __future__ import annotations

@@ -95,7 +95,6 @@ class WorldParams:
     noise_ref_distance: float = 50.0
     speed_box_clip: bool = True  # hand the shield the k-sigma speed box cut to [0, lane_v_max]
     noise_k: float = 3.0  # truncation of the Gaussian noise, in sigmas (= shield's k)
-    occlusion_memory: bool = True  # visible_until also from last step's bound (see env._perceive)
 
     # --- geometry ranges (drawn per episode) ---
     lane_width: tuple[float, float] = (3.0, 3.75)  # [m]

@@ -63,7 +63,7 @@ from .collision import (
 from .config import WorldParams, draw_episode, shield_config
 from .geometry import Geometry, make_geometry
 from .observation import MAX_LANES, MAX_VEHICLES, ObservationEncoder, observation_space
-from .perception import Memory, Percept, Perception
+from .perception import Percept, Perception
 from .traffic import (
     DONE,
     IdmParams,
@@ -170,7 +170,6 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         self._s, self._a = -d0, 0.0
         for v_try in (v0, 0.5 * v0, 0.25 * v0, 0.0):
             self._v = min(v_try, p.ego_v_max)
-            self._vis_memory: Memory | None = None  # no occlusion memory before the first observation
             self._perceive()
             if shield.is_safe_state(self._scene, self._start_config) and shield.safe_actions(
                 self._scene, self.shield_config
@@ -431,14 +430,12 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         fv = self._front_vehicle(s)
         self._front_cache = (s, fv)  # the state does not change until the next step begins
         pc = self._perception.perceive(geo, self.episode, (s, self._v, self._a), self._lanes,
-                                       self._cleared, fv, self._merge_lane, self._rng_percep,
-                                       self._vis_memory)
+                                       self._cleared, fv, self._merge_lane, self._rng_percep)
         self._percept: Percept = pc
         self._scene = pc.scene
         self._scene_truth = pc.truth
         self._front_truth = pc.front_truth
         self._views = pc.views
-        self._vis_memory = pc.memory
 
     def _compute_mask(self) -> None:
         if self.use_shield:

@@ -17,6 +17,7 @@ simulated scenes.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
@@ -25,13 +26,54 @@ from shield import Ego, FrontVehicle, Lane, Scene, Track, Zone
 _new = object.__new__
 _BIG = 1e300  # -_BIG < x < _BIG holds for finite x only (NaN fails every comparison)
 
+# Whether the shield's vehicles carry an ``id`` (DESIGN.md: ``Track(..., id=None)``,
+# ``FrontVehicle(..., id=None)``). The simulator always names its vehicles; until the field
+# exists the name is dropped here, in one place.
+HAS_IDS = all("id" in {f.name for f in dataclasses.fields(c)} for c in (Track, FrontVehicle))
 
-def _make_track(d: float, v: float, sigma_d: float, sigma_v: float, length: float) -> Track:
+
+def track(d: float, v: float, sigma_d: float, sigma_v: float, length: float, id: int) -> Track:
+    """The validated :class:`shield.Track` of a measurement, named ``id`` when the type can."""
+    if HAS_IDS:
+        return Track(d, v, sigma_d, sigma_v, length, id=id)  # type: ignore[call-arg]
+    return Track(d, v, sigma_d, sigma_v, length)
+
+
+def track_box(d_lo: float, d_hi: float, v_lo: float, v_hi: float, length: float, id: int) -> Track:
+    """The validated :meth:`shield.Track.from_bounds`, named ``id`` when the type can."""
+    if HAS_IDS:
+        return Track.from_bounds(d_lo, d_hi, v_lo, v_hi, length, id=id)  # type: ignore[call-arg]
+    return Track.from_bounds(d_lo, d_hi, v_lo, v_hi, length)
+
+
+def front(gap: float, v: float, sigma_d: float, sigma_v: float, id: int) -> FrontVehicle:
+    """The validated :class:`shield.FrontVehicle`, named ``id`` when the type can."""
+    if HAS_IDS:
+        return FrontVehicle(gap, v, sigma_d, sigma_v, id=id)  # type: ignore[call-arg]
+    return FrontVehicle(gap, v, sigma_d, sigma_v)
+
+
+def _id_field(id: int) -> dict[str, int]:
+    return {"id": id} if HAS_IDS else {}
+
+
+def _make_track(d: float, v: float, sigma_d: float, sigma_v: float, length: float, id: int) -> Track:
     if not (-_BIG < d < _BIG and -_BIG < v < _BIG and 0.0 <= sigma_d < _BIG
             and 0.0 <= sigma_v < _BIG and 0.0 < length < _BIG):
         raise ValueError(f"simulator produced an invalid track {(d, v, sigma_d, sigma_v, length)}")
     t = _new(Track)
-    t.__dict__.update(d=d, v=v, sigma_d=sigma_d, sigma_v=sigma_v, length=length, bounds=None)
+    t.__dict__.update(d=d, v=v, sigma_d=sigma_d, sigma_v=sigma_v, length=length, bounds=None,
+                      **_id_field(id))
+    return t
+
+
+def _make_track_box(d_lo: float, d_hi: float, v_lo: float, v_hi: float, length: float, id: int) -> Track:
+    if not (-_BIG < d_lo <= d_hi < _BIG and 0.0 <= v_lo <= v_hi < _BIG and 0.0 < length < _BIG):
+        raise ValueError(f"simulator produced an invalid track box {(d_lo, d_hi, v_lo, v_hi, length)}")
+    t = _new(Track)
+    # the centre and zero sigmas as Track.from_bounds sets them
+    t.__dict__.update(d=0.5 * (d_lo + d_hi), v=0.5 * (v_lo + v_hi), sigma_d=0.0, sigma_v=0.0,
+                      length=length, bounds=(d_lo, d_hi, v_lo, v_hi), **_id_field(id))
     return t
 
 
@@ -51,11 +93,13 @@ def _make_lane(id: str, v_max: float, visible_until: float, tracks: tuple[Track,
     return ln
 
 
-def _make_front(gap: float, v: float, sigma_d: float, sigma_v: float) -> FrontVehicle:
+def _make_front(gap: float, v: float, sigma_d: float, sigma_v: float, id: int) -> FrontVehicle:
     if not (-_BIG < gap < _BIG and -_BIG < v < _BIG and 0.0 <= sigma_d < _BIG and 0.0 <= sigma_v < _BIG):
         raise ValueError(f"simulator produced an invalid front vehicle {(gap, v, sigma_d, sigma_v)}")
     f = _new(FrontVehicle)
-    f.__dict__.update(gap=gap, v=v, sigma_d=sigma_d, sigma_v=sigma_v)
+    f.__dict__.update(gap=gap, v=v, sigma_d=sigma_d, sigma_v=sigma_v, **_id_field(id))
+    if "bounds" in FrontVehicle.__dataclass_fields__:
+        f.__dict__["bounds"] = None
     return f
 
 
@@ -79,14 +123,16 @@ def _self_check() -> bool:
     """Whether the fast constructors reproduce the validated ones exactly."""
     try:
         pairs: list[tuple[Any, Any]] = []
-        t_fast, t_ref = _make_track(3.5, 7.25, 0.5, 1.0, 4.5), Track(3.5, 7.25, 0.5, 1.0, 4.5)
+        t_fast, t_ref = _make_track(3.5, 7.25, 0.5, 1.0, 4.5, 7), track(3.5, 7.25, 0.5, 1.0, 4.5, 7)
+        b_fast, b_ref = _make_track_box(1.5, 4.25, 0.5, 14.0, 4.5, 8), track_box(1.5, 4.25, 0.5, 14.0, 4.5, 8)
         z_fast, z_ref = _make_zone(2.0, 9.5, "near", 1.8), Zone(2.0, 9.5, "near", 1.8)
-        l_fast, l_ref = _make_lane("near", 14.0, 30.0, (t_fast,)), Lane("near", 14.0, 30.0, (t_ref,))
-        f_fast, f_ref = _make_front(12.0, 5.0, 0.2, 0.4), FrontVehicle(12.0, 5.0, 0.2, 0.4)
+        l_fast = _make_lane("near", 14.0, 30.0, (t_fast, b_fast))
+        l_ref = Lane("near", 14.0, 30.0, (t_ref, b_ref))
+        f_fast, f_ref = _make_front(12.0, 5.0, 0.2, 0.4, 9), front(12.0, 5.0, 0.2, 0.4, 9)
         e_fast, e_ref = _make_ego(5.0, -1.0), Ego(5.0, -1.0)
         s_fast = _make_scene(e_fast, (z_fast,), (l_fast,), f_fast)
         s_ref = Scene(e_ref, (z_ref,), (l_ref,), f_ref)
-        pairs = [(t_fast, t_ref), (z_fast, z_ref), (l_fast, l_ref), (f_fast, f_ref),
+        pairs = [(t_fast, t_ref), (b_fast, b_ref), (z_fast, z_ref), (l_fast, l_ref), (f_fast, f_ref),
                  (e_fast, e_ref), (s_fast, s_ref)]
         for fast, ref in pairs:
             if type(fast) is not type(ref) or vars(fast) != vars(ref) or fast != ref:
@@ -100,11 +146,11 @@ def _self_check() -> bool:
 FAST_OK = _self_check()
 
 if FAST_OK:
-    make_track, make_zone, make_lane = _make_track, _make_zone, _make_lane
+    make_track, make_track_box, make_zone, make_lane = _make_track, _make_track_box, _make_zone, _make_lane
     make_front, make_ego, make_scene = _make_front, _make_ego, _make_scene
 else:  # pragma: no cover - only if the shield's types change shape
-    make_track, make_zone, make_lane = Track, Zone, Lane
-    make_front, make_ego, make_scene = FrontVehicle, Ego, Scene
+    make_track, make_track_box, make_zone, make_lane = track, track_box, Zone, Lane
+    make_front, make_ego, make_scene = front, Ego, Scene
 
 # The validated constructors, for callers (and tests) that want them.
 SAFE_CONSTRUCTORS = {"track": Track, "zone": Zone, "lane": Lane, "front": FrontVehicle,

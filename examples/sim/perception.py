@@ -12,19 +12,23 @@ floating-point rounding of ``d + sigma z`` and ``d - k sigma``.
 The scene (:class:`Perception.perceive`; choices where the paper and the issue are silent):
 
 * Sensor: one point, the ego's front centre, 360 degrees, ``sensor_range`` (80 m); only the
-  corner boxes occlude. ``visible_until`` is the ray-cast value, raised by a sound one-step
-  occlusion memory (``occlusion_memory``): a vehicle hidden now was hidden beyond last step's
-  bound or tracked last step, and moved at most ``v_max dt`` since. Without it, a box beside the
-  ego's front (a far corner, once the front is past the road) would suddenly hide the lane behind
-  and void the shield's last prediction ("visibility lost").
+  corner boxes occlude. ``visible_until`` is this step's ray-cast value (the first point not
+  seen, scanning upstream from the zone's end plus the longest vehicle), never more than the
+  distance of the lane's entry (its spawn point; DESIGN.md, Scene: a lane seen whole puts the
+  ghost at its entry), so never ``math.inf``: vehicles enter every lane. There is no memory
+  here: what the ego saw before (a box beside its front that hides the lane behind only once the
+  front is past the road, "visibility lost") is remembered by ``shield.Tracker``, which narrows
+  each scene with the last one (the simulator's former memory lowered the bound to each
+  vanished track's ``d_lo``, the broken variant of issue #11).
 * Tracks: every observed vehicle (its front is seen) of a lane whose zone the ego has not yet
-  cleared, with its effective sigmas and length; the shield decides from its box when it has
+  cleared, with its effective sigmas and length and its ``id`` (the vehicle's id, stable for
+  the episode: the tracker associates boxes by it); the shield decides from its box when it has
   surely left. Vehicles that no measurement could place in the zone any more are dropped.
 * Front vehicle (merging): the true closest target-lane vehicle ahead of the ego front whose rear
   has passed the merge point (found by the caller), observed whenever its rear is within
   ``sensor_range`` (the ego's own lane ahead is not occluded: the shield has no "front ghost", so
   a hidden front vehicle would void its guarantee; beyond 80 m it is harmless). Its noise scales
-  like the others'.
+  like the others'; its ``id`` is the vehicle's (the same as its merge-zone track's before).
 * Zones the ego has cleared are left out of the scene (with their lanes).
 """
 
@@ -47,8 +51,6 @@ TRUNC_SHRINK = 1.0 - 1e-6
 INF = math.inf
 
 View = tuple[Interval | None, list[Interval]]
-# per lane: (returned visible_until, {vehicle id: d_lo of its box}) of last step
-Memory = list[tuple[float, dict[int, float]] | None]
 
 
 def truncated_normal(rng: random.Random, k: float) -> float:
@@ -85,8 +87,7 @@ class Percept(NamedTuple):
     ``views``: per geometry lane, the sensor's ``(range, shadows)`` in lane coordinates;
     ``items``: ``(measured d, measured v, ego distance to the zone entry, vehicle)`` of every
     track (the observation's vehicles); ``ghosts``: per geometry lane ``(visible_until, lane
-    v_max, ego distance to the zone entry)``, ``None`` once the zone is cleared; ``memory``:
-    the occlusion memory to hand to the next step.
+    v_max, ego distance to the zone entry)``, ``None`` once the zone is cleared.
     """
 
     scene: shield.Scene
@@ -95,7 +96,6 @@ class Percept(NamedTuple):
     views: list[View]
     items: list[tuple[float, float, float, Vehicle]]
     ghosts: list[tuple[float, float, float] | None]
-    memory: Memory
 
 
 class Perception:
@@ -110,10 +110,11 @@ class Perception:
     def __init__(self, params: WorldParams, fast_scene: bool = True) -> None:
         self.params = params
         src: Any = fastscene if fast_scene else None
-        self._mk_track: Callable[..., shield.Track] = src.make_track if src else shield.Track
+        self._mk_track: Callable[..., shield.Track] = src.make_track if src else fastscene.track
+        self._mk_box: Callable[..., shield.Track] = src.make_track_box if src else fastscene.track_box
         self._mk_zone: Callable[..., shield.Zone] = src.make_zone if src else shield.Zone
         self._mk_lane: Callable[..., shield.Lane] = src.make_lane if src else shield.Lane
-        self._mk_front: Callable[..., shield.FrontVehicle] = src.make_front if src else shield.FrontVehicle
+        self._mk_front: Callable[..., shield.FrontVehicle] = src.make_front if src else fastscene.front
         self._mk_ego: Callable[..., shield.Ego] = src.make_ego if src else shield.Ego
         self._mk_scene: Callable[..., shield.Scene] = src.make_scene if src else shield.Scene
         self._l_max = params.vehicle_length[1]
@@ -128,12 +129,10 @@ class Perception:
         front_vehicle: Vehicle | None,
         merge_lane: int,
         rng: random.Random,
-        memory: Memory | None,
     ) -> Percept:
         """The scene of the true state: ego ``(s, v, a)``, the true vehicles of each lane
         (front-most first), which zones the ego has cleared, the true front vehicle (found by
-        the caller), the perception noise stream ``rng`` and last step's occlusion ``memory``
-        (``None``: no memory, e.g. before the first observation).
+        the caller) and the perception noise stream ``rng``.
 
         Tracks: every observed vehicle (front seen) on a lane whose zone the ego has not
         cleared, unless its *true* front is so far past the zone that no measurement could
@@ -145,12 +144,8 @@ class Perception:
         rp, k = rng, p.noise_k
         sig_d, sig_v = episode.sigma_d / p.noise_ref_distance, episode.sigma_v / p.noise_ref_distance
         two_k_sd_max = 2.0 * k * sig_d * p.sensor_range
-        mk_track, mk_zone, mk_lane = self._mk_track, self._mk_zone, self._mk_lane
+        mk_track, mk_box, mk_zone, mk_lane = self._mk_track, self._mk_box, self._mk_zone, self._mk_lane
         zones, scene_lanes = [], []
-        if not p.occlusion_memory:
-            memory = None
-        new_memory: Memory = [None for _ in geo.lanes]
-        v_max_dt = p.lane_v_max * p.dt * (1.0 + 1e-12)
         clip_box, v_lane = p.speed_box_clip, p.lane_v_max
         items: list[tuple[float, float, float, Vehicle]] = []
         truth: list[list[Vehicle]] = []
@@ -165,12 +160,13 @@ class Perception:
             enter = lg.s_enter - s
             u_in, zl, y, dirn = lg.u_in, lg.zone_len, lg.y, lg.direction
             vu = visible_until(u_in, u_in + zl + self._l_max, rng_iv, shadows)
-            box_lo: dict[int, float] = {}
+            entry = u_in - lg.u_spawn  # vehicles enter the lane here: the ghost is no farther
+            if vu > entry:
+                vu = entry
             r_lo, r_hi = rng_iv if rng_iv is not None else (INF, -INF)
             tracks = []
             tv: list[Vehicle] = []
             dy2 = (y - sy) ** 2
-            seen_ids = set()
             for veh in lanes[i]:
                 u = veh.u
                 if u < r_lo:
@@ -188,7 +184,6 @@ class Perception:
                         break
                 if hidden:
                     continue
-                seen_ids.add(veh.vid)
                 r = math.sqrt((dirn * u - sx) ** 2 + dy2)
                 sd, sv = sig_d * r, sig_v * r
                 if d + 2.0 * k * sd < gone:
@@ -198,27 +193,12 @@ class Perception:
                 if clip_box and vm + k * sv > v_lane:
                     # the world's vehicles never exceed the lane limit (tested): the true speed
                     # lies in the k-sigma box cut to [0, v_lane]
-                    tracks.append(shield.Track.from_bounds(
-                        dm - k * sd, dm + k * sd, min(max(0.0, vm - k * sv), v_lane), v_lane, veh.length))
+                    tracks.append(mk_box(dm - k * sd, dm + k * sd, min(max(0.0, vm - k * sv), v_lane),
+                                         v_lane, veh.length, veh.vid))
                 else:
-                    tracks.append(mk_track(dm, vm, sd, sv, veh.length))
-                box_lo[veh.vid] = dm - k * sd
+                    tracks.append(mk_track(dm, vm, sd, sv, veh.length, veh.vid))
                 tv.append(veh)
                 items.append((dm, vm, enter, veh))
-            mem = memory[i] if memory is not None else None
-            if mem is not None:
-                # One-step occlusion memory (sound): a vehicle hidden now was either hidden
-                # beyond last step's bound, or tracked last step (then its box is known); in
-                # dt it covers at most v_max dt. So nothing hidden is closer than this bound.
-                vu_prev, lost_lo = mem[0], mem[1]
-                bound = vu_prev
-                for vid, d_lo in lost_lo.items():
-                    if d_lo < bound and vid not in seen_ids:  # tracked last step, hidden now
-                        bound = d_lo
-                bound -= v_max_dt
-                if bound > vu:
-                    vu = bound
-            new_memory[i] = (vu, box_lo)
             zones.append(mk_zone(enter, lg.s_exit - s, lg.id, zl))
             scene_lanes.append(mk_lane(lg.id, p.lane_v_max, vu, tuple(tracks)))
             truth.append(tv)
@@ -234,7 +214,7 @@ class Perception:
                 sd, sv = sig_d * r, sig_v * r
                 gm = measure(rp, rear - geo.ego_u(s), sd, k)
                 vm = measure(rp, fv.v, sv, k)
-                front = self._mk_front(gm, vm, sd, sv)
+                front = self._mk_front(gm, vm, sd, sv, fv.vid)
                 front_truth = fv
         scene = self._mk_scene(self._mk_ego(v, a), tuple(zones), tuple(scene_lanes), front)
-        return Percept(scene, truth, front_truth, views, items, ghosts, new_memory)
+        return Percept(scene, truth, front_truth, views, items, ghosts)
