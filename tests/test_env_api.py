@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 
@@ -14,8 +15,8 @@ import shield
 from examples.sim import ENV_ID, MAX_LANES, MAX_VEHICLES, OccludedIntersectionEnv, WorldParams
 from examples.sim.config import shield_config
 
-INFO_KEYS = {"scene", "safe_actions", "collision", "follower_contact", "goal", "timeout", "verified",
-             "jerk", "scenario", "time"}
+INFO_KEYS = {"scene", "safe_actions", "policy_safe_actions", "collision", "follower_contact", "goal",
+             "timeout", "verified", "jerk", "scenario", "time"}
 
 
 def _policy(info: dict) -> int | float:
@@ -57,7 +58,8 @@ def test_observation_format() -> None:
     n = env.params.n_stack
     obs, _ = env.reset(seed=3)
     shapes = {"ego": (n, 4), "vehicles": (n, MAX_VEHICLES, 3), "vehicles_mask": (n, MAX_VEHICLES),
-              "ghosts": (n, MAX_LANES, 3), "ghosts_mask": (n, MAX_LANES), "front": (n, 3)}
+              "ghosts": (n, MAX_LANES, 3), "ghosts_mask": (n, MAX_LANES), "front": (n, 3),
+              "policy_mask": (n, 3)}
     for _ in range(30):
         assert set(obs) == set(shapes)
         for key, shape in shapes.items():
@@ -74,6 +76,42 @@ def test_observation_format() -> None:
     assert int(obs["vehicles_mask"][0].sum()) == min(MAX_VEHICLES, sum(len(ln.tracks) for ln in sc.lanes))
     assert int(obs["ghosts_mask"][0].sum()) == len(sc.lanes)
     assert obs["front"][0, 2] == (0.0 if sc.front is None else 1.0)
+    assert np.array_equal(obs["policy_mask"][0], info["policy_safe_actions"].astype(np.float32))
+
+
+def test_policy_mask_is_psa_under_the_policys_own_jerk_range() -> None:
+    """Both masks, every step: ``safe_actions`` with j_emg = 5, ``policy_safe_actions`` (and the
+    observation's ``policy_mask``) with j_emg = max |A| = 1.5; the two differ somewhere."""
+    env = OccludedIntersectionEnv(sigma_d=1.0, sigma_v=2.0, use_shield=False)
+    assert env.policy_config == dataclasses.replace(env.shield_config, j_emg=1.5)
+    strict = dataclasses.replace(env.shield_config, j_emg=1.5)
+    differ = steps = 0
+    for seed in (2, 3, 4):
+        obs, info = env.reset(seed=seed)
+        assert info["safe_actions"].all()  # use_shield=False: no shield mask ...
+        assert info["policy_safe_actions"].any()  # ... but the policy mask; never empty at a start
+        for _ in range(60):
+            pm = info["policy_safe_actions"]
+            assert pm.dtype == bool and pm.shape == (3,)
+            expected = shield.safe_actions(info["scene"], strict)
+            assert tuple(a for a, m in zip(env.actions, pm, strict=True) if m) == expected
+            assert np.array_equal(obs["policy_mask"][0], pm.astype(np.float32))
+            wide = shield.safe_actions(info["scene"], env.shield_config)
+            differ += expected != wide
+            steps += 1
+            ok = [i for i, m in enumerate(pm) if m]
+            obs, _, term, trunc, info = env.step(max(ok) if ok else 0)
+            if term or trunc:
+                break
+    assert steps > 60 and differ > 0
+
+
+def test_policy_mask_off() -> None:
+    env = OccludedIntersectionEnv(policy_mask=False)
+    assert "policy_mask" not in env.observation_space.spaces
+    obs, info = env.reset(seed=0)
+    assert "policy_mask" not in obs and info["policy_safe_actions"] is None
+    assert env.observation_space.contains(obs)
 
 
 def test_stack_shifts_and_is_not_mutated() -> None:

@@ -34,6 +34,7 @@ def _run(seeds: range, **params: object) -> dict[str, float]:
         # ... even for the policy's own jerk range, and some action of A is PSA there
         assert shield.is_safe_state(info["scene"], dataclasses.replace(cfg, j_emg=1.5))
         assert shield.safe_actions(info["scene"], cfg) and info["safe_actions"].any()
+        assert info["policy_safe_actions"].any()  # the policy's own mask is not empty either
         all_verified = True
         while True:
             ok = [i for i, m in enumerate(info["safe_actions"]) if m]

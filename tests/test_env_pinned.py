@@ -9,7 +9,7 @@ and say in the commit message why the episodes changed.
 
 Each digest covers, at every step of one episode driven by a seeded random choice among the safe
 actions (a cheap fixed fallback when none is safe, so the pin does not depend on the emergency
-search): the whole stacked observation, the reward and end flags, the safe-action mask, the
+search): the whole stacked observation, the reward and end flags, both action masks, the
 executed jerk and the verified flag, the ego state, the numbers of the scene handed to the shield
 (ids excluded: adding names changes no number) and the true state of every vehicle; at the end the
 ground-truth log.
@@ -35,11 +35,11 @@ CASES: dict[str, tuple[dict[str, Any], int]] = {
 }
 
 PINNED = {
-    "clean-crossing": "bde266cc4af74499f7f146020dc97da11eb1d9c933737b779fa23b0e46c7abb1",
-    "clean-merging": "c807a421a449168816d81490f8ab01527cce65bed87d8144115fb22d0b8b31ff",
-    "drawn": "972049a75c8bd23da75c4a993cd35fc3db494b73076262accff731bfe9aea5a4",
-    "noisy-crossing": "baa4fa5b479e69de4db03c629954b558596cf48255b7f574c36451574371e685",
-    "noisy-merging": "eab644be94ce7afd2689da8f5933603a51b5a6e905bd66a082e50ff10f72be1e",
+    "clean-crossing": "48ab024440866bddff85829dc9829b7033de97776d6898ee88f0947d485ae3c1",
+    "clean-merging": "741bc300882935d7b22ed8ede3f5eee7cf9fac9792734afd1cb5b4672b43ace2",
+    "drawn": "75418e9109776b9b0beaf89dc2eddf58050ad7250b46a7e13f2c6babfc97a502",
+    "noisy-crossing": "c04eae240eca82064cb55d4c095a0e2ab71186a32889410f08ef8c3d464e2a4c",
+    "noisy-merging": "ca3ede030ad9bb8f6c4f9ee81e0f4890a5821f0ed672353f8b6cd37ede45d1c3",
 }
 
 
@@ -74,6 +74,7 @@ def trajectory_digest(overrides: dict[str, Any], seed: int, max_steps: int = 150
             h.update(k.encode())
             h.update(np.ascontiguousarray(obs[k]).tobytes())
         h.update(np.asarray(info["safe_actions"], bool).tobytes())
+        h.update(np.asarray(info["policy_safe_actions"], bool).tobytes())
         world = tuple(tuple((v.vid, v.u, v.v) for v in lane) for lane in env.vehicles())
         h.update(repr((extra, info["jerk"], info["verified"], env.ego_state(),
                        _scene_numbers(info["scene"]), world)).encode())

@@ -184,6 +184,16 @@ def draw_episode(params: WorldParams, rng: random.Random) -> EpisodeParams:
     )
 
 
+def policy_shield_config(params: WorldParams) -> shield.Config:
+    """:func:`shield_config` with the emergency jerk limited to the policy's own jerk range,
+    ``j_emg = max |A|`` (issue #12): PSA under it says that the next state can be rescued with
+    the policy's own actions, not only with the +-5 m/s^3 emergency maneuvers. (All-zero actions
+    keep ``j_emg``.)"""
+    cfg = shield_config(params)
+    j = max((abs(float(a)) for a in params.actions), default=0.0)
+    return dataclasses.replace(cfg, j_emg=j) if j > 0.0 else cfg
+
+
 def shield_config(params: WorldParams) -> shield.Config:
     """The shield's :class:`shield.Config` for this world, derived from the world's own physics.
 

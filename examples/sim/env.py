@@ -17,10 +17,14 @@ Either way :meth:`step` accepts
 Observation: :mod:`.observation` (the stacked ``gymnasium`` dict of the paper's matrix).
 
 Info (every step; at reset ``verified=True``, ``jerk=0``): ``scene`` (:class:`shield.Scene` of the
-new state), ``safe_actions`` (bool ``np.ndarray`` over ``actions``; all True when the env runs
-with ``use_shield=False``), ``collision`` (contact with a vehicle the shield models: a zone
-co-occupancy or a rear-end contact with the front vehicle), ``follower_contact`` (a target-lane
-vehicle behind the merged ego ran into it; not modelled by the shield), ``goal``, ``timeout``,
+new state), ``safe_actions`` (bool ``np.ndarray`` over ``actions``: PSA with ``shield_config``,
+``j_emg`` = 5 m/s^3; all True when the env runs with ``use_shield=False``),
+``policy_safe_actions`` (bool ``np.ndarray`` over ``actions``: PSA with ``policy_config``, the
+emergency jerk limited to the policy's own range ``max |A|``, the observation's ``policy_mask``;
+computed whether or not ``use_shield`` is on, ``None`` with ``policy_mask=False``),
+``collision`` (contact with a vehicle the shield models: a zone co-occupancy or a rear-end
+contact with the front vehicle), ``follower_contact`` (a target-lane vehicle behind the merged ego
+ran into it; not modelled by the shield), ``goal``, ``timeout``,
 ``verified`` (the executed jerk was PSA for the scene it was chosen on; ``None`` without shield),
 ``jerk`` (executed), ``scenario``, ``time`` [s], ``params`` (:class:`EpisodeParams`).
 
@@ -40,7 +44,6 @@ What the shield is handed: :mod:`.perception` (sensor, occlusion, noise, tracks,
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import random
 from typing import Any
@@ -60,7 +63,7 @@ from .collision import (
     vehicle_zone_interval,
     zone_collision,
 )
-from .config import WorldParams, draw_episode, shield_config
+from .config import WorldParams, draw_episode, policy_shield_config, shield_config
 from .geometry import Geometry, make_geometry
 from .observation import MAX_LANES, MAX_VEHICLES, ObservationEncoder, observation_space
 from .perception import Percept, Perception
@@ -94,6 +97,10 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         render_mode: ``None`` or ``"rgb_array"``.
         fast_scene: build the scene objects with :mod:`.fastscene` (equal objects, without
             re-running the shield's per-field validation); ``False``: the validated constructors.
+        policy_mask: compute the mask of the policy's own jerk range (``policy_config``) every
+            step, as the observation's ``policy_mask`` and ``info["policy_safe_actions"]``
+            (default on; a learning agent uses it as input and exploration set, issue #12).
+            It is an input of the policy, so ``use_shield=False`` does not turn it off.
         **overrides: fields of :class:`WorldParams` (e.g. ``sigma_d=1.0``), applied to ``params``.
     """
 
@@ -107,6 +114,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         action_mode: str = "discrete",
         render_mode: str | None = None,
         fast_scene: bool = True,
+        policy_mask: bool = True,
         **overrides: Any,
     ) -> None:
         params = params or WorldParams()
@@ -114,12 +122,10 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
             params = params.replace(**overrides)
         self.params = params
         self.shield_config = shield_config(params)
-        # the start-state check of reset(): PSS with the emergency jerk of the policy itself
-        self._start_config = dataclasses.replace(
-            self.shield_config,
-            j_emg=max([abs(x) for x in self.shield_config.actions if x] or [self.shield_config.j_emg]),
-        )
+        # the policy's own jerk range (the start-state check of reset() and the policy mask)
+        self.policy_config = policy_shield_config(params)
         self.use_shield = use_shield
+        self.policy_mask = policy_mask
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"unsupported render_mode {render_mode!r}")
         self.render_mode = render_mode
@@ -131,11 +137,12 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
             self.action_space = spaces.Box(-params.j_emg, params.j_emg, (1,), np.float32)
         else:
             raise ValueError(f"action_mode must be 'discrete' or 'continuous', got {action_mode!r}")
+        n_pm = len(self.actions) if policy_mask else 0
         self.observation_space: spaces.Dict = observation_space(  # type: ignore[assignment]
-            params.n_stack, params.obs_cap)
+            params.n_stack, params.obs_cap, n_pm)
         self.idm = IdmParams.from_world(params)
         self._perception = Perception(params, fast_scene)
-        self._encoder = ObservationEncoder(params.n_stack, params.obs_cap)
+        self._encoder = ObservationEncoder(params.n_stack, params.obs_cap, n_pm)
         self._done = True
         self.geo: Geometry | None = None
 
@@ -171,7 +178,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         for v_try in (v0, 0.5 * v0, 0.25 * v0, 0.0):
             self._v = min(v_try, p.ego_v_max)
             self._perceive()
-            if shield.is_safe_state(self._scene, self._start_config) and shield.safe_actions(
+            if shield.is_safe_state(self._scene, self.policy_config) and shield.safe_actions(
                 self._scene, self.shield_config
             ):
                 break
@@ -438,11 +445,17 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         self._views = pc.views
 
     def _compute_mask(self) -> None:
+        """The two action masks of the current scene (see the module docstring's info)."""
         if self.use_shield:
             safe = shield.safe_actions(self._scene, self.shield_config)
             self._mask = np.array([a in safe for a in self.actions], dtype=bool)
         else:
             self._mask = np.ones(len(self.actions), dtype=bool)
+        if self.policy_mask:
+            safe = shield.safe_actions(self._scene, self.policy_config)
+            self._policy_mask: np.ndarray | None = np.array([a in safe for a in self.actions], dtype=bool)
+        else:
+            self._policy_mask = None
 
     # ------------------------------------------------------------------ observation
     def _frame(self) -> list[float]:
@@ -451,13 +464,14 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         assert geo is not None
         s = self._s
         return self._encoder.frame(-s, self._v, geo.s_goal - s, self._a, self._percept,
-                                   self._step_count)
+                                   self._step_count, self._policy_mask)
 
     def _info(self, *, collision: bool, follower: bool, goal: bool, timeout: bool,
               verified: bool | None, jerk: float) -> dict[str, Any]:
         return {
             "scene": self._scene,
             "safe_actions": self._mask,
+            "policy_safe_actions": self._policy_mask,
             "collision": collision,
             "follower_contact": follower,
             "goal": goal,

@@ -13,7 +13,10 @@ step:
   whenever 12 slots allow it. More than 12: the 12 closest to their zones.
 * ``ghosts`` (F, 2, 3): per lane (0 = near, 1 = far/target) ``[visible_until, lane v_max, d_e]``;
   ``ghosts_mask`` (F, 2) is 0 once the ego has cleared that lane's zone;
-* ``front`` (F, 3): ``[gap, v, present]`` of the front vehicle (merging), ``[cap, 0, 0]`` if none.
+* ``front`` (F, 3): ``[gap, v, present]`` of the front vehicle (merging), ``[cap, 0, 0]`` if none;
+* ``policy_mask`` (F, A), only when the env computes it (its ``policy_mask`` option, on by
+  default): 1 where the action of ``actions`` is PSA under the policy's own jerk range (the
+  shield config with ``j_emg = max |A|``, :func:`.config.policy_shield_config`), else 0.
 
 Every entry is clipped to ``[-obs_cap, obs_cap]`` (100), which also replaces infinities (the
 observation space's bounds).
@@ -56,8 +59,9 @@ _VEH, _VMASK, _GHOST, _GMASK, _FRONT = (
 )
 
 
-def observation_space(n_stack: int, cap: float) -> spaces.Dict:
-    """The ``gymnasium`` space of the stacked observation (bounds ``[-cap, cap]``, masks [0, 1])."""
+def observation_space(n_stack: int, cap: float, n_policy_mask: int = 0) -> spaces.Dict:
+    """The ``gymnasium`` space of the stacked observation (bounds ``[-cap, cap]``, masks [0, 1]);
+    ``n_policy_mask`` = number of actions of the ``policy_mask`` entry (0: no such entry)."""
 
     def box(*shape: int) -> spaces.Box:
         return spaces.Box(-cap, cap, shape, np.float32)
@@ -71,15 +75,17 @@ def observation_space(n_stack: int, cap: float) -> spaces.Dict:
             "ghosts": box(n, MAX_LANES, 3),
             "ghosts_mask": spaces.Box(0.0, 1.0, (n, MAX_LANES), np.float32),
             "front": box(n, 3),
+            **({"policy_mask": spaces.Box(0.0, 1.0, (n, n_policy_mask), np.float32)}
+               if n_policy_mask else {}),
         }
     )
 
 
 def views(buf: np.ndarray) -> dict[str, np.ndarray]:
-    """The observation dict as views of a ``(n_stack, FRAME_SIZE)`` buffer (written out: this
-    runs every step)."""
+    """The observation dict as views of a ``(n_stack, FRAME_SIZE + A)`` buffer, ``A`` the
+    length of the policy mask (0: none) (written out: this runs every step)."""
     n = buf.shape[0]
-    return {
+    obs = {
         "ego": buf[:, 0:4],
         "vehicles": buf[:, _VEH:_VMASK].reshape(n, MAX_VEHICLES, 3),
         "vehicles_mask": buf[:, _VMASK:_GHOST],
@@ -87,6 +93,9 @@ def views(buf: np.ndarray) -> dict[str, np.ndarray]:
         "ghosts_mask": buf[:, _GMASK:_FRONT],
         "front": buf[:, _FRONT:FRAME_SIZE],
     }
+    if buf.shape[1] > FRAME_SIZE:
+        obs["policy_mask"] = buf[:, FRAME_SIZE:]
+    return obs
 
 
 class ObservationEncoder:
@@ -94,28 +103,34 @@ class ObservationEncoder:
     the vehicles' slots across frames (see module docstring). One per env; :meth:`reset` at the
     start of every episode.
 
-    ``slot_of``: vehicle id -> slot of the vehicles observed in the newest frame.
+    ``slot_of``: vehicle id -> slot of the vehicles observed in the newest frame;
+    ``n_policy_mask``: length of the ``policy_mask`` entry (0: none).
     """
 
-    def __init__(self, n_stack: int, cap: float) -> None:
+    def __init__(self, n_stack: int, cap: float, n_policy_mask: int = 0) -> None:
         self.n_stack = n_stack
         self.cap = float(cap)
+        self.n_policy_mask = n_policy_mask
         self.reset()
 
     def reset(self) -> None:
         self.slot_of: dict[int, int] = {}
         self._free_since = [-(10**9)] * MAX_VEHICLES
-        self._buf = np.zeros((self.n_stack, FRAME_SIZE), np.float32)
+        self._buf = np.zeros((self.n_stack, FRAME_SIZE + self.n_policy_mask), np.float32)
         self.obs = views(self._buf)
 
     def frame(self, d_stl: float, v: float, d_goal: float, a: float, percept: Percept,
-              step: int) -> list[float]:
-        """The newest frame as one flat list in the layout of :data:`OBS_LAYOUT`, every entry
-        clipped to ``[-obs_cap, obs_cap]`` (speeds and accelerations are far inside); ``step``
-        = the decision step (it orders the freed slots)."""
+              step: int, policy_mask: np.ndarray | None = None) -> list[float]:
+        """The newest frame as one flat list in the layout of :data:`OBS_LAYOUT` (then the
+        policy mask, when the encoder has one), every entry clipped to ``[-obs_cap, obs_cap]``
+        (speeds and accelerations are far inside); ``step`` = the decision step (it orders the
+        freed slots); ``policy_mask``: bool per action."""
         cap = self.cap
         ncap = -cap
-        row = [0.0] * FRAME_SIZE
+        row = [0.0] * (FRAME_SIZE + self.n_policy_mask)
+        if self.n_policy_mask:
+            assert policy_mask is not None and len(policy_mask) == self.n_policy_mask
+            row[FRAME_SIZE:] = [1.0 if m else 0.0 for m in policy_mask]
         row[0:4] = (ncap if d_stl < ncap else (cap if d_stl > cap else d_stl), v,
                     ncap if d_goal < ncap else (cap if d_goal > cap else d_goal), a)
         items: Sequence[tuple[float, float, float, Vehicle]] = percept.items
