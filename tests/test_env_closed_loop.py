@@ -69,7 +69,8 @@ def _run(seeds: range, **params: object) -> dict[str, float]:
 
 @pytest.mark.parametrize("chunk", range(2))
 def test_no_collision_after_verified_steps_without_noise(chunk: int) -> None:
-    st = _run(range(100 + 12 * chunk, 112 + 12 * chunk), sigma_d=0.0, sigma_v=0.0)
+    # 14 seeds a chunk: traffic is sparser since the calibration (docs/calibration.md)
+    st = _run(range(100 + 14 * chunk, 114 + 14 * chunk), sigma_d=0.0, sigma_v=0.0)
     assert st["collisions_after_verified"] == 0
     assert st["collisions"] == 0
     # the margins of DESIGN.md item 3 (not only the absence of contact)

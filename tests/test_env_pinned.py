@@ -35,11 +35,11 @@ CASES: dict[str, tuple[dict[str, Any], int]] = {
 }
 
 PINNED = {
-    "clean-crossing": "48ab024440866bddff85829dc9829b7033de97776d6898ee88f0947d485ae3c1",
-    "clean-merging": "741bc300882935d7b22ed8ede3f5eee7cf9fac9792734afd1cb5b4672b43ace2",
-    "drawn": "75418e9109776b9b0beaf89dc2eddf58050ad7250b46a7e13f2c6babfc97a502",
-    "noisy-crossing": "c04eae240eca82064cb55d4c095a0e2ab71186a32889410f08ef8c3d464e2a4c",
-    "noisy-merging": "ca3ede030ad9bb8f6c4f9ee81e0f4890a5821f0ed672353f8b6cd37ede45d1c3",
+    "clean-crossing": "eff013855baaf84dae8c4863420acd4b3ae5ee24809dc9263521af6cca4fd1f5",
+    "clean-merging": "76eaa0c887d5d3d1f395b4503dd8b9eca100d5222e17537686ceb80c629b1e7b",
+    "drawn": "ce57c89130f4edbb117723c70d9e91f0b4409483a75e8bcf67c886d40537069b",
+    "noisy-crossing": "177c5a391a99a8380363a5867aa292a715cb09c00d19984e3b9ecc675b35df3e",
+    "noisy-merging": "ed1949e2486088f43c9bc7c06791a7a3930fd24e1d3fba116112a7d42d8c42e1",
 }
 
 

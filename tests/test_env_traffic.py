@@ -144,9 +144,10 @@ def test_yield_decision_timeout_and_release() -> None:
 def test_yielding_cars_stand_at_least_yield_distance_before_their_zone() -> None:
     """Closed loop: the ego waits before the stop line; cooperative cars stop >= 10 m short."""
     env = OccludedIntersectionEnv(p_coop=1.0, p_new=0.4, sigma_d=0.0, sigma_v=0.0, scenario="crossing",
-                                  start_distance=(10.0, 12.0), start_speed=(0.0, 0.0))
+                                  start_distance=(10.0, 12.0), start_speed=(0.0, 0.0),
+                                  use_shield=False, policy_mask=False)
     stood = 0
-    for seed in range(3):
+    for seed in range(6):  # 6 seeds: traffic is sparser since the calibration
         env.reset(seed=seed)
         for _ in range(60):
             *_, term, trunc, info = env.step(0)  # the ego stays (v = 0, jerk 0)

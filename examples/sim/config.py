@@ -72,9 +72,9 @@ class WorldParams:
 
     # --- other vehicles (IDM, paper VI-A) ---
     lane_v_max: float = 14.0  # [m/s] speed limit of the main road lanes
-    v_des_min: float = 1.0  # [m/s] lower bound of the desired speed
+    v_des_min: float = 3.0  # [m/s] lower bound of the desired speed (docs/calibration.md; was 1)
     v_des_redraw: bool = True  # desired speed: truncated normal (redraw) instead of clipped
-    spawn_headway: float = 10.0  # [s] minimum time between two spawns on a lane (docs/calibration.md)
+    spawn_headway: float = 15.0  # [s] minimum time between two spawns on a lane (docs/calibration.md; was 10)
     idm_a_max: float = 1.0  # [m/s^2]
     idm_b_comf: float = 1.6  # [m/s^2]
     idm_b_max: float = 10.0  # [m/s^2] IDM deceleration is clipped here
@@ -102,7 +102,7 @@ class WorldParams:
     turn_radius: tuple[float, float] = (1.0, 1.5)  # merging: left-turn radius / lane width
     occluder_p_near: float = 0.9  # probability of a box at each near corner
     occluder_p_far: float = 0.5  # probability of a box at each far corner
-    occluder_setback: tuple[float, float] = (0.5, 6.0)  # [m] from the road edges
+    occluder_setback: tuple[float, float] = (4.0, 12.0)  # [m] from the road edges (calibrated; was 0.5-6)
     occluder_size: tuple[float, float] = (3.0, 25.0)  # [m] each side
 
     # --- observation ---
