@@ -15,7 +15,7 @@ import random
 
 import pytest
 
-from examples.sim import OccludedIntersectionEnv, fastscene
+from examples.sim import OccludedIntersectionEnv
 
 
 def _seen_whole(env: OccludedIntersectionEnv, entry: float) -> None:
@@ -63,7 +63,6 @@ def test_visible_until_is_finite_and_within_the_entry_over_episodes() -> None:
     assert steps > 200
 
 
-@pytest.mark.skipif(not fastscene.HAS_IDS, reason="shield.Track / FrontVehicle have no id field yet")
 @pytest.mark.parametrize("fast", [True, False])
 def test_tracks_and_front_vehicle_are_named_by_the_vehicle_id(fast: bool) -> None:
     env = OccludedIntersectionEnv(scenario="merging", sigma_d=1.0, sigma_v=2.0, p_new=0.7,

@@ -17,7 +17,6 @@ simulated scenes.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from typing import Any
 
@@ -26,35 +25,19 @@ from shield import Ego, FrontVehicle, Lane, Scene, Track, Zone
 _new = object.__new__
 _BIG = 1e300  # -_BIG < x < _BIG holds for finite x only (NaN fails every comparison)
 
-# Whether the shield's vehicles carry an ``id`` (DESIGN.md: ``Track(..., id=None)``,
-# ``FrontVehicle(..., id=None)``). The simulator always names its vehicles; until the field
-# exists the name is dropped here, in one place.
-HAS_IDS = all("id" in {f.name for f in dataclasses.fields(c)} for c in (Track, FrontVehicle))
-
-
 def track(d: float, v: float, sigma_d: float, sigma_v: float, length: float, id: int) -> Track:
-    """The validated :class:`shield.Track` of a measurement, named ``id`` when the type can."""
-    if HAS_IDS:
-        return Track(d, v, sigma_d, sigma_v, length, id=id)  # type: ignore[call-arg]
-    return Track(d, v, sigma_d, sigma_v, length)
+    """The validated :class:`shield.Track` of a measurement, named ``id``."""
+    return Track(d, v, sigma_d, sigma_v, length, id=id)
 
 
 def track_box(d_lo: float, d_hi: float, v_lo: float, v_hi: float, length: float, id: int) -> Track:
-    """The validated :meth:`shield.Track.from_bounds`, named ``id`` when the type can."""
-    if HAS_IDS:
-        return Track.from_bounds(d_lo, d_hi, v_lo, v_hi, length, id=id)  # type: ignore[call-arg]
-    return Track.from_bounds(d_lo, d_hi, v_lo, v_hi, length)
+    """The validated :meth:`shield.Track.from_bounds`, named ``id``."""
+    return Track.from_bounds(d_lo, d_hi, v_lo, v_hi, length, id=id)
 
 
 def front(gap: float, v: float, sigma_d: float, sigma_v: float, id: int) -> FrontVehicle:
-    """The validated :class:`shield.FrontVehicle`, named ``id`` when the type can."""
-    if HAS_IDS:
-        return FrontVehicle(gap, v, sigma_d, sigma_v, id=id)  # type: ignore[call-arg]
-    return FrontVehicle(gap, v, sigma_d, sigma_v)
-
-
-def _id_field(id: int) -> dict[str, int]:
-    return {"id": id} if HAS_IDS else {}
+    """The validated :class:`shield.FrontVehicle`, named ``id``."""
+    return FrontVehicle(gap, v, sigma_d, sigma_v, id=id)
 
 
 def _make_track(d: float, v: float, sigma_d: float, sigma_v: float, length: float, id: int) -> Track:
@@ -62,8 +45,7 @@ def _make_track(d: float, v: float, sigma_d: float, sigma_v: float, length: floa
             and 0.0 <= sigma_v < _BIG and 0.0 < length < _BIG):
         raise ValueError(f"simulator produced an invalid track {(d, v, sigma_d, sigma_v, length)}")
     t = _new(Track)
-    t.__dict__.update(d=d, v=v, sigma_d=sigma_d, sigma_v=sigma_v, length=length, bounds=None,
-                      **_id_field(id))
+    t.__dict__.update(d=d, v=v, sigma_d=sigma_d, sigma_v=sigma_v, length=length, id=id, bounds=None)
     return t
 
 
@@ -73,7 +55,7 @@ def _make_track_box(d_lo: float, d_hi: float, v_lo: float, v_hi: float, length: 
     t = _new(Track)
     # the centre and zero sigmas as Track.from_bounds sets them
     t.__dict__.update(d=0.5 * (d_lo + d_hi), v=0.5 * (v_lo + v_hi), sigma_d=0.0, sigma_v=0.0,
-                      length=length, bounds=(d_lo, d_hi, v_lo, v_hi), **_id_field(id))
+                      length=length, id=id, bounds=(d_lo, d_hi, v_lo, v_hi))
     return t
 
 
@@ -97,9 +79,7 @@ def _make_front(gap: float, v: float, sigma_d: float, sigma_v: float, id: int) -
     if not (-_BIG < gap < _BIG and -_BIG < v < _BIG and 0.0 <= sigma_d < _BIG and 0.0 <= sigma_v < _BIG):
         raise ValueError(f"simulator produced an invalid front vehicle {(gap, v, sigma_d, sigma_v)}")
     f = _new(FrontVehicle)
-    f.__dict__.update(gap=gap, v=v, sigma_d=sigma_d, sigma_v=sigma_v, **_id_field(id))
-    if "bounds" in FrontVehicle.__dataclass_fields__:
-        f.__dict__["bounds"] = None
+    f.__dict__.update(gap=gap, v=v, sigma_d=sigma_d, sigma_v=sigma_v, id=id, bounds=None)
     return f
 
 
