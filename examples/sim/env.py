@@ -187,7 +187,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         self.log = EpisodeLog(len(geo.lanes))
         self._done = False
         self._compute_mask()
-        self._obs = self._encoder.first(self._frame())
+        self._obs = self._observe(first=True)
         info = self._info(collision=False, follower=False, goal=False, timeout=False, verified=True, jerk=0.0)
         return self._obs, info
 
@@ -251,7 +251,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         self._done = terminated or truncated
         self._perceive()
         self._compute_mask()
-        self._obs = self._encoder.push(self._frame())
+        self._obs = self._observe()
         info = self._info(collision=collision, follower=follower, goal=goal, timeout=truncated,
                           verified=verified, jerk=jerk)
         return self._obs, (1.0 if goal else 0.0), terminated, truncated, info
@@ -458,13 +458,13 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
             self._policy_mask = None
 
     # ------------------------------------------------------------------ observation
-    def _frame(self) -> list[float]:
-        """The newest observation frame (:mod:`.observation`)."""
+    def _observe(self, first: bool = False) -> dict[str, np.ndarray]:
+        """The stacked observation with the current state as its newest frame (:mod:`.observation`)."""
         geo = self.geo
         assert geo is not None
         s = self._s
-        return self._encoder.frame(-s, self._v, geo.s_goal - s, self._a, self._percept,
-                                   self._step_count, self._policy_mask)
+        return self._encoder.observe(-s, self._v, geo.s_goal - s, self._a, self._percept,
+                                     self._step_count, self._policy_mask, first)
 
     def _info(self, *, collision: bool, follower: bool, goal: bool, timeout: bool,
               verified: bool | None, jerk: float) -> dict[str, Any]:

@@ -28,6 +28,7 @@ step; returned observations are never mutated afterwards, so agents may keep the
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Sequence
 
 import numpy as np
@@ -105,19 +106,29 @@ class ObservationEncoder:
 
     ``slot_of``: vehicle id -> slot of the vehicles observed in the newest frame;
     ``n_policy_mask``: length of the ``policy_mask`` entry (0: none).
+
+    Every observation is a new ``(n_stack, width)`` float32 buffer whose arrays are views of it:
+    observations share no memory with each other (gymnasium's rule: users keep what they are
+    given). The stack is kept as packed float32 bytes, newest frame first: a step packs the new
+    frame (``struct``, round to nearest as numpy's float32 cast), prepends it, drops the oldest
+    and hands numpy one writable copy (a third of the cost of shifting a numpy stack and
+    converting a list row).
     """
 
     def __init__(self, n_stack: int, cap: float, n_policy_mask: int = 0) -> None:
         self.n_stack = n_stack
         self.cap = float(cap)
         self.n_policy_mask = n_policy_mask
+        self.width = FRAME_SIZE + n_policy_mask
+        self._pack = struct.Struct(f"={self.width}f").pack
+        self._row_bytes = 4 * self.width
         self.reset()
 
     def reset(self) -> None:
         self.slot_of: dict[int, int] = {}
         self._free_since = [-(10**9)] * MAX_VEHICLES
-        self._buf = np.zeros((self.n_stack, FRAME_SIZE + self.n_policy_mask), np.float32)
-        self.obs = views(self._buf)
+        self._frames = bytes(self._row_bytes * self.n_stack)
+        self.obs = views(np.zeros((self.n_stack, self.width), np.float32))
 
     def frame(self, d_stl: float, v: float, d_goal: float, a: float, percept: Percept,
               step: int, policy_mask: np.ndarray | None = None) -> list[float]:
@@ -127,7 +138,7 @@ class ObservationEncoder:
         freed slots); ``policy_mask``: bool per action."""
         cap = self.cap
         ncap = -cap
-        row = [0.0] * (FRAME_SIZE + self.n_policy_mask)
+        row = [0.0] * self.width
         if self.n_policy_mask:
             assert policy_mask is not None and len(policy_mask) == self.n_policy_mask
             row[FRAME_SIZE:] = [1.0 if m else 0.0 for m in policy_mask]
@@ -150,16 +161,16 @@ class ObservationEncoder:
                 j = min((x for x in range(MAX_VEHICLES) if x not in used), key=free_since.__getitem__)
                 slot_of[vh.vid] = j
             o = _VEH + 3 * j
-            row[o] = ncap if dm < ncap else (cap if dm > cap else dm)
-            row[o + 1] = ncap if vm < ncap else (cap if vm > cap else vm)
-            row[o + 2] = ncap if de < ncap else (cap if de > cap else de)
+            row[o : o + 3] = (ncap if dm < ncap else (cap if dm > cap else dm),
+                              ncap if vm < ncap else (cap if vm > cap else vm),
+                              ncap if de < ncap else (cap if de > cap else de))
             row[_VMASK + j] = 1.0
         for i, g in enumerate(percept.ghosts):
             if g is not None:
                 o = _GHOST + 3 * i
-                row[o] = ncap if g[0] < ncap else (cap if g[0] > cap else g[0])
-                row[o + 1] = g[1] if g[1] < cap else cap
-                row[o + 2] = ncap if g[2] < ncap else (cap if g[2] > cap else g[2])
+                row[o : o + 3] = (ncap if g[0] < ncap else (cap if g[0] > cap else g[0]),
+                                  g[1] if g[1] < cap else cap,
+                                  ncap if g[2] < ncap else (cap if g[2] > cap else g[2]))
                 row[_GMASK + i] = 1.0
         f = percept.scene.front
         if f is None:
@@ -170,18 +181,17 @@ class ObservationEncoder:
                                         ncap if fv < ncap else (cap if fv > cap else fv), 1.0)
         return row
 
-    def first(self, row: list[float]) -> dict[str, np.ndarray]:
-        """The episode's first observation: ``row`` repeated in every frame."""
-        self._buf = np.tile(np.asarray(row, np.float32), (self.n_stack, 1))
-        self.obs = views(self._buf)
-        return self.obs
-
-    def push(self, row: list[float]) -> dict[str, np.ndarray]:
-        """Shift the stack by one frame into a *new* buffer, ``row`` the newest."""
-        old = self._buf
-        buf = np.empty(old.shape, np.float32)
-        buf[1:] = old[:-1]
-        buf[0] = row  # already clipped to [-obs_cap, obs_cap]
-        self._buf = buf
+    def observe(self, d_stl: float, v: float, d_goal: float, a: float, percept: Percept,
+                step: int, policy_mask: np.ndarray | None = None,
+                first: bool = False) -> dict[str, np.ndarray]:
+        """The stacked observation with this frame as the newest (ego ``d_stl`` [m], ``v``
+        [m/s], ``d_goal`` [m], ``a`` [m/s^2]); ``first``: the episode's first observation, the
+        frame repeated in every slot of the stack."""
+        packed = self._pack(*self.frame(d_stl, v, d_goal, a, percept, step, policy_mask))
+        if first:
+            self._frames = packed * self.n_stack
+        else:
+            self._frames = packed + self._frames[: -self._row_bytes]
+        buf = np.frombuffer(bytearray(self._frames), np.float32).reshape(self.n_stack, self.width)
         self.obs = views(buf)
         return self.obs

@@ -118,6 +118,10 @@ class Perception:
         self._mk_ego: Callable[..., shield.Ego] = src.make_ego if src else shield.Ego
         self._mk_scene: Callable[..., shield.Scene] = src.make_scene if src else shield.Scene
         self._l_max = params.vehicle_length[1]
+        # the sensor's view depends on the ego position alone (static occluders): kept while the
+        # ego stands (a third of the steps of a typical run wait at the stop line)
+        self._view_key: tuple[Geometry, float] | None = None
+        self._view: tuple[float, float, list[View]] = (0.0, 0.0, [])
 
     def perceive(
         self,
@@ -140,7 +144,12 @@ class Perception:
         decides, from the measured box, when a vehicle has surely left."""
         p = self.params
         s, v, a = ego
-        sx, sy = geo.path.point(s)
+        if self._view_key is not None and self._view_key[0] is geo and self._view_key[1] == s:
+            sx, sy, views = self._view
+        else:
+            sx, sy = geo.path.point(s)
+            views = [lane_view(sx, sy, geo.occluders, lg.y, lg.direction, p.sensor_range) for lg in geo.lanes]
+            self._view_key, self._view = (geo, s), (sx, sy, views)
         rp, k = rng, p.noise_k
         sig_d, sig_v = episode.sigma_d / p.noise_ref_distance, episode.sigma_v / p.noise_ref_distance
         two_k_sd_max = 2.0 * k * sig_d * p.sensor_range
@@ -150,10 +159,8 @@ class Perception:
         items: list[tuple[float, float, float, Vehicle]] = []
         truth: list[list[Vehicle]] = []
         ghosts: list[tuple[float, float, float] | None] = []
-        views: list[View] = []
         for i, lg in enumerate(geo.lanes):
-            rng_iv, shadows = lane_view(sx, sy, geo.occluders, lg.y, lg.direction, p.sensor_range)
-            views.append((rng_iv, shadows))
+            rng_iv, shadows = views[i]
             if cleared[i]:
                 ghosts.append(None)
                 continue
