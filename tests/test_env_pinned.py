@@ -37,9 +37,9 @@ CASES: dict[str, tuple[dict[str, Any], int]] = {
 PINNED = {
     "clean-crossing": "eff013855baaf84dae8c4863420acd4b3ae5ee24809dc9263521af6cca4fd1f5",
     "clean-merging": "76eaa0c887d5d3d1f395b4503dd8b9eca100d5222e17537686ceb80c629b1e7b",
-    "drawn": "ce57c89130f4edbb117723c70d9e91f0b4409483a75e8bcf67c886d40537069b",
-    "noisy-crossing": "177c5a391a99a8380363a5867aa292a715cb09c00d19984e3b9ecc675b35df3e",
-    "noisy-merging": "ed1949e2486088f43c9bc7c06791a7a3930fd24e1d3fba116112a7d42d8c42e1",
+    "drawn": "3902c60da2080e725d277706bef576bfceb831081c474d98a5dabac89fbbbfb9",
+    "noisy-crossing": "a74c10dbb94751a41dd1e952fb090f6481abbba14320ac196f90d9b0e0c0f575",
+    "noisy-merging": "82addcef9307c1af12156785750e7489679670e934ab0f6ad348f8c3422cfeb8",
 }
 
 

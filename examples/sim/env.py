@@ -166,6 +166,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         self._since_spawn = [INF] * len(geo.lanes)  # [s] since the last spawn on each lane
         self._merge_lane = next((i for i, lg in enumerate(geo.lanes) if lg.merge), -1)
         self._encoder.reset()
+        self._perception.reset()
         self._populate()
         # Ego start: distance to the stop line and speed drawn; the speed is halved until the
         # state is a PSS even for the policy's own jerk range (the emergency stop or leave

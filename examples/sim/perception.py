@@ -23,7 +23,10 @@ The scene (:class:`Perception.perceive`; choices where the paper and the issue a
 * Tracks: every observed vehicle (its front is seen) of a lane whose zone the ego has not yet
   cleared, with its effective sigmas and length and its ``id`` (the vehicle's id, stable for
   the episode: the tracker associates boxes by it); the shield decides from its box when it has
-  surely left. Vehicles that no measurement could place in the zone any more are dropped.
+  surely left. A vehicle that no measurement could place in the zone any more is dropped, but
+  a track of the last scene is reported once more first (its box then says it has surely left):
+  a tracker that only saw it vanish would keep it as a hidden track, blocking its zone for as
+  long as the spot it was last known at stays unseen.
 * Front vehicle (merging): the true closest target-lane vehicle ahead of the ego front whose rear
   has passed the merge point (found by the caller), observed whenever its rear is within
   ``sensor_range`` (the ego's own lane ahead is not occluded: the shield has no "front ghost", so
@@ -122,6 +125,11 @@ class Perception:
         # ego stands (a third of the steps of a typical run wait at the stop line)
         self._view_key: tuple[Geometry, float] | None = None
         self._view: tuple[float, float, list[View]] = (0.0, 0.0, [])
+        self._reported: set[int] = set()  # ids of the last scene's tracks
+
+    def reset(self) -> None:
+        """Start a new episode (forget the last scene's tracks)."""
+        self._reported = set()
 
     def perceive(
         self,
@@ -154,6 +162,7 @@ class Perception:
         sig_d, sig_v = episode.sigma_d / p.noise_ref_distance, episode.sigma_v / p.noise_ref_distance
         two_k_sd_max = 2.0 * k * sig_d * p.sensor_range
         mk_track, mk_box, mk_zone, mk_lane = self._mk_track, self._mk_box, self._mk_zone, self._mk_lane
+        last, reported = self._reported, set()
         zones, scene_lanes = [], []
         clip_box, v_lane = p.speed_box_clip, p.lane_v_max
         items: list[tuple[float, float, float, Vehicle]] = []
@@ -182,7 +191,7 @@ class Perception:
                     continue
                 d = u_in - u
                 gone = -zl - veh.length  # d below this: surely left the zone
-                if d + two_k_sd_max < gone:
+                if d + two_k_sd_max < gone and veh.vid not in last:
                     continue
                 hidden = False
                 for a_, b_ in shadows:
@@ -193,7 +202,7 @@ class Perception:
                     continue
                 r = math.sqrt((dirn * u - sx) ** 2 + dy2)
                 sd, sv = sig_d * r, sig_v * r
-                if d + 2.0 * k * sd < gone:
+                if d + 2.0 * k * sd < gone and veh.vid not in last:
                     continue
                 dm = d + sd * truncated_normal(rp, k) if sd > 0.0 else d
                 vm = veh.v + sv * truncated_normal(rp, k) if sv > 0.0 else veh.v
@@ -206,6 +215,7 @@ class Perception:
                     tracks.append(mk_track(dm, vm, sd, sv, veh.length, veh.vid))
                 tv.append(veh)
                 items.append((dm, vm, enter, veh))
+                reported.add(veh.vid)
             zones.append(mk_zone(enter, lg.s_exit - s, lg.id, zl))
             scene_lanes.append(mk_lane(lg.id, p.lane_v_max, vu, tuple(tracks)))
             truth.append(tv)
@@ -224,4 +234,5 @@ class Perception:
                 front = self._mk_front(gm, vm, sd, sv, fv.vid)
                 front_truth = fv
         scene = self._mk_scene(self._mk_ego(v, a), tuple(zones), tuple(scene_lanes), front)
+        self._reported = reported
         return Percept(scene, truth, front_truth, views, items, ghosts)
