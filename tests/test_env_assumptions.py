@@ -105,7 +105,7 @@ def test_world_respects_the_shield_assumptions(chunk: int) -> None:
     rng = random.Random(chunk)
     steps = collisions = 0
     scenarios = set()
-    for seed in range(chunk * 12, chunk * 12 + 12):
+    for seed in range(chunk * 14, chunk * 14 + 14):  # 14 seeds: episodes are shorter since the calibration
         obs, info = env.reset(seed=seed)
         scenarios.add(info["scenario"])
         known = {veh.vid for lane in env.vehicles() for veh in lane}
