@@ -37,9 +37,9 @@ CASES: dict[str, tuple[dict[str, Any], int]] = {
 PINNED = {
     "clean-crossing": "eff013855baaf84dae8c4863420acd4b3ae5ee24809dc9263521af6cca4fd1f5",
     "clean-merging": "76eaa0c887d5d3d1f395b4503dd8b9eca100d5222e17537686ceb80c629b1e7b",
-    "drawn": "3902c60da2080e725d277706bef576bfceb831081c474d98a5dabac89fbbbfb9",
-    "noisy-crossing": "a74c10dbb94751a41dd1e952fb090f6481abbba14320ac196f90d9b0e0c0f575",
-    "noisy-merging": "82addcef9307c1af12156785750e7489679670e934ab0f6ad348f8c3422cfeb8",
+    "drawn": "d12b5091d0d4714ec97200356fc84a81a4201f0ee0308e9755a7baf4e5aa7a59",
+    "noisy-crossing": "39b7e72f8652677bb52544daf289c1a41c78be44cf925a17796fcf2ab3813526",
+    "noisy-merging": "6f8ea7aa0bed710dcb4631e03a598d6c97bfc5e0f12e5a3ead1ce8e7cca5347c",
 }
 
 

@@ -202,7 +202,8 @@ class Perception:
                     continue
                 r = math.sqrt((dirn * u - sx) ** 2 + dy2)
                 sd, sv = sig_d * r, sig_v * r
-                if d + 2.0 * k * sd < gone and veh.vid not in last:
+                left = d + 2.0 * k * sd < gone  # every measurement box says it has left
+                if left and veh.vid not in last:
                     continue
                 dm = d + sd * truncated_normal(rp, k) if sd > 0.0 else d
                 vm = veh.v + sv * truncated_normal(rp, k) if sv > 0.0 else veh.v
@@ -215,7 +216,8 @@ class Perception:
                     tracks.append(mk_track(dm, vm, sd, sv, veh.length, veh.vid))
                 tv.append(veh)
                 items.append((dm, vm, enter, veh))
-                reported.add(veh.vid)
+                if not left:
+                    reported.add(veh.vid)  # (a track that has left is reported this once)
             zones.append(mk_zone(enter, lg.s_exit - s, lg.id, zl))
             scene_lanes.append(mk_lane(lg.id, p.lane_v_max, vu, tuple(tracks)))
             truth.append(tv)
