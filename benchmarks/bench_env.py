@@ -1,20 +1,29 @@
 """Throughput of the occluded-intersection simulator (env steps per second, one process).
 
-    python benchmarks/bench_env.py [--steps 20000] [--seed 0]
+    python benchmarks/bench_env.py [--steps 20000] [--seed 0] [--repeat 3]
 
-Pass 1 ("shield on") runs episodes with a random choice among ``info["safe_actions"]`` (the env
-calls ``shield.safe_actions`` every step and builds the observation); when no action is safe the
-policy asks ``shield.emergency_action``, whose cost is timed and reported apart (it searches a
-0.01 m/s^3 grid and is an interference, not a regular step). Pass 2 ("shield off") replays exactly
-the same actions with ``use_shield=False``: the same trajectories (the env is deterministic), so
-the difference between the passes is the cost of the per-step shield call. Resets are included in
-both. Times are wall clock and CPU time of this process (CPU time is steadier on a shared machine).
+Pass A, **all included**: the env with its defaults (a ``shield.Tracker`` feeding tracked scenes,
+both action masks: ``safe_actions`` with j_emg = 5 and the policy's own mask with j_emg = max |A|)
+driven by a random choice among ``info["safe_actions"]``; when no action is safe the driver asks
+``shield.emergency_action`` (timed apart as well). Resets are included. The other passes replay
+exactly the same actions (the world does not depend on what is perceived, so the trajectories
+are the same) to split the cost:
+
+* pass B, **sim own**: ``use_shield=False, policy_mask=False, tracker=False`` (the world,
+  perception, observation, contact checks; the start-state check of ``reset`` still calls the
+  shield, twice per episode);
+* pass C, **+ tracker**: B with the tracker on.
+
+Split per step (CPU time): sim own = B; tracker = C - B; both masks = A - emergency - C;
+emergency searches = their own time. Every pass runs ``--repeat`` times; the medians are printed.
+Times are CPU time of this process (steadier on a shared machine) and wall clock.
 """
 
 from __future__ import annotations
 
 import argparse
 import random
+import statistics
 import sys
 import time
 from pathlib import Path
@@ -24,11 +33,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import shield  # noqa: E402
 from examples.sim import OccludedIntersectionEnv  # noqa: E402
 
+Episodes = list[tuple[int, list[int | float]]]
 
-def shield_pass(n_steps: int, seed: int) -> tuple[list[tuple[int, list[int | float]]], dict[str, float]]:
-    env = OccludedIntersectionEnv(use_shield=True)
+
+def all_included(n_steps: int, seed: int) -> tuple[Episodes, dict[str, float]]:
+    env = OccludedIntersectionEnv()
     rng = random.Random(seed)
-    episodes: list[tuple[int, list[int | float]]] = []
+    episodes: Episodes = []
     steps = n_emg = 0
     t_emg = c_emg = 0.0
     t0, c0 = time.perf_counter(), time.process_time()
@@ -58,8 +69,8 @@ def shield_pass(n_steps: int, seed: int) -> tuple[list[tuple[int, list[int | flo
                       "t_emg": t_emg, "c_emg": c_emg}
 
 
-def replay_pass(episodes: list[tuple[int, list[int | float]]]) -> dict[str, float]:
-    env = OccludedIntersectionEnv(use_shield=False)
+def replay(episodes: Episodes, **env_kwargs: bool) -> dict[str, float]:
+    env = OccludedIntersectionEnv(**env_kwargs)
     steps = 0
     t0, c0 = time.perf_counter(), time.process_time()
     for seed, actions in episodes:
@@ -74,22 +85,39 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--steps", type=int, default=20_000)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
-    episodes, a = shield_pass(args.steps, args.seed)
-    b = replay_pass(episodes)
-    n = a["steps"]
-    print(f"{n} steps in {a['episodes']} episodes (random safe action; emergency action when none)")
-    print(f"  shield on,  all included          : {n / a['wall']:8.0f} steps/s wall  "
-          f"{n / a['cpu']:8.0f} steps/s cpu")
-    print(f"  shield on,  excl. emergency search: {n / (a['wall'] - a['t_emg']):8.0f} steps/s wall  "
-          f"{n / (a['cpu'] - a['c_emg']):8.0f} steps/s cpu")
-    print(f"  shield off (same actions replayed): {b['steps'] / b['wall']:8.0f} steps/s wall  "
-          f"{b['steps'] / b['cpu']:8.0f} steps/s cpu")
-    per_step_shield = ((a["cpu"] - a["c_emg"]) - b["cpu"]) / n * 1e6
-    print(f"  shield.safe_actions per step      : {per_step_shield:8.1f} us cpu")
-    if a["emergencies"]:
-        print(f"  emergency_action: {a['emergencies']} calls ({100 * a['emergencies'] / n:.1f} % of steps), "
-              f"{1e3 * a['c_emg'] / a['emergencies']:.1f} ms cpu each")
+    runs_a, runs_b, runs_c = [], [], []
+    episodes: Episodes = []
+    for _ in range(args.repeat):
+        episodes, a = all_included(args.steps, args.seed)
+        runs_a.append(a)
+        runs_b.append(replay(episodes, use_shield=False, policy_mask=False, tracker=False))
+        runs_c.append(replay(episodes, use_shield=False, policy_mask=False, tracker=True))
+
+    def med(runs: list[dict[str, float]], key: str) -> float:
+        return statistics.median(r[key] for r in runs)
+
+    n = runs_a[0]["steps"]
+    assert all(r["steps"] == n for r in runs_a + runs_b + runs_c)
+    a_cpu, a_wall = med(runs_a, "cpu"), med(runs_a, "wall")
+    e_cpu, e_wall = med(runs_a, "c_emg"), med(runs_a, "t_emg")
+    b_cpu, b_wall, c_cpu = med(runs_b, "cpu"), med(runs_b, "wall"), med(runs_c, "cpu")
+    n_emg = runs_a[0]["emergencies"]
+    print(f"{n} steps in {runs_a[0]['episodes']} episodes (random safe action; emergency action when none), "
+          f"medians of {args.repeat} runs")
+    print(f"  all included (tracker, both masks, emergency searches): {n / a_wall:8.0f} steps/s wall "
+          f"{n / a_cpu:8.0f} steps/s cpu")
+    print(f"  all included but the emergency searches              : "
+          f"{n / (a_wall - e_wall):8.0f} steps/s wall {n / (a_cpu - e_cpu):8.0f} steps/s cpu")
+    print(f"  sim own (same actions replayed, no tracker, no masks): {n / b_wall:8.0f} steps/s wall "
+          f"{n / b_cpu:8.0f} steps/s cpu")
+    us = 1e6 / n
+    print(f"  cpu per step: sim own {b_cpu * us:.1f} us | tracker {(c_cpu - b_cpu) * us:.1f} us | "
+          f"both masks {(a_cpu - e_cpu - c_cpu) * us:.1f} us | emergency searches {e_cpu * us:.1f} us")
+    if n_emg:
+        print(f"  emergency_action: {n_emg} calls ({100 * n_emg / n:.1f} % of steps), "
+              f"{1e3 * e_cpu / n_emg:.2f} ms cpu each")
 
 
 if __name__ == "__main__":

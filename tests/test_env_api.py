@@ -70,8 +70,8 @@ def test_observation_format() -> None:
         obs, _, term, trunc, info = env.step(1)
         if term or trunc:
             break
-    # newest frame agrees with the scene handed to the shield
-    sc = info["scene"]
+    # newest frame agrees with this step's measurement
+    sc = info["measured_scene"]
     assert obs["ego"][0, 1] == np.float32(sc.ego.v) and obs["ego"][0, 3] == np.float32(sc.ego.a)
     assert int(obs["vehicles_mask"][0].sum()) == min(MAX_VEHICLES, sum(len(ln.tracks) for ln in sc.lanes))
     assert int(obs["ghosts_mask"][0].sum()) == len(sc.lanes)
@@ -139,7 +139,7 @@ def test_vehicle_keeps_its_slot() -> None:
                 assert prev[vid] == slot
                 checked += 1
         # the slot's content is that vehicle's measurement
-        for lane, vehicles in zip(info["scene"].lanes, env.scene_truth()[0], strict=True):
+        for lane, vehicles in zip(info["measured_scene"].lanes, env.scene_truth()[0], strict=True):
             for track, veh in zip(lane.tracks, vehicles, strict=True):
                 assert obs["vehicles"][0, now[veh.vid], 0] == np.float32(track.d)
         prev = now

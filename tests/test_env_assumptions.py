@@ -9,6 +9,11 @@ Checked at every step against the ground truth:
   one is out of sensor range;
 * vehicles appear only at their lane's spawn point, unseen;
 * the scene's geometry is the world's (zones, lengths);
+* the tracked scene the shield checks (``shield.Tracker``) keeps the tracker's promise: every
+  vehicle that has not surely left lies in the box of its id or beyond the returned
+  ``visible_until``, the front vehicle in its box, the returned ``visible_until`` is at least the
+  measured one, and no box ever needed the hull (the world obeys H, so no measurement falls
+  outside what the last box could reach);
 * a collision with a modelled vehicle never follows a verified step (any noise level).
 """
 
@@ -38,7 +43,7 @@ def _policy(rng: random.Random, info: dict, n: int) -> int | float:
 def _check_step(env: OccludedIntersectionEnv, info: dict, known: set[int]) -> None:
     p, geo, cfg = env.params, env.geo, env.shield_config
     k = cfg.k
-    scene = info["scene"]
+    scene = info["measured_scene"]
     s, v, a = env.ego_state()
     assert 0.0 <= v <= cfg.v_max and cfg.a_min <= a <= cfg.a_max
     assert (scene.ego.v, scene.ego.a) == (v, a)
@@ -99,6 +104,39 @@ def _check_step(env: OccludedIntersectionEnv, info: dict, known: set[int]) -> No
         assert true_front.acc >= -cfg.front_b_max
 
 
+def _check_tracked(env: OccludedIntersectionEnv, info: dict) -> None:
+    """The tracker's promise (DESIGN.md, "Tracking across steps") against the ground truth."""
+    geo = env.geo
+    tracked, measured = info["scene"], info["measured_scene"]
+    assert info["tracker_inconsistencies"] == 0
+    assert tracked.zones == measured.zones and tracked.ego == measured.ego
+    s = env.ego_state()[0]
+    by_id = {lane.id: (i, lane) for i, lane in enumerate(geo.lanes)}
+    for lane, m_lane in zip(tracked.lanes, measured.lanes, strict=True):
+        assert lane.id == m_lane.id and lane.visible_until >= m_lane.visible_until
+        i, gl = by_id[lane.id]
+        boxes = {t.id: t.bounds for t in lane.tracks}
+        assert None not in boxes and all(b is not None for b in boxes.values())
+        for veh in env.vehicles()[i]:
+            d = gl.u_in - veh.u
+            if d < -(gl.zone_len + veh.length):
+                continue  # surely left its zone
+            box = boxes.get(veh.vid)
+            if box is not None and box[0] <= d <= box[1] and box[2] <= veh.v <= box[3]:
+                continue
+            assert d >= lane.visible_until, (
+                f"vehicle {veh.vid} at d={d}, v={veh.v} in no box ({box}) and before "
+                f"visible_until {lane.visible_until}")
+    f = tracked.front
+    if f is not None:
+        mi = env._merge_lane
+        veh = next((v for v in env.vehicles()[mi] if v.vid == f.id), None)
+        if veh is not None:  # (a front vehicle far out of range may have left the world)
+            gap = (veh.u - veh.length) - geo.ego_u(s)
+            gap_lo, gap_hi, v_lo, v_hi = f.bounds
+            assert gap_lo <= gap <= gap_hi and v_lo <= veh.v <= v_hi
+
+
 @pytest.mark.parametrize("chunk", range(4))
 def test_world_respects_the_shield_assumptions(chunk: int) -> None:
     env = OccludedIntersectionEnv()  # every episode-level parameter drawn, noise included
@@ -110,10 +148,12 @@ def test_world_respects_the_shield_assumptions(chunk: int) -> None:
         scenarios.add(info["scenario"])
         known = {veh.vid for lane in env.vehicles() for veh in lane}
         _check_step(env, info, known)
+        _check_tracked(env, info)
         for _ in range(200):
             obs, _, term, trunc, info = env.step(_policy(rng, info, len(env.actions)))
             steps += 1
             _check_step(env, info, known)
+            _check_tracked(env, info)
             if info["collision"]:
                 collisions += 1
                 assert not info["verified"], "collision after a verified step"
@@ -134,7 +174,7 @@ def test_noise_boxes_are_tight_not_just_wide() -> None:
             *_, term, trunc, info = env.step(0)
             truth, _ = env.scene_truth()
             sx, sy = env.geo.path.point(env.ego_state()[0])
-            for lane, tvs in zip(info["scene"].lanes, truth, strict=True):
+            for lane, tvs in zip(info["measured_scene"].lanes, truth, strict=True):
                 gl = next(g for g in env.geo.lanes if g.id == lane.id)
                 for track, veh in zip(lane.tracks, tvs, strict=True):
                     r = ((gl.u_to_x(veh.u) - sx) ** 2 + (gl.y - sy) ** 2) ** 0.5

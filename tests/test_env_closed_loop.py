@@ -80,10 +80,22 @@ def test_no_collision_after_verified_steps_without_noise(chunk: int) -> None:
     assert st["steps"] > 600 and st["zone_passages"] >= 5 and st["goals"] >= 2 and st["merging"] >= 2
 
 
-def test_no_collision_after_verified_steps_with_noise() -> None:
-    """Fresh noise can leave no PSA jerk (the fallback then counts as unverified), but a verified
-    step never ends in a collision with a modelled vehicle."""
-    # 20 seeds: episodes are shorter since the calibration
+def test_with_noise_the_tracker_keeps_a_psa_jerk_and_the_margins() -> None:
+    """Fresh noise at every step, through the env's shield.Tracker (the default): stable ids, a
+    world inside H, so a run from a PSA start never meets a step without a PSA jerk (DESIGN.md,
+    "Tracking across steps"), and the margins of item 3 hold."""
     st = _run(range(300, 320), sigma_d=1.0, sigma_v=2.0, p_coop=0.7)
+    assert st["unverified"] == 0
+    assert st["collisions"] == 0
+    assert st["min_headway"] > 0.5
+    assert st["min_front_gap"] > 0.5
+    assert st["steps"] > 600 and st["emergencies"] > 10 and st["zone_passages"] >= 5
+
+
+def test_without_the_tracker_noise_leaves_steps_with_no_psa_jerk() -> None:
+    """The broken variant the test above must tell apart: raw measurements (tracker=False) at
+    the same noise. Fresh boxes reach outside what the last ones could reach, some steps have
+    no PSA jerk (unverified fallback), and still a verified step never ends in a collision."""
+    st = _run(range(300, 320), sigma_d=1.0, sigma_v=2.0, p_coop=0.7, tracker=False)
+    assert st["unverified"] > 0
     assert st["collisions_after_verified"] == 0
-    assert st["steps"] > 600

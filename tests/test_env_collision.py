@@ -66,7 +66,9 @@ def test_contact_between_step_ends_is_caught() -> None:
 
 def test_env_detects_the_mid_step_contact() -> None:
     """The same situation inside the simulator (state planted by hand)."""
-    env = OccludedIntersectionEnv(scenario="crossing", sigma_d=0.0, sigma_v=0.0, use_shield=False)
+    # the test places the ego by hand: no tracker (it would refuse the jump) and no masks
+    env = OccludedIntersectionEnv(scenario="crossing", sigma_d=0.0, sigma_v=0.0, use_shield=False,
+                                  policy_mask=False, tracker=False)
     env.reset(seed=0)
     near = env.geo.lanes[0]
     for lane in env.vehicles():
@@ -140,7 +142,9 @@ def test_rear_end_contact_inside_a_step() -> None:
 
 
 def _merged_env() -> tuple[OccludedIntersectionEnv, object]:
-    env = OccludedIntersectionEnv(scenario="merging", sigma_d=0.0, sigma_v=0.0, use_shield=False)
+    # the test places the ego by hand: no tracker (it would refuse the jump) and no masks
+    env = OccludedIntersectionEnv(scenario="merging", sigma_d=0.0, sigma_v=0.0, use_shield=False,
+                                  policy_mask=False, tracker=False)
     env.reset(seed=3)
     for lane in env.vehicles():
         lane.clear()

@@ -25,7 +25,7 @@ def _seen_whole(env: OccludedIntersectionEnv, entry: float) -> None:
     assert geo is not None
     lanes = tuple(dataclasses.replace(lg, u_spawn=lg.u_in - entry) for lg in geo.lanes)
     env.geo = dataclasses.replace(geo, lanes=lanes, occluders=())
-    env._perceive()
+    env._perceive(None)
 
 
 @pytest.mark.parametrize("scenario", ["crossing", "merging"])
@@ -36,7 +36,7 @@ def test_a_lane_seen_whole_puts_the_ghost_at_its_entry(scenario: str) -> None:
     for lane, lg in zip(info["scene"].lanes, env.geo.lanes, strict=True):
         assert lane.visible_until < lg.u_in - lg.u_spawn  # the world's spawn points are unseen
     _seen_whole(env, entry=30.0)
-    scene = env._scene
+    scene = env._measured
     assert len(scene.lanes) == 2
     for lane, lg in zip(scene.lanes, env.geo.lanes, strict=True):
         # the ray cast sees the lane farther than its entry; the ghost stays at the entry
@@ -73,12 +73,12 @@ def test_tracks_and_front_vehicle_are_named_by_the_vehicle_id(fast: bool) -> Non
         _, info = env.reset(seed=seed)
         for _ in range(120):
             truth, front_truth = env.scene_truth()
-            for lane, vehicles in zip(info["scene"].lanes, truth, strict=True):
+            for lane, vehicles in zip(info["measured_scene"].lanes, truth, strict=True):
                 for track, veh in zip(lane.tracks, vehicles, strict=True):
                     assert track.id == veh.vid
                     named += 1
             if front_truth is not None:
-                assert info["scene"].front.id == front_truth.vid
+                assert info["measured_scene"].front.id == front_truth.vid
                 fronts += 1
             ok = [i for i, m in enumerate(info["safe_actions"]) if m]
             *_, term, trunc, info = env.step(rng.choice(ok) if ok else -5.0)

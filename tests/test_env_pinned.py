@@ -32,14 +32,17 @@ CASES: dict[str, tuple[dict[str, Any], int]] = {
     "noisy-merging": ({"sigma_d": 1.0, "sigma_v": 2.0, "scenario": "merging", "p_coop": 0.7}, 503),
     "noisy-crossing": ({"sigma_d": 2.0, "sigma_v": 4.0, "scenario": "crossing", "p_new": 0.7}, 505),
     "drawn": ({}, 504),
+    "raw-noisy-merging": ({"sigma_d": 1.0, "sigma_v": 2.0, "scenario": "merging", "p_coop": 0.7,
+                           "tracker": False}, 503),
 }
 
 PINNED = {
-    "clean-crossing": "eff013855baaf84dae8c4863420acd4b3ae5ee24809dc9263521af6cca4fd1f5",
-    "clean-merging": "76eaa0c887d5d3d1f395b4503dd8b9eca100d5222e17537686ceb80c629b1e7b",
-    "drawn": "d12b5091d0d4714ec97200356fc84a81a4201f0ee0308e9755a7baf4e5aa7a59",
-    "noisy-crossing": "39b7e72f8652677bb52544daf289c1a41c78be44cf925a17796fcf2ab3813526",
-    "noisy-merging": "6f8ea7aa0bed710dcb4631e03a598d6c97bfc5e0f12e5a3ead1ce8e7cca5347c",
+    "clean-crossing": "56a503c908bbe33750d8b1b8253c8568bfc2f44ca0d0dad1bd94055e5e549160",
+    "clean-merging": "448f866306d31503bf6cb3bae737c961e92f1ce1cac862a577213fc2575b2bad",
+    "drawn": "5f6527f84962148d2f0e85f5241854761af487cb8f78f8d3e5d13efae359d1da",
+    "noisy-crossing": "d8b7946b6db5318945ccdcc56a0d5d9bbc4320b286c7330b703c6b1fe8dde747",
+    "noisy-merging": "e471bb6b9f8d9182e9f4b9adc013852903a7090a75da0a0a239fd045743b9e37",
+    "raw-noisy-merging": "6f8ea7aa0bed710dcb4631e03a598d6c97bfc5e0f12e5a3ead1ce8e7cca5347c",
 }
 
 

@@ -4,7 +4,11 @@ One episode: a crossing or merging scenario (:mod:`.geometry`), corner occluders
 both main-road lanes (:mod:`.traffic`), ray-cast visibility (:mod:`.visibility`), truncated
 Gaussian perception noise (:mod:`.perception`), the ego driven by jerk commands through the
 shield's own ego dynamics (:func:`shield.dynamics.run`), and exact continuous-time contact checks
-(:mod:`.collision`). Every step hands the shield a :class:`shield.Scene` (``info["scene"]``).
+(:mod:`.collision`). Every step hands the shield a :class:`shield.Scene` (``info["scene"]``): by
+default the scene of a :class:`shield.Tracker` (DESIGN.md, "Tracking across steps"), which
+narrows each step's fresh measurement with what the last scene could reach under H and remembers
+hidden vehicles and occluded stretches, fed with the jerk the ego executed; ``tracker=False``
+hands over the raw measurement (for comparison).
 
 Actions. ``action_space`` is ``Discrete(len(actions))`` (index into the jerk set
 ``(-1.5, 0, 1.5)`` m/s^3), or with ``action_mode="continuous"`` a ``Box(-j_emg, j_emg, (1,))``.
@@ -17,8 +21,11 @@ Either way :meth:`step` accepts
 Observation: :mod:`.observation` (the stacked ``gymnasium`` dict of the paper's matrix).
 
 Info (every step; at reset ``verified=True``, ``jerk=0``): ``scene`` (:class:`shield.Scene` of the
-new state), ``safe_actions`` (bool ``np.ndarray`` over ``actions``: PSA with ``shield_config``,
-``j_emg`` = 5 m/s^3; all True when the env runs with ``use_shield=False``),
+new state that the shield checks: tracked, or the measurement with ``tracker=False``),
+``measured_scene`` (this step's raw measurement), ``tracker_inconsistencies`` (boxes the tracker
+returned as a hull this step because a measurement fell outside what H allowed: 0 in this world,
+which obeys H; 0 without a tracker), ``safe_actions`` (bool ``np.ndarray`` over ``actions``: PSA
+with ``shield_config``, ``j_emg`` = 5 m/s^3; all True when the env runs with ``use_shield=False``),
 ``policy_safe_actions`` (bool ``np.ndarray`` over ``actions``: PSA with ``policy_config``, the
 emergency jerk limited to the policy's own range ``max |A|``, the observation's ``policy_mask``;
 computed whether or not ``use_shield`` is on, ``None`` with ``policy_mask=False``),
@@ -101,6 +108,9 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
             step, as the observation's ``policy_mask`` and ``info["policy_safe_actions"]``
             (default on; a learning agent uses it as input and exploration set, issue #12).
             It is an input of the policy, so ``use_shield=False`` does not turn it off.
+        tracker: hand the shield (``info["scene"]``, both masks) the tracked scene of a
+            :class:`shield.Tracker` with ``shield_config`` (default); ``False``: the raw
+            measurement of each step. The observation is the measurement either way.
         **overrides: fields of :class:`WorldParams` (e.g. ``sigma_d=1.0``), applied to ``params``.
     """
 
@@ -115,6 +125,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         render_mode: str | None = None,
         fast_scene: bool = True,
         policy_mask: bool = True,
+        tracker: bool = True,
         **overrides: Any,
     ) -> None:
         params = params or WorldParams()
@@ -126,6 +137,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         self.policy_config = policy_shield_config(params)
         self.use_shield = use_shield
         self.policy_mask = policy_mask
+        self.tracker: shield.Tracker | None = shield.Tracker(self.shield_config) if tracker else None
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"unsupported render_mode {render_mode!r}")
         self.render_mode = render_mode
@@ -167,6 +179,8 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         self._merge_lane = next((i for i, lg in enumerate(geo.lanes) if lg.merge), -1)
         self._encoder.reset()
         self._perception.reset()
+        if self.tracker is not None:
+            self.tracker.reset()
         self._populate()
         # Ego start: distance to the stop line and speed drawn; the speed is halved until the
         # state is a PSS even for the policy's own jerk range (the emergency stop or leave
@@ -178,16 +192,16 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         self._s, self._a = -d0, 0.0
         for v_try in (v0, 0.5 * v0, 0.25 * v0, 0.0):
             self._v = min(v_try, p.ego_v_max)
-            self._perceive()
-            if shield.is_safe_state(self._scene, self.policy_config) and shield.safe_actions(
-                self._scene, self.shield_config
-            ):
-                break
+            self._perceive(None)  # the tracker starts afresh at every try
+            if shield.is_safe_state(self._scene, self.policy_config):
+                safe = shield.safe_actions(self._scene, self.shield_config)
+                if safe:
+                    break
         else:  # pragma: no cover - a standing ego before the stop line always qualifies
             raise RuntimeError("no start state with a PSA action found")
         self.log = EpisodeLog(len(geo.lanes))
         self._done = False
-        self._compute_mask()
+        self._compute_mask(safe)
         self._obs = self._observe(first=True)
         info = self._info(collision=False, follower=False, goal=False, timeout=False, verified=True, jerk=0.0)
         return self._obs, info
@@ -250,7 +264,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         terminated = collision or follower or goal
         truncated = timeout and not terminated
         self._done = terminated or truncated
-        self._perceive()
+        self._perceive(jerk)
         self._compute_mask()
         self._obs = self._observe()
         info = self._info(collision=collision, follower=follower, goal=goal, timeout=truncated,
@@ -429,9 +443,11 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         return best
 
     # ------------------------------------------------------------------ perception
-    def _perceive(self) -> None:
-        """Build the scene of the current state (:mod:`.perception`) and keep what the
-        observation, the contact checks and the introspection need."""
+    def _perceive(self, executed_jerk: float | None) -> None:
+        """Build the scene of the current state (:mod:`.perception`), tracked when the env has a
+        tracker (``executed_jerk`` [m/s^3]: the jerk the ego executed since the last scene;
+        ``None`` starts the tracker afresh), and keep what the observation, the contact checks
+        and the introspection need."""
         geo = self.geo
         assert geo is not None
         s = self._s
@@ -440,15 +456,23 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         pc = self._perception.perceive(geo, self.episode, (s, self._v, self._a), self._lanes,
                                        self._cleared, fv, self._merge_lane, self._rng_percep)
         self._percept: Percept = pc
-        self._scene = pc.scene
+        self._measured = pc.scene
+        if self.tracker is not None:
+            self._scene = self.tracker.update(pc.scene, executed_jerk)
+            self._inconsistent = len(self.tracker.last_inconsistencies)
+        else:
+            self._scene = pc.scene
+            self._inconsistent = 0
         self._scene_truth = pc.truth
         self._front_truth = pc.front_truth
         self._views = pc.views
 
-    def _compute_mask(self) -> None:
-        """The two action masks of the current scene (see the module docstring's info)."""
+    def _compute_mask(self, safe: tuple[float, ...] | None = None) -> None:
+        """The two action masks of the current scene (see the module docstring's info);
+        ``safe``: ``safe_actions(scene, shield_config)`` when the caller has it already."""
         if self.use_shield:
-            safe = shield.safe_actions(self._scene, self.shield_config)
+            if safe is None:
+                safe = shield.safe_actions(self._scene, self.shield_config)
             self._mask = np.array([a in safe for a in self.actions], dtype=bool)
         else:
             self._mask = np.ones(len(self.actions), dtype=bool)
@@ -471,6 +495,8 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
               verified: bool | None, jerk: float) -> dict[str, Any]:
         return {
             "scene": self._scene,
+            "measured_scene": self._measured,
+            "tracker_inconsistencies": self._inconsistent,
             "safe_actions": self._mask,
             "policy_safe_actions": self._policy_mask,
             "collision": collision,
