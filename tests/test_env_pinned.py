@@ -40,9 +40,9 @@ PINNED = {
     "clean-crossing": "56a503c908bbe33750d8b1b8253c8568bfc2f44ca0d0dad1bd94055e5e549160",
     "clean-merging": "448f866306d31503bf6cb3bae737c961e92f1ce1cac862a577213fc2575b2bad",
     "drawn": "5f6527f84962148d2f0e85f5241854761af487cb8f78f8d3e5d13efae359d1da",
-    "noisy-crossing": "d8b7946b6db5318945ccdcc56a0d5d9bbc4320b286c7330b703c6b1fe8dde747",
-    "noisy-merging": "e471bb6b9f8d9182e9f4b9adc013852903a7090a75da0a0a239fd045743b9e37",
-    "raw-noisy-merging": "6f8ea7aa0bed710dcb4631e03a598d6c97bfc5e0f12e5a3ead1ce8e7cca5347c",
+    "noisy-crossing": "ce9bef7be3261e70dc1d68169c1155ed4e459cedf47a6758225cb08146b7a608",
+    "noisy-merging": "5597c312cf0a61e669cc1c2e09e8ea7e83473737e342c49d650f02a9977d7d57",
+    "raw-noisy-merging": "625475f929ca4e3e75c845de37457643e75363312346970651f72329a1b3835c",
 }
 
 

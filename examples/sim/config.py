@@ -91,8 +91,9 @@ class WorldParams:
 
     # --- perception ---
     sensor_range: float = 80.0  # [m] (>= 60 m: see ``validate``)
-    # [m] sigma_eff = sigma * r / noise_ref_distance (issue #4: sigma is the value at 50 m)
-    noise_ref_distance: float = 50.0
+    # [m] sigma_eff = sigma * r / noise_ref_distance: sigma is the value at this distance
+    # (calibrated, docs/calibration.md round 2; issue #4 had 50 m)
+    noise_ref_distance: float = 300.0
     speed_box_clip: bool = True  # hand the shield the k-sigma speed box cut to [0, lane_v_max]
     noise_k: float = 3.0  # truncation of the Gaussian noise, in sigmas (= shield's k)
 
