@@ -96,22 +96,28 @@ class Path:
         x = np.full_like(s, self.x0)
         y = self.y_stl + s
         if self.radius is not None:
+            # the same formulas as :meth:`point`, evaluated only where each piece applies
             r = self.radius
             y_a = self.y_stl + self.s_arc
-            phi = np.clip((s - self.s_arc) / r, 0.0, 0.5 * math.pi)
             on_arc = s > self.s_arc
-            after = s > self.s_arc_end
-            x = np.where(on_arc, self.x0 - r + r * np.cos(phi), x)
-            y = np.where(on_arc, y_a + r * np.sin(phi), y)
-            x = np.where(after, self.x0 - r - (s - self.s_arc_end), x)
-            y = np.where(after, y_a + r, y)
+            if on_arc.any():
+                # s > s_arc: the angle is positive; it is capped at the arc's end
+                phi = np.minimum((s[on_arc] - self.s_arc) / r, 0.5 * math.pi)
+                x[on_arc] = self.x0 - r + r * np.cos(phi)
+                y[on_arc] = y_a + r * np.sin(phi)
+                after = s > self.s_arc_end
+                if after.any():
+                    x[after] = self.x0 - r - (s[after] - self.s_arc_end)
+                    y[after] = y_a + r
         return x, y
 
     def body_corners(self, s: np.ndarray, length: float, width: float) -> tuple[np.ndarray, np.ndarray]:
         """Corner coordinates ``(xs, ys)``, each of shape ``(len(s), 4)``, of the ego body with its
         front centre at ``s``: the axis is the chord from the path point ``length`` behind."""
-        fx, fy = self.points(s)
-        bx, by = self.points(np.asarray(s, dtype=float) - length)
+        s = np.asarray(s, dtype=float)
+        n = s.shape[0]
+        px, py = self.points(np.concatenate((s, s - length)))  # fronts and the points behind
+        fx, fy, bx, by = px[:n], py[:n], px[n:], py[n:]
         ex, ey = fx - bx, fy - by
         norm = np.hypot(ex, ey)
         ex, ey = ex / norm, ey / norm
@@ -217,14 +223,15 @@ def _refine(path: Path, s_out: float, s_in: float, lo: float, hi: float, length:
 
 def conflict_interval(path: Path, band: tuple[float, float], s_range: tuple[float, float],
                       length: float, width: float, ds: float = 0.1,
-                      need_exit: bool = True) -> tuple[float, float]:
+                      need_exit: bool = True,
+                      samples: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[float, float]:
     """Ego front positions ``(s_enter, s_exit)`` [m] between which the ego body overlaps the
     horizontal band ``band = (y_lo, y_hi)``; searched over ``s_range`` (must bracket it) on a
     ``ds`` grid, each boundary then bisected to 1e-9 m (the overlap set is one interval).
-    With ``need_exit=False`` the body may stay in the band (a merge): ``s_exit`` is then inf."""
+    With ``need_exit=False`` the body may stay in the band (a merge): ``s_exit`` is then inf.
+    ``samples``: that grid and its corner ``y`` (:func:`body_samples`), when the caller has it."""
     lo, hi = band
-    s = np.arange(s_range[0], s_range[1] + ds, ds)
-    _, ys = path.body_corners(s, length, width)
+    s, ys = samples if samples is not None else body_samples(path, s_range, length, width, ds)
     inside = _band_overlap(ys, lo, hi)
     idx = np.flatnonzero(inside)
     if idx.size == 0 or idx[0] == 0 or (need_exit and idx[-1] == len(s) - 1):
@@ -235,6 +242,14 @@ def conflict_interval(path: Path, band: tuple[float, float], s_range: tuple[floa
         return s_enter, math.inf
     s_exit = _refine(path, float(s[i1 + 1]), float(s[i1]), lo, hi, length, width)
     return s_enter, s_exit
+
+
+def body_samples(path: Path, s_range: tuple[float, float], length: float, width: float,
+                 ds: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
+    """The grid of :func:`conflict_interval` over ``s_range`` and the body corners' ``y`` on it."""
+    s = np.arange(s_range[0], s_range[1] + ds, ds)
+    _, ys = path.body_corners(s, length, width)
+    return s, ys
 
 
 def lane_extent_of_body(path: Path, s_lo: float, s_hi: float, direction: int, length: float,
@@ -315,6 +330,8 @@ def make_geometry(scenario: str, rng: random.Random, params: WorldParams,
     s_lo = -params.start_distance[1] - 1.0
     s_search = (-2.0 * w - 1.0, s_goal + 1.0)
     lanes = []
+    # one sampled grid serves the conflict zones of both lanes (turns only)
+    samples = body_samples(path, s_search, L, W) if scenario != "crossing" else None
     for lane_id, y_c, direction in (("near", -0.5 * w, 1), ("far", 0.5 * w, -1)):
         band = (y_c - 0.5 * Wv, y_c + 0.5 * Wv)
         merge = scenario == "merging" and lane_id == "far"
@@ -323,10 +340,10 @@ def make_geometry(scenario: str, rng: random.Random, params: WorldParams,
             # far edge (exact).
             s_enter, s_exit = band[0] - y_stl, band[1] + L - y_stl
         elif merge:
-            s_enter = conflict_interval(path, band, s_search, L, W, need_exit=False)[0]
+            s_enter = conflict_interval(path, band, s_search, L, W, need_exit=False, samples=samples)[0]
             s_exit = s_merge + L
         else:
-            s_enter, s_exit = conflict_interval(path, band, s_search, L, W)
+            s_enter, s_exit = conflict_interval(path, band, s_search, L, W, samples=samples)
         if scenario == "crossing":
             # Straight path: the body's extent along the lane is exact.
             u_lo, u_hi = sorted((direction * (x_e - 0.5 * W), direction * (x_e + 0.5 * W)))
