@@ -529,8 +529,9 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         return self._lanes
 
     def scene_truth(self) -> tuple[list[list[Vehicle]], Vehicle | None]:
-        """The true vehicles behind the current scene: per scene lane, the vehicle of each track
-        (same order); and the vehicle reported as front vehicle (or ``None``)."""
+        """The true vehicles behind the current *measured* scene (``info["measured_scene"]``):
+        per scene lane, the vehicle of each track (same order); and the vehicle measured as front
+        vehicle (or ``None``). A tracked scene names its vehicles by id (the vehicle's ``vid``)."""
         return self._scene_truth, self._front_truth
 
     def snapshot(self) -> dict[str, Any]:
