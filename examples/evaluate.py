@@ -234,7 +234,7 @@ def run_episode(
     hist = np.zeros(N_BINS, dtype=np.int64)
     contact = False
     while True:
-        obs, reward, terminated, truncated, info = env.step(policy(obs, env.action_masks()))
+        obs, reward, terminated, truncated, info = env.step(policy(obs, env.get_wrapper_attr("action_masks")()))
         steps += 1
         ret += float(reward)
         jerk = float(info["jerk"])

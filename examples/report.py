@@ -579,7 +579,7 @@ def record_gif(
     pol = make_policy(policy, runner.agent(policy, checkpoint), alpha)
     _, info = record_episode(
         env,
-        lambda obs, info: pol(obs, env.action_masks()),
+        lambda obs, info: pol(obs, env.get_wrapper_attr("action_masks")()),
         path,
         seed=episode_seed(budget.seed, 0),
         max_steps=budget.gif_max_steps,

@@ -11,7 +11,7 @@ Depends on :mod:`shield` and gymnasium/numpy only (never on ``examples``).
 from __future__ import annotations
 
 from .policy import SafeDecision, SafePolicy
-from .wrapper import InterferenceStats, Mode, ShieldWrapper, Verifier, safe_mask
+from .wrapper import WORLD_FIELDS, InterferenceStats, Mode, ShieldWrapper, Verifier, resolve_config, safe_mask
 
 __all__ = [
     "InterferenceStats",
@@ -20,5 +20,7 @@ __all__ = [
     "SafePolicy",
     "ShieldWrapper",
     "Verifier",
+    "WORLD_FIELDS",
+    "resolve_config",
     "safe_mask",
 ]

@@ -98,15 +98,15 @@ def test_training_mode_unsafe_action_ends_episode_unexecuted():
     assert obs2["t"][0] == obs1["t"][0], "the observation stays that of the state where it was chosen"
     assert info["interference"] and info["proposed_action"] == 2 and info["emergency_jerk"] is None
     assert w.stats.interferences == 1 and w.stats.episodes == 1 and w.stats.sum_sq_jerk == 0.0
-    with pytest.raises(RuntimeError):
-        w.action_masks()
+    # after the end: the last mask (that of the state the unsafe action was chosen in), no step
+    assert w.action_masks().tolist() == [True, True, False]
     with pytest.raises(RuntimeError):
         w.step(0)
 
 
 def test_training_mode_safe_actions_pass_through_to_goal():
     env = FakeEnv(horizon=2)
-    w = ShieldWrapper(env, mode="train", verifier=ScriptedVerifier(SCRIPT))
+    w = ShieldWrapper(env, shield.Config(), mode="train", verifier=ScriptedVerifier(SCRIPT))
     w.reset()
     _, r0, t0, _, _ = w.step(1)
     _, r1, t1, _, info = w.step(0)
@@ -136,12 +136,12 @@ def test_evaluation_mode_replaces_unsafe_action_and_records_j_interference():
 def test_wrapper_rejects_mismatched_action_space_and_bad_action():
     env = FakeEnv()
     with pytest.raises(ValueError, match="Discrete"):
-        ShieldWrapper(env, shield.Config(actions=(-1.0, 1.0)))
+        ShieldWrapper(env, shield.Config(actions=(-1.0, 1.0)), mode="eval")
     env.jerks = (-2.0, 0.0, 2.0)
     with pytest.raises(ValueError, match="jerks"):
-        ShieldWrapper(env, shield.Config())
+        ShieldWrapper(env, shield.Config(), mode="eval")
     env.jerks = ACTIONS
-    w = ShieldWrapper(env, verifier=ScriptedVerifier(SCRIPT))
+    w = ShieldWrapper(env, shield.Config(), mode="train", verifier=ScriptedVerifier(SCRIPT))
     w.reset()
     with pytest.raises(ValueError):
         w.step(3)

@@ -55,7 +55,7 @@ def evaluate(
         obs, info = env.reset(seed=int(seed))
         steps, contact = 0, False
         while True:
-            index = policy(obs, env.action_masks())
+            index = policy(obs, env.get_wrapper_attr("action_masks")())
             obs, _, terminated, truncated, info = env.step(index)
             steps += 1
             jerk = info["emergency_jerk"] if info.get("interference") else actions[index]

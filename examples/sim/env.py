@@ -719,6 +719,23 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
             "params": self.episode,
         }
 
+    # ------------------------------------------------------------------ action masks
+    def action_masks(self) -> np.ndarray:
+        """The PSA mask over ``actions`` (one bool per discrete action, sb3-contrib's layout) of
+        the current state, under ``shield_config``. With ``use_shield=False`` it is computed on
+        demand (``info["safe_actions"]`` is all True then, but a mask never is unless the shield
+        says so). After the episode's end: the mask of its final state, the last mask (a
+        placeholder of the right shape; ``step`` refuses to act before ``reset``)."""
+        if self.geo is None:
+            raise RuntimeError("action_masks() before the first reset()")
+        if self.use_shield:
+            return self._mask.copy()
+        if getattr(self, "_mask_of", None) is not self._scene:
+            safe = shield.safe_actions(self._scene, self.shield_config)
+            self._lazy_mask = np.array([a in safe for a in self.actions], dtype=bool)
+            self._mask_of = self._scene
+        return self._lazy_mask.copy()
+
     # ------------------------------------------------------------------ introspection / render
     @property
     def time(self) -> float:
