@@ -234,7 +234,8 @@ def run_episode(
     hist = np.zeros(N_BINS, dtype=np.int64)
     contact = False
     while True:
-        obs, reward, terminated, truncated, info = env.step(policy(obs, env.get_wrapper_attr("action_masks")()))
+        mask = env.get_wrapper_attr("action_masks")()  # reached through any wrappers on top
+        obs, reward, terminated, truncated, info = env.step(policy(obs, mask))
         steps += 1
         ret += float(reward)
         jerk = float(info["jerk"])

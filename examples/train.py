@@ -351,7 +351,8 @@ def train(
     step = start
     while step < steps:
         epsilon = linear_epsilon(cfg, step)
-        action = agent.act(obs, epsilon=epsilon, alpha=ep_alpha, rng=rng, mask=env.get_wrapper_attr("action_masks")())
+        mask = env.get_wrapper_attr("action_masks")()  # reached through any wrappers on top
+        action = agent.act(obs, epsilon=epsilon, alpha=ep_alpha, rng=rng, mask=mask)
         te = time.perf_counter()
         next_obs, reward, terminated, truncated, info = env.step(action)
         env_time += time.perf_counter() - te

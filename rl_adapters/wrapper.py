@@ -119,7 +119,7 @@ def resolve_config(env: gym.Env[Any, Any], config: shield.Config | None) -> shie
                 "config",
                 "differs from env.unwrapped.shield_config on fields that describe the world: "
                 + ", ".join(differ)
-                + " (only sg_d, sg_t and j_emg are the shield's own choice; pass config=None to use the env's)",
+                + " (only sg_d, sg_t and j_emg are the shield's own choice; config=None takes the env's)",
             )
     return config
 

@@ -59,6 +59,7 @@ MODES = ("exact", "box", "noisy")
 BOUNDARY_SLACK = 0.01  # [m] slack added back past the shield's decision boundary
 FRONT_MAX_ACCEL = 2.0  # [m/s^2] how hard the front vehicle accelerates when it does (not in H)
 SPAWN_BEHIND = 50.0  # [m] tracks this far past their zone are dropped from the observation
+ALL_KNOBS: tuple[str, int | None] = ("all", None)  # apply_knob: every knob of the scene at once
 
 
 # ======================================================================================
@@ -842,8 +843,14 @@ def knobs_of(scene: Scene, config: Config) -> list[tuple[str, int | None]]:
 def apply_knob(scene: Scene, knob: tuple[str, int | None], lam: float, config: Config) -> Scene:
     """``scene`` with the knob turned by ``lam`` [m] (see :func:`knobs_of`); ``lam < 0`` turns it
     the other way (traffic pulled closer, but no track beyond its zone entry; visibility
-    narrowed; the gap shrunk, but not below 0). The verdicts are monotone in ``lam``."""
+    narrowed; the gap shrunk, but not below 0). The verdicts are monotone in ``lam``.
+    :data:`ALL_KNOBS` turns every knob of :func:`knobs_of` at once (monotone too: each knob
+    moves its own part of the scene)."""
     kind, i = knob
+    if kind == ALL_KNOBS[0]:
+        for part in knobs_of(scene, config):
+            scene = apply_knob(scene, part, lam, config)
+        return scene
     if kind == "front":
         f = scene.front
         assert f is not None
@@ -1873,6 +1880,7 @@ def _jsonable(obj: Any) -> Any:
 
 
 __all__ = [
+    "ALL_KNOBS",
     "BOUNDARY_SLACK",
     "Behaviour",
     "CampaignResult",

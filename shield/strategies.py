@@ -23,8 +23,22 @@ Hypothesis strategy (drawn from), so the strategies compose:
         config, scene = config_and_scene
         shield.emergency_action(scene, config)
 
-(:func:`configured_scenes` is that last ``flatmap``.) For closed-loop campaigns feed a drawn
-scene to :func:`shield.falsify.setup_from_scene` and :func:`shield.falsify.run_setup`.
+(:func:`configured_scenes` is that last ``flatmap``; ``scenes(config=configs(...))`` draws the
+config too, when the test does not need it.) Random scenes rarely sit where the shield decides:
+most have every action safe or none. :func:`boundary_scenes` bisects a monotone knob of a drawn
+scene (its traffic pushed away, its visibility widened, its front gap widened: the knobs of
+:func:`shield.falsify.knobs_of`, the same bisection as ``python -m shield fuzz``) onto the
+boundary at which the first action becomes PSA, so that most draws have mixed verdicts:
+
+.. code-block:: python
+
+    @given(boundary_scenes(max_zones=2))
+    def test_my_planner_respects_the_shield(scene):
+        safe = shield.safe_actions(scene)
+        assert my_planner(scene) in safe or not safe
+
+For closed-loop campaigns feed a drawn scene to :func:`shield.falsify.setup_from_scene` and
+:func:`shield.falsify.run_setup`.
 """
 
 from __future__ import annotations
@@ -45,7 +59,9 @@ from .types import DEFAULT_CONFIG, Config, Ego, FrontVehicle, Lane, LaneId, Scen
 T = TypeVar("T")
 
 __all__ = [
+    "boundary_scenes",
     "configs",
+    "configured_boundary_scenes",
     "configured_scenes",
     "egos",
     "front_vehicles",
@@ -78,6 +94,12 @@ def _sigmas(hi: float) -> SearchStrategy[float]:
 # Config
 
 
+def _action_sets(min_size: int = 1) -> SearchStrategy[tuple[float, ...]]:
+    """``min_size``-5 distinct jerk commands in [-8, 8] m/s^3 (multiples of 0.01), sorted."""
+    jerk = st.floats(-8.0, 8.0, allow_nan=False).map(lambda x: round(x, 2))
+    return st.lists(jerk, min_size=min_size, max_size=5, unique=True).map(lambda xs: tuple(sorted(xs)))
+
+
 def configs(
     *,
     dt: Any = None,
@@ -107,13 +129,10 @@ def configs(
         >>> configs(k=3.0, front_b_max=st.floats(1.0, 4.0)).example().k  # doctest: +SKIP
         3.0
     """
-    jerk = st.floats(-8.0, 8.0, allow_nan=False).map(lambda x: round(x, 2))
     return st.builds(
         Config,
         dt=_knob(dt, _reals(0.05, 0.6)),
-        actions=_knob(
-            actions, st.lists(jerk, min_size=1, max_size=5, unique=True).map(lambda xs: tuple(sorted(xs)))
-        ),
+        actions=_knob(actions, _action_sets()),
         j_emg=_knob(j_emg, _reals(0.5, 10.0)),
         sg_d=_knob(sg_d, _reals(0.0, 2.0)),
         sg_t=_knob(sg_t, _reals(0.0, 1.5)),
@@ -289,12 +308,13 @@ def front_vehicles(
 
 
 def scenes(
-    config: Config = DEFAULT_CONFIG,
+    config: Config | SearchStrategy[Config] = DEFAULT_CONFIG,
     *,
     ego: Any = None,
     min_zones: int = 0,
     max_zones: int = 3,
     max_tracks: int = 3,
+    tracks_per_lane: Any = None,
     front: Any = None,
     sigmas: bool = True,
     lengths: Any = None,
@@ -305,6 +325,11 @@ def scenes(
     """Valid scenes for ``config``: an ego from :func:`egos`, ``min_zones``-``max_zones``
     zones each fed by its own lane (unique ids) with up to ``max_tracks`` tracks, and a front
     vehicle.
+
+    ``config`` may be a strategy of configs (e.g. :func:`configs`): each scene is then valid
+    for a config drawn for it (use :func:`configured_scenes` to get that config too).
+    ``tracks_per_lane``: the number of tracks of each lane (an int, or a strategy of ints drawn
+    per lane, e.g. ``st.integers(1, 4)``; default: 0 to ``max_tracks``).
 
     Knobs: ``ego`` (an :class:`~shield.Ego` or a strategy), ``front`` (``None``: sometimes,
     ``True``: always, ``False``: never, or a strategy / a :class:`~shield.FrontVehicle`),
@@ -333,25 +358,30 @@ def scenes(
             return st.none()
         return st.one_of(st.none(), known)
 
+    if isinstance(tracks_per_lane, int) and not isinstance(tracks_per_lane, bool) and tracks_per_lane < 0:
+        raise ValueError("tracks_per_lane must be >= 0")
+    per_lane = _knob(tracks_per_lane, st.integers(0, max_tracks))
+
     @st.composite
     def build(draw: st.DrawFn) -> Scene:
-        e = draw(_knob(ego, egos(config)))
+        cfg = draw(config) if isinstance(config, SearchStrategy) else config
+        e = draw(_knob(ego, egos(cfg)))
         n = draw(st.integers(min_zones, max_zones))
         ids = draw(st.lists(lane_ids(), min_size=n, max_size=n, unique=True))
         zs, ls = [], []
         for lane_id in ids:
+            count = draw(per_lane)
             tr = st.lists(
-                tracks(config, sigma_d=zero, sigma_v=zero, length=length_knob(3.0, 6.0)),
-                max_size=max_tracks,
+                tracks(cfg, sigma_d=zero, sigma_v=zero, length=length_knob(3.0, 6.0)),
+                min_size=count,
+                max_size=count,
             )
-            ls.append(
-                draw(lanes(lane_id, config=config, tracks=tr, visible_until=visible_until, v_max=v_max))
-            )
+            ls.append(draw(lanes(lane_id, config=cfg, tracks=tr, visible_until=visible_until, v_max=v_max)))
             zs.append(draw(zones(lane_id, enter=enter, length_on_lane=length_knob(1.0, 10.0))))
         if front is None:
-            fr = draw(st.one_of(st.none(), front_vehicles(config, sigma_d=zero, sigma_v=zero)))
+            fr = draw(st.one_of(st.none(), front_vehicles(cfg, sigma_d=zero, sigma_v=zero)))
         elif front is True:
-            fr = draw(front_vehicles(config, sigma_d=zero, sigma_v=zero))
+            fr = draw(front_vehicles(cfg, sigma_d=zero, sigma_v=zero))
         elif front is False:
             fr = None
         else:
@@ -372,3 +402,99 @@ def configured_scenes(config: Any = None, **scene_knobs: Any) -> SearchStrategy[
     """
     cfgs = _knob(config, configs())
     return cfgs.flatmap(lambda c: scenes(c, **scene_knobs).map(lambda s: (c, s)))
+
+
+# --------------------------------------------------------------------------------------
+# Scenes on the shield's decision boundary
+
+
+def _verdict_counts(scene: Scene, config: Config) -> int:
+    from . import verifier
+
+    return len(verifier.safe_actions(scene, config))
+
+
+def _on_boundary(draw: st.DrawFn, scene: Scene, config: Config, slack: float) -> Scene:
+    """``scene`` moved onto a decision boundary of ``config``'s actions.
+
+    The knobs are :data:`shield.falsify.ALL_KNOBS` (every knob at once) and then those of
+    :func:`shield.falsify.knobs_of` one by one (in a drawn order). For every action
+    :func:`shield.falsify.bisect_boundary` finds the setting at which it becomes PSA; the scene
+    is placed ``slack`` [m] past or before one of those boundaries, drawn among the placements
+    that give mixed verdicts (some action PSA, some not), with the first knob that has one.
+    Returned as drawn when it has no knob, and at the first boundary found (``+ slack``) when no
+    placement is mixed (e.g. the boundaries of all actions lie within ``slack`` of each other,
+    or ``config`` has a single action)."""
+    from . import falsify  # numpy only; the engine behind ``python -m shield fuzz``
+
+    knobs = falsify.knobs_of(scene, config)
+    if not knobs:
+        return scene
+    order = list(knobs)
+    if len(order) > 1:  # every knob at once first, then the single knobs in a drawn order
+        order = [falsify.ALL_KNOBS, *draw(st.permutations(order))]
+    n = len(config.actions)
+    first: Scene | None = None
+    for knob in order:
+        found = sorted(
+            lam
+            for jerk in config.actions
+            if (lam := falsify.bisect_boundary(scene, knob, float(jerk), config)) is not None
+        )
+        placements = [
+            falsify.apply_knob(scene, knob, lam + side, config) for lam in found for side in (slack, -slack)
+        ]
+        mixed = [p for p in placements if 0 < _verdict_counts(p, config) < n]
+        if mixed:
+            return mixed[draw(st.integers(0, len(mixed) - 1))]
+        if first is None and placements:
+            first = placements[0]
+    return scene if first is None else first
+
+
+def boundary_scenes(
+    config: Config = DEFAULT_CONFIG, *, slack: float | None = None, **scene_knobs: Any
+) -> SearchStrategy[Scene]:
+    """Scenes on the shield's decision boundary for ``config``: a scene from :func:`scenes`
+    (``scene_knobs``; at least one zone unless ``min_zones`` says otherwise) with one monotone
+    knob bisected onto the setting at which the first action becomes PSA, plus ``slack`` [m]
+    (default :data:`shield.falsify.BOUNDARY_SLACK`, 1 cm). Most draws have mixed verdicts (some
+    actions PSA, some not: ``tests/test_strategies.py`` measures the share); a draw without a
+    knob (no tracks, no front vehicle, every lane seen whole) or without a boundary in the
+    knob's range stays as drawn. Costs about 20 bisection steps per action per draw.
+
+    .. code-block:: pycon
+
+        >>> scene = boundary_scenes(max_zones=2).example()  # doctest: +SKIP
+        >>> shield.safe_actions(scene)  # doctest: +SKIP
+        (-1.5,)
+    """
+    from .falsify import BOUNDARY_SLACK
+
+    gap = BOUNDARY_SLACK if slack is None else float(slack)
+    if not (math.isfinite(gap) and gap >= 0.0):
+        raise ValueError(f"slack must be a finite number >= 0, got {slack!r}")
+    scene_knobs.setdefault("min_zones", 1)
+
+    @st.composite
+    def build(draw: st.DrawFn) -> Scene:
+        return _on_boundary(draw, draw(scenes(config, **scene_knobs)), config, gap)
+
+    return build()
+
+
+def configured_boundary_scenes(
+    config: Any = None, *, slack: float | None = None, **scene_knobs: Any
+) -> SearchStrategy[tuple[Config, Scene]]:
+    """``(config, scene)`` pairs: a config from ``config`` (a :class:`~shield.Config` or a
+    strategy; default :func:`configs` with 2 to 5 actions: a single action cannot have mixed
+    verdicts), then a scene on its boundary from :func:`boundary_scenes`.
+
+    .. code-block:: pycon
+
+        >>> config, scene = configured_boundary_scenes(max_zones=1).example()  # doctest: +SKIP
+        >>> 0 < len(shield.safe_actions(scene, config)) < len(config.actions)  # doctest: +SKIP
+        True
+    """
+    cfgs = _knob(config, configs(actions=_action_sets(min_size=2)))
+    return cfgs.flatmap(lambda c: boundary_scenes(c, slack=slack, **scene_knobs).map(lambda s: (c, s)))

@@ -117,7 +117,8 @@ def test_wrapper_mask_after_the_end_is_the_last_one():
     env = ShieldWrapper(gym.make(ENV_ID, use_shield=False, **SHORT), mode="eval")
     _, info = env.reset(seed=5)
     while True:
-        _, _, term, trunc, info = env.step(int(np.flatnonzero(env.action_masks())[-1]) if env.action_masks().any() else 0)
+        mask = env.action_masks()
+        _, _, term, trunc, info = env.step(int(np.flatnonzero(mask)[-1]) if mask.any() else 0)
         if term or trunc:
             break
     assert env.action_masks().tolist() == shield_mask(info["scene"], env.config)

@@ -154,3 +154,99 @@ def test_safer_scenes_keep_safe_actions(
     before = set(shield.safe_actions(scene, config))
     after = set(shield.safe_actions(falsify.apply_knob(scene, knob, lam, config), config))
     assert before <= after, (knob, lam, before - after)
+
+
+# ---- issue 14, item 5: knobs for tracks per lane, configs as strategies, boundary scenes --------
+
+
+@FAST
+@given(S.scenes(min_zones=1, tracks_per_lane=2), S.scenes(min_zones=2, tracks_per_lane=st.integers(1, 4)))
+def test_tracks_per_lane_knob(fixed: shield.Scene, drawn: shield.Scene) -> None:
+    assert all(len(lane.tracks) == 2 for lane in fixed.lanes)
+    assert all(1 <= len(lane.tracks) <= 4 for lane in drawn.lanes)
+
+
+def test_tracks_per_lane_rejects_a_negative_count() -> None:
+    with pytest.raises(ValueError, match="tracks_per_lane"):
+        S.scenes(tracks_per_lane=-1)
+
+
+@FAST
+@given(S.scenes(S.configs(v_max=3.0, a_max=0.5, a_min=-1.0, k=st.floats(0.0, 1.0)), min_zones=1, max_zones=2))
+def test_scenes_take_a_config_strategy(scene: shield.Scene) -> None:
+    # the ego was drawn inside the drawn config's limits (v_max 3, a in [-1, 0.5]), not the default's
+    assert 0.0 <= scene.ego.v <= 3.0 and -1.0 <= scene.ego.a <= 0.5
+    validate_scene(scene, shield.Config(v_max=3.0, a_max=0.5, a_min=-1.0, k=1.0))
+
+
+def mixed_share(strategy: st.SearchStrategy, n: int, configured: bool) -> tuple[float, int]:
+    """Share of draws of ``strategy`` whose verdicts are mixed (some action PSA, some not)."""
+    seen: list[bool] = []
+
+    @settings(max_examples=n, deadline=None, suppress_health_check=list(HealthCheck))
+    @given(strategy)
+    def draw(x):  # type: ignore[no-untyped-def]
+        config, scene = x if configured else (shield.DEFAULT_CONFIG, x)
+        validate_scene(scene, config)
+        k = len(shield.safe_actions(scene, config))
+        seen.append(0 < k < len(config.actions))
+
+    draw()
+    return sum(seen) / len(seen), len(seen)
+
+
+def test_boundary_scenes_have_mixed_verdicts_in_at_least_30_percent_of_draws() -> None:
+    """Measured over 300 derandomized draws: boundary_scenes() 172 mixed (57 %),
+    boundary_scenes(max_zones=2) 116 (39 %), configured_boundary_scenes() 140 (47 %), against
+    configured_scenes() 4 (1 %), the issue's complaint."""
+    n = max(80, int(80 * SCALE))
+    share, drawn = mixed_share(S.boundary_scenes(), n, False)
+    assert drawn >= n // 2 and share >= 0.30, share
+    share, drawn = mixed_share(S.configured_boundary_scenes(), n, True)
+    assert drawn >= n // 2 and share >= 0.30, share
+    # the plain strategy stays far below: the boundary strategy is what makes the difference
+    share, _ = mixed_share(S.configured_scenes(), n, True)
+    assert share < 0.15, share
+
+
+def test_boundary_scenes_sit_within_slack_of_a_verdict_change() -> None:
+    """A mixed boundary draw is within 2 slack of a change of verdict of the ALL knob or of one
+    of its single knobs (independent check: turning each knob both ways and comparing)."""
+    checked = 0
+
+    @settings(max_examples=max(30, int(30 * SCALE)), deadline=None, suppress_health_check=list(HealthCheck))
+    @given(S.boundary_scenes(max_zones=2))
+    def probe(scene: shield.Scene) -> None:
+        nonlocal checked
+        cfg = shield.DEFAULT_CONFIG
+        here = shield.safe_actions(scene, cfg)
+        if not 0 < len(here) < len(cfg.actions):
+            return
+        knobs = [falsify.ALL_KNOBS, *falsify.knobs_of(scene, cfg)]
+        flips = [
+            shield.safe_actions(falsify.apply_knob(scene, kn, lam, cfg), cfg) != here
+            for kn in knobs
+            for lam in (2.0 * falsify.BOUNDARY_SLACK, -2.0 * falsify.BOUNDARY_SLACK)
+        ]
+        assert any(flips), "a boundary scene must change its verdicts within 2 slack"
+        checked += 1
+
+    probe()
+    assert checked >= 5
+
+
+def test_all_knobs_turns_every_knob() -> None:
+    scene = shield.Scene(
+        shield.Ego(8.0, 0.0),
+        zones=(shield.Zone(10.0, 20.0, "a", 4.0), shield.Zone(30.0, 40.0, "b", 4.0)),
+        lanes=(
+            shield.Lane("a", 10.0, 20.0, (shield.Track(30.0, 8.0, 0.0, 0.0),)),
+            shield.Lane("b", 10.0, math.inf, (shield.Track(15.0, 8.0, 0.0, 0.0),)),
+        ),
+        front=shield.FrontVehicle(25.0, 5.0, 0.0, 0.0),
+    )
+    moved = falsify.apply_knob(scene, falsify.ALL_KNOBS, 3.0, shield.DEFAULT_CONFIG)
+    # lane a has two knobs that move its occlusion boundary (its traffic, its visibility): both turn
+    assert moved.lanes[0].visible_until == 26.0 and moved.lanes[0].tracks[0].d == 33.0
+    assert moved.lanes[1].visible_until == math.inf and moved.lanes[1].tracks[0].d == 18.0
+    assert moved.front is not None and moved.front.gap == 28.0

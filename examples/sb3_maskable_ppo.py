@@ -1,0 +1,270 @@
+"""sb3-contrib's MaskablePPO behind the shield: train it, and benchmark it against the shipped agents.
+
+    python -m examples.sb3_maskable_ppo train --steps 300000 --seed 0 --out runs/ppo
+    python -m examples.sb3_maskable_ppo evaluate --model runs/ppo/model.zip --episodes 60 --seed 0 \\
+        --compare --json runs/ppo/benchmark.json
+
+Plumbing, no glue: the simulator inside :class:`rl_adapters.ShieldWrapper` (``mode="train"``: an
+action outside A_PSA is not executed, it ends the episode with ``-lam``), whose ``action_masks()``
+MaskablePPO finds by itself (sb3-contrib asks every sub-env through ``get_wrapper_attr``), so the
+policy samples only PSA actions; when none is PSA the mask is all False, the masked distribution
+is uniform and the wrapper counts the choice as an interference. The shield's configuration is the
+simulator's own (``env.unwrapped.shield_config``, taken by the wrapper).
+
+The recipe (what it took to cross rather than wait; issue 14 measured 0-15 % success with the
+plain reward over 50k-300k steps):
+
+* **potential-based progress shaping** (Ng, Harada and Russell 1999): reward ``+ gamma phi(s') -
+  phi(s)`` with ``phi = -d_goal / 50 m`` and ``phi = 0`` in terminal states. It leaves the optimal
+  policy of the sparse goal reward unchanged, but a step toward the goal pays at once instead of
+  only when the goal is reached; without it PPO's advantage estimates see nothing but the rare
+  ``-lam`` of an unavoidable interference and waiting wins;
+* observations divided by ``obs_cap`` (100: every entry in [-1, 1]);
+* 4 environments in a ``DummyVecEnv``, ``n_steps = 512`` each, ``batch_size = 256``,
+  ``ent_coef = 0.01``, ``gamma = 0.99``, otherwise sb3's defaults; one torch thread;
+* training on the random-configuration set (the simulator's defaults: ``sigma_d`` in {0, 1, 2}
+  m, ``p_coop`` in {0.1, 0.4, 0.7}).
+
+``evaluate`` runs the benchmark episodes of :mod:`examples.evaluate` (episode ``i`` of seed ``S``:
+``episode_seed(S, i)``, crossing for even ``i``, merging for odd; ``make_env`` /
+``run_episode``, the eval-mode shield with ``j_emg = 5``) with the deterministic policy; with
+``--compare`` also the shipped agents (rule-based, DQN, IQN at ``--iqn-alpha``) on the same
+episodes, through :func:`examples.evaluate.run_many`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+
+ENV_ID = "shield/OccludedIntersection-v0"
+PHI_SCALE = 50.0  # [m] the progress potential's distance scale
+GAMMA = 0.99
+
+
+def scale_obs(obs: dict[str, np.ndarray], cap: float = 100.0) -> dict[str, np.ndarray]:
+    """The simulator's observation divided by ``obs_cap`` (every entry in [-1, 1])."""
+    return {k: np.asarray(v, np.float32) / np.float32(cap) for k, v in obs.items()}
+
+
+class ScaledObservation(gym.ObservationWrapper[dict[str, np.ndarray], Any, dict[str, np.ndarray]]):
+    """:func:`scale_obs` as a wrapper (the observation space scaled alike)."""
+
+    def __init__(self, env: gym.Env[dict[str, np.ndarray], Any]) -> None:
+        super().__init__(env)
+        self.cap = float(env.unwrapped.params.obs_cap)  # type: ignore[attr-defined]
+        space = env.observation_space
+        assert isinstance(space, gym.spaces.Dict)
+        self.observation_space = gym.spaces.Dict(
+            {
+                k: gym.spaces.Box(sp.low / self.cap, sp.high / self.cap, sp.shape, np.float32)  # type: ignore[attr-defined]
+                for k, sp in space.spaces.items()
+            }
+        )
+
+    def observation(self, observation: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        return scale_obs(observation, self.cap)
+
+
+class ProgressShaping(gym.Wrapper[Any, Any, Any, Any]):
+    """Potential-based shaping ``gamma phi(s') - phi(s)``, ``phi = -d_goal / scale`` (0 when
+    terminal); ``d_goal`` [m] is read from the simulator's state, not from the observation."""
+
+    def __init__(self, env: gym.Env[Any, Any], gamma: float = GAMMA, scale: float = PHI_SCALE) -> None:
+        super().__init__(env)
+        self.gamma, self.scale = float(gamma), float(scale)
+        self._phi = 0.0
+
+    def _potential(self) -> float:
+        raw = self.env.unwrapped
+        s, _, _ = raw.ego_state()  # type: ignore[attr-defined]
+        return -max(0.0, raw.geo.s_goal - s) / self.scale  # type: ignore[attr-defined]
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        self._phi = self._potential()
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        phi = 0.0 if terminated else self._potential()
+        shaped = float(reward) + self.gamma * phi - self._phi
+        self._phi = phi
+        return obs, shaped, terminated, truncated, info
+
+
+def make_train_env(env_kwargs: dict[str, Any] | None = None, lam: float = 1.0) -> gym.Env[Any, Any]:
+    """The training env: simulator -> shaping -> scaled observation -> ShieldWrapper("train")."""
+    import examples.sim  # noqa: F401  (registers the simulator)
+    from rl_adapters import ShieldWrapper
+
+    env = gym.make(ENV_ID, use_shield=False, **(env_kwargs or {}))
+    return ShieldWrapper(ScaledObservation(ProgressShaping(env)), mode="train", lam=lam)
+
+
+def train(
+    steps: int,
+    seed: int,
+    out: Path,
+    *,
+    n_envs: int = 4,
+    env_kwargs: dict[str, Any] | None = None,
+    threads: int = 1,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Train MaskablePPO for ``steps`` env steps; saves ``out/model.zip`` and ``out/train.json``."""
+    import torch
+    from sb3_contrib import MaskablePPO
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    torch.set_num_threads(threads)
+    out.mkdir(parents=True, exist_ok=True)
+    venv = DummyVecEnv([lambda: Monitor(make_train_env(env_kwargs)) for _ in range(n_envs)])
+    venv.seed(seed)
+    model = MaskablePPO(
+        "MultiInputPolicy",
+        venv,
+        n_steps=512,
+        batch_size=256,
+        gamma=GAMMA,
+        ent_coef=0.01,
+        seed=seed,
+        device="cpu",
+        verbose=0,
+    )
+    t0 = time.monotonic()
+    model.learn(total_timesteps=steps, progress_bar=progress)
+    wall = time.monotonic() - t0
+    model.save(out / "model.zip")
+    episodes = [ep for env in venv.envs for ep in env.get_episode_rewards()]  # type: ignore[attr-defined]
+    meta = {
+        "command": f"python -m examples.sb3_maskable_ppo train --steps {steps} --seed {seed} --out {out}",
+        "steps": steps,
+        "seed": seed,
+        "n_envs": n_envs,
+        "env_kwargs": env_kwargs or {},
+        "wall_s": wall,
+        "steps_per_s": steps / wall if wall > 0 else None,
+        "episodes": len(episodes),
+    }
+    (out / "train.json").write_text(json.dumps(meta, indent=2) + "\n")
+    return meta
+
+
+def ppo_policy(model: Any) -> Callable[[Any, np.ndarray], int]:
+    """``(obs, mask) -> index``: the deterministic masked policy on the raw observation."""
+
+    def act(obs: Any, mask: np.ndarray) -> int:
+        action, _ = model.predict(scale_obs(obs), action_masks=mask, deterministic=True)
+        return int(action)
+
+    return act
+
+
+def benchmark_ppo(
+    model_path: str | Path, episodes: int, seed: int, sigma_d: float | None, p_coop: float | None
+) -> dict[str, Any]:
+    """The PPO policy on the benchmark episodes of :mod:`examples.evaluate` (summary dict)."""
+    import torch
+    from sb3_contrib import MaskablePPO
+
+    from examples.evaluate import SCENARIO_OF, EvalSpec, episode_seed, make_env, run_episode, summarize
+
+    torch.set_num_threads(1)
+    model = MaskablePPO.load(str(model_path), device="cpu")
+    # the episodes' spec: make_env reads only its env kwargs (the policy field names no agent here)
+    spec = EvalSpec("rule", episodes, seed, sigma_d=sigma_d, p_coop=p_coop)
+    envs = {sc: make_env(spec, sc) for sc in SCENARIO_OF}
+    policy = ppo_policy(model)
+    records = [
+        run_episode(envs[SCENARIO_OF[i % 2]], policy, episode_seed(seed, i), i) for i in range(episodes)
+    ]
+    summary = summarize(spec, records)
+    summary["spec"]["policy"] = "maskable_ppo"
+    summary["spec"]["checkpoint"] = str(model_path)
+    return summary
+
+
+def compare(
+    episodes: int, seed: int, sigma_d: float | None, p_coop: float | None, iqn_alpha: float, workers: int
+) -> list[dict[str, Any]]:
+    """The shipped agents on the same episodes (rule-based, DQN, IQN)."""
+    from examples.evaluate import EvalSpec, run_many
+
+    kw = {"episodes": episodes, "seed": seed, "sigma_d": sigma_d, "p_coop": p_coop}
+    specs = [
+        EvalSpec("rule", **kw),  # type: ignore[arg-type]
+        EvalSpec("dqn", checkpoint="checkpoints/dqn", **kw),  # type: ignore[arg-type]
+        EvalSpec("iqn", checkpoint="checkpoints/iqn", alpha=iqn_alpha, **kw),  # type: ignore[arg-type]
+    ]
+    return run_many(specs, workers=workers, progress=False)
+
+
+def _row(name: str, s: dict[str, Any]) -> str:
+    t = s["crossing_time"]
+    return (
+        f"{name:<14} success {s['success_rate']:6.1%}  time {f'{t:.1f} s' if t is not None else '   -  '}"
+        f"  J_int {s['j_interference']:7.1f}  collisions {s['collisions']}  timeouts {s['timeouts']}"
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(
+        prog="python -m examples.sb3_maskable_ppo", description="MaskablePPO behind the shield"
+    )
+    sub = p.add_subparsers(dest="command", required=True)
+    t = sub.add_parser("train", help="train MaskablePPO behind the shield")
+    t.add_argument("--steps", type=int, default=300_000)
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--out", type=Path, required=True)
+    t.add_argument("--n-envs", type=int, default=4)
+    t.add_argument("--env-kwargs", type=json.loads, default=None, help="simulator overrides (JSON object)")
+    t.add_argument("--no-progress", action="store_true")
+    e = sub.add_parser("evaluate", help="benchmark a trained model (and the shipped agents)")
+    e.add_argument("--model", type=Path, required=True)
+    e.add_argument("--episodes", type=int, default=60)
+    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--sigma-d", type=float, default=None)
+    e.add_argument("--p-coop", type=float, default=None)
+    e.add_argument("--compare", action="store_true", help="also run the shipped agents on the same episodes")
+    e.add_argument("--iqn-alpha", type=float, default=1.0)
+    e.add_argument("--workers", type=int, default=1)
+    e.add_argument("--json", type=Path, default=None)
+    args = p.parse_args(argv)
+    if args.command == "train":
+        meta = train(
+            args.steps, args.seed, args.out, n_envs=args.n_envs, env_kwargs=args.env_kwargs,
+            progress=not args.no_progress,
+        )
+        print(json.dumps(meta, indent=2))
+        return 0
+    ppo = benchmark_ppo(args.model, args.episodes, args.seed, args.sigma_d, args.p_coop)
+    results = {"maskable_ppo": ppo}
+    if args.compare:
+        for s in compare(args.episodes, args.seed, args.sigma_d, args.p_coop, args.iqn_alpha, args.workers):
+            results[s["spec"]["policy"]] = s
+    cfg = f"sigma_d={args.sigma_d if args.sigma_d is not None else 'random'}, " + (
+        f"p_coop={args.p_coop if args.p_coop is not None else 'random'}"
+    )
+    print(f"{args.episodes} benchmark episodes, seed {args.seed}, {cfg}")
+    for name, s in results.items():
+        print(_row(name, s))
+    if args.json is not None:
+        from shield.types import json_safe
+
+        slim = {k: {kk: vv for kk, vv in v.items() if kk != "records"} for k, v in results.items()}
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(json_safe(slim), indent=2, allow_nan=False) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
