@@ -118,12 +118,36 @@ def train(
     env_kwargs: dict[str, Any] | None = None,
     threads: int = 1,
     progress: bool = True,
+    budget: float | None = None,
+    n_steps: int = 512,
+    batch_size: int = 256,
 ) -> dict[str, Any]:
-    """Train MaskablePPO for ``steps`` env steps; saves ``out/model.zip`` and ``out/train.json``."""
+    """Train MaskablePPO for ``steps`` env steps, or until ``budget`` seconds of wall-clock time
+    have passed (checked after every rollout); saves ``out/model.zip`` (also after every 20
+    rollouts, so a stopped run leaves its last model) and ``out/train.json``."""
     import torch
     from sb3_contrib import MaskablePPO
+    from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv
+
+    class Budget(BaseCallback):  # type: ignore[misc]
+        def __init__(self) -> None:
+            super().__init__()
+            self.rollouts = 0
+
+        def _on_step(self) -> bool:
+            return True
+
+        def _on_rollout_end(self) -> None:
+            self.rollouts += 1
+            if self.rollouts % 20 == 0:
+                self.model.save(out / "model.zip")
+
+        def _on_rollout_start(self) -> None:
+            if budget is not None and time.monotonic() - t0 > budget:
+                self.model.save(out / "model.zip")
+                raise _BudgetSpent
 
     torch.set_num_threads(threads)
     out.mkdir(parents=True, exist_ok=True)
@@ -132,8 +156,8 @@ def train(
     model = MaskablePPO(
         "MultiInputPolicy",
         venv,
-        n_steps=512,
-        batch_size=256,
+        n_steps=n_steps,
+        batch_size=batch_size,
         gamma=GAMMA,
         ent_coef=0.01,
         seed=seed,
@@ -141,22 +165,33 @@ def train(
         verbose=0,
     )
     t0 = time.monotonic()
-    model.learn(total_timesteps=steps, progress_bar=progress)
+    try:
+        model.learn(total_timesteps=steps, progress_bar=progress, callback=Budget())
+    except _BudgetSpent:
+        pass
     wall = time.monotonic() - t0
+    steps_done = int(model.num_timesteps)
     model.save(out / "model.zip")
     episodes = [ep for env in venv.envs for ep in env.get_episode_rewards()]  # type: ignore[attr-defined]
     meta = {
-        "command": f"python -m examples.sb3_maskable_ppo train --steps {steps} --seed {seed} --out {out}",
-        "steps": steps,
+        "command": f"python -m examples.sb3_maskable_ppo train --steps {steps} --seed {seed} --out {out}"
+        + (f" --budget {budget:g}" if budget is not None else ""),
+        "steps": steps_done,
+        "steps_asked": steps,
+        "budget_s": budget,
         "seed": seed,
         "n_envs": n_envs,
         "env_kwargs": env_kwargs or {},
         "wall_s": wall,
-        "steps_per_s": steps / wall if wall > 0 else None,
+        "steps_per_s": steps_done / wall if wall > 0 else None,
         "episodes": len(episodes),
     }
     (out / "train.json").write_text(json.dumps(meta, indent=2) + "\n")
     return meta
+
+
+class _BudgetSpent(Exception):
+    """Raised by the training callback when the wall-clock budget is spent."""
 
 
 def ppo_policy(model: Any) -> Callable[[Any, np.ndarray], int]:
@@ -227,6 +262,7 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--out", type=Path, required=True)
     t.add_argument("--n-envs", type=int, default=4)
     t.add_argument("--env-kwargs", type=json.loads, default=None, help="simulator overrides (JSON object)")
+    t.add_argument("--budget", type=float, default=None, help="wall-clock budget [s] (stops and saves)")
     t.add_argument("--no-progress", action="store_true")
     e = sub.add_parser("evaluate", help="benchmark a trained model (and the shipped agents)")
     e.add_argument("--model", type=Path, required=True)
@@ -242,7 +278,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "train":
         meta = train(
             args.steps, args.seed, args.out, n_envs=args.n_envs, env_kwargs=args.env_kwargs,
-            progress=not args.no_progress,
+            progress=not args.no_progress, budget=args.budget,
         )
         print(json.dumps(meta, indent=2))
         return 0

@@ -9,13 +9,18 @@
     used). Input the shield cannot check: exit status 2, the ``ShieldInputError`` message on
     standard error.
 
-``fuzz --budget SECONDS --seed S [--config CONFIG.json] [--jobs N] [--out DIR]``
+``fuzz --budget SECONDS --seed S [--config CONFIG.json] [--jobs N] [--dask ADDRESS] [--out DIR]``
     Runs the closed-loop falsification campaign of :mod:`shield.falsify` against the installed
     shield (random scenes, scenes on the shield's own decision boundary, noisy re-observation)
     with a progress bar (when tqdm is installed), prints the scenes tried, decisions checked,
     collisions, margin violations and unverified emergencies, and the first counterexample as a
     JSON scene (exit status 1; 0 when none was found). ``--out DIR`` writes each counterexample
     record (scene, jerk, world, seed and index to replay it) as its own JSON file in DIR.
+    ``--dask local`` runs the ``--jobs`` partitions as tasks on a ``distributed.LocalCluster``,
+    ``--dask tcp://HOST:PORT`` on a running Dask scheduler (``--jobs`` then defaults to the
+    cluster's worker threads): the same scenes, counterexamples and totals as ``--jobs`` for the
+    same seed, partition count and ``--max-scenes`` (:mod:`shield.dask_campaign`; needs the
+    ``dask`` extra, imported only then).
 
 Exit status: 0 = done (``check``: verdicts printed; ``fuzz``: no counterexample), 1 = ``fuzz``
 found a counterexample, 2 = usage or input error (bad arguments, a file that cannot be read,
@@ -153,8 +158,12 @@ def _cmd_fuzz(args: argparse.Namespace) -> int:
         raise ShieldInputError("--budget", f"must be a positive finite number of seconds, got {args.budget}")
     if args.seed < 0:
         raise ShieldInputError("--seed", f"must be >= 0, got {args.seed}")
-    if args.jobs < 1:
+    if args.jobs is not None and args.jobs < 1:
         raise ShieldInputError("--jobs", f"must be >= 1, got {args.jobs}")
+    if args.dask is not None and not (args.dask == "local" or "://" in args.dask):
+        raise ShieldInputError(
+            "--dask", f"must be 'local' or a scheduler address tcp://HOST:PORT, got {args.dask!r}"
+        )
     if args.max_scenes is not None and args.max_scenes < 1:
         raise ShieldInputError("--max-scenes", f"must be >= 1, got {args.max_scenes}")
     bar = _progress_bar(not args.no_progress, args.budget)
@@ -178,31 +187,32 @@ def _cmd_fuzz(args: argparse.Namespace) -> int:
             )
             advance()
 
-    jobs = args.jobs
-    if jobs == 1:
+    jobs = args.jobs if args.jobs is not None or args.dask is not None else 1
+    if args.dask is not None:
+        from . import dask_campaign  # Dask is imported only here
+
+        def tick_tasks(done: int, parts: int) -> None:
+            if bar is not None:
+                bar.set_postfix(tasks=f"{done}/{parts}", refresh=False)
+                advance()
+
+        result, jobs = dask_campaign.run_on_dask(args.dask, base, jobs, tick=tick_tasks)
+    elif jobs == 1:
         result = falsify.run_campaign(progress=tick, **base)
     else:
         ctx = mp.get_context("spawn")
         with ctx.Pool(jobs) as pool:
-            pending = [
-                pool.apply_async(falsify.campaign_worker, ({**base, "start": w, "stride": jobs},))
-                for w in range(jobs)
-            ]
+            parts = falsify.partitions(base, jobs)
+            pending = [pool.apply_async(falsify.campaign_worker, (part,)) for part in parts]
             while not all(p.ready() for p in pending):
                 time.sleep(0.2)
                 advance()
-            parts = [p.get() for p in pending]
-        stats = falsify.CampaignStats()
-        found: list[falsify.Counterexample] = []
-        for part in parts:
-            stats.merge(part.stats)
-            found.extend(part.counterexamples)
-        found.sort(key=lambda c: c.index if c.index is not None else 0)
-        result = falsify.CampaignResult(stats, found)
+            result = falsify.merge_results([p.get() for p in pending])
     if bar is not None:
         bar.update(bar.total - bar.n)
         bar.close()
-    print(f"seed {args.seed}, budget {args.budget:g} s, {jobs} job(s)")
+    where = f" on Dask ({args.dask})" if args.dask is not None else ""
+    print(f"seed {args.seed}, budget {args.budget:g} s, {jobs} job(s){where}")
     print(result.stats.summary())
     if args.out:
         _write_records(args.out, result.counterexamples)
@@ -255,7 +265,20 @@ def _parser() -> argparse.ArgumentParser:
     )
     f.add_argument("--seed", type=int, default=0, metavar="S", help="campaign seed (default 0)")
     f.add_argument("--config", metavar="CONFIG.json", help="a fixed world config (default: random configs)")
-    f.add_argument("--jobs", type=int, default=1, metavar="N", help="worker processes (default 1)")
+    f.add_argument(
+        "--jobs",
+        type=int,
+        default=None,
+        metavar="N",
+        help="partitions: worker processes, or Dask tasks with --dask (default 1; with --dask: the cluster's "
+        "worker threads)",
+    )
+    f.add_argument(
+        "--dask",
+        metavar="ADDRESS",
+        default=None,
+        help="run on Dask: 'local' (a LocalCluster of N processes) or a scheduler's tcp://HOST:PORT",
+    )
     f.add_argument("--max-scenes", type=int, default=None, metavar="N", help="stop after N scenes (per job)")
     f.add_argument("--stop-at-first", action="store_true", help="stop at the first counterexample")
     f.add_argument(

@@ -1858,6 +1858,25 @@ def campaign_worker(kwargs: dict[str, Any]) -> CampaignResult:
     return run_campaign(**kwargs)
 
 
+def partitions(kwargs: dict[str, Any], parts: int) -> list[dict[str, Any]]:
+    """``run_campaign`` keyword sets that split one campaign into ``parts`` disjoint stride
+    partitions (scenes ``w, w + parts, ...`` for part ``w``): what ``--jobs`` processes and
+    ``--dask`` tasks run. ``max_scenes`` counts per part."""
+    return [{**kwargs, "start": w, "stride": parts} for w in range(parts)]
+
+
+def merge_results(parts: Sequence[CampaignResult]) -> CampaignResult:
+    """One campaign's result from its partitions' (in any order): the totals added
+    (:meth:`CampaignStats.merge`), the counterexamples in scene order."""
+    stats = CampaignStats()
+    found: list[Counterexample] = []
+    for part in parts:
+        stats.merge(part.stats)
+        found.extend(part.counterexamples)
+    found.sort(key=lambda c: c.index if c.index is not None else 0)
+    return CampaignResult(stats, found)
+
+
 def _count(start: int = 0, stride: int = 1) -> Iterator[int]:
     i = start
     while True:
@@ -1910,6 +1929,8 @@ __all__ = [
     "campaign_worker",
     "knobs_of",
     "make_case",
+    "merge_results",
+    "partitions",
     "random_config",
     "random_policy",
     "random_scene",
