@@ -35,6 +35,7 @@ episodes, through :func:`examples.evaluate.run_many`.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import time
 from collections.abc import Callable
@@ -165,10 +166,8 @@ def train(
         verbose=0,
     )
     t0 = time.monotonic()
-    try:
+    with contextlib.suppress(_BudgetSpent):  # the budget is spent: the model was saved
         model.learn(total_timesteps=steps, progress_bar=progress, callback=Budget())
-    except _BudgetSpent:
-        pass
     wall = time.monotonic() - t0
     steps_done = int(model.num_timesteps)
     model.save(out / "model.zip")

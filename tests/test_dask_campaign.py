@@ -42,7 +42,9 @@ def test_dask_finds_the_same_counterexamples_and_totals_as_the_jobs_partitions()
     with distributed.LocalCluster(
         n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
     ) as cluster:
-        got, n = run_on_dask(cluster.scheduler_address, CAMPAIGN, parts, tick=lambda d, m: ticks.append((d, m)))
+        got, n = run_on_dask(
+            cluster.scheduler_address, CAMPAIGN, parts, tick=lambda d, m: ticks.append((d, m))
+        )
     assert n == parts
     assert totals(got.stats) == totals(reference.stats)
     assert [c.to_dict() for c in got.counterexamples] == [c.to_dict() for c in reference.counterexamples]
@@ -52,9 +54,25 @@ def test_dask_finds_the_same_counterexamples_and_totals_as_the_jobs_partitions()
 def fuzz(*args: str, tmp: Path) -> subprocess.CompletedProcess[str]:
     env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
     return subprocess.run(
-        [sys.executable, "-m", "shield", "fuzz", "--budget", "600", "--seed", "3", "--max-scenes", "3",
-         "--no-progress", *args],
-        capture_output=True, text=True, cwd=tmp, env=env, timeout=600,
+        [
+            sys.executable,
+            "-m",
+            "shield",
+            "fuzz",
+            "--budget",
+            "600",
+            "--seed",
+            "3",
+            "--max-scenes",
+            "3",
+            "--no-progress",
+            *args,
+        ],
+        capture_output=True,
+        text=True,
+        cwd=tmp,
+        env=env,
+        timeout=600,
     )
 
 
