@@ -104,9 +104,10 @@ def test_the_worked_merge_reads_as_the_contract_says():
     assert (zone.enter, zone.exit, zone.length_on_lane) == (20.0, 35.0 + 4.5, 15.0)
     b = lane.tracks[1]
     assert b.d < 0 and not b.d < -(zone.length_on_lane + b.length)  # inside: it blocks the zone
-    verdict = shield.check(merge, 1.5)
-    assert not verdict.safe  # car b blocks the zone: no leave through it
-    assert shield.is_safe_state(merge)  # standing 20 m before the overlap: the stop holds
+    # standing 20 m before the overlap: every action keeps the stop; none can rely on leaving
+    # (car b blocks the zone), so the maneuver that holds is the stop
+    assert shield.safe_actions(merge) == (-1.5, 0.0, 1.5)
+    assert all(shield.check(merge, j).maneuver == "stop" for j in (-1.5, 0.0, 1.5))
 
 
 def mutations(doc: dict) -> list[tuple[str, dict]]:
