@@ -70,13 +70,15 @@ class Polyline:
         """Point(s) at arc length ``s`` [m]; beyond the ends the end segments are extended."""
         s = np.asarray(s, dtype=float)
         i = np.clip(np.searchsorted(self.cum, s, side="right") - 1, 0, len(self.seg_len) - 1)
-        return self.points[i] + (s - self.cum[i])[..., None] * self.seg_dir[i]
+        out: np.ndarray = self.points[i] + (s - self.cum[i])[..., None] * self.seg_dir[i]
+        return out
 
     def direction(self, s: float | np.ndarray) -> np.ndarray:
         """Unit tangent(s) at arc length ``s``."""
         s = np.asarray(s, dtype=float)
         i = np.clip(np.searchsorted(self.cum, s, side="right") - 1, 0, len(self.seg_len) - 1)
-        return self.seg_dir[i]
+        out: np.ndarray = self.seg_dir[i]
+        return out
 
     def project(self, p: Sequence[float] | np.ndarray) -> tuple[float, float]:
         """``(s, lateral)`` of the closest point of the path to ``p`` (lateral > 0: left)."""
@@ -108,7 +110,7 @@ def concat(paths: Sequence[Polyline]) -> Polyline:
     return Polyline(np.concatenate(pts))
 
 
-def footprint(path: Polyline, s: float | np.ndarray, length: float, width: float) -> np.ndarray:
+def footprint(path: Polyline, s: float | np.ndarray, length: float | np.ndarray, width: float) -> np.ndarray:
     """The rectangle(s) (..., 4, 2) of a vehicle whose front centre is at arc length ``s`` and
     rear centre at ``s - length`` (the chord on curves), ``width`` wide."""
     front = path.point(s)
@@ -156,7 +158,8 @@ def _lateral(path: Polyline, pts: np.ndarray) -> np.ndarray:
     rel = pts[:, None, :] - path.points[None, :-1, :]
     t = np.clip(np.einsum("nij,ij->ni", rel, path.seg_dir), 0.0, path.seg_len[None, :])
     foot = path.points[None, :-1, :] + t[..., None] * path.seg_dir[None]
-    return np.min(np.linalg.norm(pts[:, None, :] - foot, axis=-1), axis=1)
+    out: np.ndarray = np.min(np.linalg.norm(pts[:, None, :] - foot, axis=-1), axis=1)
+    return out
 
 
 def _corridor(
