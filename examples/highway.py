@@ -86,14 +86,11 @@ def main(argv: list[str] | None = None) -> int:
         f"intersection-v0, policy {args.policy!r}, {args.episodes} episodes from seed {args.seed}, "
         f"duration {args.duration:g} s"
     )
-    print(
-        f"{'':<11} {'goals':>6} {'crashes':>8} {'followers':>10} {'interferences':>14} {'unverified':>11} {'decisions':>10}"
-    )
+    head = ("goals", "crashes", "followers", "interferences", "unverified", "decisions")
+    print(f"{'':<11} " + " ".join(f"{h:>13}" for h in head))
     for name, r in res.items():
-        print(
-            f"{name:<11} {r['goals']:>6} {r['crashes']:>8} {r['follower_crashes']:>10} {r['interferences']:>14} "
-            f"{r['unverified']:>11} {r['decisions']:>10}"
-        )
+        row = (r["goals"], r["crashes"], r["follower_crashes"], r["interferences"], r["unverified"], r["decisions"])
+        print(f"{name:<11} " + " ".join(f"{x:>13}" for x in row))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(res, indent=2) + "\n")
