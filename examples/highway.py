@@ -89,7 +89,8 @@ def main(argv: list[str] | None = None) -> int:
     head = ("goals", "crashes", "followers", "interferences", "unverified", "decisions")
     print(f"{'':<11} " + " ".join(f"{h:>13}" for h in head))
     for name, r in res.items():
-        row = (r["goals"], r["crashes"], r["follower_crashes"], r["interferences"], r["unverified"], r["decisions"])
+        keys = ("goals", "crashes", "follower_crashes", "interferences", "unverified", "decisions")
+        row = tuple(r[k] for k in keys)
         print(f"{name:<11} " + " ".join(f"{x:>13}" for x in row))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
