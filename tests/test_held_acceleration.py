@@ -106,7 +106,9 @@ def test_inflate_moves_every_zone_edge_and_the_front_vehicle():
     out = HA.inflate(scene, 0.25)
     assert (out.zones[0].enter, out.zones[0].exit, out.zones[0].length_on_lane) == (9.75, 20.25, 4.0)
     assert out.front is not None and out.front.gap == 29.75 and out.front.id == "f"
-    boxed = shield.Scene(scene.ego, scene.zones, scene.lanes, shield.FrontVehicle.from_bounds(30.0, 31.0, 3.0, 4.0))
+    boxed = shield.Scene(
+        scene.ego, scene.zones, scene.lanes, shield.FrontVehicle.from_bounds(30.0, 31.0, 3.0, 4.0)
+    )
     f = HA.inflate(boxed, 0.5).front
     assert f is not None and f.bounds == (29.5, 30.5, 3.0, 4.0)
     assert HA.inflate(scene, 0.0) is scene
