@@ -78,9 +78,15 @@ class ProgressShaping(gym.Wrapper[Any, Any, Any, Any]):
     """Potential-based shaping ``gamma phi(s') - phi(s)``, ``phi = -d_goal / scale`` (0 when
     terminal); ``d_goal`` [m] is read from the simulator's state, not from the observation."""
 
-    def __init__(self, env: gym.Env[Any, Any], gamma: float = GAMMA, scale: float = PHI_SCALE) -> None:
+    def __init__(
+        self,
+        env: gym.Env[Any, Any],
+        gamma: float = GAMMA,
+        scale: float = PHI_SCALE,
+        step_penalty: float = 0.0,
+    ) -> None:
         super().__init__(env)
-        self.gamma, self.scale = float(gamma), float(scale)
+        self.gamma, self.scale, self.step_penalty = float(gamma), float(scale), float(step_penalty)
         self._phi = 0.0
 
     def _potential(self) -> float:
@@ -96,18 +102,21 @@ class ProgressShaping(gym.Wrapper[Any, Any, Any, Any]):
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)
         phi = 0.0 if terminated else self._potential()
-        shaped = float(reward) + self.gamma * phi - self._phi
+        shaped = float(reward) + self.gamma * phi - self._phi - self.step_penalty
         self._phi = phi
         return obs, shaped, terminated, truncated, info
 
 
-def make_train_env(env_kwargs: dict[str, Any] | None = None, lam: float = 1.0) -> gym.Env[Any, Any]:
+def make_train_env(
+    env_kwargs: dict[str, Any] | None = None, lam: float = 1.0, step_penalty: float = 0.0
+) -> gym.Env[Any, Any]:
     """The training env: simulator -> shaping -> scaled observation -> ShieldWrapper("train")."""
     import examples.sim  # noqa: F401  (registers the simulator)
     from rl_adapters import ShieldWrapper
 
     env = gym.make(ENV_ID, use_shield=False, **(env_kwargs or {}))
-    return ShieldWrapper(ScaledObservation(ProgressShaping(env)), mode="train", lam=lam)
+    shaped = ProgressShaping(env, step_penalty=step_penalty)
+    return ShieldWrapper(ScaledObservation(shaped), mode="train", lam=lam)
 
 
 def train(
@@ -122,6 +131,7 @@ def train(
     budget: float | None = None,
     n_steps: int = 512,
     batch_size: int = 256,
+    step_penalty: float = 0.0,
 ) -> dict[str, Any]:
     """Train MaskablePPO for ``steps`` env steps, or until ``budget`` seconds of wall-clock time
     have passed (checked after every rollout); saves ``out/model.zip`` (also after every 20
@@ -152,7 +162,9 @@ def train(
 
     torch.set_num_threads(threads)
     out.mkdir(parents=True, exist_ok=True)
-    venv = DummyVecEnv([lambda: Monitor(make_train_env(env_kwargs)) for _ in range(n_envs)])
+    venv = DummyVecEnv(
+        [lambda: Monitor(make_train_env(env_kwargs, step_penalty=step_penalty)) for _ in range(n_envs)]
+    )
     venv.seed(seed)
     model = MaskablePPO(
         "MultiInputPolicy",
@@ -174,7 +186,9 @@ def train(
     episodes = [ep for env in venv.envs for ep in env.get_episode_rewards()]  # type: ignore[attr-defined]
     meta = {
         "command": f"python -m examples.sb3_maskable_ppo train --steps {steps} --seed {seed} --out {out}"
-        + (f" --budget {budget:g}" if budget is not None else ""),
+        + (f" --budget {budget:g}" if budget is not None else "")
+        + (f" --step-penalty {step_penalty:g}" if step_penalty else ""),
+        "step_penalty": step_penalty,
         "steps": steps_done,
         "steps_asked": steps,
         "budget_s": budget,
@@ -193,18 +207,23 @@ class _BudgetSpent(Exception):
     """Raised by the training callback when the wall-clock budget is spent."""
 
 
-def ppo_policy(model: Any) -> Callable[[Any, np.ndarray], int]:
-    """``(obs, mask) -> index``: the deterministic masked policy on the raw observation."""
+def ppo_policy(model: Any, deterministic: bool = True) -> Callable[[Any, np.ndarray], int]:
+    """``(obs, mask) -> index``: the masked policy (its argmax, or sampled) on the raw observation."""
 
     def act(obs: Any, mask: np.ndarray) -> int:
-        action, _ = model.predict(scale_obs(obs), action_masks=mask, deterministic=True)
+        action, _ = model.predict(scale_obs(obs), action_masks=mask, deterministic=deterministic)
         return int(action)
 
     return act
 
 
 def benchmark_ppo(
-    model_path: str | Path, episodes: int, seed: int, sigma_d: float | None, p_coop: float | None
+    model_path: str | Path,
+    episodes: int,
+    seed: int,
+    sigma_d: float | None,
+    p_coop: float | None,
+    deterministic: bool = True,
 ) -> dict[str, Any]:
     """The PPO policy on the benchmark episodes of :mod:`examples.evaluate` (summary dict)."""
     import torch
@@ -217,7 +236,9 @@ def benchmark_ppo(
     # the episodes' spec: make_env reads only its env kwargs (the policy field names no agent here)
     spec = EvalSpec("rule", episodes, seed, sigma_d=sigma_d, p_coop=p_coop)
     envs = {sc: make_env(spec, sc) for sc in SCENARIO_OF}
-    policy = ppo_policy(model)
+    if not deterministic:
+        model.set_random_seed(seed)
+    policy = ppo_policy(model, deterministic)
     records = [
         run_episode(envs[SCENARIO_OF[i % 2]], policy, episode_seed(seed, i), i) for i in range(episodes)
     ]
@@ -261,6 +282,7 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--out", type=Path, required=True)
     t.add_argument("--n-envs", type=int, default=4)
     t.add_argument("--env-kwargs", type=json.loads, default=None, help="simulator overrides (JSON object)")
+    t.add_argument("--step-penalty", type=float, default=0.0, help="reward per step subtracted (0: none)")
     t.add_argument("--budget", type=float, default=None, help="wall-clock budget [s] (stops and saves)")
     t.add_argument("--no-progress", action="store_true")
     e = sub.add_parser("evaluate", help="benchmark a trained model (and the shipped agents)")
@@ -273,15 +295,22 @@ def main(argv: list[str] | None = None) -> int:
     e.add_argument("--iqn-alpha", type=float, default=1.0)
     e.add_argument("--workers", type=int, default=1)
     e.add_argument("--json", type=Path, default=None)
+    e.add_argument("--stochastic", action="store_true", help="sample the policy instead of its argmax")
     args = p.parse_args(argv)
     if args.command == "train":
         meta = train(
-            args.steps, args.seed, args.out, n_envs=args.n_envs, env_kwargs=args.env_kwargs,
-            progress=not args.no_progress, budget=args.budget,
+            args.steps,
+            args.seed,
+            args.out,
+            n_envs=args.n_envs,
+            env_kwargs=args.env_kwargs,
+            progress=not args.no_progress,
+            budget=args.budget,
+            step_penalty=args.step_penalty,
         )
         print(json.dumps(meta, indent=2))
         return 0
-    ppo = benchmark_ppo(args.model, args.episodes, args.seed, args.sigma_d, args.p_coop)
+    ppo = benchmark_ppo(args.model, args.episodes, args.seed, args.sigma_d, args.p_coop, not args.stochastic)
     results = {"maskable_ppo": ppo}
     if args.compare:
         for s in compare(args.episodes, args.seed, args.sigma_d, args.p_coop, args.iqn_alpha, args.workers):
