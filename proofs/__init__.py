@@ -6,7 +6,7 @@ words, its assumptions and what is not covered.
 
 from __future__ import annotations
 
-MODULES = ("ego", "stop", "leave", "others", "frontgap", "step")
+MODULES = ("ego", "stop", "leave", "others", "frontgap", "step", "worlds")
 
 
 def load_all() -> None:

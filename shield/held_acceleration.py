@@ -16,10 +16,13 @@ module makes the two agree without moving the ego by force:
   position error ``E``. The acceleration state of the ego (the jerk's integral) is the
   controller's own: :func:`shield.step_ego` gives it.
 * :func:`allowance`: a bound ``delta`` [m] on ``|x_world(t) - s_exact(t)|`` over the decision
-  step, at the nodes and on the straight pieces between them: ``delta = A h^2 ((n - 1) / 2 +
-  n (n - 2) / (2 (n - 1)) + 1 / 8)`` with ``A = max(a_max, -a_min)`` (``proofs/worlds.py``,
-  obligation ``worlds.held_acceleration``; ``tests/test_held_acceleration.py`` measures it
-  against the Euler world).
+  step, at the nodes and on the straight pieces between them: ``delta = A h^2 (max_k (n - k)
+  (2k - 1) / (2 (n - 1)) + 1 / 8)`` with ``A = max(a_max, -a_min)``; each substep's
+  left-Riemann error is at most ``A h^2 / 2`` and the node deviation is
+  ``D_k = -(e_0 + .. + e_(k-1)) + (k - 1) / (n - 1) (e_0 + .. + e_(n-1))``
+  (``proofs/worlds.py``, obligation ``worlds.held_acceleration``;
+  ``tests/test_held_acceleration.py`` measures it against the Euler world). For ``n = 5``,
+  ``A = 8``, ``h = 1/15`` s: 0.049 m.
 * :func:`inflate`: the scene with every zone entered ``delta`` earlier and left ``delta`` later
   and the front gap ``delta`` shorter. A verdict on the inflated scene holds for the world's
   ego, which is never more than ``delta`` from the exact one and agrees with it at every
@@ -48,9 +51,11 @@ def _check_substeps(substeps: int) -> int:
 
 
 def allowance_factor(substeps: int) -> float:
-    """``delta / (A h^2)`` for ``substeps`` simulation steps per decision (see module docstring)."""
+    """``delta / (A h^2)`` for ``substeps`` simulation steps per decision: the largest node
+    deviation ``max_k (n - k) (2k - 1) / (2 (n - 1))`` (attained) plus the chord term ``1/8``
+    (module docstring)."""
     n = _check_substeps(substeps)
-    return (n - 1) / 2 + n * (n - 2) / (2 * (n - 1)) + 1 / 8
+    return max((n - k) * (2 * k - 1) for k in range(1, n)) / (2 * (n - 1)) + 1 / 8
 
 
 def allowance(config: Config, substeps: int) -> float:

@@ -56,7 +56,7 @@ def test_the_euler_world_ends_at_the_prediction_and_stays_within_the_allowance(e
 
 def test_the_allowance_is_not_slack_everywhere_and_naive_holding_drifts():
     """The measured node deviation comes within a factor 10 of the bound (measured: 0.0178 m
-    against 0.142 m; the bound lets each substep's error take its own sign, a real profile does
+    against 0.049 m; the bound lets each substep's error take its own sign, a real profile does
     not); holding the acceleration of the exact profile at each substep
     start (what issue 14 measured) misses the predicted end position."""
     n, h = 5, CFG.dt / 5
@@ -89,7 +89,7 @@ def test_without_the_correction_the_end_position_is_missed():
 def test_allowance_formula_and_inputs():
     n = 5
     h = CFG.dt / n
-    expected = 8.0 * h * h * (2.0 + 15.0 / 8.0 + 1.0 / 8.0)  # A = 8: (n-1)/2 + n(n-2)/(2(n-1)) + 1/8 = 4
+    expected = 8.0 * h * h * (1.25 + 0.125)  # A = 8; max_k (5-k)(2k-1)/8 = 1.25 at k = 3; chord 1/8
     assert HA.allowance(CFG, n) == pytest.approx(expected, rel=1e-14) and HA.allowance(CFG, n) >= expected
     for bad in (1, 0, 2.5, True):
         with pytest.raises(shield.ShieldInputError, match="substeps"):

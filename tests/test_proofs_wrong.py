@@ -63,6 +63,7 @@ EXPECTED = (
     "stop.rise_capped",
     "stop.rounding_monotone",
     "stop.uncapped_bounds_capped",
+    "worlds.held_acceleration",
 )
 
 
