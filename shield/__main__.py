@@ -12,7 +12,7 @@
     ``tracked``: that scene, the hidden tracks and the inconsistencies). Input the shield
     cannot check: exit status 2, the ``ShieldInputError`` message on standard error.
 
-``fuzz --budget SECONDS --seed S [--config CONFIG.json] [--jobs N] [--dask ADDRESS] [--out DIR] [--noise fresh]``
+``fuzz --budget S --seed S [--config CONFIG.json] [--jobs N] [--dask ADDRESS] [--out DIR] [--noise fresh]``
     Runs the closed-loop falsification campaign of :mod:`shield.falsify` against the installed
     shield (random scenes, scenes on the shield's own decision boundary, noisy re-observation)
     with a progress bar (when tqdm is installed), prints the scenes tried, decisions checked,
