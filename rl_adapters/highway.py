@@ -183,6 +183,8 @@ class HighwayIntersectionShield(gym.Env[np.ndarray, int]):
                 self.routes[lane_id] = paths[lane_id.split(":")[1]]
                 self.conflicts[lane_id] = conf
         self.ego_corridor = G._corridor(self.ego_route.path, 2.0 + 2.0 * self.margin, 0.5)
+        own = {ix[:2] for ix in EGO_ROUTE}
+        self.front_lanes = own | {("ir0", "il1"), ("ir0", "il3")}  # the ego approach's other turns
         self._built = True
 
     # ---- the scene ------------------------------------------------------------------------
@@ -218,13 +220,15 @@ class HighwayIntersectionShield(gym.Env[np.ndarray, int]):
         return shield.Scene(shield.Ego(v, self._a), tuple(zones), tuple(lanes), self._front(others, s0))
 
     def _front(self, others: list[Any], s0: float) -> shield.FrontVehicle | None:
-        """The closest vehicle ahead whose footprint overlaps the ego's corridor (the ego's width
-        plus ``lateral_margin`` each side): gap from the ego front to its nearest corner along
-        the ego path, speed its velocity's component along the path (a crossing car inside the
-        corridor is a standing obstacle to the ego: conservative)."""
+        """The closest vehicle ahead on the ego's own lanes (its approach, its turn lanes, its
+        exit lane: a merged car is on it) whose footprint overlaps the ego's corridor (the ego's
+        width plus ``lateral_margin`` each side): gap from the ego front to its nearest corner
+        along the ego path, speed its velocity's component along the path."""
         path = self.ego_route.path
         best: tuple[float, float] | None = None
         for veh in others:
+            if tuple(veh.lane_index[:2]) not in self.front_lanes:
+                continue  # crossing and merging cars are tracks of their zones until they merge
             fp = vehicle_footprint(veh)
             if not G._sat_overlap(fp[None], self.ego_corridor).any():
                 continue
