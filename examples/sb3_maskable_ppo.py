@@ -108,7 +108,7 @@ class ProgressShaping(gym.Wrapper[Any, Any, Any, Any]):
 
 
 def make_train_env(
-    env_kwargs: dict[str, Any] | None = None, lam: float = 1.0, step_penalty: float = 0.0
+    env_kwargs: dict[str, Any] | None = None, lam: float = 1.0, step_penalty: float = 0.0, mode: str = "train"
 ) -> gym.Env[Any, Any]:
     """The training env: simulator -> shaping -> scaled observation -> ShieldWrapper("train")."""
     import examples.sim  # noqa: F401  (registers the simulator)
@@ -116,7 +116,7 @@ def make_train_env(
 
     env = gym.make(ENV_ID, use_shield=False, **(env_kwargs or {}))
     shaped = ProgressShaping(env, step_penalty=step_penalty)
-    return ShieldWrapper(ScaledObservation(shaped), mode="train", lam=lam)
+    return ShieldWrapper(ScaledObservation(shaped), mode=mode, lam=lam)  # type: ignore[arg-type]
 
 
 def train(
@@ -132,6 +132,7 @@ def train(
     n_steps: int = 512,
     batch_size: int = 256,
     step_penalty: float = 0.0,
+    mode: str = "train",
 ) -> dict[str, Any]:
     """Train MaskablePPO for ``steps`` env steps, or until ``budget`` seconds of wall-clock time
     have passed (checked after every rollout); saves ``out/model.zip`` (also after every 20
@@ -163,7 +164,10 @@ def train(
     torch.set_num_threads(threads)
     out.mkdir(parents=True, exist_ok=True)
     venv = DummyVecEnv(
-        [lambda: Monitor(make_train_env(env_kwargs, step_penalty=step_penalty)) for _ in range(n_envs)]
+        [
+            lambda: Monitor(make_train_env(env_kwargs, step_penalty=step_penalty, mode=mode))
+            for _ in range(n_envs)
+        ]
     )
     venv.seed(seed)
     model = MaskablePPO(
@@ -187,8 +191,10 @@ def train(
     meta = {
         "command": f"python -m examples.sb3_maskable_ppo train --steps {steps} --seed {seed} --out {out}"
         + (f" --budget {budget:g}" if budget is not None else "")
-        + (f" --step-penalty {step_penalty:g}" if step_penalty else ""),
+        + (f" --step-penalty {step_penalty:g}" if step_penalty else "")
+        + (f" --wrapper-mode {mode}" if mode != "train" else ""),
         "step_penalty": step_penalty,
+        "wrapper_mode": mode,
         "steps": steps_done,
         "steps_asked": steps,
         "budget_s": budget,
@@ -282,6 +288,13 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--out", type=Path, required=True)
     t.add_argument("--n-envs", type=int, default=4)
     t.add_argument("--env-kwargs", type=json.loads, default=None, help="simulator overrides (JSON object)")
+    t.add_argument(
+        "--wrapper-mode",
+        choices=("train", "eval"),
+        default="train",
+        help="ShieldWrapper mode while training (eval: an interference is replaced by the emergency action "
+        "and penalised, the episode goes on)",
+    )
     t.add_argument("--step-penalty", type=float, default=0.0, help="reward per step subtracted (0: none)")
     t.add_argument("--budget", type=float, default=None, help="wall-clock budget [s] (stops and saves)")
     t.add_argument("--no-progress", action="store_true")
