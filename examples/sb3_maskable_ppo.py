@@ -320,6 +320,7 @@ def main(argv: list[str] | None = None) -> int:
             progress=not args.no_progress,
             budget=args.budget,
             step_penalty=args.step_penalty,
+            mode=args.wrapper_mode,
         )
         print(json.dumps(meta, indent=2))
         return 0
