@@ -6,7 +6,7 @@ words, its assumptions and what is not covered.
 
 from __future__ import annotations
 
-MODULES = ("ego", "stop", "leave", "others", "frontgap", "step", "tracker", "monotone")
+MODULES = ("ego", "stop", "leave", "others", "frontgap", "step", "tracker", "worlds", "monotone")
 
 
 def load_all() -> None:

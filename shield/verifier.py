@@ -1560,9 +1560,9 @@ class _GridSearch:
         end = _end(self._lower(A.stop(), B.step, A.j, stop_tail)) if goes else A.s1 + A.d_stop()
         if ahead:
             near = min(ahead, key=lambda z: z.enter)
-            if near in never:  # at every jerk the nearest zone not yet cleared (or the ego is in it)
-                if near.enter - end <= alt.zone_need(near) - _band(near.enter, end, rel=rel):
-                    return True
+            # at every jerk the nearest zone not yet cleared (or the ego is in it)
+            if near in never and near.enter - end <= alt.zone_need(near) - _band(near.enter, end, rel=rel):
+                return True
         if prep.front is None:
             return False
         # _stop_check's quick bound (gap_lo less the stopping point) must fail at every member

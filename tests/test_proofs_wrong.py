@@ -71,6 +71,7 @@ EXPECTED = (
     "tracker.new_id_bound",
     "tracker.occlusion_bound",
     "tracker.reach_distance",
+    "worlds.held_acceleration",
 )
 
 

@@ -73,6 +73,7 @@ OCCLUSION_START = 0.08  # tracked mode: per lane and step, the chance an occlusi
 FRONT_DROPOUT = 0.1  # tracked mode: per step, the chance the front vehicle is not measured
 FRONT_ID = "front"
 SPAWN_BEHIND = 50.0  # [m] tracks this far past their zone are dropped from the observation
+ALL_KNOBS: tuple[str, int | None] = ("all", None)  # apply_knob: every knob of the scene at once
 
 
 # ======================================================================================
@@ -856,8 +857,14 @@ def knobs_of(scene: Scene, config: Config) -> list[tuple[str, int | None]]:
 def apply_knob(scene: Scene, knob: tuple[str, int | None], lam: float, config: Config) -> Scene:
     """``scene`` with the knob turned by ``lam`` [m] (see :func:`knobs_of`); ``lam < 0`` turns it
     the other way (traffic pulled closer, but no track beyond its zone entry; visibility
-    narrowed; the gap shrunk, but not below 0). The verdicts are monotone in ``lam``."""
+    narrowed; the gap shrunk, but not below 0). The verdicts are monotone in ``lam``.
+    :data:`ALL_KNOBS` turns every knob of :func:`knobs_of` at once (monotone too: each knob
+    moves its own part of the scene)."""
     kind, i = knob
+    if kind == ALL_KNOBS[0]:
+        for part in knobs_of(scene, config):
+            scene = apply_knob(scene, part, lam, config)
+        return scene
     if kind == "front":
         f = scene.front
         assert f is not None
@@ -2098,6 +2105,25 @@ def campaign_worker(kwargs: dict[str, Any]) -> CampaignResult:
     return run_campaign(**kwargs)
 
 
+def partitions(kwargs: dict[str, Any], parts: int) -> list[dict[str, Any]]:
+    """``run_campaign`` keyword sets that split one campaign into ``parts`` disjoint stride
+    partitions (scenes ``w, w + parts, ...`` for part ``w``): what ``--jobs`` processes and
+    ``--dask`` tasks run. ``max_scenes`` counts per part."""
+    return [{**kwargs, "start": w, "stride": parts} for w in range(parts)]
+
+
+def merge_results(parts: Sequence[CampaignResult]) -> CampaignResult:
+    """One campaign's result from its partitions' (in any order): the totals added
+    (:meth:`CampaignStats.merge`), the counterexamples in scene order."""
+    stats = CampaignStats()
+    found: list[Counterexample] = []
+    for part in parts:
+        stats.merge(part.stats)
+        found.extend(part.counterexamples)
+    found.sort(key=lambda c: c.index if c.index is not None else 0)
+    return CampaignResult(stats, found)
+
+
 def _count(start: int = 0, stride: int = 1) -> Iterator[int]:
     i = start
     while True:
@@ -2120,6 +2146,7 @@ def _jsonable(obj: Any) -> Any:
 
 
 __all__ = [
+    "ALL_KNOBS",
     "BOUNDARY_SLACK",
     "Behaviour",
     "CampaignResult",
@@ -2149,6 +2176,8 @@ __all__ = [
     "campaign_worker",
     "knobs_of",
     "make_case",
+    "merge_results",
+    "partitions",
     "random_config",
     "random_policy",
     "random_scene",
