@@ -1,20 +1,25 @@
 #!/usr/bin/env bash
-# make mutation: mutmut over shield/ against the proofs' grid, drift and regression tests.
+# make mutation: mutmut over the trusted base (shield/ less shield/testing/: the scalar verifier,
+# dynamics, closed forms, the tracker and the batch twin) against the proofs' grid, drift,
+# batch, tracker and regression tests.
 # Runs in a scratch copy (mutmut needs a [mutmut] config, which lives there, not in the
 # repo), prints killed / surviving mutants per file and the survivors, writes the report to
 # $REPORT (default: runs/mutation-report.txt, git-ignored) and exits non-zero when fewer than
-# $TARGET percent (default 90) of the mutants are killed.
-#   MUTATE="shield/kinematics.py shield/dynamics.py"   files to mutate (default: the three)
+# $TARGET percent (default 93) of the mutants are killed.
+#   MUTATE="shield/kinematics.py shield/dynamics.py"   files to mutate (default: the trusted base)
+#   SAMPLE="*__mutmut_*[37]"                            fnmatch patterns of mutant names: a bounded
+#                                                       deterministic sample (default: every mutant)
 #   PROOFS_EXAMPLES=20                                  hypothesis examples per test per mutant
 #   JOBS=2                                              parallel mutant runs
-#   TESTS="tests/test_proofs_verdicts.py ..."              the test files (default: the six below)
+#   TESTS="tests/test_proofs_verdicts.py ..."           the test files (default: the ten below)
 #   KEEP=1                                              keep the scratch copy (mutmut show NAME there)
 set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/../.." && pwd)
 PY=${PY:-$ROOT/.venv/bin/python}
 BIN=$(dirname "$PY")
-MUTATE=${MUTATE:-shield/kinematics.py shield/dynamics.py shield/verifier.py}
-TARGET=${TARGET:-90}
+MUTATE=${MUTATE:-shield/kinematics.py shield/dynamics.py shield/verifier.py shield/tracker.py shield/batch/types.py shield/batch/dynamics.py shield/batch/kinematics.py shield/batch/verifier.py}
+SAMPLE=${SAMPLE:-}
+TARGET=${TARGET:-93}
 REPORT=${REPORT:-$ROOT/runs/mutation-report.txt}
 JOBS=${JOBS:-2}
 test -x "$BIN/mutmut" || "$PY" -m pip install --quiet "mutmut==3.8.1"
@@ -22,9 +27,10 @@ WORK=$(mktemp -d /tmp/shield-mutation.XXXXXX)
 trap 'test -n "${KEEP:-}" || rm -rf "$WORK"' EXIT
 cp -r "$ROOT/shield" "$ROOT/proofs" "$WORK/"
 mkdir "$WORK/tests"
-TESTS=${TESTS:-tests/test_proofs_grid.py tests/test_proofs_verdicts.py tests/test_proofs_drift.py tests/test_proofs_bugs.py tests/test_fail_closed.py tests/test_verifier_unit.py}
+TESTS=${TESTS:-tests/test_proofs_grid.py tests/test_proofs_verdicts.py tests/test_proofs_drift.py tests/test_proofs_bugs.py tests/test_fail_closed.py tests/test_verifier_unit.py tests/test_batch.py tests/test_tracker_unit.py tests/test_tracker_props.py tests/test_tracker_broken.py}
 for t in $TESTS; do cp "$ROOT/$t" "$WORK/tests/"; done
-cp "$ROOT/tests/oracles.py" "$ROOT/tests/world.py" "$WORK/tests/"
+# the tests' shared helpers (oracles, worlds, broken variants): every non-test module
+for h in "$ROOT"/tests/*.py; do case $(basename "$h") in test_*|conftest.py) ;; *) cp "$h" "$WORK/tests/";; esac; done
 # Derandomized Hypothesis: the same examples for every mutant, so runs are reproducible.
 cat > "$WORK/tests/conftest.py" <<'PY'
 from hypothesis import settings
@@ -45,6 +51,9 @@ cd "$WORK"
 } > setup.cfg
 export PROOFS_EXAMPLES=${PROOFS_EXAMPLES:-20}
 export HYPOTHESIS_PROFILE=${HYPOTHESIS_PROFILE:-quick}  # tests/oracles.py: a quarter of the examples
-"$BIN/mutmut" run --max-children "$JOBS" > mutmut.log 2>&1 || true
+# shellcheck disable=SC2086  # SAMPLE is a list of patterns, quoted against the shell's globbing
+set -f
+"$BIN/mutmut" run --max-children "$JOBS" $SAMPLE > mutmut.log 2>&1 || true
+set +f
 mkdir -p "$(dirname "$REPORT")"
 "$PY" -m proofs.mutation.report mutants "$TARGET" | tee "$REPORT"
