@@ -157,9 +157,6 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         self._encoder = ObservationEncoder(params.n_stack, params.obs_cap, n_pm)
         self._done = True
         self.geo: Geometry | None = None
-        # the mask without shield: one read-only array (nobody can change it for later steps)
-        self._all_true = np.ones(len(self.actions), dtype=bool)
-        self._all_true.flags.writeable = False
 
     # ------------------------------------------------------------------ reset
     def reset(
@@ -478,7 +475,9 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
                 safe = shield.safe_actions(self._scene, self.shield_config)
             self._mask = np.array([a in safe for a in self.actions], dtype=bool)
         else:
-            self._mask = self._all_true
+            # a new array each step: gymnasium's check_env requires that reset and step return
+            # infos sharing no object (one shared read-only array failed it)
+            self._mask = np.ones(len(self.actions), dtype=bool)
         if self.policy_mask:
             safe = shield.safe_actions(self._scene, self.policy_config)
             self._policy_mask: np.ndarray | None = np.array([a in safe for a in self.actions], dtype=bool)
