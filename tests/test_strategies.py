@@ -45,6 +45,30 @@ def test_import_shield_does_not_import_hypothesis() -> None:
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT, env=env)
 
 
+def test_the_trusted_package_does_not_import_the_test_support() -> None:
+    """``import shield`` and the command line import neither the campaign engine nor the
+    strategies (shield/testing/ is outside the trusted base; the CLI imports the engine only
+    in the commands that run it)."""
+    code = (
+        "import sys, shield, shield.__main__, shield.batch\n"
+        "loaded = sorted(m for m in sys.modules\n"
+        "                if m.startswith('shield.testing') or m == 'shield.strategies')\n"
+        "assert not loaded, loaded\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT, env=env)
+
+
+def test_the_old_module_names_are_aliases_of_shield_testing() -> None:
+    import shield.dask_campaign
+    import shield.testing.dask_campaign
+    import shield.testing.strategies
+
+    assert S.__all__ == shield.testing.strategies.__all__
+    assert all(getattr(S, n) is getattr(shield.testing.strategies, n) for n in S.__all__)
+    assert shield.dask_campaign.run_on_dask is shield.testing.dask_campaign.run_on_dask
+
+
 @pytest.mark.parametrize("name", S.__all__)
 def test_every_strategy_is_documented_with_an_example(name: str) -> None:
     doc = getattr(S, name).__doc__ or ""
