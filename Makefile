@@ -48,7 +48,8 @@ bench-env: $(STAMP)
 proofs: $(STAMP)
 	$(BIN)/python -m proofs
 
-# Mutation testing of shield/ against the property and drift tests (slow; not part of test).
+# Mutation testing of the trusted base (shield/ less shield/testing/, batch and tracker included)
+# against the property, drift, batch and tracker tests (slow; not part of test). SAMPLE= bounds it.
 mutation: $(STAMP)
 	bash proofs/mutation/run.sh
 
