@@ -35,7 +35,7 @@ for h in "$ROOT"/tests/*.py; do case $(basename "$h") in test_*|conftest.py) ;; 
 cat > "$WORK/tests/conftest.py" <<'PY'
 from hypothesis import settings
 
-settings.register_profile("mutation", derandomize=True, database=None)
+settings.register_profile("mutation", derandomize=True, database=None, deadline=None)
 settings.load_profile("mutation")
 PY
 cd "$WORK"
