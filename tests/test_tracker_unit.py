@@ -227,6 +227,17 @@ def test_a_merge_zone_track_that_becomes_the_front_vehicle_is_not_hidden():
     assert b[:3] == (3.0, 4.0, 3.0) and close_above(b[3], Q(5) + A * DT)  # the track's speed bound
 
 
+def test_a_merged_front_vehicle_keeps_its_measured_lower_speed():
+    # a slow merge-zone track becomes the front vehicle while nearly standing: the track's
+    # speed bound cuts only the box's top, never raises its bottom (mutation survivor: the
+    # narrowing box's lower speed 0 -> 1 m/s would claim the car moves at >= 1 m/s)
+    first = scene(EGO, 0.0, lane(80.0, box(-12.0, -11.0, 0.0, 0.5, "m")))
+    f1 = FrontVehicle.from_bounds(3.0, 4.0, 0.0, 9.0, "m")
+    _, _, out, _ = two_steps(first, (lane(-20.0),), front=f1)
+    b = out.front.bounds
+    assert b[:3] == (3.0, 4.0, 0.0) and close_above(b[3], Q(1, 2) + A * DT)
+
+
 def test_explain_state_names_the_tracked_boxes():
     # the ego cannot stop before the zone; a slow car just before it hides behind an occlusion:
     # the leave's worst case is that hidden track, named by its id
