@@ -30,6 +30,11 @@ spec and one record per episode. Same seed, same numbers, whatever ``--workers``
 is a deterministic function of its seed and the policy, and the results are assembled in episode
 order.
 
+One evaluator. Training's periodic evaluation (``examples.train``, :func:`evaluate_inline` with
+the in-memory agent), model selection (``examples.select``) and the report all run
+:func:`run_episode` on the episodes of :func:`episode_seed` and aggregate with :func:`summarize`:
+the same scenarios, the same metric names.
+
 Parallelism: :func:`run_many` evaluates any number of specs in one ``spawn`` pool (one torch
 thread per worker); each worker builds its policies (and loads each checkpoint) once and caches
 its environments.
@@ -54,6 +59,9 @@ import numpy as np
 
 ENV_ID = "shield/OccludedIntersection-v0"
 POLICIES = ("rule", "dqn", "iqn")
+BENCHMARK_SEED = 0  # the report's episodes; training and model selection never use them
+VALIDATION_SEED = 100  # training's periodic evaluation and model selection
+VALIDATION_ALPHAS = (0.1, 0.5, 1.0)  # IQN levels scored on the validation episodes
 SCENARIO_OF = ("crossing", "merging")  # episode i: SCENARIO_OF[i % 2]
 HIST_STEP = 0.5  # [m/s^3] jerk histogram bin width
 HIST_MAX = 8.0  # [m/s^3] outermost bin centres (jerks beyond are counted there)
@@ -132,6 +140,15 @@ def resolve_checkpoint(path: str | Path) -> Path:
     raise FileNotFoundError(f"{path}: no checkpoint (no meta.json in it, final/ or checkpoint/)")
 
 
+def agent_observation_space() -> Any:
+    """The observation space the agents see: the simulator's, with the policy mask
+    (``examples/agents/masks.py``)."""
+    from examples.agents.masks import add_policy_mask
+    from examples.sim import OccludedIntersectionEnv
+
+    return add_policy_mask(OccludedIntersectionEnv()).observation_space
+
+
 def load_agent(policy: str, checkpoint: str | Path) -> Any:
     """Build the agent of a verified checkpoint (raises ``FileNotFoundError`` /
     :class:`examples.agents.checkpoint.CheckpointError`)."""
@@ -141,11 +158,10 @@ def load_agent(policy: str, checkpoint: str | Path) -> Any:
     from examples.agents import AGENTS
     from examples.agents.checkpoint import hyperparams_from_meta, load_checkpoint, read_meta
     from examples.agents.encoder import obs_signature
-    from examples.sim import OccludedIntersectionEnv
 
     directory = resolve_checkpoint(checkpoint)
     agent_cls, cfg_cls = AGENTS[policy]
-    space = OccludedIntersectionEnv().observation_space
+    space = agent_observation_space()
     meta = read_meta(directory)
     ckpt = load_checkpoint(directory, agent=policy, config_cls=cfg_cls, obs_signature=obs_signature(space))
     cfg = hyperparams_from_meta(ckpt.meta, cfg_cls)
@@ -161,8 +177,18 @@ def checkpoint_info(policy: str, checkpoint: str | Path | None) -> tuple[bool, s
     """``(usable, message)`` for a checkpoint: loads and verifies it (never raises)."""
     if checkpoint is None:
         return False, "no checkpoint given"
+    from examples.agents.checkpoint import CheckpointError
+
     try:
         agent = load_agent(policy, checkpoint)
+    except CheckpointError as exc:
+        text = str(exc)
+        if "observation space mismatch" in text or "hyperparameters do not match" in text:
+            return False, (
+                f"made by an older version of the agents ({text}); incompatible with the current "
+                "observation and agent code: retrain (README, Training)"
+            )
+        return False, f"CheckpointError: {text}"
     except Exception as exc:  # noqa: BLE001 - reported, not raised
         return False, f"{type(exc).__name__}: {exc}"
     m = agent.meta
@@ -186,11 +212,11 @@ def make_env(spec: EvalSpec, scenario: str) -> Any:
     import gymnasium as gym
 
     import examples.sim  # noqa: F401  (registers the env)
+    from examples.agents.masks import add_policy_mask
     from rl_adapters import ShieldWrapper
 
-    env = gym.make(ENV_ID, use_shield=False, **spec.env_kwargs(scenario))
-    base = env.unwrapped
-    return ShieldWrapper(env, base.shield_config, mode="eval", lam=1.0)
+    env = add_policy_mask(gym.make(ENV_ID, use_shield=False, **spec.env_kwargs(scenario)))
+    return ShieldWrapper(env, env.unwrapped.shield_config, mode="eval", lam=1.0)
 
 
 class Runner:
@@ -265,6 +291,19 @@ def run_episode(
         "return": ret,
         "jerk_hist": hist.tolist(),
     }
+
+
+def evaluate_inline(
+    spec: EvalSpec, policy: Callable[[Any, np.ndarray], int], runner: Runner | None = None
+) -> dict[str, Any]:
+    """Evaluate ``spec`` in this process with an in-memory ``policy(obs, mask) -> index`` (e.g.
+    training's periodic evaluation); the same episodes and metrics as :func:`run_many`."""
+    runner = Runner() if runner is None else runner
+    records = [
+        run_episode(runner.env(spec, SCENARIO_OF[i % 2]), policy, episode_seed(spec.seed, i), i)
+        for i in range(spec.episodes)
+    ]
+    return summarize(spec, records)
 
 
 # ---- aggregation -------------------------------------------------------------------------------

@@ -10,8 +10,9 @@ the time limit (see README, "Training"). So every ``--snapshot-every`` model of 
 (several runs: a hyperparameter choice made on the same validation scenarios; and ``final/``
 when it is not a snapshot) is evaluated behind the shield in evaluation mode on ``--episodes`` scenarios of
 the random-configuration set of VI-B (``sigma_d`` in {0, 1, 2}, ``p_coop`` in {0.1, 0.4, 0.7}),
-seeded with ``--seed`` (default 100; the benchmark uses seed 0, training its own seeds), for
-IQN at each of ``--alphas``. The score is the mean success rate over those alphas; ties go to
+seeded with ``--seed`` (default 100, the validation seed that training's periodic evaluation
+uses too; the benchmark uses seed 0, training episodes their own seeds), for IQN at each of
+``--alphas``; the episodes and metrics are those of ``examples.evaluate`` (one evaluator). The score is the mean success rate over those alphas; ties go to
 the shorter mean crossing time. The chosen snapshot is copied to ``--out`` with
 ``selection.json`` beside it (every candidate's figures, the seed, the command and the git
 revision), so the shipped checkpoint says how it was chosen.
@@ -27,9 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from examples.agents.checkpoint import git_revision
-from examples.evaluate import EvalSpec, run_many
-
-VALIDATION_SEED = 100
+from examples.evaluate import BENCHMARK_SEED, VALIDATION_ALPHAS, VALIDATION_SEED, EvalSpec, run_many
 
 
 def candidates(run: Path) -> list[Path]:
@@ -122,12 +121,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, required=True, help="where the chosen checkpoint is copied")
     p.add_argument("--episodes", type=int, default=30)
     p.add_argument("--seed", type=int, default=VALIDATION_SEED)
-    p.add_argument("--alphas", type=lambda s: tuple(float(x) for x in s.split(",")), default=(0.2, 0.6, 1.0))
+    p.add_argument(
+        "--alphas", type=lambda s: tuple(float(x) for x in s.split(",")), default=VALIDATION_ALPHAS
+    )
     p.add_argument("--workers", type=int, default=None)
     p.add_argument("--env", type=json.loads, default=None, help="JSON WorldParams overrides (tests)")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
-    if args.seed == 0:
+    if args.seed == BENCHMARK_SEED:
         raise SystemExit("--seed 0 is the benchmark's seed: select on other scenarios")
     sel = select(
         args.agent,

@@ -5,11 +5,20 @@
 
 The training env is ``rl_adapters.ShieldWrapper(mode="train")`` around the simulator: an action
 outside A_PSA ends the episode with reward ``-lam`` (paper eq. 6) and is stored unchanged in the
-replay buffer. IQN draws ``alpha ~ U(0, 1)`` once per episode and acts by CVaR_alpha. One gradient
-update every ``train_every`` env steps; hard target copies every ``target_every`` steps.
-Evaluation (``--eval-every``) uses a separate env in ``"eval"`` mode (unsafe action -> emergency
-action with ``--eval-j-emg``) on fixed seeds, greedy, for every ``--eval-alphas`` (IQN); the
-rule-based and random-safe baselines are evaluated once on the same seeds for reference.
+replay buffer. The observation carries the policy mask (``examples/agents/masks.py``); every
+transition stores the acting mask ``A_PSA`` of its next state, over which the TD target
+maximises (``dqn.py``, ``iqn.py``). IQN draws ``alpha ~ U(0, 1)`` once per episode and acts by
+CVaR_alpha. One gradient update every ``train_every`` env steps; hard target copies every
+``target_every`` steps.
+
+Evaluation (``--eval-every``) is the validation protocol of ``examples.select``, run by the one
+evaluator of ``examples.evaluate`` (:func:`examples.evaluate.evaluate_inline`: the same
+``run_episode`` / ``summarize``, the same metric names): ``--eval-episodes`` episodes of the
+random-configuration set seeded with ``--eval-seed`` (default: the validation seed 100, never the
+benchmark's 0), greedy, for every ``--eval-alphas`` (IQN), behind the shield in ``"eval"`` mode
+(unsafe action -> emergency action within ``--eval-j-emg``), in the world of ``--eval-env`` (default:
+the benchmark world). The rule-based and random-safe baselines are evaluated once on the same
+episodes for reference.
 
 Outputs in ``--out``: ``episodes.csv`` (one row per training episode), ``updates.csv`` (mean loss
 per ``log_every`` updates), ``eval.csv``, ``speed.json`` (steps/s overall and without evaluation
@@ -55,13 +64,14 @@ from examples.agents.checkpoint import (
     save_checkpoint,
 )
 from examples.agents.encoder import obs_signature
-from examples.agents.evaluate import evaluate
+from examples.agents.masks import add_policy_mask
 from examples.agents.replay import ReplayBuffer
 from examples.agents.rule_based import RandomSafePolicy, RuleBasedPolicy
+from examples.evaluate import VALIDATION_ALPHAS, VALIDATION_SEED, EvalSpec, Runner, evaluate_inline
 from rl_adapters import ShieldWrapper
+from rl_adapters.wrapper import safe_mask
 
 ENV_ID = "shield/OccludedIntersection-v0"
-EVAL_SEED_BASE = 1_000_000  # evaluation scenarios: seeds EVAL_SEED_BASE + i, disjoint from training
 
 EPISODE_FIELDS = [
     "step",
@@ -77,20 +87,21 @@ EPISODE_FIELDS = [
     "epsilon",
 ]
 UPDATE_FIELDS = ["step", "updates", "loss", "q_mean"]
+# the names of examples.evaluate.summarize
 EVAL_FIELDS = [
     "step",
     "policy",
     "alpha",
     "episodes",
     "success_rate",
-    "collision_rate",
-    "timeout_rate",
-    "mean_time",
+    "crossing_time",
     "j_interference",
-    "interferences",
-    "unverified",
     "mean_abs_jerk",
+    "interferences_per_episode",
+    "timeouts",
+    "collisions",
     "follower_contacts",
+    "unverified_steps",
 ]
 
 
@@ -105,12 +116,19 @@ class RunSpec:
     overrides: dict[str, Any] = dataclasses.field(default_factory=dict)
     eval_every: int = 10_000
     eval_episodes: int = 30
-    eval_alphas: tuple[float, ...] = (0.1, 0.5, 1.0)
+    eval_alphas: tuple[float, ...] = VALIDATION_ALPHAS
     eval_j_emg: float = 5.0
-    eval_env_kwargs: dict[str, Any] | None = None  # default: env_kwargs
+    eval_env_kwargs: dict[str, Any] = dataclasses.field(default_factory=dict)  # WorldParams overrides
+    eval_seed: int = VALIDATION_SEED
+
+    def __post_init__(self) -> None:
+        if self.eval_seed == 0:
+            raise ValueError("eval_seed 0 is the benchmark's seed: evaluate training on validation seeds")
 
 
-def episode_seed(seed: int, episode: int) -> int:
+def training_seed(seed: int, episode: int) -> int:
+    """The simulator seed of training episode ``episode`` of run seed ``seed`` (its own stream:
+    ``examples.evaluate.episode_seed`` mixes a different constant)."""
     return int(np.random.SeedSequence([seed, episode]).generate_state(1)[0])
 
 
@@ -128,12 +146,13 @@ def shield_config_of(env: gym.Env) -> shield.Config:
 def make_env(
     env_id: str, env_kwargs: dict[str, Any], *, mode: str, lam: float, j_emg: float | None = None
 ) -> ShieldWrapper:
+    """The training env: simulator -> policy mask in the observation -> ``ShieldWrapper``."""
     if env_id == ENV_ID:
         import examples.sim  # noqa: F401  (registers the simulator)
 
         # the wrapper queries the shield itself (with its own j_emg): the env need not do it too
         env_kwargs = {"use_shield": False, **env_kwargs}
-    env = gym.make(env_id, **env_kwargs)
+    env = add_policy_mask(gym.make(env_id, **env_kwargs))
     config = shield_config_of(env)
     if j_emg is not None:
         config = dataclasses.replace(config, j_emg=float(j_emg))
@@ -185,32 +204,63 @@ def _tensorboard(out: Path) -> Any:
     return SummaryWriter(str(out / "tensorboard"))
 
 
+def eval_spec(spec: RunSpec, policy: str, step: int, alpha: float = 1.0) -> EvalSpec:
+    """The validation episodes of the training evaluation (see the module docstring)."""
+    return EvalSpec(
+        policy=policy,
+        episodes=spec.eval_episodes,
+        seed=spec.eval_seed,
+        checkpoint=None if policy == "rule" else f"(in training, step {step})",
+        alpha=alpha,
+        j_emg=spec.eval_j_emg,
+        env=spec.eval_env_kwargs,
+    )
+
+
+def _tb_scalars(tb: Any, row: dict[str, Any], step: int) -> None:
+    if tb is None:
+        return
+    for k in ("success_rate", "crossing_time", "j_interference", "collisions"):
+        if row[k] is not None:
+            tb.add_scalar(f"eval_alpha{row['alpha']:g}/{k}", row[k], step)
+
+
 def run_evaluation(
-    agent: Any, env: ShieldWrapper, spec: RunSpec, step: int, log: CsvLog | None, tb: Any
+    agent: Any, spec: RunSpec, step: int, log: CsvLog | None, tb: Any, runner: Runner
 ) -> list[dict[str, Any]]:
-    """Greedy evaluation on the fixed seeds (one row per alpha for IQN, one for DQN)."""
-    seeds = [EVAL_SEED_BASE + i for i in range(spec.eval_episodes)]
+    """Greedy evaluation on the validation episodes (one row per alpha for IQN, one for DQN)."""
     alphas = spec.eval_alphas if agent.risk_sensitive else (1.0,)
     rows = []
     for alpha in alphas:
-        res = evaluate(lambda obs, mask, a=alpha: agent.greedy(obs, a, mask), env, seeds)
-        row = {"step": step, "policy": agent.name, "alpha": alpha, **res.as_dict()}
+        res = evaluate_inline(
+            eval_spec(spec, agent.name, step, alpha),
+            lambda obs, mask, a=alpha: agent.greedy(obs, a, mask),
+            runner,
+        )
+        row = {"step": step, "policy": agent.name, "alpha": alpha, **{k: res[k] for k in EVAL_FIELDS[3:]}}
         rows.append(row)
         if log is not None:
             log.write(row)
-        if tb is not None:
-            for k in ("success_rate", "mean_time", "j_interference", "collision_rate"):
-                tb.add_scalar(f"eval_alpha{alpha:g}/{k}", row[k], step)
+        _tb_scalars(tb, row, step)
     return rows
 
 
-def evaluate_baselines(env: ShieldWrapper, spec: RunSpec, log: CsvLog) -> None:
-    seeds = [EVAL_SEED_BASE + i for i in range(spec.eval_episodes)]
-    for name, policy in (
-        ("rule_based", RuleBasedPolicy(env.config)),
-        ("random_safe", RandomSafePolicy(spec.seed)),
-    ):
-        log.write({"step": 0, "policy": name, "alpha": "", **evaluate(policy, env, seeds).as_dict()})
+def evaluate_baselines(spec: RunSpec, log: CsvLog, runner: Runner) -> None:
+    """The rule-based and the random-safe policy on the same validation episodes."""
+    for name, policy in (("rule_based", RuleBasedPolicy()), ("random_safe", RandomSafePolicy(spec.seed))):
+        res = evaluate_inline(eval_spec(spec, "rule", 0), policy, runner)
+        log.write({"step": 0, "policy": name, "alpha": "", **{k: res[k] for k in EVAL_FIELDS[3:]}})
+
+
+def next_acting_mask(env: ShieldWrapper, info: dict[str, Any], terminated: bool, truncated: bool) -> np.ndarray:
+    """``A_PSA`` of the state a transition leads to: what the TD target maximises over. After a
+    time-limit truncation the wrapper has no mask any more, but a bootstrapped truncation needs
+    it (computed from the final scene); after a terminal it is never used (all False)."""
+    if not (terminated or truncated):
+        return env.action_masks()
+    if truncated and not terminated and "scene" in info:
+        return safe_mask(tuple(shield.safe_actions(info["scene"], env.config)), env.config.actions)
+    return np.zeros(len(env.config.actions), dtype=bool)
 
 
 def train(
@@ -225,6 +275,7 @@ def train(
     progress: bool = True,
     baselines: bool = True,
     command: list[str] | None = None,
+    log_evals: bool = False,
 ) -> dict[str, Any]:
     """Train until ``steps`` env steps in total; return a summary (speed, last evaluation)."""
     out = Path(out)
@@ -232,13 +283,7 @@ def train(
     env = make_env(
         spec.env_id, spec.env_kwargs, mode="train", lam=AGENTS[spec.agent][1](**spec.overrides).lam
     )
-    eval_env = make_env(
-        spec.env_id,
-        spec.eval_env_kwargs if spec.eval_env_kwargs is not None else spec.env_kwargs,
-        mode="eval",
-        lam=env.lam,
-        j_emg=spec.eval_j_emg,
-    )
+    runner = Runner()  # the evaluation envs (examples.evaluate), cached across evaluations
     signature = obs_signature(env.observation_space)
     n_actions = int(env.action_space.n)
     env_meta = {"id": spec.env_id, "kwargs": spec.env_kwargs, "shield_config": env.config.to_dict()}
@@ -264,7 +309,7 @@ def train(
     else:
         agent = make_agent(spec, env.observation_space, n_actions)
     cfg = agent.cfg
-    buffer = ReplayBuffer(env.observation_space, cfg.buffer_size, seed=spec.seed + 1)
+    buffer = ReplayBuffer(env.observation_space, cfg.buffer_size, seed=spec.seed + 1, n_actions=n_actions)
     if restored is not None:
         r = restored.resume
         agent.load_state_dict(r["agent"])
@@ -284,10 +329,10 @@ def train(
     ev_log = CsvLog(out / "eval.csv", EVAL_FIELDS, resume_step=resume_step)
     tb = _tensorboard(out)
     if baselines and start == 0:
-        evaluate_baselines(eval_env, spec, ev_log)
+        evaluate_baselines(spec, ev_log, runner)
 
     # ---- the current episode: a fresh reset, or the interrupted one replayed --------------
-    obs, info = env.reset(seed=episode_seed(spec.seed, episode))
+    obs, info = env.reset(seed=training_seed(spec.seed, episode))
     ep_return, ep_len = 0.0, 0
     for a in ep_actions:
         obs, reward, terminated, truncated, info = env.step(a)
@@ -357,14 +402,17 @@ def train(
         env_time += time.perf_counter() - te
         # the time limit is a truncation (bootstrapped) unless cfg.timeout_is_terminal
         done = bool(terminated) or (bool(truncated) and cfg.timeout_is_terminal)
-        buffer.add(obs, action, float(reward), next_obs, done, ep_alpha)
+        next_mask = next_acting_mask(env, info, bool(terminated), bool(truncated))
+        buffer.add(
+            obs, action, float(reward), next_obs, done, ep_alpha, end=terminated or truncated, next_mask=next_mask
+        )
         obs, step = next_obs, step + 1
         ep_actions.append(action)
         ep_return, ep_len = ep_return + float(reward), ep_len + 1
 
         if step >= cfg.learning_starts and step % cfg.train_every == 0:
             tu = time.perf_counter()
-            stats = agent.update(buffer.sample(cfg.batch_size))
+            stats = agent.update(buffer.sample(cfg.batch_size, cfg.n_step, cfg.gamma))
             update_time += time.perf_counter() - tu
             losses.append((stats["loss"], stats["q_mean"]))
             if len(losses) == log_every:
@@ -382,7 +430,7 @@ def train(
                 {
                     "step": step,
                     "episode": episode,
-                    "seed": episode_seed(spec.seed, episode),
+                    "seed": training_seed(spec.seed, episode),
                     "return": ep_return,
                     "length": ep_len,
                     "goal": int(goal),
@@ -397,23 +445,24 @@ def train(
                 tb.add_scalar("train/return", ep_return, step)
             recent_goals = (recent_goals + [goal])[-100:]
             episode += 1
-            obs, info = env.reset(seed=episode_seed(spec.seed, episode))
+            obs, info = env.reset(seed=training_seed(spec.seed, episode))
             ep_actions, ep_return, ep_len = [], 0.0, 0
             ep_alpha = float(rng.uniform(0.0, 1.0)) if agent.risk_sensitive else 1.0
 
         if step % spec.eval_every == 0 or step == steps:
             tv = time.perf_counter()
-            rows = run_evaluation(agent, eval_env, spec, step, ev_log, tb)
+            rows = run_evaluation(agent, spec, step, ev_log, tb, runner)
             eval_time += time.perf_counter() - tv
+            line = f"step {step}: " + ", ".join(
+                f"alpha={r['alpha']:g} success={r['success_rate']:.2f} "
+                f"time={'-' if r['crossing_time'] is None else format(r['crossing_time'], '.1f')}s "
+                f"J={r['j_interference']:.1f}"
+                for r in rows
+            )
             if bar is not None:
-                bar.write(
-                    f"step {step}: "
-                    + ", ".join(
-                        f"alpha={r['alpha']:g} success={r['success_rate']:.2f} time={r['mean_time']:.1f}s "
-                        f"J={r['j_interference']:.1f}"
-                        for r in rows
-                    )
-                )
+                bar.write(line)
+            elif log_evals:
+                print(line, file=sys.stderr, flush=True)
         if step % checkpoint_every == 0 or step == steps:
             tv = time.perf_counter()
             save(out / "checkpoint", with_resume=True)
@@ -494,8 +543,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--eval-every", type=int, default=10_000)
     p.add_argument("--eval-episodes", type=int, default=30)
     p.add_argument(
-        "--eval-alphas", type=lambda s: tuple(float(x) for x in s.split(",")), default=(0.1, 0.5, 1.0)
+        "--eval-alphas", type=lambda s: tuple(float(x) for x in s.split(",")), default=VALIDATION_ALPHAS
     )
+    p.add_argument("--eval-seed", type=int, default=VALIDATION_SEED, help="validation seed (never 0)")
+    p.add_argument("--eval-env", type=json.loads, default={}, help="JSON WorldParams overrides at evaluation")
     p.add_argument("--eval-j-emg", type=float, default=5.0, help="emergency jerk limit at evaluation")
     p.add_argument("--checkpoint-every", type=int, default=25_000)
     p.add_argument(
@@ -506,16 +557,21 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
 
     torch.set_num_threads(args.threads)
-    spec = RunSpec(
-        agent=args.agent,
-        seed=args.seed,
-        env_kwargs=args.env_kwargs,
-        overrides=_parse_overrides(args.set, AGENTS[args.agent][1]),
-        eval_every=args.eval_every,
-        eval_episodes=args.eval_episodes,
-        eval_alphas=args.eval_alphas,
-        eval_j_emg=args.eval_j_emg,
-    )
+    try:
+        spec = RunSpec(
+            agent=args.agent,
+            seed=args.seed,
+            env_kwargs=args.env_kwargs,
+            overrides=_parse_overrides(args.set, AGENTS[args.agent][1]),
+            eval_every=args.eval_every,
+            eval_episodes=args.eval_episodes,
+            eval_alphas=args.eval_alphas,
+            eval_j_emg=args.eval_j_emg,
+            eval_env_kwargs=args.eval_env,
+            eval_seed=args.eval_seed,
+        )
+    except ValueError as exc:
+        p.error(str(exc))
     if not args.resume and (args.out / "checkpoint").exists():
         raise SystemExit(
             f"{args.out} already holds a run; pass --resume to continue it or choose another --out"
@@ -530,6 +586,7 @@ def main(argv: list[str] | None = None) -> int:
             snapshot_every=args.snapshot_every,
             progress=not args.no_progress,
             command=[sys.executable, "-m", "examples.train", *(argv or sys.argv[1:])],
+            log_evals=True,
         )
     except CheckpointError as exc:
         raise SystemExit(f"cannot resume: {exc}") from None

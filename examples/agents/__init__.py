@@ -3,8 +3,9 @@
 * ``encoder``: the paper's Deep Sets encoder (phi/rho for real and ghost vehicles);
 * ``iqn``: IQN with CVaR_alpha action selection; ``dqn``: the DQN baseline;
 * ``rule_based``: fastest safe action / random safe action, emergency action otherwise;
-* ``replay``: uniform replay buffer; ``checkpoint``: save/load with metadata and checksums;
-* ``evaluate``: success rate, crossing time and J_interference on fixed seeds.
+* ``masks``: the acting mask A_PSA and the policy mask (PSA under the policy's own jerk range);
+* ``replay``: uniform replay buffer with n-step sampling; ``checkpoint``: save/load with metadata
+  and checksums. (Evaluation: ``examples.evaluate``, the one evaluator.)
 """
 
 from __future__ import annotations

@@ -2,13 +2,24 @@
 
 Read top to bottom:
 
-1. ``psi = DeepSetsEncoder(obs)`` (the same encoder as IQN, ``encoder.py``).
+1. ``psi = DeepSetsEncoder(obs)`` (the same encoder as IQN, ``encoder.py``; the policy mask of
+   ``masks.py`` enters beside the ego state).
 2. ``Q(s, .) = head(psi)``.
-3. Target: ``r + gamma (1 - done) max_a' Q_target(s', a')`` (Mnih et al. 2015: the target
-   network both picks and evaluates a', as IQN's default does, so the two agents differ only in
-   learning a distribution instead of its mean).
+3. Target, over the actions the greedy policy can take in the next state (the acting mask
+   ``A_PSA(s')`` stored with the transition, ``masks.py``)::
+
+       a* = argmax_{a' in A_PSA(s')} Q_online(s', a')         (double Q-learning)
+       y  = R + gamma^m (1 - done) Q_target(s', a*)            if A_PSA(s') is not empty
+       y  = R + gamma^m (1 - done) (-lam)                      if it is empty
+
+   (an empty mask: whatever the agent does next is an interference, reward ``-lam``, and the
+   episode ends). ``R`` and ``m`` are the n-step return and its length (``replay.py``; ``n_step
+   = 1``: ``R = r``, ``m = 1``). With ``double_q=False`` the target network picks ``a*`` (Mnih
+   et al. 2015); with ``masked_target=False`` the max runs over all actions (the old target, kept
+   to measure against).
 4. Loss: Huber (smooth L1, delta = 1) on the TD error; Adam; gradient-norm clipping.
-5. Acting: epsilon-greedy around ``argmax_a Q``; ``alpha`` is accepted and ignored (risk neutral).
+5. Acting: greedy ``argmax_a Q`` over ``A_PSA(s)``; exploration draws uniformly from the policy
+   mask (``encoder.exploration_set``); ``alpha`` is accepted and ignored (risk neutral).
 
 Every hyperparameter is in :class:`DQNConfig` (the shared ones equal IQN's defaults).
 """
@@ -23,7 +34,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from .encoder import DeepSetsEncoder, masked_argmax, obs_to_torch
+from .encoder import DeepSetsEncoder, exploration_set, masked_argmax, obs_to_torch
 
 
 @dataclass(frozen=True)
@@ -52,16 +63,26 @@ class DQNConfig:
     eps_start: float = 1.0
     eps_end: float = 0.02
     eps_decay_steps: int = 50_000
-    explore_safe_only: bool = True  # random actions from A_PSA when it is not empty (paper: from A)
+    explore: str = "policy"  # random actions from: "policy" mask, "psa" (A_PSA), "all" (paper: A)
     act_on_mask: bool = True  # greedy over A_PSA when it is not empty (train and eval)
     timeout_is_terminal: bool = True  # store the time limit as a terminal (no bootstrap)
+    # the learning problem (issue 12): inputs and targets
+    mask_input: bool = True  # the policy mask (n_stack x A) as a network input
+    masked_target: bool = True  # target max over A_PSA(s'); an empty mask is worth -lam
+    double_q: bool = True  # the online network picks a*, the target network evaluates it
+    n_step: int = 1  # n-step returns (replay.py)
 
 
 class QNetwork(nn.Module):
     def __init__(self, n_stack: int, n_actions: int, cfg: DQNConfig) -> None:
         super().__init__()
         self.encoder = DeepSetsEncoder(
-            n_stack, hidden=cfg.hidden, rho_hidden=cfg.rho_hidden, features=cfg.features, history=cfg.history
+            n_stack,
+            hidden=cfg.hidden,
+            rho_hidden=cfg.rho_hidden,
+            features=cfg.features,
+            history=cfg.history,
+            n_mask=n_stack * n_actions if cfg.mask_input else 0,
         )
         d = self.encoder.out_dim
         self.head = nn.Sequential(
@@ -101,16 +122,26 @@ class DQNAgent:
         mask: np.ndarray | None = None,
     ) -> int:
         if rng.random() < epsilon:
-            if self.cfg.explore_safe_only and mask is not None and mask.any():
-                return int(rng.choice(np.flatnonzero(mask)))
-            return int(rng.integers(self.n_actions))
+            return int(rng.choice(exploration_set(obs, mask, self.cfg.explore, self.n_actions)))
         return self.greedy(obs, mask=mask)
+
+    @torch.no_grad()
+    def td_target(self, batch: dict[str, Any]) -> torch.Tensor:
+        """(B,) targets ``R + gamma^m (1 - done) V(s')`` as in the module docstring."""
+        cfg = self.cfg
+        q_target = self.target(batch["next_obs"])
+        q_pick = self.online(batch["next_obs"]) if cfg.double_q else q_target
+        if cfg.masked_target:
+            q_pick = q_pick.masked_fill(~batch["next_masks"], -torch.inf)
+        a_star = q_pick.argmax(dim=1, keepdim=True)  # an all -inf row picks 0: replaced below
+        v_next = q_target.gather(1, a_star).squeeze(1)
+        if cfg.masked_target:
+            v_next = torch.where(batch["next_masks"].any(dim=1), v_next, torch.full_like(v_next, -cfg.lam))
+        return batch["rewards"] + batch["discounts"] * (1.0 - batch["dones"]) * v_next
 
     def update(self, batch: dict[str, Any]) -> dict[str, float]:
         cfg = self.cfg
-        with torch.no_grad():
-            q_next = self.target(batch["next_obs"]).max(dim=1).values
-            target = batch["rewards"] + cfg.gamma * (1.0 - batch["dones"]) * q_next
+        target = self.td_target(batch)
         q = self.online(batch["obs"]).gather(1, batch["actions"][:, None]).squeeze(1)
         loss = nn.functional.smooth_l1_loss(q, target)
         self.optimizer.zero_grad()

@@ -4,14 +4,17 @@ Input: the simulator's stacked observation (raw SI units; frame 0 is the newest)
 
 * ``ego`` (F, 4) = [d_stl, v, d_goal, a], ``front`` (F, 3) = [gap, v, present],
 * ``vehicles`` (F, M, 3) = [d_i, v_i, d_e_i] with ``vehicles_mask`` (F, M),
-* ``ghosts`` (F, G, 3) = [d_o, v_o, d_e_o] with ``ghosts_mask`` (F, G).
+* ``ghosts`` (F, G, 3) = [d_o, v_o, d_e_o] with ``ghosts_mask`` (F, G);
+* ``policy_mask`` (F, A): 1 where action ``a`` is PSA under the policy's own jerk range
+  (``examples/agents/masks.py``), used when the encoder is built with ``n_mask = F * A``.
 
 Architecture: ``phi_real`` (``phi_ghost``) embeds every real (ghost) element, the embeddings of
 the present elements are summed (permutation invariant, any number of elements), and
 ``rho_real(sum_real, ego, front)`` and ``rho_ghost(sum_ghost, ego)`` map each sum together with
 the ego state to a fixed-size feature; the encoder returns both features concatenated. The front
 vehicle is a single, distinguished object (not a set member) and enters ``rho_real`` beside the
-ego state.
+ego state. The policy mask (when used) is part of the ego state: it says which of the ego's own
+actions keep it inside what its own jerks can rescue, which neither set can say alone.
 
 History (``n_stack`` frames). Two ways are implemented, chosen by ``history``:
 
@@ -50,6 +53,7 @@ SCALES = {
 }
 CLIP = 5.0
 OBS_KEYS = ("ego", "front", "vehicles", "vehicles_mask", "ghosts", "ghosts_mask")
+MASK_KEY = "policy_mask"
 
 
 def normalise(x: torch.Tensor, key: str) -> torch.Tensor:
@@ -70,6 +74,7 @@ class DeepSetsEncoder(nn.Module):
         hidden: width of phi (and size of each pooled vector); rho_hidden: width of rho;
         features: output size of each rho (the encoder outputs ``2 * features``).
         history: ``"element"`` or ``"frame"`` (module docstring).
+        n_mask: entries of ``policy_mask`` fed beside the ego state (0: the key is ignored).
     """
 
     def __init__(
@@ -83,6 +88,7 @@ class DeepSetsEncoder(nn.Module):
         n_feat: int = 3,
         n_ego: int = 4,
         n_front: int = 3,
+        n_mask: int = 0,
     ) -> None:
         super().__init__()
         if history not in ("element", "frame"):
@@ -92,7 +98,8 @@ class DeepSetsEncoder(nn.Module):
             element_in, pooled = n_stack * (n_feat + 1), hidden
         else:
             element_in, pooled = n_feat + n_stack, hidden * n_stack
-        ego_in, front_in = n_stack * n_ego, n_stack * n_front
+        self.n_mask = n_mask
+        ego_in, front_in = n_stack * n_ego + n_mask, n_stack * n_front
         self.phi_real = mlp(element_in, hidden, hidden)
         self.phi_ghost = mlp(element_in, hidden, hidden)
         self.rho_real = mlp(pooled + ego_in + front_in, rho_hidden, features)
@@ -115,6 +122,8 @@ class DeepSetsEncoder(nn.Module):
 
     def forward(self, obs: Mapping[str, torch.Tensor]) -> torch.Tensor:
         ego = normalise(obs["ego"], "ego").flatten(1)
+        if self.n_mask:
+            ego = torch.cat([ego, obs[MASK_KEY].float().flatten(1)], 1)
         front = normalise(obs["front"], "front").flatten(1)
         real = self.pool(self.phi_real, normalise(obs["vehicles"], "vehicles"), obs["vehicles_mask"])
         ghost = self.pool(self.phi_ghost, normalise(obs["ghosts"], "ghosts"), obs["ghosts_mask"])
@@ -125,7 +134,8 @@ class DeepSetsEncoder(nn.Module):
 
 def obs_to_torch(obs: Mapping[str, object]) -> dict[str, torch.Tensor]:
     """One observation (numpy arrays) -> a batch of one (float32 tensors)."""
-    return {k: torch.as_tensor(obs[k], dtype=torch.float32).unsqueeze(0) for k in OBS_KEYS}
+    keys = (*OBS_KEYS, MASK_KEY) if MASK_KEY in obs else OBS_KEYS
+    return {k: torch.as_tensor(obs[k], dtype=torch.float32).unsqueeze(0) for k in keys}
 
 
 def obs_signature(space: object) -> dict[str, dict[str, object]]:
@@ -142,3 +152,25 @@ def masked_argmax(values: np.ndarray, mask: np.ndarray | None, use_mask: bool) -
     if use_mask and mask is not None and mask.any():
         values = np.where(mask, values, -np.inf)
     return int(np.argmax(values))
+
+
+def exploration_set(obs: Mapping[str, object], mask: np.ndarray | None, rule: str, n_actions: int) -> np.ndarray:
+    """The actions a random exploration step draws from (indices).
+
+    ``rule``: ``"policy"`` = the policy mask of the newest frame within the acting mask (the
+    actions the policy's own jerks can rescue), falling back to the acting mask ``A_PSA`` and then
+    to all actions when it is empty; ``"psa"`` = ``A_PSA`` (then all); ``"all"`` = every action
+    (the paper's exploration)."""
+    if rule not in ("policy", "psa", "all"):
+        raise ValueError(f"explore must be 'policy', 'psa' or 'all', got {rule!r}")
+    candidates: list[np.ndarray] = []
+    psa = None if mask is None else np.asarray(mask, dtype=bool)
+    if rule == "policy" and MASK_KEY in obs:
+        pol = np.asarray(obs[MASK_KEY])[0] > 0.5
+        candidates.append(pol if psa is None else pol & psa)
+    if rule != "all" and psa is not None:
+        candidates.append(psa)
+    for c in candidates:
+        if c.any():
+            return np.flatnonzero(c)
+    return np.arange(n_actions)

@@ -2,28 +2,37 @@
 
 Implicit Quantile Networks (Dabney et al. 2018), read top to bottom:
 
-1. ``psi = DeepSetsEncoder(obs)`` (``encoder.py``), computed once per state.
+1. ``psi = DeepSetsEncoder(obs)`` (``encoder.py``; the policy mask of ``masks.py`` enters
+   beside the ego state), computed once per state.
 2. Quantile embedding: ``phi(tau) = ReLU(W cos(pi * i * tau) + b)``, ``i = 1..n_cos`` (64
    cosines; ``i`` starts at 1 as in Dopamine and pfrl: ``i = 0`` is a constant the bias already
    provides).
 3. ``Z_tau(s, .) = head(psi * phi(tau))``: one quantile value per action for every ``tau``.
 4. Loss: quantile Huber loss (kappa = 1) between ``N = 64`` online quantiles and ``N' = 64``
-   target samples ``r + gamma (1 - done) Z'_tau'(s', a*)``, summed over the online quantiles and
-   averaged over the target samples and the batch (IQN eq. 3, as in Dopamine).
+   target samples (below), summed over the online quantiles and averaged over the target samples
+   and the batch (IQN eq. 3, as in Dopamine).
 5. Acting: ``CVaR_alpha(s, a) = E_{tau ~ U(0, alpha)} Z_tau(s, a)`` with ``K = 32`` taus;
-   ``pi_alpha(s) = argmax_a CVaR_alpha(s, a)``. During training ``alpha ~ U(0, 1)`` is drawn once
-   per episode (``train.py``) and the taus are sampled; at evaluation the taus are the midpoints
-   ``alpha (k + 1/2) / K`` (the same integral without sampling noise, so a greedy evaluation is
-   deterministic). One network serves every ``alpha`` at run time.
+   ``pi_alpha(s) = argmax_a CVaR_alpha(s, a)`` over ``A_PSA(s)``; exploration draws uniformly
+   from the policy mask (``encoder.exploration_set``). During training ``alpha ~ U(0, 1)`` is
+   drawn once per episode (``train.py``) and the taus are sampled; at evaluation the taus are the
+   midpoints ``alpha (k + 1/2) / K`` (the same integral without sampling noise, so a greedy
+   evaluation is deterministic). One network serves every ``alpha`` at run time.
 
-Target action (``target_alpha``). The network is not conditioned on alpha, so it holds one return
-distribution per (s, a), that of *one* continuation policy. Default ``"neutral"``: ``a* =
-argmax_a mean_k Z_target(s', a; tau_k)`` with ``tau_k ~ U(0, 1)``, the risk-neutral greedy
-action, chosen and evaluated with the target network (Dopamine's IQN; not double-Q). This is the
-distributional Bellman optimality operator of the paper's section II-B, whose fixed point is well
-defined (its mean is Q*); CVaR_alpha then ranks the actions now by the lower tail of "take a,
-then continue greedily", and drawing alpha per episode makes the behaviour visit the states
-that risk-averse policies reach, so the tails are learned where they are used. The alternative
+Target. ``R + gamma^m (1 - done) Z_target(s', a*; tau')`` with ``a*`` chosen among the actions the
+greedy policy can take in the next state, the acting mask ``A_PSA(s')`` stored with the
+transition (``masks.py``); an empty mask means the next action is surely an interference, so the
+target is the point mass ``R + gamma^m (-lam)``. ``R``, ``m``: the n-step return and its length
+(``replay.py``). With ``double_q`` (default) the online network picks ``a*`` and the target
+network evaluates it (van Hasselt et al. 2016); ``masked_target=False`` picks over all actions
+(the old target, kept to measure against).
+
+Target action rule (``target_alpha``). The network is not conditioned on alpha, so it holds one
+return distribution per (s, a), that of *one* continuation policy. Default ``"neutral"``: ``a* =
+argmax_a mean_k Z(s', a; tau_k)`` with ``tau_k ~ U(0, 1)``, the risk-neutral greedy action. This is
+the distributional Bellman optimality operator of the paper's section II-B, whose fixed point is
+well defined (its mean is Q*); CVaR_alpha then ranks the actions now by the lower tail of "take a,
+then continue greedily", and drawing alpha per episode makes the behaviour visit the states that
+risk-averse policies reach, so the tails are learned where they are used. The alternative
 ``"episode"`` picks ``a*`` by CVaR at each transition's own (stored) episode alpha, as IQN's
 Algorithm 1 does for one fixed distortion; with alpha varying it regresses one network onto a
 mixture of the distributions of different continuation policies (no single fixed point), so it
@@ -43,7 +52,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from .encoder import DeepSetsEncoder, masked_argmax, obs_to_torch
+from .encoder import DeepSetsEncoder, exploration_set, masked_argmax, obs_to_torch
 
 
 @dataclass(frozen=True)
@@ -79,9 +88,14 @@ class IQNConfig:
     eps_start: float = 1.0
     eps_end: float = 0.02
     eps_decay_steps: int = 50_000
-    explore_safe_only: bool = True  # random actions from A_PSA when it is not empty (paper: from A)
+    explore: str = "policy"  # random actions from: "policy" mask, "psa" (A_PSA), "all" (paper: A)
     act_on_mask: bool = True  # greedy over A_PSA when it is not empty (train and eval)
     timeout_is_terminal: bool = True  # store the time limit as a terminal (no bootstrap)
+    # the learning problem (issue 12): inputs and targets
+    mask_input: bool = True  # the policy mask (n_stack x A) as a network input
+    masked_target: bool = True  # a* among A_PSA(s'); an empty mask is worth -lam
+    double_q: bool = True  # the online network picks a*, the target network evaluates it
+    n_step: int = 1  # n-step returns (replay.py)
 
 
 def quantile_huber_loss(
@@ -116,7 +130,12 @@ class IQNNetwork(nn.Module):
     def __init__(self, n_stack: int, n_actions: int, cfg: IQNConfig) -> None:
         super().__init__()
         self.encoder = DeepSetsEncoder(
-            n_stack, hidden=cfg.hidden, rho_hidden=cfg.rho_hidden, features=cfg.features, history=cfg.history
+            n_stack,
+            hidden=cfg.hidden,
+            rho_hidden=cfg.rho_hidden,
+            features=cfg.features,
+            history=cfg.history,
+            n_mask=n_stack * n_actions if cfg.mask_input else 0,
         )
         d = self.encoder.out_dim
         self.register_buffer("i_pi", torch.arange(1, cfg.n_cos + 1, dtype=torch.float32) * math.pi)
@@ -169,23 +188,32 @@ class IQNAgent:
     ) -> int:
         """Training policy: epsilon-greedy around argmax_a CVaR_alpha with U(0, alpha) taus."""
         if rng.random() < epsilon:
-            if self.cfg.explore_safe_only and mask is not None and mask.any():
-                return int(rng.choice(np.flatnonzero(mask)))
-            return int(rng.integers(self.n_actions))
+            return int(rng.choice(exploration_set(obs, mask, self.cfg.explore, self.n_actions)))
         return masked_argmax(self.risk_values(obs, alpha, sample=True), mask, self.cfg.act_on_mask)
 
     # ---- learning ------------------------------------------------------------------------
     @torch.no_grad()
     def td_target(self, batch: dict[str, Any]) -> torch.Tensor:
-        """(B, N') samples of ``r + gamma (1 - done) Z_target(s', a*)``, a* as in the docstring."""
+        """(B, N') samples of ``R + gamma^m (1 - done) Z_target(s', a*)``, a* as in the docstring."""
         cfg, b = self.cfg, batch["actions"].shape[0]
         psi_next = self.target.encoder(batch["next_obs"])
         alpha = torch.ones(b) if cfg.target_alpha == "neutral" else batch["alphas"]
-        z_policy = self.target.quantiles(psi_next, cvar_taus(alpha, cfg.n_tau_policy, b))  # (B, K, A)
-        a_star = z_policy.mean(dim=1).argmax(dim=1)
+        taus_pick = cvar_taus(alpha, cfg.n_tau_policy, b)
+        if cfg.double_q:
+            z_pick = self.online(batch["next_obs"], taus_pick)  # (B, K, A)
+        else:
+            z_pick = self.target.quantiles(psi_next, taus_pick)
+        value = z_pick.mean(dim=1)  # (B, A)
+        if cfg.masked_target:
+            value = value.masked_fill(~batch["next_masks"], -torch.inf)
+        a_star = value.argmax(dim=1)  # an all -inf row picks 0: replaced below
         z_next = self.target.quantiles(psi_next, torch.rand(b, cfg.n_tau_target))  # (B, N', A)
         z_next = z_next.gather(2, a_star[:, None, None].expand(b, cfg.n_tau_target, 1)).squeeze(2)
-        return batch["rewards"][:, None] + cfg.gamma * (1.0 - batch["dones"][:, None]) * z_next
+        if cfg.masked_target:
+            empty = ~batch["next_masks"].any(dim=1, keepdim=True)
+            z_next = torch.where(empty, torch.full_like(z_next, -cfg.lam), z_next)
+        not_done = (1.0 - batch["dones"])[:, None]
+        return batch["rewards"][:, None] + batch["discounts"][:, None] * not_done * z_next
 
     def update(self, batch: dict[str, Any]) -> dict[str, float]:
         cfg, b = self.cfg, batch["actions"].shape[0]
