@@ -4,17 +4,17 @@ scenarios that neither training nor the benchmark uses.
     python -m examples.select --agent iqn --run runs/iqn-ship --out checkpoints/iqn
     python -m examples.select --agent dqn --run runs/dqn-a --run runs/dqn-b --out checkpoints/dqn
 
-Why: a Q-learning run on this simulator does not improve monotonically; standing still before
-the stop line is always PSA, and late in a run the greedy policy can drift into waiting until
-the time limit (see README, "Training"). So every ``--snapshot-every`` model of each ``--run``
-(several runs: a hyperparameter choice made on the same validation scenarios; and ``final/``
-when it is not a snapshot) is evaluated behind the shield in evaluation mode on ``--episodes`` scenarios of
-the random-configuration set of VI-B (``sigma_d`` in {0, 1, 2}, ``p_coop`` in {0.1, 0.4, 0.7}),
-seeded with ``--seed`` (default 100, the validation seed that training's periodic evaluation
-uses too; the benchmark uses seed 0, training episodes their own seeds), for IQN at each of
-``--alphas``; the episodes and metrics are those of ``examples.evaluate`` (one evaluator). The score is the mean success rate over those alphas; ties go to
-the shorter mean crossing time. The chosen snapshot is copied to ``--out`` with
-``selection.json`` beside it (every candidate's figures, the seed, the command and the git
+Why: a Q-learning run on this simulator does not improve monotonically (late in a run the
+greedy policy can drift into waiting until the time limit; see README, "Training"). So every
+``--snapshot-every`` model of each ``--run`` (several runs: seeds or a hyperparameter choice made
+on the same validation scenarios; and ``final/`` when it is not a snapshot) is evaluated behind
+the shield in evaluation mode on ``--episodes`` scenarios of the random-configuration set of VI-B
+(``sigma_d`` in {0, 1, 2}, ``p_coop`` in {0.1, 0.4, 0.7}), seeded with ``--seed`` (default 100,
+the validation seed that training's periodic evaluation uses too; the benchmark uses seed 0,
+training episodes their own seeds), for IQN at each of ``--alphas``; the episodes and metrics
+are those of ``examples.evaluate`` (one evaluator). The score is the mean success rate over those
+alphas; ties go to the shorter mean crossing time. The chosen snapshot is copied to ``--out``
+with ``selection.json`` beside it (every candidate's figures, the seed, the command and the git
 revision), so the shipped checkpoint says how it was chosen.
 """
 

@@ -252,7 +252,9 @@ def evaluate_baselines(spec: RunSpec, log: CsvLog, runner: Runner) -> None:
         log.write({"step": 0, "policy": name, "alpha": "", **{k: res[k] for k in EVAL_FIELDS[3:]}})
 
 
-def next_acting_mask(env: ShieldWrapper, info: dict[str, Any], terminated: bool, truncated: bool) -> np.ndarray:
+def next_acting_mask(
+    env: ShieldWrapper, info: dict[str, Any], terminated: bool, truncated: bool
+) -> np.ndarray:
     """``A_PSA`` of the state a transition leads to: what the TD target maximises over. After a
     time-limit truncation the wrapper has no mask any more, but a bootstrapped truncation needs
     it (computed from the final scene); after a terminal it is never used (all False)."""
@@ -404,7 +406,14 @@ def train(
         done = bool(terminated) or (bool(truncated) and cfg.timeout_is_terminal)
         next_mask = next_acting_mask(env, info, bool(terminated), bool(truncated))
         buffer.add(
-            obs, action, float(reward), next_obs, done, ep_alpha, end=terminated or truncated, next_mask=next_mask
+            obs,
+            action,
+            float(reward),
+            next_obs,
+            done,
+            ep_alpha,
+            end=terminated or truncated,
+            next_mask=next_mask,
         )
         obs, step = next_obs, step + 1
         ep_actions.append(action)

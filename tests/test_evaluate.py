@@ -7,7 +7,17 @@ import json
 import pytest
 import torch
 
-from examples.evaluate import HIST_EDGES, EvalSpec, episode_seed, evaluate, main, run_many
+from examples.evaluate import (
+    HIST_EDGES,
+    EvalSpec,
+    agent_observation_space,
+    checkpoint_info,
+    episode_seed,
+    evaluate,
+    evaluate_inline,
+    main,
+    run_many,
+)
 
 torch.set_num_threads(1)
 SHORT = {"time_limit": 5.0}  # short episodes: the tests check the pipeline, not the policies
@@ -18,9 +28,8 @@ def make_checkpoint(directory, agent="iqn"):
     from examples.agents import AGENTS
     from examples.agents.checkpoint import save_checkpoint
     from examples.agents.encoder import obs_signature
-    from examples.sim import OccludedIntersectionEnv
 
-    space = OccludedIntersectionEnv().observation_space
+    space = agent_observation_space()
     cls, cfg_cls = AGENTS[agent]
     torch.manual_seed(0)
     cfg = cfg_cls(hidden=16, rho_hidden=32, features=16)
@@ -52,6 +61,40 @@ def test_same_seed_same_numbers_across_workers_and_seeds_differ():
     assert [[r[k] for k in keys] for r in one["records"]] != [
         [r[k] for k in keys] for r in different["records"]
     ]
+
+
+def test_one_evaluator_inline_equals_the_pool():
+    """Training's in-process evaluation (an in-memory policy) and the pool of run_many give the
+    same summary for the same spec: one evaluator."""
+    from examples.agents.rule_based import RuleBasedPolicy
+
+    spec = EvalSpec(policy="rule", episodes=3, seed=100, env=SHORT)
+    assert strip(evaluate_inline(spec, RuleBasedPolicy())) == strip(
+        run_many([spec], workers=1, progress=False)[0]
+    )
+
+
+def test_checkpoint_for_an_older_observation_is_reported_cleanly(tmp_path):
+    """A checkpoint trained before the policy mask joined the observation is refused with a
+    message that says so (the report leaves the agent out), not a traceback."""
+    from examples.agents import AGENTS
+    from examples.agents.checkpoint import save_checkpoint
+    from examples.agents.encoder import obs_signature
+    from examples.sim import OccludedIntersectionEnv
+
+    cls, cfg_cls = AGENTS["dqn"]
+    cfg = cfg_cls(hidden=16, rho_hidden=32, features=16, mask_input=False)
+    save_checkpoint(
+        tmp_path / "old",
+        agent="dqn",
+        hyperparams=cfg,
+        obs_signature=obs_signature(OccludedIntersectionEnv().observation_space),  # no policy_mask
+        seed=0,
+        step=0,
+        model_state=cls(5, 3, cfg).online.state_dict(),
+    )
+    ok, msg = checkpoint_info("dqn", tmp_path / "old")
+    assert not ok and "older version of the agents" in msg and "retrain" in msg and "policy_mask" in msg
 
 
 def test_benchmark_layout_and_metrics():

@@ -24,6 +24,7 @@ OBS_SPACE = gym.spaces.Dict(
         "ghosts": gym.spaces.Box(-np.inf, np.inf, (5, 2, 3), np.float32),
         "ghosts_mask": gym.spaces.Box(0, 1, (5, 2), np.float32),
         "front": gym.spaces.Box(-np.inf, np.inf, (5, 3), np.float32),
+        "policy_mask": gym.spaces.Box(0, 1, (5, 3), np.float32),
     }
 )
 
@@ -99,7 +100,10 @@ def zero_obs():
 
 
 def test_risk_sensitive_action_selection():
-    agent = IQNAgent(5, 3, IQNConfig())
+    # K = 4096 taus: the sampled CVaR of act() is within ~0.03 of the exact one (with K = 32 the
+    # sampled mean of action 1 falls below 0.4 in ~30 % of the draws)
+    torch.manual_seed(0)
+    agent = IQNAgent(5, 3, IQNConfig(n_tau_policy=4096))
     agent.online = KnownZ()
     obs = zero_obs()
     assert agent.greedy(obs, 1.0) == 1  # risk neutral: the higher mean
@@ -111,9 +115,13 @@ def test_risk_sensitive_action_selection():
     rng = np.random.default_rng(0)
     assert agent.act(obs, epsilon=0.0, alpha=1.0, rng=rng) == 1
     assert agent.act(obs, epsilon=0.0, alpha=0.05, rng=rng) == 0
-    mask = np.array([False, True, False])
-    safe_only = IQNAgent(5, 3, dataclasses.replace(IQNConfig(), explore_safe_only=True))
+    mask = np.array([False, True, True])
+    obs["policy_mask"][0] = [1.0, 1.0, 0.0]  # the policy mask of the newest frame: actions 0, 1
+    safe_only = IQNAgent(5, 3, dataclasses.replace(IQNConfig(), explore="policy"))
+    # random actions from the policy mask within A_PSA
     assert {safe_only.act(obs, epsilon=1.0, alpha=1.0, rng=rng, mask=mask) for _ in range(20)} == {1}
+    psa = IQNAgent(5, 3, dataclasses.replace(IQNConfig(), explore="psa"))
+    assert {psa.act(obs, epsilon=1.0, alpha=1.0, rng=rng, mask=mask) for _ in range(40)} == {1, 2}
 
 
 class KnownTarget(nn.Module):
@@ -134,7 +142,7 @@ def test_target_action_rule(rule):
     """neutral: a* = argmax of the mean (action 1) for every stored alpha; episode: a* by the
     transition's own CVaR_alpha (alpha = 0.1 -> the sure action 0, alpha = 1 -> action 1)."""
     torch.manual_seed(0)
-    agent = IQNAgent(5, 3, IQNConfig(target_alpha=rule, gamma=0.5))
+    agent = IQNAgent(5, 3, IQNConfig(target_alpha=rule, gamma=0.5, double_q=False))
     agent.target = KnownTarget()
     obs = {k: torch.zeros((4, *s.shape)) for k, s in OBS_SPACE.spaces.items()}
     batch = {
@@ -143,6 +151,8 @@ def test_target_action_rule(rule):
         "actions": torch.zeros(4, dtype=torch.long),
         "rewards": torch.tensor([1.0, 1.0, 1.0, 1.0]),
         "dones": torch.tensor([0.0, 0.0, 0.0, 1.0]),
+        "next_masks": torch.ones(4, 3, dtype=torch.bool),
+        "discounts": torch.full((4,), 0.5),
         "alphas": torch.tensor([0.1, 1.0, 0.1, 0.1]),
     }
     target = agent.td_target(batch)  # (4, N')
@@ -158,13 +168,17 @@ def test_target_action_rule(rule):
 def test_iqn_update_learns_a_one_step_return_distribution():
     """Terminal transitions with a two-point reward (-10 w.p. 1/4, else +10): Z(s, a) -> its
     distribution. (With kappa = 1 the learned values are Huber quantiles: the tail converges to
-    about -9.67, not -10, which is why the reward scale is large compared with kappa.)"""
+    about -9.67, not -10, which is why the reward scale is large compared with kappa.) Width 32,
+    lr 3e-3 and 600 updates: 6 of 6 seeds within the tolerances (width 16 at lr 1e-2 and 400
+    updates, the earlier setting: 3 of 6 once the policy mask became an input)."""
     torch.manual_seed(0)
     rng = np.random.default_rng(0)
-    cfg = IQNConfig(hidden=16, rho_hidden=32, features=16, lr=1e-2, adam_eps=1e-8)
+    cfg = IQNConfig(hidden=32, rho_hidden=64, features=32, lr=3e-3, adam_eps=1e-8)
     agent = IQNAgent(5, 3, cfg)
-    obs = {k: torch.zeros((32, *s.shape)) for k, s in OBS_SPACE.spaces.items()}
-    for i in range(400):
+    o = zero_obs()
+    o["policy_mask"][:] = 1.0  # every action safe
+    obs = {k: torch.from_numpy(v).expand(32, *v.shape) for k, v in o.items()}
+    for i in range(600):
         reward = torch.from_numpy(np.where(rng.random(32) < 0.25, -10.0, 10.0).astype(np.float32))
         batch = {
             "obs": obs,
@@ -172,12 +186,13 @@ def test_iqn_update_learns_a_one_step_return_distribution():
             "actions": torch.ones(32, dtype=torch.long),
             "rewards": reward,
             "dones": torch.ones(32),
+            "next_masks": torch.ones(32, 3, dtype=torch.bool),
+            "discounts": torch.full((32,), cfg.gamma),
             "alphas": torch.ones(32),
         }
         agent.update(batch)
         if i % 50 == 49:
             agent.sync_target()  # a bootstrap through "done" would now show (next_obs = obs)
-    o = zero_obs()
     assert agent.risk_values(o, 1.0)[1] == pytest.approx(5.0, abs=0.6)  # mean
     assert agent.risk_values(o, 0.2)[1] == pytest.approx(-9.7, abs=0.6)  # lower tail
 
@@ -218,6 +233,8 @@ def test_dqn_update_fits_terminal_rewards():
             "actions": torch.arange(32) % 3,
             "rewards": (torch.arange(32) % 3).float() - 1,
             "dones": torch.ones(32),
+            "next_masks": torch.ones(32, 3, dtype=torch.bool),
+            "discounts": torch.full((32,), 0.99),
             "alphas": torch.ones(32),
         }
         agent.update(batch)

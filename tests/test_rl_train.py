@@ -13,16 +13,18 @@ import pytest
 import torch
 
 from examples.agents.checkpoint import CheckpointError, load_checkpoint
-from examples.agents.evaluate import evaluate
-from examples.train import EVAL_SEED_BASE, RunSpec, main, make_agent, make_env, train
+from examples.evaluate import evaluate_inline
+from examples.train import RunSpec, eval_spec, main, make_agent, make_env, train, training_seed
 
 torch.set_num_threads(1)
 REPO = Path(__file__).resolve().parents[1]
 
-# A small easy fixed configuration: crossing, no occluders, no traffic, start at 0..4 m/s and a
-# 7 s time limit. Driving off briskly reaches the goal (the rule-based policy: 28 of 30 seeds),
-# dithering does not (the random safe policy: 3 to 7 of 30), so success needs a learned,
-# speed-seeking policy. A discount of 0.95 and a fast target sync make the tiny run learn it.
+# A small easy fixed configuration: no occluders, no traffic, start at 0..4 m/s and a 7 s time
+# limit (the training env crosses; the evaluation, examples.evaluate's, alternates crossing and
+# merging). Driving off briskly reaches the goal (the rule-based policy: 22 of the 30 validation
+# episodes), dithering does not (the random safe policy: 1 of 30), so success needs a learned,
+# speed-seeking policy (measured after 2500 steps: IQN 11 of 30, DQN 22 of 30). A discount of
+# 0.95 and a fast target sync make the tiny run learn it.
 EASY = {
     "scenario": "crossing",
     "p_new": 0.0,
@@ -63,13 +65,15 @@ def test_tiny_training_run_beats_random_safe_policy(tmp_path, agent, seed, steps
         eval_every=10**9,
         eval_episodes=30,
         eval_alphas=(1.0,),
+        eval_env_kwargs=EASY,
     )
     # before training: the initial network is no better than the reference (learning is measured)
     env = make_env(spec.env_id, EASY, mode="eval", lam=1.0, j_emg=spec.eval_j_emg)
     torch.manual_seed(spec.seed)
     untrained = make_agent(spec, env.observation_space, 3)
-    seeds = [EVAL_SEED_BASE + i for i in range(30)]
-    before = evaluate(lambda obs, mask: untrained.greedy(obs), env, seeds).success_rate
+    before = evaluate_inline(eval_spec(spec, agent, 0), lambda obs, mask: untrained.greedy(obs, 1.0, mask))[
+        "success_rate"
+    ]
 
     train(spec, steps, tmp_path, progress=False, checkpoint_every=10**9)
     rows = {r["policy"]: r for r in eval_rows(tmp_path)}
@@ -78,7 +82,7 @@ def test_tiny_training_run_beats_random_safe_policy(tmp_path, agent, seed, steps
     assert rows[agent]["step"] == str(steps)
     assert before < random_safe + 0.2, "the untrained agent must not pass already"
     assert learned >= random_safe + 0.2, f"{agent}: {learned:.2f} vs random safe {random_safe:.2f}"
-    assert float(rows[agent]["collision_rate"]) == 0.0
+    assert int(rows[agent]["collisions"]) == 0
 
 
 SHORT = {"learning_starts": 100, "eps_decay_steps": 300, "target_every": 50, "buffer_size": 2000}
@@ -93,6 +97,7 @@ def test_same_seed_same_numbers_and_exact_resume(tmp_path):
         eval_every=200,
         eval_episodes=1,
         eval_alphas=(0.5,),
+        eval_env_kwargs=EASY,
     )
     a, b, c = tmp_path / "a", tmp_path / "b", tmp_path / "c"
     train(spec, 400, a, progress=False, baselines=False)
@@ -152,6 +157,8 @@ def test_command_line(tmp_path, capsys):
         "1",
         "--eval-alphas",
         "0.5,1",
+        "--eval-env",
+        json.dumps(EASY),
         "--set",
         "learning_starts=50",
         "--set",
@@ -282,3 +289,31 @@ def test_snapshots_and_model_selection(tmp_path, capsys):
     chosen = Path(sel["candidates"][sel["chosen"]]["candidate"])
     assert load_checkpoint(out).model.keys() == load_checkpoint(chosen).model.keys()
     assert (out / "model.pt").read_bytes() == (chosen / "model.pt").read_bytes()
+
+
+def test_replay_stores_the_acting_mask_of_the_next_state(tmp_path):
+    """Every stored transition carries A_PSA(s') (what the TD target maximises over) and the
+    policy mask in its observations: replaying the run's first episodes in a fresh env (the
+    simulator is deterministic given seed and actions) reproduces both."""
+    env_kwargs = {**EASY, "p_new": 0.4, "occluder_p_near": 1.0, "time_limit": 12.0}  # masks vary
+    spec = RunSpec(
+        agent="dqn", seed=5, env_kwargs=env_kwargs, overrides=SHORT, eval_every=10**9, eval_episodes=1
+    )
+    train(spec, 120, tmp_path, progress=False, baselines=False, checkpoint_every=120)
+    replay = load_checkpoint(tmp_path / "checkpoint", with_resume=True).replay["arrays"]
+    env = make_env(spec.env_id, env_kwargs, mode="train", lam=1.0)
+    i, episode, partial = 0, 0, 0
+    while i < len(replay["actions"]):
+        obs, _ = env.reset(seed=training_seed(spec.seed, episode))
+        while i < len(replay["actions"]):
+            np.testing.assert_array_equal(replay["obs.policy_mask"][i], obs["policy_mask"])
+            obs, _, term, trunc, info = env.step(int(replay["actions"][i]))
+            assert bool(replay["ends"][i]) == (term or trunc)
+            if not (term or trunc):
+                np.testing.assert_array_equal(replay["next_masks"][i], env.action_masks())
+                partial += bool(not env.action_masks().all())
+            i += 1
+            if term or trunc:
+                break
+        episode += 1
+    assert episode >= 2 and partial > 0, "the test needs several episodes and masks that are not all True"

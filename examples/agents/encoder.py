@@ -154,7 +154,9 @@ def masked_argmax(values: np.ndarray, mask: np.ndarray | None, use_mask: bool) -
     return int(np.argmax(values))
 
 
-def exploration_set(obs: Mapping[str, object], mask: np.ndarray | None, rule: str, n_actions: int) -> np.ndarray:
+def exploration_set(
+    obs: Mapping[str, object], mask: np.ndarray | None, rule: str, n_actions: int
+) -> np.ndarray:
     """The actions a random exploration step draws from (indices).
 
     ``rule``: ``"policy"`` = the policy mask of the newest frame within the acting mask (the

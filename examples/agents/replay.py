@@ -69,7 +69,9 @@ class ReplayBuffer:
         self.pos = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 
-    def nstep_indices(self, idx: np.ndarray, n_step: int, gamma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def nstep_indices(
+        self, idx: np.ndarray, n_step: int, gamma: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """For start indices ``idx``: (discounted reward sums, index of the last transition used,
         gamma^m with m the steps used)."""
         ret = np.zeros(idx.shape, np.float64)
