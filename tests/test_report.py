@@ -49,15 +49,30 @@ def test_demo_quick_end_to_end_with_checkpoints(tmp_path):
         assert (out / name).stat().st_size > 0, name
     md = (out / "REPORT.md").read_text()
     assert "QUICK" in md and "Table I" in md and "scripted scene" in md
-    assert "IQN speed" in md and "not evaluated" not in md
+    assert "IQN speed" in md and "not evaluated" not in md.lower()
+    assert "Unverified steps per configuration" in md
     results = json.loads((out / "results.json").read_text())
-    assert {c["criterion"] for c in results["criteria"]} >= {
-        "zero collisions with modelled vehicles",
-        "DQN slowest",
-    }
+    assert [c["criterion"] for c in results["criteria"]] == list(report.CRITERIA)  # all seven
+    assert all(c["status"] in ("holds", "fails", "n/a") for c in results["criteria"])
+    for c in results["criteria"]:
+        assert f"| {c['criterion']} | **{c['status']}** |" in md
     policies = {e["spec"]["policy"] for e in results["evaluations"]}
     assert policies == {"iqn", "dqn", "rule"}
     assert "Rule-based" in proc.stdout and "report:" in proc.stdout
+    # REPORT.md is rendered from results.json alone: deleted, it comes back identical
+    (out / "REPORT.md").unlink()
+    (out / "all_eval.png").unlink()
+    rerun = subprocess.run(
+        [sys.executable, "-m", "examples.report", "--render-only", "--out", str(out)],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert rerun.returncode == 0, rerun.stderr[-3000:]
+    assert (out / "REPORT.md").read_text() == md and (out / "all_eval.png").stat().st_size > 0
+    assert json.loads((out / "results.json").read_text()) == results
 
 
 def test_missing_or_broken_checkpoints_fall_back_to_rule_based(tmp_path):
@@ -71,52 +86,120 @@ def test_missing_or_broken_checkpoints_fall_back_to_rule_based(tmp_path):
     assert not (out / "scenarios_nice.png").exists()
     md = (out / "REPORT.md").read_text()
     assert "checkpoints/iqn` is missing" in md and "unusable" in md
+    assert "**Not evaluated: IQN, DQN**" in md
     assert "skipped: needs the IQN checkpoint" in md
     assert {e["spec"]["policy"] for e in results["evaluations"]} == {"rule"}
     status = {c["criterion"]: c["status"] for c in results["criteria"]}
     assert status["DQN slowest"] == "n/a" and status["zero collisions with modelled vehicles"] == "holds"
 
 
-def fake(time, j, jerk=1.0):
+def test_checkpoint_for_an_older_observation_is_left_out_with_a_clear_note(tmp_path):
+    """The shipped checkpoints of an older observation (no policy mask) do not crash the report:
+    the agent is left out and the report says it must be retrained."""
+    from examples.agents import AGENTS
+    from examples.agents.checkpoint import save_checkpoint
+    from examples.agents.encoder import obs_signature
+    from examples.sim import OccludedIntersectionEnv
+
+    ckpts = tmp_path / "checkpoints"
+    cls, cfg_cls = AGENTS["iqn"]
+    cfg = cfg_cls(hidden=16, rho_hidden=32, features=16, mask_input=False)
+    save_checkpoint(
+        ckpts / "iqn",
+        agent="iqn",
+        hyperparams=cfg,
+        obs_signature=obs_signature(OccludedIntersectionEnv().observation_space),
+        seed=0,
+        step=0,
+        model_state=cls(5, 3, cfg).online.state_dict(),
+    )
+    make_checkpoint(ckpts / "dqn", "dqn")
+    out = tmp_path / "report"
+    results = report.make_report(ckpts, out, budget=report.tiny(report.QUICK), workers=1, progress=False)
+    md = (out / "REPORT.md").read_text()
+    assert "**Not evaluated: IQN**" in md and "older version of the agents" in md and "retrain" in md
+    assert {e["spec"]["policy"] for e in results["evaluations"]} == {"dqn", "rule"}
+
+
+def fake(time, j, jerk=1.0, success=1.0):
     return {
         "crossing_time": time,
         "j_interference": j,
         "mean_abs_jerk": jerk,
         "collisions": 0,
         "episodes": 30,
+        "steps": 1000,
         "follower_contacts": 0,
         "unverified_steps": 0,
-        "success_rate": 1.0,
+        "success_rate": success,
     }
 
 
-def test_the_paper_numbers_satisfy_the_criteria():
+def paper_results():
+    """The paper's Table I as results (IQN alpha 1 = its speed row, 0.1 = its comfort row)."""
     budget = report.Budget(
         alphas=(0.1, 0.5, 1.0), configs=report.TABLE_CONFIGS[:3], noise_levels=(), jerk_limits=()
     )
     plan, layout = report.build_plan(budget, {"iqn": "x", "dqn": "y"})
-    res = {}
-    for i, (_name, entries) in enumerate(layout["table"].items()):
-        p = {k: v[i] for k, v in report.PAPER_TABLE.items()}
-        for (pol, a), spec in entries.items():
-            if pol == "iqn":
+    ev = [None] * len(plan.specs)
+    for c, (_name, entries) in enumerate(layout["table"].items()):
+        p = {k: v[c] for k, v in report.PAPER_TABLE.items()}
+        for key, i in entries.items():
+            if key.startswith("iqn:"):
+                a = float(key[4:])
                 t, j = p["IQN speed"] if a == 1.0 else p["IQN comfort"] if a == 0.1 else (10.5, 30.0)
-                res[spec] = fake(t, j, jerk=0.5 + a)
+                ev[i] = fake(t, j, jerk=0.5 + a)
             else:
-                res[spec] = fake(*p["DQN" if pol == "dqn" else "Rule-based"])
-    rows = report.table_rows(res, layout, plan)
-    assert (
-        rows[budget.configs[0][0]]["IQN speed"][1] == 1.0
-        and rows[budget.configs[0][0]]["IQN comfort"][1] == 0.1
-    )
-    crit = report.criteria(res, rows, layout, plan)
+                ev[i] = fake(*p["DQN" if key == "dqn" else "Rule-based"])
+    return ev, layout
+
+
+def status_of(ev, layout):
+    return {c["criterion"]: c["status"] for c in report.criteria(ev, report.table_rows(ev, layout), layout)}
+
+
+def test_the_paper_numbers_satisfy_every_criterion_and_each_can_fail():
+    ev, layout = paper_results()
+    rows = report.table_rows(ev, layout)
+    first = next(iter(rows.values()))
+    assert first["IQN speed"]["alpha"] == 1.0 and first["IQN comfort"]["alpha"] == 0.1
+    crit = report.criteria(ev, rows, layout)
+    assert [c["criterion"] for c in crit] == list(report.CRITERIA)
     assert all(c["status"] == "holds" for c in crit), crit
-    # and a rule-based policy that is not the fastest is caught
-    rule = layout["table"][budget.configs[0][0]][("rule", 1.0)]
-    res[rule] = fake(30.0, 83.59)
-    status = {
-        c["criterion"]: c["status"]
-        for c in report.criteria(res, report.table_rows(res, layout, plan), layout, plan)
+    name = next(iter(layout["table"]))
+    entries = layout["table"][name]
+    # each criterion fails on the numbers that contradict it
+    broken = {
+        report.CRITERIA[0]: lambda e: e[entries["dqn"]].update(success_rate=0.9),
+        report.CRITERIA[1]: lambda e: e[entries["rule"]].update(collisions=1),
+        report.CRITERIA[2]: lambda e: e[entries["rule"]].update(crossing_time=30.0),
+        report.CRITERIA[3]: lambda e: e[entries["dqn"]].update(crossing_time=8.0),
+        report.CRITERIA[4]: lambda e: e[entries["iqn:1"]].update(j_interference=50.0),
+        report.CRITERIA[5]: lambda e: e[entries["iqn:0.1"]].update(j_interference=30.0),
     }
-    assert status["rule-based fastest with the largest J_interference"] == "fails"
-    assert status["DQN slowest"] == "fails"
+    for criterion, damage in broken.items():
+        e = [dict(x) for x in ev]
+        damage(e)
+        assert status_of(e, layout)[criterion] == "fails", criterion
+    # the alpha trends are decided on the last configuration: time rising with alpha fails it
+    last = layout["table"][list(layout["table"])[-1]]
+    e = [dict(x) for x in ev]
+    for k, t in (("iqn:0.1", 9.0), ("iqn:0.5", 10.0), ("iqn:1", 11.0)):
+        e[last[k]]["crossing_time"] = t
+    assert status_of(e, layout)[report.CRITERIA[6]] == "fails"
+
+
+def test_iqn_rows_pick_among_alphas_that_reach_the_goal():
+    """An alpha that rarely crosses does not win the speed row on its few easy crossings, nor the
+    comfort row on standing still."""
+    ev, layout = paper_results()
+    entries = next(iter(layout["table"].values()))
+    ev[entries["iqn:0.5"]] = fake(5.0, 0.0, success=0.2)
+    rows = report.table_rows(ev, layout)
+    first = next(iter(rows.values()))
+    assert first["IQN speed"]["alpha"] == 1.0 and first["IQN comfort"]["alpha"] == 0.1
+    # and when none reaches 95 %, the ones with the highest share compete
+    for k in ("iqn:0.1", "iqn:1"):
+        ev[entries[k]] = dict(ev[entries[k]], success_rate=0.5)
+    first = next(iter(report.table_rows(ev, layout).values()))
+    assert {first["IQN speed"]["alpha"], first["IQN comfort"]["alpha"]} <= {0.1, 1.0}
