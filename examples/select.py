@@ -91,7 +91,9 @@ def select(
                         "success_rate": r["success_rate"],
                         "crossing_time": r["crossing_time"],
                         "j_interference": r["j_interference"],
+                        "mean_abs_jerk": r["mean_abs_jerk"],
                         "timeouts": r["timeouts"],
+                        "unverified_steps": r["unverified_steps"],
                     }
                     for a, r in zip(alphas, rs, strict=True)
                 ],
