@@ -11,6 +11,7 @@ import pytest
 import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from oracles import n_examples
 from torch import nn
 
 import shield
@@ -144,7 +145,7 @@ def oracle_nstep(history: list[tuple[float, bool]], capacity: int, n: int, gamma
     return out
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=n_examples(60))
 @given(
     steps=st.lists(st.tuples(st.integers(-2, 2), st.booleans()), min_size=1, max_size=40),
     capacity=st.integers(1, 12),
