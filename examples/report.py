@@ -248,11 +248,23 @@ def table_rows(ev: list[dict[str, Any]], layout: dict[str, Any]) -> dict[str, di
     return out
 
 
+def _ranks(x: list[float]) -> np.ndarray:
+    """Ranks with ties averaged (equal values share their mean rank; inf is the largest)."""
+    a = np.asarray(x, dtype=float)
+    order = np.argsort(a, kind="stable")
+    ranks = np.empty(len(a))
+    ranks[order] = np.arange(len(a), dtype=float)
+    for v in np.unique(a):
+        tie = a == v
+        ranks[tie] = ranks[tie].mean()
+    return ranks
+
+
 def _spearman(x: list[float], y: list[float]) -> float | None:
+    """Spearman's rank correlation (ties averaged); ``None`` below 3 points or without spread."""
     if len(x) < 3:
         return None
-    rx = np.argsort(np.argsort(x)).astype(float)
-    ry = np.argsort(np.argsort(y)).astype(float)
+    rx, ry = _ranks(x), _ranks(y)
     if rx.std() == 0 or ry.std() == 0:
         return None
     return float(np.corrcoef(rx, ry)[0, 1])

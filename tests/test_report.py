@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+import pytest
 import torch
 
 from examples import report
@@ -203,3 +206,18 @@ def test_iqn_rows_pick_among_alphas_that_reach_the_goal():
         ev[entries[k]] = dict(ev[entries[k]], success_rate=0.5)
     first = next(iter(report.table_rows(ev, layout).values()))
     assert {first["IQN speed"]["alpha"], first["IQN comfort"]["alpha"]} <= {0.1, 1.0}
+
+
+def test_spearman_averages_ties_against_the_textbook_formula():
+    """Equal values share their mean rank (an all-zero J_int has no correlation with alpha, not
+    the +1 that ranking ties in list order gives); checked against 1 - 6 sum d^2 / (n (n^2 - 1))
+    on tie-free data and against hand-computed mid-ranks with ties."""
+    assert report._spearman([0.1, 0.5, 1.0], [0.0, 0.0, 0.0]) is None
+    x = [0.1, 0.2, 0.3, 0.4, 0.5]
+    y = [3.0, 1.0, 4.0, 1.5, 9.0]
+    d = [1 - 3, 2 - 1, 3 - 4, 4 - 2, 5 - 5]  # rank differences
+    assert report._spearman(x, y) == pytest.approx(1 - 6 * sum(v * v for v in d) / (5 * 24))
+    # ties: y ranks (1.5, 1.5, 3, 4.5, 4.5); inf counts as the largest
+    r = report._spearman(x, [2.0, 2.0, 5.0, math.inf, math.inf])
+    rx, ry = [1, 2, 3, 4, 5], [1.5, 1.5, 3, 4.5, 4.5]
+    assert r == pytest.approx(float(np.corrcoef(rx, ry)[0, 1]))
