@@ -410,22 +410,24 @@ def evaluate(spec: EvalSpec, *, workers: int | None = None, progress: bool = Tru
 
 
 def to_json(obj: Any, path: str | Path) -> Path:
-    """Write strict JSON (NaN/inf become null)."""
+    """Write strict JSON in the project's one convention (``shield.types.json_safe``: infinities
+    as ``"inf"`` / ``"-inf"``; numpy scalars and arrays as plain numbers and lists)."""
+    from shield.types import json_safe
 
-    def clean(x: Any) -> Any:
-        if isinstance(x, float):
-            return x if math.isfinite(x) else None
-        if isinstance(x, dict):
-            return {str(k): clean(v) for k, v in x.items()}
-        if isinstance(x, list | tuple):
-            return [clean(v) for v in x]
+    def plain(x: Any) -> Any:
         if isinstance(x, np.generic):
-            return clean(x.item())
+            return x.item()
+        if isinstance(x, np.ndarray):
+            return x.tolist()
+        if isinstance(x, dict):
+            return {str(k): plain(v) for k, v in x.items()}
+        if isinstance(x, list | tuple):
+            return [plain(v) for v in x]
         return x
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(clean(obj), indent=1, allow_nan=False) + "\n")
+    path.write_text(json.dumps(json_safe(plain(obj)), indent=1, allow_nan=False) + "\n")
     return path
 
 

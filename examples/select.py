@@ -29,6 +29,7 @@ from typing import Any
 
 from examples.agents.checkpoint import git_revision
 from examples.evaluate import BENCHMARK_SEED, VALIDATION_ALPHAS, VALIDATION_SEED, EvalSpec, run_many
+from shield.types import json_safe
 
 
 def candidates(run: Path) -> list[Path]:
@@ -152,7 +153,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.out.exists():
         shutil.rmtree(args.out)
     shutil.copytree(chosen, args.out)
-    (args.out / "selection.json").write_text(json.dumps(sel, indent=2, default=str, allow_nan=False) + "\n")
+    (args.out / "selection.json").write_text(
+        json.dumps(json_safe(sel), indent=2, default=str, allow_nan=False) + "\n"
+    )
     print(f"copied {chosen} to {args.out}")
     return 0
 

@@ -70,6 +70,7 @@ from examples.agents.rule_based import RandomSafePolicy, RuleBasedPolicy
 from examples.evaluate import VALIDATION_ALPHAS, VALIDATION_SEED, EvalSpec, Runner, evaluate_inline
 from rl_adapters import ShieldWrapper
 from rl_adapters.wrapper import safe_mask
+from shield.types import json_safe
 
 ENV_ID = "shield/OccludedIntersection-v0"
 
@@ -505,7 +506,7 @@ def train(
         "updates_per_s": done_updates / update_time if update_time else math.nan,
         "threads": torch.get_num_threads(),
     }
-    (out / "speed.json").write_text(json.dumps(speed, indent=2) + "\n")
+    (out / "speed.json").write_text(json.dumps(json_safe(speed), indent=2, allow_nan=False) + "\n")
     for log in (ep_log, up_log, ev_log):
         log.close()
     if tb is not None:
@@ -599,7 +600,7 @@ def main(argv: list[str] | None = None) -> int:
         )
     except CheckpointError as exc:
         raise SystemExit(f"cannot resume: {exc}") from None
-    print(json.dumps(summary, indent=2))
+    print(json.dumps(json_safe(summary), indent=2, allow_nan=False))
     return 0
 
 

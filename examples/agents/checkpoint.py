@@ -35,6 +35,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from shield.types import json_safe
+
 FORMAT = "shield-rl-checkpoint/1"
 META, MODEL, RESUME, REPLAY = "meta.json", "model.pt", "resume.pt", "replay.npz"
 
@@ -135,7 +137,7 @@ def save_checkpoint(
         "files": payload,
         **(extra or {}),
     }
-    (tmp / META).write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
+    (tmp / META).write_text(json.dumps(json_safe(meta), indent=2, sort_keys=True, allow_nan=False) + "\n")
     old = directory.with_name(directory.name + ".old")
     shutil.rmtree(old, ignore_errors=True)
     if directory.exists():
