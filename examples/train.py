@@ -67,7 +67,14 @@ from examples.agents.encoder import obs_signature
 from examples.agents.masks import add_policy_mask
 from examples.agents.replay import ReplayBuffer
 from examples.agents.rule_based import RandomSafePolicy, RuleBasedPolicy
-from examples.evaluate import VALIDATION_ALPHAS, VALIDATION_SEED, EvalSpec, Runner, evaluate_inline
+from examples.evaluate import (
+    BENCHMARK_SEED,
+    VALIDATION_ALPHAS,
+    VALIDATION_SEED,
+    EvalSpec,
+    Runner,
+    evaluate_inline,
+)
 from rl_adapters import ShieldWrapper
 from rl_adapters.wrapper import safe_mask
 from shield.types import json_safe
@@ -123,7 +130,7 @@ class RunSpec:
     eval_seed: int = VALIDATION_SEED
 
     def __post_init__(self) -> None:
-        if self.eval_seed == 0:
+        if self.eval_seed == BENCHMARK_SEED:
             raise ValueError("eval_seed 0 is the benchmark's seed: evaluate training on validation seeds")
 
 
