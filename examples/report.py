@@ -545,15 +545,12 @@ def fig_time_jerk(ev: list[dict[str, Any]], layout: dict[str, Any], path: Path) 
     return _save(fig, path)
 
 
-def _quantiles(agent: Any, obs: dict[str, Any], n: int = 200) -> np.ndarray:
-    """(n, n_actions) quantile values at the midpoints of n equal tau bins."""
+def _quantiles(agent: Any, obs: dict[str, Any], alpha: float, n: int = 200) -> np.ndarray:
+    """(n, n_actions) quantile values of the alpha-policy at the midpoints of n equal tau bins."""
     import torch
 
-    from examples.agents.encoder import obs_to_torch
-
     taus = ((torch.arange(n, dtype=torch.float32) + 0.5) / n)[None, :]
-    with torch.no_grad():
-        return agent.online(obs_to_torch(obs), taus)[0].numpy()
+    return agent.quantile_values(obs, taus, alpha)
 
 
 def fig_scenarios_nice(agent: Any, alpha: float, budget: Budget, path: Path) -> dict[str, Any]:
@@ -632,7 +629,7 @@ def fig_scenarios_nice(agent: Any, alpha: float, budget: Budget, path: Path) -> 
     for ax, (title, obs) in zip(
         axes[1:], (("non-cooperative driver", obs_nc), ("cooperative driver", obs_coop)), strict=True
     ):
-        q = _quantiles(agent, obs)
+        q = _quantiles(agent, obs, alpha)
         k = max(1, int(round(alpha * q.shape[0])))
         cvar = np.sort(q, axis=0)[:k].mean(axis=0)
         best = int(np.argmax(cvar))

@@ -89,7 +89,7 @@ class KnownZ(nn.Module):
     """Action 0: Z = 0.4 surely. Action 1: Z = -1 w.p. 0.25, else +1 (mean 0.5, riskier).
     (0.25 is a multiple of 1/K, so the K = 32 midpoint quadrature is exact.)"""
 
-    def forward(self, obs, taus):
+    def forward(self, obs, taus, alpha=None):
         z0 = torch.full_like(taus, 0.4)
         z1 = torch.where(taus < 0.25, -1.0, 1.0)
         return torch.stack([z0, z1, torch.full_like(taus, -5.0)], dim=-1)
@@ -132,6 +132,9 @@ class KnownTarget(nn.Module):
         super().__init__()
         self.encoder = lambda obs: torch.zeros(obs["ego"].shape[0], 1)
 
+    def condition(self, psi, alpha):
+        return psi
+
     def quantiles(self, psi, taus):
         z1 = torch.where(taus < 0.1, -1.0, 1.0)
         return torch.stack([torch.zeros_like(taus), z1, torch.full_like(taus, -5.0)], dim=-1)
@@ -142,7 +145,7 @@ def test_target_action_rule(rule):
     """neutral: a* = argmax of the mean (action 1) for every stored alpha; episode: a* by the
     transition's own CVaR_alpha (alpha = 0.1 -> the sure action 0, alpha = 1 -> action 1)."""
     torch.manual_seed(0)
-    agent = IQNAgent(5, 3, IQNConfig(target_alpha=rule, gamma=0.5, double_q=False))
+    agent = IQNAgent(5, 3, IQNConfig(target_alpha=rule, alpha_input=False, gamma=0.5, double_q=False))
     agent.target = KnownTarget()
     obs = {k: torch.zeros((4, *s.shape)) for k, s in OBS_SPACE.spaces.items()}
     batch = {
@@ -167,10 +170,11 @@ def test_target_action_rule(rule):
 
 def test_iqn_update_learns_a_one_step_return_distribution():
     """Terminal transitions with a two-point reward (-10 w.p. 1/4, else +10): Z(s, a) -> its
-    distribution. (With kappa = 1 the learned values are Huber quantiles: the tail converges to
-    about -9.67, not -10, which is why the reward scale is large compared with kappa.) Width 32,
-    lr 3e-3 and 600 updates: 6 of 6 seeds within the tolerances (width 16 at lr 1e-2 and 400
-    updates, the earlier setting: 3 of 6 once the policy mask became an input)."""
+        distribution. (With kappa = 1 the learned values are Huber quantiles: the tail converges to
+        about -9.67, not -10, which is why the reward scale is large compared with kappa.) Width 32,
+        lr 3e-3 and 600 updates: 6 of 6 seeds within the tolerances (width 16 at lr 1e-2 and 400
+        updates, the earlier setting: 3 of 6 once the policy mask became an input). Alphas are drawn per
+    transition, as in training: the network is conditioned on alpha (5 of 6 seeds with the gate)."""
     torch.manual_seed(0)
     rng = np.random.default_rng(0)
     cfg = IQNConfig(hidden=32, rho_hidden=64, features=32, lr=3e-3, adam_eps=1e-8)
@@ -188,7 +192,7 @@ def test_iqn_update_learns_a_one_step_return_distribution():
             "dones": torch.ones(32),
             "next_masks": torch.ones(32, 3, dtype=torch.bool),
             "discounts": torch.full((32,), cfg.gamma),
-            "alphas": torch.ones(32),
+            "alphas": torch.rand(32),  # a terminal reward's distribution is every alpha's
         }
         agent.update(batch)
         if i % 50 == 49:

@@ -97,11 +97,67 @@ class ConstZ(nn.Module):
         self.mean, self.spread = torch.tensor(mean), torch.tensor(spread)
         self.encoder = lambda obs: torch.zeros(obs["ego"].shape[0], 1)
 
+    def condition(self, psi, alpha):
+        return psi
+
     def quantiles(self, psi, taus):
         return self.mean + self.spread * (taus[..., None] - 0.5)
 
-    def forward(self, obs, taus):
+    def forward(self, obs, taus, alpha=None):
         return self.quantiles(self.encoder(obs), taus)
+
+
+class AlphaZ(nn.Module):
+    """Quantile network whose distribution depends on the risk level it is conditioned on, the
+    way an alpha-policy's own return does: Z(s, 0 | alpha) = 0.5 surely; Z(s, 1 | alpha) = -1 below
+    tau = 0.2, else 1 when alpha < 0.5 (a cautious policy's continuation), and 0.9 surely when
+    alpha >= 0.5. psi carries alpha (condition) so quantiles() can read it."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.encoder = lambda obs: torch.zeros(obs["ego"].shape[0], 1)
+        self.seen: list[torch.Tensor] = []
+
+    def condition(self, psi, alpha):
+        self.seen.append(torch.as_tensor(alpha).clone())
+        return torch.as_tensor(alpha, dtype=torch.float32).reshape(-1, 1).expand(psi.shape[0], 1)
+
+    def quantiles(self, psi, taus):
+        a = psi[:, :1].expand_as(taus)
+        z1 = torch.where(a < 0.5, torch.where(taus < 0.2, -1.0, 1.0), torch.full_like(taus, 0.9))
+        return torch.stack([torch.full_like(taus, 0.5), z1, torch.full_like(taus, -5.0)], dim=-1)
+
+    def forward(self, obs, taus, alpha=None):
+        return self.quantiles(self.condition(self.encoder(obs), alpha), taus)
+
+
+def test_iqn_target_follows_the_alpha_policy_it_is_conditioned_on():
+    """alpha_input: the target picks a* by CVaR at each transition's own alpha and evaluates the
+    network conditioned on that alpha. alpha = 0.1: CVaR_0.1(a1 | 0.1) = -1 < 0.5 -> a* = 0;
+    alpha = 0.9: a1 is a sure 0.9 -> a* = 1 (the same states, other policies)."""
+    torch.manual_seed(0)
+    agent = IQNAgent(5, 3, IQNConfig())
+    assert agent.cfg.alpha_input and agent.cfg.target_alpha == "own"
+    agent.online, agent.target = AlphaZ(), AlphaZ()
+    b = batch([[True, True, True]] * 2, [0.0, 0.0], [0.0, 0.0])
+    b["alphas"] = torch.tensor([0.1, 0.9])
+    y = agent.td_target(b)
+    torch.testing.assert_close(y[0], torch.full((64,), 0.5 * 0.5))  # Z(s', 0 | 0.1)
+    torch.testing.assert_close(y[1], torch.full((64,), 0.5 * 0.9))  # Z(s', 1 | 0.9)
+    assert all(torch.equal(s, b["alphas"]) for s in agent.target.seen + agent.online.seen)
+    # the network is conditioned on alpha when it learns and acts too; it starts as the
+    # unconditioned network (zero gate) and depends on alpha once the gate has weights
+    net = IQNAgent(5, 3, IQNConfig(hidden=16, rho_hidden=32, features=16)).online
+    obs = {k: torch.rand((2, *s.shape)) for k, s in space().spaces.items()}
+    taus = torch.rand(2, 8)
+    lo, hi = torch.tensor([0.1, 0.1]), torch.tensor([0.9, 0.9])
+    torch.testing.assert_close(net(obs, taus, lo), net.quantiles(net.encoder(obs), taus))
+    nn.init.normal_(net.alpha_embedding.weight)
+    assert not torch.allclose(net(obs, taus, lo), net(obs, taus, hi))
+    with pytest.raises(ValueError, match="conditioned on alpha"):
+        net(obs, taus)
+    with pytest.raises(ValueError, match="alpha_input"):
+        IQNAgent(5, 3, IQNConfig(target_alpha="neutral"))
 
 
 def test_iqn_target_picks_within_the_mask_and_empty_is_a_point_mass_at_minus_lam():

@@ -26,17 +26,25 @@ target is the point mass ``R + gamma^m (-lam)``. ``R``, ``m``: the n-step return
 network evaluates it (van Hasselt et al. 2016); ``masked_target=False`` picks over all actions
 (the old target, kept to measure against).
 
-Target action rule (``target_alpha``). The network is not conditioned on alpha, so it holds one
-return distribution per (s, a), that of *one* continuation policy. Default ``"neutral"``: ``a* =
-argmax_a mean_k Z(s', a; tau_k)`` with ``tau_k ~ U(0, 1)``, the risk-neutral greedy action. This is
-the distributional Bellman optimality operator of the paper's section II-B, whose fixed point is
-well defined (its mean is Q*); CVaR_alpha then ranks the actions now by the lower tail of "take a,
-then continue greedily", and drawing alpha per episode makes the behaviour visit the states that
-risk-averse policies reach, so the tails are learned where they are used. The alternative
-``"episode"`` picks ``a*`` by CVaR at each transition's own (stored) episode alpha, as IQN's
-Algorithm 1 does for one fixed distortion; with alpha varying it regresses one network onto a
-mixture of the distributions of different continuation policies (no single fixed point), so it
-is only an option to measure against.
+Risk level as an input (``alpha_input``, default on) and the target action rule
+(``target_alpha``). A network that is not conditioned on alpha holds one return distribution per
+(s, a), that of *one* continuation policy; with the risk-neutral continuation (``"neutral"``: ``a* =
+argmax_a mean Z(s', a)``, Dopamine's IQN) CVaR_alpha ranks the actions now by the lower tail of
+"take a, then continue risk-neutrally". For a small alpha that is time-inconsistent: the cautious
+policy fears the risks its reckless continuation would take, so delaying always looks better
+(measured, ``s0-iqn-n3`` in ``examples/agents/README.md``: at alpha = 0.1 the greedy policy stood
+still 20-35 m before the stop line with every action safe until the time limit in 16 of 30
+validation episodes, CVaR_0.1 of accelerating below that of braking). So the network takes alpha
+as an input: ``Z(s, a; tau | alpha)`` is the return distribution of the alpha-policy itself, and the
+target picks ``a*`` by CVaR at the transition's own alpha (``"own"``, the episode's alpha stored in
+the replay) and evaluates ``Z_target(s', a*; tau' | alpha)``. The embedding is a gate ``psi * (1 +
+W' cos(pi i alpha) + b')`` with ``W'``, ``b'`` zero at initialisation: the network starts as the
+unconditioned one and grows an alpha-dependence where the returns of the alpha-policies differ (a
+ReLU embedding like tau's, measured on the one-step distribution test of ``tests/test_rl_iqn.py``:
+0 of 6 seeds within its tolerances, the gate 5 of 6). One network still serves every alpha
+at run time (paper V-C); alpha ~ U(0, 1) per training episode. Without ``alpha_input`` the rules
+``"neutral"`` and ``"episode"`` (a* by CVaR at the stored alpha, which then regresses one
+distribution onto a mixture of continuation policies) remain, to measure against.
 
 Every hyperparameter is in :class:`IQNConfig`.
 """
@@ -65,13 +73,14 @@ class IQNConfig:
     rho_hidden: int = 128
     features: int = 64  # per rho; psi has 2 * features
     history: str = "element"  # how the 5 stacked frames enter the Deep Sets (encoder.py)
-    n_cos: int = 64  # cosine features of the tau embedding
+    n_cos: int = 64  # cosine features of the tau (and alpha) embedding
     # IQN
     n_tau: int = 64  # N: online quantile samples per update
     n_tau_target: int = 64  # N': target quantile samples
     n_tau_policy: int = 32  # K: taus for the risk measure when acting
     kappa: float = 1.0  # Huber threshold
-    target_alpha: str = "neutral"  # target action rule: "neutral" or "episode" (module docstring)
+    alpha_input: bool = True  # Z(s, a; tau | alpha): the alpha-policy's own distribution (docstring)
+    target_alpha: str = "own"  # target action rule: "own" (needs alpha_input), "neutral", "episode"
     # optimisation
     lr: float = 5e-4
     # Adam's eps: Dopamine's 0.01 / 32 suits Atari value scales; with the rare +-1 rewards here the
@@ -140,17 +149,33 @@ class IQNNetwork(nn.Module):
         d = self.encoder.out_dim
         self.register_buffer("i_pi", torch.arange(1, cfg.n_cos + 1, dtype=torch.float32) * math.pi)
         self.tau_embedding = nn.Linear(cfg.n_cos, d)
+        self.alpha_embedding = nn.Linear(cfg.n_cos, d) if cfg.alpha_input else None
+        if self.alpha_embedding is not None:  # starts as the unconditioned network (gate = 1)
+            nn.init.zeros_(self.alpha_embedding.weight)
+            nn.init.zeros_(self.alpha_embedding.bias)
         self.head = nn.Sequential(
             nn.Linear(d, cfg.rho_hidden), nn.ReLU(), nn.Linear(cfg.rho_hidden, n_actions)
         )
+
+    def condition(self, psi: torch.Tensor, alpha: torch.Tensor | None) -> torch.Tensor:
+        """psi (B, d) gated by the risk level's embedding (alpha (B,)); unchanged without
+        ``alpha_input``."""
+        if self.alpha_embedding is None:
+            return psi
+        if alpha is None:
+            raise ValueError("this network is conditioned on alpha: pass the risk level")
+        alpha = torch.as_tensor(alpha, dtype=torch.float32).reshape(-1, 1).expand(psi.shape[0], 1)
+        return psi * (1.0 + self.alpha_embedding(torch.cos(alpha * self.i_pi)))
 
     def quantiles(self, psi: torch.Tensor, taus: torch.Tensor) -> torch.Tensor:
         """psi (B, d), taus (B, T) -> quantile values (B, T, n_actions)."""
         phi = torch.relu(self.tau_embedding(torch.cos(taus[..., None] * self.i_pi)))
         return self.head(psi[:, None, :] * phi)
 
-    def forward(self, obs: dict[str, torch.Tensor], taus: torch.Tensor) -> torch.Tensor:
-        return self.quantiles(self.encoder(obs), taus)
+    def forward(
+        self, obs: dict[str, torch.Tensor], taus: torch.Tensor, alpha: torch.Tensor | float | None = None
+    ) -> torch.Tensor:
+        return self.quantiles(self.condition(self.encoder(obs), alpha), taus)
 
 
 class IQNAgent:
@@ -158,8 +183,10 @@ class IQNAgent:
     risk_sensitive = True
 
     def __init__(self, n_stack: int, n_actions: int, cfg: IQNConfig) -> None:
-        if cfg.target_alpha not in ("neutral", "episode"):
-            raise ValueError(f"target_alpha must be 'neutral' or 'episode', got {cfg.target_alpha!r}")
+        if cfg.target_alpha not in ("own", "neutral", "episode"):
+            raise ValueError(f"target_alpha must be 'own', 'neutral' or 'episode', got {cfg.target_alpha!r}")
+        if (cfg.target_alpha == "own") != cfg.alpha_input:
+            raise ValueError("target_alpha 'own' goes with alpha_input=True, 'neutral'/'episode' without it")
         self.cfg, self.n_actions = cfg, n_actions
         self.online = IQNNetwork(n_stack, n_actions, cfg)
         self.target = copy.deepcopy(self.online).requires_grad_(False)
@@ -171,7 +198,13 @@ class IQNAgent:
     def risk_values(self, obs: dict[str, Any], alpha: float = 1.0, *, sample: bool = False) -> np.ndarray:
         """CVaR_alpha of every action in one observation (array of n_actions)."""
         taus = cvar_taus(alpha, self.cfg.n_tau_policy, sample=sample)
-        return self.online(obs_to_torch(obs), taus).mean(dim=1)[0].numpy()
+        return self.online(obs_to_torch(obs), taus, alpha).mean(dim=1)[0].numpy()
+
+    @torch.no_grad()
+    def quantile_values(self, obs: dict[str, Any], taus: torch.Tensor, alpha: float = 1.0) -> np.ndarray:
+        """(T, n_actions) quantile values of one observation at ``taus`` (1, T) for the
+        alpha-policy (figures)."""
+        return self.online(obs_to_torch(obs), taus, alpha)[0].numpy()
 
     def greedy(self, obs: dict[str, Any], alpha: float = 1.0, mask: np.ndarray | None = None) -> int:
         """Evaluation policy: argmax_a CVaR_alpha (midpoint taus, deterministic)."""
@@ -196,11 +229,12 @@ class IQNAgent:
     def td_target(self, batch: dict[str, Any]) -> torch.Tensor:
         """(B, N') samples of ``R + gamma^m (1 - done) Z_target(s', a*)``, a* as in the docstring."""
         cfg, b = self.cfg, batch["actions"].shape[0]
-        psi_next = self.target.encoder(batch["next_obs"])
         alpha = torch.ones(b) if cfg.target_alpha == "neutral" else batch["alphas"]
+        cond = batch["alphas"] if cfg.alpha_input else None  # the alpha-policy's own continuation
+        psi_next = self.target.condition(self.target.encoder(batch["next_obs"]), cond)
         taus_pick = cvar_taus(alpha, cfg.n_tau_policy, b)
         if cfg.double_q:
-            z_pick = self.online(batch["next_obs"], taus_pick)  # (B, K, A)
+            z_pick = self.online(batch["next_obs"], taus_pick, cond)  # (B, K, A)
         else:
             z_pick = self.target.quantiles(psi_next, taus_pick)
         value = z_pick.mean(dim=1)  # (B, A)
@@ -219,7 +253,7 @@ class IQNAgent:
         cfg, b = self.cfg, batch["actions"].shape[0]
         target = self.td_target(batch)
         taus = torch.rand(b, cfg.n_tau)
-        z = self.online(batch["obs"], taus)  # (B, N, A)
+        z = self.online(batch["obs"], taus, batch["alphas"] if cfg.alpha_input else None)  # (B, N, A)
         z = z.gather(2, batch["actions"][:, None, None].expand(b, cfg.n_tau, 1)).squeeze(2)
         loss = quantile_huber_loss(z, target, taus, cfg.kappa)
         self.optimizer.zero_grad()
