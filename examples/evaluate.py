@@ -141,12 +141,11 @@ def resolve_checkpoint(path: str | Path) -> Path:
 
 
 def agent_observation_space() -> Any:
-    """The observation space the agents see: the simulator's, with the policy mask
-    (``examples/agents/masks.py``)."""
-    from examples.agents.masks import add_policy_mask
+    """The observation space the agents see: the simulator's own, with its ``policy_mask`` entry
+    (PSA under the policy's own jerk range, on by default)."""
     from examples.sim import OccludedIntersectionEnv
 
-    return add_policy_mask(OccludedIntersectionEnv()).observation_space
+    return OccludedIntersectionEnv(policy_mask=True).observation_space
 
 
 def load_agent(policy: str, checkpoint: str | Path) -> Any:
@@ -212,10 +211,9 @@ def make_env(spec: EvalSpec, scenario: str) -> Any:
     import gymnasium as gym
 
     import examples.sim  # noqa: F401  (registers the env)
-    from examples.agents.masks import add_policy_mask
     from rl_adapters import ShieldWrapper
 
-    env = add_policy_mask(gym.make(ENV_ID, use_shield=False, **spec.env_kwargs(scenario)))
+    env = gym.make(ENV_ID, use_shield=False, **spec.env_kwargs(scenario))
     return ShieldWrapper(env, env.unwrapped.shield_config, mode="eval", lam=1.0)
 
 
@@ -260,7 +258,8 @@ def run_episode(
     hist = np.zeros(N_BINS, dtype=np.int64)
     contact = False
     while True:
-        obs, reward, terminated, truncated, info = env.step(policy(obs, env.action_masks()))
+        mask = env.get_wrapper_attr("action_masks")()  # reached through any wrappers on top
+        obs, reward, terminated, truncated, info = env.step(policy(obs, mask))
         steps += 1
         ret += float(reward)
         jerk = float(info["jerk"])

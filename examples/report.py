@@ -560,7 +560,6 @@ def fig_scenarios_nice(agent: Any, alpha: float, budget: Budget, path: Path) -> 
     import gymnasium as gym
 
     import examples.sim  # noqa: F401
-    from examples.agents.masks import add_policy_mask
     from examples.evaluate import ENV_ID
     from examples.sim.rendering import render_frame
 
@@ -568,7 +567,7 @@ def fig_scenarios_nice(agent: Any, alpha: float, budget: Budget, path: Path) -> 
     kw = {**budget.env, "scenario": "crossing", "sigma_d": 1.0, "p_new": 0.4}
 
     def make(p_coop: float) -> Any:  # the agent's observation (with the policy mask); floats = jerks
-        return add_policy_mask(gym.make(ENV_ID, p_coop=p_coop, **kw).unwrapped)
+        return gym.make(ENV_ID, p_coop=p_coop, **kw).unwrapped
 
     found = None
     for k in range(budget.nice_seeds):
@@ -673,7 +672,7 @@ def record_gif(
     pol = make_policy(policy, runner.agent(policy, checkpoint), alpha)
     _, info = record_episode(
         env,
-        lambda obs, info: pol(obs, env.action_masks()),
+        lambda obs, info: pol(obs, env.get_wrapper_attr("action_masks")()),
         path,
         seed=episode_seed(budget.seed, 0),
         max_steps=budget.gif_max_steps,

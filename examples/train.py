@@ -5,7 +5,7 @@
 
 The training env is ``rl_adapters.ShieldWrapper(mode="train")`` around the simulator: an action
 outside A_PSA ends the episode with reward ``-lam`` (paper eq. 6) and is stored unchanged in the
-replay buffer. The observation carries the policy mask (``examples/agents/masks.py``); every
+replay buffer. The observation carries the simulator's policy mask (``obs['policy_mask']``); every
 transition stores the acting mask ``A_PSA`` of its next state, over which the TD target
 maximises (``dqn.py``, ``iqn.py``). IQN draws ``alpha ~ U(0, 1)`` once per episode and acts by
 CVaR_alpha. One gradient update every ``train_every`` env steps; hard target copies every
@@ -64,7 +64,6 @@ from examples.agents.checkpoint import (
     save_checkpoint,
 )
 from examples.agents.encoder import obs_signature
-from examples.agents.masks import add_policy_mask
 from examples.agents.replay import ReplayBuffer
 from examples.agents.rule_based import RandomSafePolicy, RuleBasedPolicy
 from examples.evaluate import (
@@ -154,13 +153,13 @@ def shield_config_of(env: gym.Env) -> shield.Config:
 def make_env(
     env_id: str, env_kwargs: dict[str, Any], *, mode: str, lam: float, j_emg: float | None = None
 ) -> ShieldWrapper:
-    """The training env: simulator -> policy mask in the observation -> ``ShieldWrapper``."""
+    """The training env: simulator (its observation carries ``policy_mask``) -> ``ShieldWrapper``."""
     if env_id == ENV_ID:
         import examples.sim  # noqa: F401  (registers the simulator)
 
         # the wrapper queries the shield itself (with its own j_emg): the env need not do it too
         env_kwargs = {"use_shield": False, **env_kwargs}
-    env = add_policy_mask(gym.make(env_id, **env_kwargs))
+    env = gym.make(env_id, **env_kwargs)
     config = shield_config_of(env)
     if j_emg is not None:
         config = dataclasses.replace(config, j_emg=float(j_emg))
@@ -406,7 +405,8 @@ def train(
     step = start
     while step < steps:
         epsilon = linear_epsilon(cfg, step)
-        action = agent.act(obs, epsilon=epsilon, alpha=ep_alpha, rng=rng, mask=env.action_masks())
+        mask = env.get_wrapper_attr("action_masks")()  # reached through any wrappers on top
+        action = agent.act(obs, epsilon=epsilon, alpha=ep_alpha, rng=rng, mask=mask)
         te = time.perf_counter()
         next_obs, reward, terminated, truncated, info = env.step(action)
         env_time += time.perf_counter() - te

@@ -18,7 +18,7 @@ import shield
 from examples.agents.dqn import DQNAgent, DQNConfig
 from examples.agents.encoder import DeepSetsEncoder, exploration_set
 from examples.agents.iqn import IQNAgent, IQNConfig
-from examples.agents.masks import KEY, PolicyMaskObservation, policy_config
+from examples.agents.encoder import MASK_KEY as KEY
 from examples.agents.replay import ReplayBuffer
 
 torch.set_num_threads(1)
@@ -280,25 +280,25 @@ def test_encoder_reads_the_policy_mask_only_when_built_for_it():
 
 # ---- the policy mask on the real simulator ------------------------------------------------------
 def test_policy_mask_observation_is_psa_under_the_policys_own_jerk_range():
+    """The agents read the simulator's own ``policy_mask`` (one implementation): it equals PSA
+    under ``j_emg = max |A|`` computed here independently from the tracked ``info["scene"]``,
+    frame 0 newest, and it is the observation the agents' checkpoints are built for."""
     import examples.sim  # noqa: F401
+    from examples.evaluate import agent_observation_space
 
-    raw = gym.make("shield/OccludedIntersection-v0", sigma_d=1.0, time_limit=12.0)
-    env = PolicyMaskObservation(raw)
+    env = gym.make("shield/OccludedIntersection-v0", sigma_d=1.0, time_limit=12.0)
     assert env.observation_space[KEY].shape == (5, 3)
-    cfg = raw.unwrapped.shield_config
-    assert policy_config(cfg).j_emg == 1.5 and cfg.j_emg == 5.0
+    assert agent_observation_space()[KEY].shape == (5, 3)
+    cfg = env.unwrapped.shield_config
+    assert cfg.j_emg == 5.0 and max(abs(a) for a in cfg.actions) == 1.5
+    own = dataclasses.replace(cfg, j_emg=1.5)
     rng = np.random.default_rng(1)
     seen_differ = 0
     for seed in range(3):
         obs, info = env.reset(seed=seed)
         history = []
         while True:
-            expect = np.array(
-                [
-                    a in shield.safe_actions(info["scene"], dataclasses.replace(cfg, j_emg=1.5))
-                    for a in cfg.actions
-                ]
-            )
+            expect = np.array([a in shield.safe_actions(info["scene"], own) for a in cfg.actions])
             history.insert(0, expect)
             np.testing.assert_array_equal(info["policy_safe_actions"], expect)
             frames = [history[min(i, len(history) - 1)] for i in range(5)]
@@ -309,5 +309,3 @@ def test_policy_mask_observation_is_psa_under_the_policys_own_jerk_range():
             if term or trunc:
                 break
     assert seen_differ > 0, "the test needs states where the two masks differ"
-    # an env that already has the key is passed through
-    assert PolicyMaskObservation(env).passthrough

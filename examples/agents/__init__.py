@@ -3,7 +3,8 @@
 * ``encoder``: the paper's Deep Sets encoder (phi/rho for real and ghost vehicles);
 * ``iqn``: IQN with CVaR_alpha action selection; ``dqn``: the DQN baseline;
 * ``rule_based``: fastest safe action / random safe action, emergency action otherwise;
-* ``masks``: the acting mask A_PSA and the policy mask (PSA under the policy's own jerk range);
+* the two masks: the acting mask A_PSA (``ShieldWrapper.action_masks()``) and the policy mask
+  (PSA under the policy's own jerk range: the simulator's ``obs['policy_mask']``);
 * ``replay``: uniform replay buffer with n-step sampling; ``checkpoint``: save/load with metadata
   and checksums. (Evaluation: ``examples.evaluate``, the one evaluator.)
 """

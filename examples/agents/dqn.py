@@ -2,11 +2,11 @@
 
 Read top to bottom:
 
-1. ``psi = DeepSetsEncoder(obs)`` (the same encoder as IQN, ``encoder.py``; the policy mask of
-   ``masks.py`` enters beside the ego state).
+1. ``psi = DeepSetsEncoder(obs)`` (the same encoder as IQN, ``encoder.py``; the simulator's
+   ``policy_mask`` enters beside the ego state).
 2. ``Q(s, .) = head(psi)``.
 3. Target, over the actions the greedy policy can take in the next state (the acting mask
-   ``A_PSA(s')`` stored with the transition, ``masks.py``)::
+   ``A_PSA(s')`` stored with the transition)::
 
        a* = argmax_{a' in A_PSA(s')} Q_online(s', a')         (double Q-learning)
        y  = R + gamma^m (1 - done) Q_target(s', a*)            if A_PSA(s') is not empty

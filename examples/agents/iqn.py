@@ -2,7 +2,7 @@
 
 Implicit Quantile Networks (Dabney et al. 2018), read top to bottom:
 
-1. ``psi = DeepSetsEncoder(obs)`` (``encoder.py``; the policy mask of ``masks.py`` enters
+1. ``psi = DeepSetsEncoder(obs)`` (``encoder.py``; the simulator's ``policy_mask`` enters
    beside the ego state), computed once per state.
 2. Quantile embedding: ``phi(tau) = ReLU(W cos(pi * i * tau) + b)``, ``i = 1..n_cos`` (64
    cosines; ``i`` starts at 1 as in Dopamine and pfrl: ``i = 0`` is a constant the bias already
@@ -20,7 +20,7 @@ Implicit Quantile Networks (Dabney et al. 2018), read top to bottom:
 
 Target. ``R + gamma^m (1 - done) Z_target(s', a*; tau')`` with ``a*`` chosen among the actions the
 greedy policy can take in the next state, the acting mask ``A_PSA(s')`` stored with the
-transition (``masks.py``); an empty mask means the next action is surely an interference, so the
+transition; an empty mask means the next action is surely an interference, so the
 target is the point mass ``R + gamma^m (-lam)``. ``R``, ``m``: the n-step return and its length
 (``replay.py``). With ``double_q`` (default) the online network picks ``a*`` and the target
 network evaluates it (van Hasselt et al. 2016); ``masked_target=False`` picks over all actions

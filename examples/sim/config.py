@@ -72,9 +72,9 @@ class WorldParams:
 
     # --- other vehicles (IDM, paper VI-A) ---
     lane_v_max: float = 14.0  # [m/s] speed limit of the main road lanes
-    v_des_min: float = 1.0  # [m/s] lower bound of the desired speed
+    v_des_min: float = 3.0  # [m/s] lower bound of the desired speed (docs/calibration.md; was 1)
     v_des_redraw: bool = True  # desired speed: truncated normal (redraw) instead of clipped
-    spawn_headway: float = 10.0  # [s] minimum time between two spawns on a lane (docs/calibration.md)
+    spawn_headway: float = 15.0  # [s] minimum time between two spawns on a lane (docs/calibration.md; was 10)
     idm_a_max: float = 1.0  # [m/s^2]
     idm_b_comf: float = 1.6  # [m/s^2]
     idm_b_max: float = 10.0  # [m/s^2] IDM deceleration is clipped here
@@ -91,11 +91,11 @@ class WorldParams:
 
     # --- perception ---
     sensor_range: float = 80.0  # [m] (>= 60 m: see ``validate``)
-    # [m] sigma_eff = sigma * r / noise_ref_distance (issue #4: sigma is the value at 50 m)
-    noise_ref_distance: float = 50.0
+    # [m] sigma_eff = sigma * r / noise_ref_distance: sigma is the value at this distance
+    # (calibrated, docs/calibration.md round 2; issue #4 had 50 m)
+    noise_ref_distance: float = 300.0
     speed_box_clip: bool = True  # hand the shield the k-sigma speed box cut to [0, lane_v_max]
     noise_k: float = 3.0  # truncation of the Gaussian noise, in sigmas (= shield's k)
-    occlusion_memory: bool = True  # visible_until also from last step's bound (see env._perceive)
 
     # --- geometry ranges (drawn per episode) ---
     lane_width: tuple[float, float] = (3.0, 3.75)  # [m]
@@ -103,7 +103,7 @@ class WorldParams:
     turn_radius: tuple[float, float] = (1.0, 1.5)  # merging: left-turn radius / lane width
     occluder_p_near: float = 0.9  # probability of a box at each near corner
     occluder_p_far: float = 0.5  # probability of a box at each far corner
-    occluder_setback: tuple[float, float] = (0.5, 6.0)  # [m] from the road edges
+    occluder_setback: tuple[float, float] = (4.0, 12.0)  # [m] from the road edges (calibrated; was 0.5-6)
     occluder_size: tuple[float, float] = (3.0, 25.0)  # [m] each side
 
     # --- observation ---
@@ -183,6 +183,16 @@ def draw_episode(params: WorldParams, rng: random.Random) -> EpisodeParams:
         sigma_d=sigma_d,
         sigma_v=sigma_v,
     )
+
+
+def policy_shield_config(params: WorldParams) -> shield.Config:
+    """:func:`shield_config` with the emergency jerk limited to the policy's own jerk range,
+    ``j_emg = max |A|`` (issue #12): PSA under it says that the next state can be rescued with
+    the policy's own actions, not only with the +-5 m/s^3 emergency maneuvers. (All-zero actions
+    keep ``j_emg``.)"""
+    cfg = shield_config(params)
+    j = max((abs(float(a)) for a in params.actions), default=0.0)
+    return dataclasses.replace(cfg, j_emg=j) if j > 0.0 else cfg
 
 
 def shield_config(params: WorldParams) -> shield.Config:
