@@ -66,7 +66,8 @@ TABLE_CONFIGS: tuple[tuple[str, float | None, float | None], ...] = (
     ("sigma_d=0, p_coop=0.3", 0.0, 0.3),
     ("sigma_d=2, p_coop=0.3", 2.0, 0.3),
     ("sigma_d=2, p_coop=0.7", 2.0, 0.7),
-    ("random set", None, None),
+    ("sigma_d=1, p_coop=0.3", 1.0, 0.3),  # not in the paper's table: the training noise level
+    ("random set", None, None),  # last (the figures and criterion 6 read it there)
 )
 # Table I of the paper: (time [s], J_interference) per configuration (the first three).
 PAPER_TABLE = {
@@ -99,6 +100,9 @@ class Budget:
     noise_alphas: tuple[float, ...] = (0.1, 0.5, 1.0)
     noise_p_coop: float = 0.3
     jerk_limits: tuple[float, ...] = (1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0)
+    # issue 11: the rule-based policy with the tracker (the default) against raw perception
+    # (``tracker=False``), p_coop = noise_p_coop
+    tracking_levels: tuple[float, ...] = (0.0, 1.0, 2.0)
     j_emg: float = 5.0
     gif_every: int = 2
     gif_max_steps: int = 140
@@ -127,10 +131,11 @@ def tiny(budget: Budget) -> Budget:
         budget,
         episodes=2,
         alphas=(0.5, 1.0),
-        configs=(TABLE_CONFIGS[0], TABLE_CONFIGS[3]),
+        configs=(TABLE_CONFIGS[0], TABLE_CONFIGS[-1]),
         noise_levels=(0.0, 2.0),
         noise_alphas=(0.5,),
         jerk_limits=(3.0, 5.0),
+        tracking_levels=(2.0,),
         gif_every=4,
         gif_max_steps=12,
         nice_seeds=2,
@@ -159,8 +164,10 @@ class Plan:
         *,
         alpha: float = 1.0,
         j_emg: float | None = None,
+        env: dict[str, Any] | None = None,
     ) -> int:
-        """The index of the evaluation (identical ones are evaluated once)."""
+        """The index of the evaluation (identical ones are evaluated once); ``env``: overrides
+        on top of the budget's."""
         b = self.budget
         s = EvalSpec(
             policy=policy,
@@ -171,7 +178,7 @@ class Plan:
             j_emg=b.j_emg if j_emg is None else j_emg,
             sigma_d=sigma_d,
             p_coop=p_coop,
-            env=b.env,
+            env={**b.env, **(env or {})},
         )
         if s not in self.specs:
             self.specs.append(s)
@@ -186,9 +193,10 @@ class Plan:
 
 def build_plan(budget: Budget, ckpt: dict[str, str]) -> tuple[Plan, dict[str, Any]]:
     """The evaluations and the layout (JSON-able: every entry is an index into the evaluations):
-    ``table[config][policy key]``, ``noise[sigma_d][policy key]``, ``jerk[j_emg]``."""
+    ``table[config][policy key]``, ``noise[sigma_d][policy key]``, ``jerk[j_emg]``,
+    ``tracking[sigma_d]["tracked" | "raw"]`` (rule-based)."""
     plan = Plan(budget, ckpt)
-    layout: dict[str, Any] = {"table": {}, "noise": {}, "jerk": {}}
+    layout: dict[str, Any] = {"table": {}, "noise": {}, "jerk": {}, "tracking": {}}
     for name, sd, pc in budget.configs:
         layout["table"][name] = {
             policy_key(pol, a): plan.spec(pol, sd, pc, alpha=a) for pol, a in plan.policies(budget.alphas)
@@ -200,6 +208,11 @@ def build_plan(budget: Budget, ckpt: dict[str, str]) -> tuple[Plan, dict[str, An
         }
     for j in budget.jerk_limits:
         layout["jerk"][f"{j:g}"] = plan.spec("rule", None, None, j_emg=j)
+    for sd in budget.tracking_levels:
+        layout["tracking"][f"{sd:g}"] = {
+            "tracked": plan.spec("rule", sd, budget.noise_p_coop),
+            "raw": plan.spec("rule", sd, budget.noise_p_coop, env={"tracker": False}),
+        }
     return plan, layout
 
 
@@ -416,6 +429,30 @@ def unverified_table(ev: list[dict[str, Any]], layout: dict[str, Any]) -> dict[s
         name: {k: int(ev[i]["unverified_steps"]) for k, i in entries.items()}
         for name, entries in layout["table"].items()
     }
+
+
+def tracked_unverified(ev: list[dict[str, Any]], layout: dict[str, Any]) -> tuple[int, int]:
+    """(unverified steps, evaluations) over every evaluation that ran with the tracker (all but
+    the ``raw`` side of the tracking comparison): 0 expected (issue 11)."""
+    raw = {entry["raw"] for entry in layout.get("tracking", {}).values()}
+    tracked = [i for i in range(len(ev)) if i not in raw]
+    return sum(int(ev[i]["unverified_steps"]) for i in tracked), len(tracked)
+
+
+def tracking_markdown(ev: list[dict[str, Any]], layout: dict[str, Any], p_coop: float) -> str:
+    """Raw (``tracker=False``) against tracked perception, rule-based, per sigma_d."""
+    lines = [
+        "| sigma_d [m] | perception | unverified steps | J_int | success | time [s] | steps |",
+        "|---:|---|---:|---:|---:|---:|---:|",
+    ]
+    for sd, entry in layout.get("tracking", {}).items():
+        for side in ("raw", "tracked"):
+            r = ev[entry[side]]
+            lines.append(
+                f"| {sd} | {side} | {r['unverified_steps']} | {_f(r['j_interference'])} | "
+                f"{r['success_rate']:.0%} | {_f(r['crossing_time'])} | {r['steps']} |"
+            )
+    return "\n".join(lines)
 
 
 def derive(results: dict[str, Any]) -> dict[str, Any]:
@@ -944,6 +981,17 @@ def render(results: dict[str, Any], out: str | Path) -> Path:
         "",
         unverified_markdown(results),
         "",
+        "## Raw against tracked perception (issue 11)",
+        "",
+        f"Rule-based policy, p_coop = {b['noise_p_coop']:g}, the benchmark episodes: the simulator hands "
+        "the shield tracked scenes (`shield.Tracker`, the default) or the raw measurement of each step "
+        "(`tracker=False`). Unverified steps = emergency steps at which no jerk was PSA.",
+        "",
+        tracking_markdown(ev, layout, b["noise_p_coop"]),
+        "",
+        "Unverified steps over every tracked evaluation of this report: "
+        "{} in {} evaluations.".format(*tracked_unverified(ev, layout)),
+        "",
         "## Figures",
         "",
     ]
@@ -983,10 +1031,24 @@ def render(results: dict[str, Any], out: str | Path) -> Path:
 
 
 def print_summary(results: dict[str, Any], out: Path) -> None:
+    for agent, note in results["checkpoints"].items():  # which checkpoint, or why it was left out
+        print(f"{agent.upper()} checkpoint: {note}")
+    print()
     print(table_text(results["evaluations"], results["table"]))
     print()
     for c in results["criteria"]:
         print(f"[{c['status']:>5}] {c['criterion']}: {c['detail']}")
+    ev, layout = results["evaluations"], results["layout"]
+    n_unv, n_ev = tracked_unverified(ev, layout)
+    print(f"\nunverified steps, tracked evaluations: {n_unv} in {n_ev} evaluations (0 expected)")
+    for sd, entry in layout.get("tracking", {}).items():
+        raw, tr = ev[entry["raw"]], ev[entry["tracked"]]
+        print(
+            f"  rule-based sigma_d={sd}: unverified raw {raw['unverified_steps']} / tracked "
+            f"{tr['unverified_steps']}; J_int {_f(raw['j_interference'])} / {_f(tr['j_interference'])}; "
+            f"success {raw['success_rate']:.0%} / {tr['success_rate']:.0%}; time "
+            f"{_f(raw['crossing_time'])} / {_f(tr['crossing_time'])} s"
+        )
     print(f"\nreport: {out / 'REPORT.md'}  ({results['run']['wall_s']:.0f} s)")
 
 

@@ -88,7 +88,7 @@ def test_checkpoint_for_an_older_observation_is_reported_cleanly(tmp_path):
         tmp_path / "old",
         agent="dqn",
         hyperparams=cfg,
-        obs_signature=obs_signature(OccludedIntersectionEnv().observation_space),  # no policy_mask
+        obs_signature=obs_signature(OccludedIntersectionEnv(policy_mask=False).observation_space),
         seed=0,
         step=0,
         model_state=cls(5, 3, cfg).online.state_dict(),

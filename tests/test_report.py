@@ -62,6 +62,13 @@ def test_demo_quick_end_to_end_with_checkpoints(tmp_path):
     policies = {e["spec"]["policy"] for e in results["evaluations"]}
     assert policies == {"iqn", "dqn", "rule"}
     assert "Rule-based" in proc.stdout and "report:" in proc.stdout
+    # issue 11: raw against tracked, and the unverified steps of the tracked evaluations
+    assert "Raw against tracked perception" in md
+    (entry,) = results["layout"]["tracking"].values()
+    ev = results["evaluations"]
+    assert ev[entry["raw"]]["spec"]["env"]["tracker"] is False
+    assert "tracker" not in ev[entry["tracked"]]["spec"]["env"]
+    assert "unverified steps, tracked evaluations:" in proc.stdout
     # REPORT.md is rendered from results.json alone: deleted, it comes back identical
     (out / "REPORT.md").unlink()
     (out / "all_eval.png").unlink()
@@ -96,7 +103,7 @@ def test_missing_or_broken_checkpoints_fall_back_to_rule_based(tmp_path):
     assert status["DQN slowest"] == "n/a" and status["zero collisions with modelled vehicles"] == "holds"
 
 
-def test_checkpoint_for_an_older_observation_is_left_out_with_a_clear_note(tmp_path):
+def test_checkpoint_for_an_older_observation_is_left_out_with_a_clear_note(tmp_path, capsys):
     """The shipped checkpoints of an older observation (no policy mask) do not crash the report:
     the agent is left out and the report says it must be retrained."""
     from examples.agents import AGENTS
@@ -111,7 +118,7 @@ def test_checkpoint_for_an_older_observation_is_left_out_with_a_clear_note(tmp_p
         ckpts / "iqn",
         agent="iqn",
         hyperparams=cfg,
-        obs_signature=obs_signature(OccludedIntersectionEnv().observation_space),
+        obs_signature=obs_signature(OccludedIntersectionEnv(policy_mask=False).observation_space),
         seed=0,
         step=0,
         model_state=cls(5, 3, cfg).online.state_dict(),
@@ -121,6 +128,9 @@ def test_checkpoint_for_an_older_observation_is_left_out_with_a_clear_note(tmp_p
     results = report.make_report(ckpts, out, budget=report.tiny(report.QUICK), workers=1, progress=False)
     md = (out / "REPORT.md").read_text()
     assert "**Not evaluated: IQN**" in md and "older version of the agents" in md and "retrain" in md
+    printed = capsys.readouterr().out  # make demo says so too, one line per agent
+    assert "IQN checkpoint:" in printed and "older version of the agents" in printed
+    assert "DQN checkpoint:" in printed
     assert {e["spec"]["policy"] for e in results["evaluations"]} == {"dqn", "rule"}
 
 
@@ -221,3 +231,20 @@ def test_spearman_averages_ties_against_the_textbook_formula():
     r = report._spearman(x, [2.0, 2.0, 5.0, math.inf, math.inf])
     rx, ry = [1, 2, 3, 4, 5], [1.5, 1.5, 3, 4.5, 4.5]
     assert r == pytest.approx(float(np.corrcoef(rx, ry)[0, 1]))
+
+
+def test_tracked_unverified_counts_every_evaluation_but_the_raw_side():
+    budget = report.Budget(
+        alphas=(1.0,),
+        configs=report.TABLE_CONFIGS[:1],
+        noise_levels=(2.0,),
+        jerk_limits=(),
+        tracking_levels=(2.0,),
+    )
+    plan, layout = report.build_plan(budget, {"dqn": "y"})
+    raw, tracked = layout["tracking"]["2"]["raw"], layout["tracking"]["2"]["tracked"]
+    assert dict(plan.specs[raw].env) == {"tracker": False} and plan.specs[tracked].env == ()
+    assert tracked == layout["noise"]["2"]["rule"]  # the same evaluation, evaluated once
+    ev = [dict(unverified_steps=1) for _ in plan.specs]
+    ev[raw]["unverified_steps"] = 100
+    assert report.tracked_unverified(ev, layout) == (len(plan.specs) - 1, len(plan.specs) - 1)

@@ -16,9 +16,9 @@ from torch import nn
 
 import shield
 from examples.agents.dqn import DQNAgent, DQNConfig
+from examples.agents.encoder import MASK_KEY as KEY
 from examples.agents.encoder import DeepSetsEncoder, exploration_set
 from examples.agents.iqn import IQNAgent, IQNConfig
-from examples.agents.encoder import MASK_KEY as KEY
 from examples.agents.replay import ReplayBuffer
 
 torch.set_num_threads(1)

@@ -6,7 +6,8 @@ Input: the simulator's stacked observation (raw SI units; frame 0 is the newest)
 * ``vehicles`` (F, M, 3) = [d_i, v_i, d_e_i] with ``vehicles_mask`` (F, M),
 * ``ghosts`` (F, G, 3) = [d_o, v_o, d_e_o] with ``ghosts_mask`` (F, G);
 * ``policy_mask`` (F, A): 1 where action ``a`` is PSA under the policy's own jerk range
-  (the simulator's own, ``examples/sim/observation.py``), used when the encoder is built with ``n_mask = F * A``.
+  (the simulator's own, ``examples/sim/observation.py``), used when the encoder is built with
+  ``n_mask = F * A``.
 
 Architecture: ``phi_real`` (``phi_ghost``) embeds every real (ghost) element, the embeddings of
 the present elements are summed (permutation invariant, any number of elements), and
