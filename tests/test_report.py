@@ -151,7 +151,11 @@ def fake(time, j, jerk=1.0, success=1.0):
 def paper_results():
     """The paper's Table I as results (IQN alpha 1 = its speed row, 0.1 = its comfort row)."""
     budget = report.Budget(
-        alphas=(0.1, 0.5, 1.0), configs=report.TABLE_CONFIGS[:3], noise_levels=(), jerk_limits=()
+        alphas=(0.1, 0.5, 1.0),
+        configs=report.TABLE_CONFIGS[:3],
+        noise_levels=(),
+        jerk_limits=(),
+        tracking_levels=(),
     )
     plan, layout = report.build_plan(budget, {"iqn": "x", "dqn": "y"})
     ev = [None] * len(plan.specs)
