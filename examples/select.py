@@ -21,6 +21,7 @@ revision), so the shipped checkpoint says how it was chosen.
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import shutil
 import sys
@@ -40,6 +41,58 @@ def candidates(run: Path) -> list[Path]:
         return snaps
     step = json.loads((final / "meta.json").read_text())["step"]
     return snaps if any(p.name == f"step-{step}" for p in snaps) else [*snaps, final]
+
+
+SCORED = ("success_rate", "crossing_time", "j_interference", "mean_abs_jerk", "timeouts", "unverified_steps")
+
+
+def training_eval(
+    run: Path,
+    cand: Path,
+    agent: str,
+    alphas: tuple[float, ...],
+    *,
+    episodes: int,
+    seed: int,
+    env: dict[str, Any],
+) -> list[dict[str, Any]] | None:
+    """The rows of ``run/eval.csv`` that are this candidate's validation figures, or ``None``.
+
+    Training evaluates the online network at step N with ``examples.evaluate`` and then writes
+    the step-N snapshot, with no update in between (``train.py``), so when the run's evaluation
+    spec equals the one asked for here (seed, episodes, WorldParams overrides, j_emg = 5, the
+    alphas) its rows are the figures a fresh evaluation of the snapshot gives (deterministic
+    greedy episodes; CSV values to 6 significant digits). ``tests/test_rl_train.py`` measures the
+    equality."""
+    meta = json.loads((cand / "meta.json").read_text())
+    spec = meta.get("run") or {}
+    if (
+        spec.get("eval_seed") != seed
+        or spec.get("eval_episodes") != episodes
+        or (spec.get("eval_env_kwargs") or {}) != env
+        or float(spec.get("eval_j_emg", float("nan"))) != 5.0
+        or not (run / "eval.csv").is_file()
+    ):
+        return None
+    with (run / "eval.csv").open(newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r["step"] == str(meta["step"]) and r["policy"] == agent]
+    out = []
+    for a in alphas:
+        hit = [r for r in rows if r["alpha"] and abs(float(r["alpha"]) - a) < 1e-9]
+        if len(hit) != 1:
+            return None
+        r = hit[0]
+        out.append(
+            {
+                "success_rate": float(r["success_rate"]),
+                "crossing_time": float(r["crossing_time"]) if r["crossing_time"] else None,
+                "j_interference": float(r["j_interference"]),
+                "mean_abs_jerk": float(r["mean_abs_jerk"]),
+                "timeouts": int(float(r["timeouts"])),
+                "unverified_steps": int(float(r["unverified_steps"])),
+            }
+        )
+    return out
 
 
 def score(results: list[dict[str, Any]]) -> tuple[float, float | None]:
@@ -65,24 +118,35 @@ def select(
     workers: int | None,
     progress: bool,
     env: dict[str, Any] | None = None,
+    reuse_training_eval: bool = False,
 ) -> dict[str, Any]:
-    cands = [c for run in runs for c in candidates(run)]
+    pairs = [(run, c) for run in runs for c in candidates(run)]
+    cands = [c for _, c in pairs]
     if not cands:
         raise SystemExit(f"{runs}: no snapshots/step-* or final/ checkpoint to select from")
     alphas = alphas if agent == "iqn" else (1.0,)
+    reused = {
+        c: training_eval(run, c, agent, alphas, episodes=episodes, seed=seed, env=env or {})
+        if reuse_training_eval
+        else None
+        for run, c in pairs
+    }
+    todo = [c for c in cands if reused[c] is None]
     specs = [
         EvalSpec(agent, episodes, seed=seed, checkpoint=str(c), alpha=a, env=env or {})
-        for c in cands
+        for c in todo
         for a in alphas
     ]
-    results = run_many(specs, workers=workers, progress=progress, desc=f"select {agent}")
+    fresh = run_many(specs, workers=workers, progress=progress, desc=f"select {agent}") if specs else []
+    per_cand = {c: fresh[i * len(alphas) : (i + 1) * len(alphas)] for i, c in enumerate(todo)}
     table = []
-    for i, c in enumerate(cands):
-        rs = results[i * len(alphas) : (i + 1) * len(alphas)]
+    for c in cands:
+        rs = reused[c] or per_cand[c]
         success, mean_time = score(rs)
         table.append(
             {
                 "candidate": str(c),
+                "source": "evaluated" if reused[c] is None else "training eval.csv",
                 "step": json.loads((c / "meta.json").read_text())["step"],
                 "score_success": success,
                 "score_time": mean_time,
@@ -129,6 +193,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--workers", type=int, default=None)
     p.add_argument("--env", type=json.loads, default=None, help="JSON WorldParams overrides (tests)")
+    p.add_argument(
+        "--reuse-training-eval",
+        action="store_true",
+        help="take a snapshot's figures from its run's eval.csv when training evaluated it on the same spec",
+    )
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
     if args.seed == BENCHMARK_SEED:
@@ -142,6 +211,7 @@ def main(argv: list[str] | None = None) -> int:
         workers=args.workers,
         progress=not args.no_progress,
         env=args.env,
+        reuse_training_eval=args.reuse_training_eval,
     )
     sel["command"] = [sys.executable, "-m", "examples.select", *(argv if argv is not None else sys.argv[1:])]
     sel["revision"] = git_revision()

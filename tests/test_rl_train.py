@@ -291,6 +291,43 @@ def test_snapshots_and_model_selection(tmp_path, capsys):
     assert (out / "model.pt").read_bytes() == (chosen / "model.pt").read_bytes()
 
 
+def test_selection_reuses_training_evaluations_only_where_they_equal_a_fresh_one(tmp_path):
+    """``--reuse-training-eval``: the rows of eval.csv at a snapshot's step are that snapshot's
+    validation figures (training evaluates, then snapshots, with no update between): the table
+    equals the one select evaluates afresh; a different spec (another seed) is evaluated."""
+    from examples import select
+
+    env = {k: v for k, v in EASY.items() if k != "scenario"}
+    spec = RunSpec(
+        agent="iqn",
+        seed=2,
+        env_kwargs=EASY,
+        overrides=TINY,
+        eval_every=300,
+        eval_episodes=2,
+        eval_alphas=(0.5, 1.0),
+        eval_env_kwargs=env,
+    )
+    run = tmp_path / "run"
+    train(spec, 600, run, progress=False, baselines=False, checkpoint_every=10**9, snapshot_every=300)
+    kw = dict(episodes=2, seed=select.VALIDATION_SEED, alphas=(0.5, 1.0), workers=1, progress=False, env=env)
+    fresh = select.select("iqn", [run], **kw)
+    reused = select.select("iqn", [run], reuse_training_eval=True, **kw)
+    assert [c["source"] for c in fresh["candidates"]] == ["evaluated"] * 2
+    assert [c["source"] for c in reused["candidates"]] == ["training eval.csv"] * 2
+    for a, b in zip(fresh["candidates"], reused["candidates"], strict=True):
+        assert a["step"] == b["step"] and a["score_success"] == b["score_success"]
+        for x, y in zip(a["per_alpha"], b["per_alpha"], strict=True):
+            assert x["success_rate"] == y["success_rate"] and x["timeouts"] == y["timeouts"]
+            assert x["unverified_steps"] == y["unverified_steps"]
+            for k in ("crossing_time", "j_interference", "mean_abs_jerk"):
+                assert (x[k] is None) == (y[k] is None), k
+                assert x[k] is None or x[k] == pytest.approx(y[k], rel=1e-5, abs=1e-6), k
+    assert reused["chosen"] == fresh["chosen"]
+    other = select.select("iqn", [run], reuse_training_eval=True, **{**kw, "seed": 101})
+    assert [c["source"] for c in other["candidates"]] == ["evaluated"] * 2
+
+
 def test_replay_stores_the_acting_mask_of_the_next_state(tmp_path):
     """Every stored transition carries A_PSA(s') (what the TD target maximises over) and the
     policy mask in its observations: replaying the run's first episodes in a fresh env (the
