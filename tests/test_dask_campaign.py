@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from shield import falsify as F
+from shield.testing import falsify as F
 
 distributed = pytest.importorskip("distributed")
 
@@ -36,7 +36,7 @@ def test_dask_finds_the_same_counterexamples_and_totals_as_the_jobs_partitions()
     # what `--jobs 3` runs: the same partitions, one process each (here one after the other)
     reference = F.merge_results([F.campaign_worker(p) for p in F.partitions(CAMPAIGN, parts)])
     assert reference.counterexamples, "the broken shield must be caught (else the comparison says little)"
-    from shield.dask_campaign import run_on_dask
+    from shield.testing.dask_campaign import run_on_dask
 
     ticks: list[tuple[int, int]] = []
     with distributed.LocalCluster(

@@ -15,8 +15,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import shield
-from shield import falsify
 from shield import strategies as S
+from shield.testing import falsify
 from shield.types import validate_scene
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -36,13 +36,37 @@ FAST = examples(60)
 
 def test_import_shield_does_not_import_hypothesis() -> None:
     code = (
-        "import sys, shield, shield.falsify, shield.__main__\n"
+        "import sys, shield, shield.testing.falsify, shield.__main__\n"
         "assert 'hypothesis' not in sys.modules, 'hypothesis imported'\n"
         "import shield.strategies\n"
         "assert 'hypothesis' in sys.modules\n"
     )
     env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT, env=env)
+
+
+def test_the_trusted_package_does_not_import_the_test_support() -> None:
+    """``import shield`` and the command line import neither the campaign engine nor the
+    strategies (shield/testing/ is outside the trusted base; the CLI imports the engine only
+    in the commands that run it)."""
+    code = (
+        "import sys, shield, shield.__main__, shield.batch\n"
+        "loaded = sorted(m for m in sys.modules\n"
+        "                if m.startswith('shield.testing') or m == 'shield.strategies')\n"
+        "assert not loaded, loaded\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT, env=env)
+
+
+def test_the_old_module_names_are_aliases_of_shield_testing() -> None:
+    import shield.dask_campaign
+    import shield.testing.dask_campaign
+    import shield.testing.strategies
+
+    assert S.__all__ == shield.testing.strategies.__all__
+    assert all(getattr(S, n) is getattr(shield.testing.strategies, n) for n in S.__all__)
+    assert shield.dask_campaign.run_on_dask is shield.testing.dask_campaign.run_on_dask
 
 
 @pytest.mark.parametrize("name", S.__all__)
