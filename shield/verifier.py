@@ -86,7 +86,9 @@ class Witness:
     ``vehicle``: which worst case (``"ghost"``, ``"track 2"`` = index on its lane,
     ``"front vehicle"``); ``vehicle_id``: the caller's ``id`` of that track or front vehicle;
     ``note``: what the reader must know about it (a track counted as inside its zone because
-    no length is known).
+    no length is known); ``box``: the track's box ``(d_lo, d_hi, v_lo, v_hi)`` [m, m, m/s, m/s]
+    the worst case was taken from (its k-sigma box, or the tracker's bounds of a tracked scene),
+    so that a reader can see which of the tracked boxes blocks.
     """
 
     maneuver: str
@@ -99,6 +101,7 @@ class Witness:
     vehicle: str | None = None
     vehicle_id: VehicleId | None = None
     note: str = ""
+    box: tuple[float, float, float, float] | None = None
 
     @property
     def margin(self) -> float:
@@ -111,6 +114,9 @@ class Witness:
         name = self.vehicle or "vehicle"
         if self.vehicle_id is not None:
             name = f"{name} (id {self.vehicle_id!r})"
+        if self.box is not None:
+            d_lo, d_hi, v_lo, v_hi = (_fmt(x) for x in self.box)
+            name = f"{name} with box d in [{d_lo}, {d_hi}] m, v in [{v_lo}, {v_hi}] m/s"
         who = f"{name} on lane {self.lane!r}" if self.lane is not None else name
         note = f" ({self.note})" if self.note else ""
         value, required = _distinct(self.value, self.required)
@@ -241,6 +247,7 @@ class Verdict:
                     "vehicle": w.vehicle,
                     **({} if w.vehicle_id is None else {"vehicle_id": w.vehicle_id}),
                     **({"note": w.note} if w.note else {}),
+                    **({} if w.box is None else {"box": [_json_num(x) for x in w.box]}),
                 }
                 for w in self.witnesses
             ],
@@ -279,7 +286,7 @@ class _ZoneBound:
     written into a validated object) is computed at once, so its error is raised where it always
     was (the NaN detection of issue 10)."""
 
-    __slots__ = ("_pending", "enter", "exit", "lane", "note", "t_arr", "vehicle", "vehicle_id", "zone")
+    __slots__ = ("_pending", "box", "enter", "exit", "lane", "note", "t_arr", "vehicle", "vehicle_id", "zone")
 
     def __init__(
         self,
@@ -291,9 +298,11 @@ class _ZoneBound:
         vehicle: str,
         vehicle_id: VehicleId | None = None,
         note: str = "",
+        box: tuple[float, float, float, float] | None = None,
     ) -> None:
         self.zone, self.enter, self.exit, self.lane = zone, enter, exit, lane
         self.t_arr, self.vehicle, self.vehicle_id, self.note = t_arr, vehicle, vehicle_id, note
+        self.box = box
         self._pending: tuple[Scene, Config] | None = None
 
     @classmethod
@@ -307,15 +316,16 @@ class _ZoneBound:
 
     def __getattr__(self, name: str) -> object:  # only reached for a deferred arrival's fields
         pending = object.__getattribute__(self, "_pending")
-        if pending is None or name not in ("t_arr", "vehicle", "vehicle_id", "note"):
+        if pending is None or name not in ("t_arr", "vehicle", "vehicle_id", "note", "box"):
             raise AttributeError(name)
         b = _zone_bound(pending[0], self.zone, pending[1])
         self.t_arr, self.vehicle, self.vehicle_id, self.note = b.t_arr, b.vehicle, b.vehicle_id, b.note
+        self.box = b.box
         self._pending = None
         return getattr(self, name)
 
     def __repr__(self) -> str:
-        fields = ("zone", "enter", "exit", "t_arr", "lane", "vehicle", "vehicle_id", "note")
+        fields = ("zone", "enter", "exit", "t_arr", "lane", "vehicle", "vehicle_id", "note", "box")
         return "_ZoneBound(" + ", ".join(f"{f}={getattr(self, f)!r}" for f in fields) + ")"
 
 
@@ -384,11 +394,11 @@ def _zone_bound(scene: Scene, zone_index: int, config: Config) -> _ZoneBound:
     k, a_other, length_on_lane = config.k, config.other_a_max, zone.length_on_lane
     for m, t in enumerate(lane.tracks):
         if t.bounds is not None:
-            d_lo, d_hi, _, v_hi = t.bounds
+            d_lo, d_hi, v_lo, v_hi = t.bounds
         else:
             if _surely_later(t.d, t.v, t.sigma_d, t.sigma_v, k, lane_v_max, best):
                 continue  # the pruning below holds for its box: skip the box itself
-            d_lo, d_hi, _, v_hi = perception_box(t.d, t.v, t.sigma_d, t.sigma_v, k)
+            d_lo, d_hi, v_lo, v_hi = perception_box(t.d, t.v, t.sigma_d, t.sigma_v, k)
         if has_left_zone(d_hi, length_on_lane, t.length):
             continue
         v_cap = lane_v_max if lane_v_max > v_hi else v_hi
@@ -396,7 +406,7 @@ def _zone_bound(scene: Scene, zone_index: int, config: Config) -> _ZoneBound:
             continue  # even at its top speed all the way it comes no sooner than ``best``
         arr = earliest_arrival(d_lo, v_hi, v_cap, a_other)
         if arr < best:
-            best, source = arr, m
+            best, source, box = arr, m, (d_lo, d_hi, v_lo, v_hi)
         elif arr != arr:  # NaN: d_lo > 0.0 failed above, so it reaches here
             raise ShieldInputError(
                 f"lanes[{_lane_index(scene, lane.id)}].tracks[{m}]", "NaN in the track or in config.k"
@@ -407,7 +417,9 @@ def _zone_bound(scene: Scene, zone_index: int, config: Config) -> _ZoneBound:
     blocking = lane.tracks[source]
     if best == 0.0 and (length_on_lane is None or blocking.length is None):
         note = "counted as inside the zone until removed: no length known to tell it has left"
-    return _ZoneBound(zone_index, zone.enter, zone.exit, best, lane.id, f"track {source}", blocking.id, note)
+    return _ZoneBound(
+        zone_index, zone.enter, zone.exit, best, lane.id, f"track {source}", blocking.id, note, box
+    )
 
 
 def _surely_later(
@@ -660,7 +672,9 @@ def _front_reached(
 def _headway_witness(maneuver: str, t: float, headway: float, cfg: Config, z: _ZoneBound) -> Witness:
     """The worst case of zone ``z`` reaches it only ``headway`` [s] after the ego rear leaves
     it at ``t`` [s]."""
-    return Witness(maneuver, "headway", t, headway, cfg.sg_t, z.zone, z.lane, z.vehicle, z.vehicle_id, z.note)
+    return Witness(
+        maneuver, "headway", t, headway, cfg.sg_t, z.zone, z.lane, z.vehicle, z.vehicle_id, z.note, z.box
+    )
 
 
 def _front_witness(maneuver: str, t: float, gap: float, prep: _Prepared) -> Witness:
