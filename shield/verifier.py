@@ -1244,6 +1244,7 @@ def _leave_front_positive(prep: _Prepared) -> bool:
 # standstill (their error is a few ulps; E9 bounds the stopping distance's by 1e-10).
 
 SEARCH_BAND = 1e-6
+SCAN_BELOW = 2  # intervals of fewer grid jerks are scanned: a certificate costs about two checks
 SEARCH_BAND_TIGHT = 1e-9
 
 
@@ -1352,6 +1353,20 @@ class _Probe:
             self._front[n] = got
         return got
 
+    def clear_estimate(self, z: _ZoneBound) -> float:
+        """The float time [s] the leave reaches zone ``z``'s exit (``inf``: never), not
+        certified: for choosing a split only, which decides no verdict."""
+        got = self._clear.get(z.zone)
+        if got is not None:
+            return got
+        goal = z.exit + POSITION_SLACK
+        for seg in self.leave():
+            if seg.t1 == INF:
+                return seg.t0 + (goal - seg.s0) / seg.v0 if seg.v0 > 0.0 else INF
+            if seg.position(seg.t1) >= goal:
+                return _solve_monotone(seg, goal)
+        return INF
+
     def clear(self, z: _ZoneBound) -> float:
         """The certified time [s] the leave clears zone ``z`` (as ``_leave_check`` computes it)."""
         got = self._clear.get(z.zone)
@@ -1417,25 +1432,42 @@ class _GridSearch:
         alts: Sequence[_Alternative],
         down: bool,
     ) -> int | None:
-        """First index in ``seq[:limit]`` accepted; ``down``: jerks decrease along ``seq``."""
+        """First index in ``seq[:limit]`` accepted; ``down``: jerks decrease along ``seq``.
+
+        Any split is sound (each part is decided by its own certificate or scan); the splits
+        only decide the cost. An interval is certified as a whole first; when that fails, its
+        first jerk is checked and the rest is split where a margin crosses its need
+        (:meth:`_split`). At a margin's crossing the last jerk before it is decided on its own:
+        its margin is the nearest to the need, within a certificate's band of it often enough
+        that no interval ending there is certified (the chain of failed certificates that a
+        split at the crossing itself gave on scenes with a flat margin: the worst cost)."""
         if limit <= 0:
             return None
 
-        def search(lo: int, hi: int, kept_lo: int, kept_hi: int) -> int | None:
-            """``kept_*``: how many splits in a row kept that end (Illinois: its margin is
-            halved from the second on, so that interpolation cannot stall at one end)."""
-            if hi > lo and self._excluded(seq[hi] if down else seq[lo], seq[lo] if down else seq[hi], alts):
-                return None
-            if acc(seq[lo]):
-                return lo
-            if hi <= lo + 1:
-                return hi if hi > lo and acc(seq[hi]) else None
-            w = (0.5 ** max(0, kept_lo - 1), 0.5 ** max(0, kept_hi - 1))
-            mid = self._split(seq, lo, hi, alts, w)
-            got = search(lo, mid, kept_lo + 1, 0)
-            return got if got is not None else search(mid, hi, 0, kept_hi + 1)
+        def scan(lo: int, hi: int) -> int | None:
+            return next((i for i in range(lo, hi + 1) if acc(seq[i])), None)
 
-        return search(0, limit - 1, 0, 0)
+        def search(lo: int, hi: int, first: bool) -> int | None:
+            """``first``: ``seq[lo]`` is predicted accepted, so it is checked before the
+            certificate."""
+            if hi - lo < SCAN_BELOW:
+                return scan(lo, hi)
+            if first and acc(seq[lo]):
+                return lo
+            if self._excluded(seq[hi] if down else seq[lo], seq[lo] if down else seq[hi], alts):
+                return None
+            if not first and acc(seq[lo]):
+                return lo
+            k, crossed, peel = self._split(seq, lo, hi, alts)
+            if crossed and k - 1 > lo:
+                got = search(lo + 1, k - 2, False) if k - 2 > lo else None
+                if got is None and acc(seq[k - 1]):
+                    got = k - 1
+            else:
+                got = search(lo + 1, k - 1, False) if k - 1 > lo else None
+            return got if got is not None else search(k, hi, peel)
+
+        return search(0, limit - 1, False)
 
     # ---- certificates ---------------------------------------------------------------------
     def _prefix_bounds(self, A: _Probe, B: _Probe) -> tuple[float, float, float, list[Segment], bool] | None:
@@ -1618,31 +1650,68 @@ class _GridSearch:
         return self._front_fails(lower, alt.front_need)
 
     def _split(
+        self, seq: Sequence[float], lo: int, hi: int, alts: Sequence[_Alternative]
+    ) -> tuple[int, bool, bool]:
+        """Where to split ``seq[lo..hi]`` (``seq[lo]`` not accepted): ``(k, peel)``, the parts
+        ``seq[lo + 1..k - 1]`` and ``seq[k..hi]`` with ``lo < k <= hi``, ``crossed`` and
+        ``accepted``. ``k`` is the first jerk past a crossing (``crossed``): where the step or
+        the leave stands or not (no envelope spans both), else where the stop's zone margin or
+        the leave's smallest headway crosses its need (``accepted``: ``k`` is predicted
+        accepted), found on the probes (:meth:`_crossing`); else the middle."""
+        ends = (self.probe(seq[lo]), self.probe(seq[hi]))
+        tests: list[tuple[Callable[[_Probe], float | None], bool]] = [
+            (self._step_stand_excess, False),
+            (self._leave_stand_excess, False),
+        ]
+        for alt in alts:
+            excess = self._stop_excess if alt.maneuver == "stop" else self._leave_excess
+            tests.append((functools.partial(excess, alt=alt), True))
+        for test, peel in tests:
+            fa, fb = (test(p) for p in ends)
+            if fa is None or fb is None or (fa > 0.0) == (fb > 0.0) or fa == fb:
+                continue
+            k = self._crossing(seq, lo, hi, test, fa, fb)
+            if k is not None:
+                return k, True, peel and fb > 0.0
+        return max(lo + 1, (lo + hi + 1) // 2), False, False
+
+    def _crossing(
         self,
         seq: Sequence[float],
         lo: int,
         hi: int,
-        alts: Sequence[_Alternative],
-        weights: tuple[float, float],
-    ) -> int:
-        """Where to split ``seq[lo..hi]``: where the stop's zone margin, or else the leave's
-        smallest headway, crosses its need, by linear interpolation between the ends (both are
-        smooth in the jerk), else the middle."""
-        mid = (lo + hi) // 2
-        ends = (self.probe(seq[lo]), self.probe(seq[hi]))
-        tests: list[Callable[[_Probe], float | None]] = [self._step_stand_excess, self._leave_stand_excess]
-        for alt in alts:
-            excess = self._stop_excess if alt.maneuver == "stop" else self._leave_excess
-            tests.append(functools.partial(excess, alt=alt))
-        for test in tests:
-            fa, fb = (test(p) for p in ends)
-            if fa is None or fb is None or (fa > 0.0) == (fb > 0.0) or fa == fb:
-                continue
-            fa, fb = fa * weights[0], fb * weights[1]
-            x = lo + (hi - lo) * fa / (fa - fb)
-            if x == x:
-                return min(max(int(x), lo + 1), hi - 1)
-        return mid
+        test: Callable[[_Probe], float | None],
+        fa: float,
+        fb: float,
+    ) -> int | None:
+        """The first index after ``lo`` where ``test`` has the sign of ``fb`` with the sign of
+        ``fa`` just before it, or ``None`` when ``test`` is undefined on the way. The bracket
+        is narrowed by the secant through the last two probes (the margins are smooth in the
+        jerk but can be far from linear over the whole grid, where they saturate at ``a_max``:
+        the bracket's far end would stall an interpolation between its ends), by a bisection
+        after two steps in a row that did not halve it."""
+        a, b = lo, hi
+        p0, f0, p1, f1 = lo, fa, hi, fb
+        stall = 0
+        while b - a > 1:
+            m = (a + b) // 2
+            if stall < 2 and f1 != f0:
+                x = p1 - f1 * (p1 - p0) / (f1 - f0)
+                if x == x:
+                    m = min(max(int(x + 0.5), a + 1), b - 1)
+            else:
+                stall = 0
+            fm = test(self.probe(seq[m]))
+            if fm is None:
+                return None
+            width = b - a
+            if (fm > 0.0) == (fa > 0.0):
+                a = m
+            else:
+                b = m
+            stall = stall + 1 if 2 * (b - a) > width else 0
+            p0, f0, p1, f1 = p1, f1, m, fm
+        return b
 
     def _step_stand_excess(self, p: _Probe) -> float | None:
         """The smallest speed [m/s] of the step without its acceleration bounds (<= 0: it
@@ -1675,4 +1744,4 @@ class _GridSearch:
         ahead = [z for z in self.prep.zones if z.exit > p.s1]
         if not ahead:
             return None
-        return min(z.t_arr - p.clear(z) - alt.zone_need(z) for z in ahead)
+        return min(z.t_arr - p.clear_estimate(z) - alt.zone_need(z) for z in ahead)
