@@ -1244,6 +1244,7 @@ def _leave_front_positive(prep: _Prepared) -> bool:
 # standstill (their error is a few ulps; E9 bounds the stopping distance's by 1e-10).
 
 SEARCH_BAND = 1e-6
+SKEW = 0.875  # where a part after a split at no crossing is split (see _side)
 SCAN_BELOW = 2  # intervals of fewer grid jerks are scanned: a certificate costs about two checks
 SEARCH_BAND_TIGHT = 1e-9
 
@@ -1447,9 +1448,10 @@ class _GridSearch:
         def scan(lo: int, hi: int) -> int | None:
             return next((i for i in range(lo, hi + 1) if acc(seq[i])), None)
 
-        def search(lo: int, hi: int, first: bool) -> int | None:
+        def search(lo: int, hi: int, first: bool, skew: bool) -> int | None:
             """``first``: ``seq[lo]`` is predicted accepted, so it is checked before the
-            certificate."""
+            certificate; ``skew``: the part after a split at no crossing, whose certificate
+            fails most often because of its far end (split near it)."""
             if hi - lo < SCAN_BELOW:
                 return scan(lo, hi)
             if first and acc(seq[lo]):
@@ -1458,16 +1460,16 @@ class _GridSearch:
                 return None
             if not first and acc(seq[lo]):
                 return lo
-            k, crossed, peel = self._split(seq, lo, hi, alts)
+            k, crossed, peel = self._split(seq, lo, hi, alts, SKEW if skew else 0.5)
             if crossed and k - 1 > lo:
-                got = search(lo + 1, k - 2, False) if k - 2 > lo else None
+                got = search(lo + 1, k - 2, False, False) if k - 2 > lo else None
                 if got is None and acc(seq[k - 1]):
                     got = k - 1
             else:
-                got = search(lo + 1, k - 1, False) if k - 1 > lo else None
-            return got if got is not None else search(k, hi, peel)
+                got = search(lo + 1, k - 1, False, False) if k - 1 > lo else None
+            return got if got is not None else search(k, hi, peel, not crossed)
 
-        return search(0, limit - 1, False)
+        return search(0, limit - 1, False, False)
 
     # ---- certificates ---------------------------------------------------------------------
     def _prefix_bounds(self, A: _Probe, B: _Probe) -> tuple[float, float, float, list[Segment], bool] | None:
@@ -1650,14 +1652,16 @@ class _GridSearch:
         return self._front_fails(lower, alt.front_need)
 
     def _split(
-        self, seq: Sequence[float], lo: int, hi: int, alts: Sequence[_Alternative]
+        self, seq: Sequence[float], lo: int, hi: int, alts: Sequence[_Alternative], at: float
     ) -> tuple[int, bool, bool]:
         """Where to split ``seq[lo..hi]`` (``seq[lo]`` not accepted): ``(k, peel)``, the parts
         ``seq[lo + 1..k - 1]`` and ``seq[k..hi]`` with ``lo < k <= hi``, ``crossed`` and
         ``accepted``. ``k`` is the first jerk past a crossing (``crossed``): where the step or
         the leave stands or not (no envelope spans both), else where the stop's zone margin or
         the leave's smallest headway crosses its need (``accepted``: ``k`` is predicted
-        accepted), found on the probes (:meth:`_crossing`); else the middle."""
+        accepted), or where the leave's number of whole steps of +j_emg changes (the front
+        check's envelope takes the fewest), found on the probes (:meth:`_crossing`); else the
+        fraction ``at`` of the way."""
         ends = (self.probe(seq[lo]), self.probe(seq[hi]))
         tests: list[tuple[Callable[[_Probe], float | None], bool]] = [
             (self._step_stand_excess, False),
@@ -1673,7 +1677,18 @@ class _GridSearch:
             k = self._crossing(seq, lo, hi, test, fa, fb)
             if k is not None:
                 return k, True, peel and fb > 0.0
-        return max(lo + 1, (lo + hi + 1) // 2), False, False
+        if self.prep.front is not None:
+            # where the leave's number of whole +j_emg steps changes: the front check's lower
+            # envelope takes the fewest of the interval's
+            na, nb = (self._leave_steps(p) for p in ends)
+            if na is not None and nb is not None and na != nb:
+                test = functools.partial(self._leave_steps_excess, steps=min(na, nb))
+                fa, fb = (test(p) for p in ends)
+                if fa is not None and fb is not None and (fa > 0.0) != (fb > 0.0):
+                    k = self._crossing(seq, lo, hi, test, fa, fb)
+                    if k is not None:
+                        return k, True, False
+        return min(max(lo + 1, lo + round(at * (hi - lo))), hi), False, False
 
     def _crossing(
         self,
@@ -1712,6 +1727,25 @@ class _GridSearch:
             stall = stall + 1 if 2 * (b - a) > width else 0
             p0, f0, p1, f1 = p1, f1, m, fm
         return b
+
+    def _leave_last_clear(self, p: _Probe) -> float | None:
+        """When the leave clears the last zone ahead at ``p`` [s] (estimated), or None."""
+        ahead = [z for z in self.prep.zones if z.exit > p.s1]
+        t = max((p.clear_estimate(z) for z in ahead), default=self.prep.config.dt)
+        return t if t < INF else None
+
+    def _leave_steps(self, p: _Probe) -> int | None:
+        """The whole steps of +j_emg of the leave's front check at ``p`` (estimated)."""
+        t = self._leave_last_clear(p)
+        dt = self.prep.config.dt
+        return None if t is None else max(0, math.ceil((t - dt) / dt - 1e-6))
+
+    def _leave_steps_excess(self, p: _Probe, steps: int) -> float | None:
+        """How much later than ``steps`` whole steps after the step the leave clears the last
+        zone ahead at ``p`` [s] (estimated)."""
+        t = self._leave_last_clear(p)
+        dt = self.prep.config.dt
+        return None if t is None else t - dt - steps * dt
 
     def _step_stand_excess(self, p: _Probe) -> float | None:
         """The smallest speed [m/s] of the step without its acceleration bounds (<= 0: it
