@@ -17,9 +17,11 @@ brute-force scan each, in the gate's budget (measured: README, "Measured figures
 
 from __future__ import annotations
 
+import json
 import math
 import random
 from dataclasses import replace
+from pathlib import Path
 
 import pytest
 
@@ -178,6 +180,21 @@ def test_emergency_action_is_the_scan_of_the_grid(chunk: int) -> None:
         kinds[how] = kinds.get(how, 0) + 1
     # the chunk reaches every way an emergency call can end, but the rare continuation
     assert kinds.get("PSA", 0) > 50 and kinds.get("fallback", 0) > 50, kinds
+
+
+WORST = json.loads((Path(__file__).parent / "emergency_worst_scenes.json").read_text())
+
+
+@pytest.mark.parametrize("case", WORST["scenes"], ids=lambda c: f"bench{c['index']}")
+def test_the_benchmarks_costliest_scenes_are_the_scan_of_the_grid(case: dict[str, object]) -> None:
+    """The scenes of ``benchmarks/bench_emergency.py`` that cost the most before and after the
+    search split at the margins' crossings (where the search is deepest) against the grid."""
+    cfg = Config.from_dict(WORST["config"])
+    scene = Scene.from_dict(case["scene"])
+    want_j, want_verified, how = brute_force(scene, cfg)
+    ea = verifier.emergency_action(scene, cfg)
+    assert (ea.jerk, ea.verified) == (want_j, want_verified), how
+    assert (ea.reason == "PSA") == (how == "PSA")
 
 
 def test_the_scenes_reach_the_continuation_and_both_sides() -> None:
