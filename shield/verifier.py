@@ -1436,9 +1436,9 @@ class _GridSearch:
         """First index in ``seq[:limit]`` accepted; ``down``: jerks decrease along ``seq``.
 
         Any split is sound (each part is decided by its own certificate or scan); the splits
-        only decide the cost. An interval is certified as a whole first; when that fails, its
-        first jerk is checked and the rest is split where a margin crosses its need
-        (:meth:`_split`). At a margin's crossing the last jerk before it is decided on its own:
+        only decide the cost. An interval is certified as a whole first; when that fails, it
+        is split where a margin crosses its need (:meth:`_split`), and the part before the
+        crossing is searched first. At a crossing the last jerk before it is decided on its own:
         its margin is the nearest to the need, within a certificate's band of it often enough
         that no interval ending there is certified (the chain of failed certificates that a
         split at the crossing itself gave on scenes with a flat margin: the worst cost)."""
@@ -1458,15 +1458,12 @@ class _GridSearch:
                 return lo
             if self._excluded(seq[hi] if down else seq[lo], seq[lo] if down else seq[hi], alts):
                 return None
-            if not first and acc(seq[lo]):
-                return lo
             k, crossed, peel = self._split(seq, lo, hi, alts, SKEW if skew else 0.5)
-            if crossed and k - 1 > lo:
-                got = search(lo + 1, k - 2, False, False) if k - 2 > lo else None
-                if got is None and acc(seq[k - 1]):
-                    got = k - 1
-            else:
-                got = search(lo + 1, k - 1, False, False) if k - 1 > lo else None
+            start = lo + 1 if first else lo  # seq[lo] is decided when first
+            end = k - 2 if crossed else k - 1  # the jerk before a crossing: on its own
+            got = search(start, end, False, False) if end >= start else None
+            if got is None and crossed and k - 1 >= start and acc(seq[k - 1]):
+                got = k - 1
             return got if got is not None else search(k, hi, peel, not crossed)
 
         return search(0, limit - 1, False, False)
