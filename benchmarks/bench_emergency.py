@@ -1,6 +1,6 @@
 """Cost of ``shield.emergency_action`` on the simulator's emergency scenes, in ``safe_actions`` calls.
 
-    python benchmarks/bench_emergency.py [--steps 20000] [--seed 0] [--repeats 3] [--root DIR]
+    python benchmarks/bench_emergency.py [--steps 20000] [--seed 0] [--repeats 3] [--root DIR] [--top 10]
 
 The scenes are those on which ``benchmarks/bench_env.py`` (same ``--steps`` and ``--seed``) calls
 ``emergency_action``: episodes of the occluded-intersection simulator with a random safe action,
@@ -9,8 +9,10 @@ of ``emergency_action`` divided by the best of ``--repeats`` timings of ``safe_a
 same scene (a ratio within one run: robust on a loaded machine), and how many times the verifier
 decided a jerk (``verifier._evaluate``: one per PSA check; ``safe_actions`` makes three). Printed:
 the median, p90 and worst ratio, the mean CPU time per call, and how the calls ended (a PSA jerk,
-the float-drift continuation, the unverified fallback). ``--root`` imports ``shield`` from another
-checkout (to measure a baseline with the same scenes and the same script).
+the float-drift continuation, the unverified fallback), then how many scenes cost 0-5, 5-10, ...
+calls and the ``--top`` costliest (index of the emergency call in the run, cost, PSA checks, the
+jerk). ``--root`` imports ``shield`` from another checkout (to measure a baseline with the same
+scenes and the same script).
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ def _args() -> argparse.Namespace:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--root", type=Path, default=ROOT, help="checkout to import shield from")
+    ap.add_argument("--top", type=int, default=10, help="how many of the costliest scenes to list")
     return ap.parse_args()
 
 
@@ -80,7 +83,7 @@ def main() -> None:
 
     cfg = OccludedIntersectionEnv(use_shield=True).shield_config
     scenes = emergency_scenes(args.steps, args.seed)
-    ratios, evals, cpu = [], [], []
+    ratios, evals, cpu, jerks = [], [], [], []
     ends = {"PSA": 0, "drift": 0, "fallback": 0}
     original = verifier._evaluate
     counter = [0]
@@ -99,6 +102,7 @@ def main() -> None:
         ea = shield.emergency_action(sc, cfg)
         verifier._evaluate = original  # type: ignore[assignment]
         evals.append(counter[0])
+        jerks.append(ea.jerk)
         ends["PSA" if ea.reason == "PSA" else ("drift" if ea.verified else "fallback")] += 1
     q = statistics.quantiles(ratios, n=10)
     print(
@@ -110,6 +114,12 @@ def main() -> None:
         f"PSA checks per call median {statistics.median(evals):.0f}, worst {max(evals)}; "
         f"ended: {ends}"
     )
+    bins: dict[int, int] = {}
+    for r in ratios:
+        bins[5 * int(r // 5)] = bins.get(5 * int(r // 5), 0) + 1
+    print("scenes by cost: " + ", ".join(f"{b}-{b + 5}: {n}" for b, n in sorted(bins.items())))
+    for i in sorted(range(len(ratios)), key=lambda i: -ratios[i])[: args.top]:
+        print(f"  scene {i}: cost {ratios[i]:.1f}, {evals[i]} PSA checks, jerk {jerks[i]:g}")
 
 
 if __name__ == "__main__":

@@ -1244,7 +1244,6 @@ def _leave_front_positive(prep: _Prepared) -> bool:
 # standstill (their error is a few ulps; E9 bounds the stopping distance's by 1e-10).
 
 SEARCH_BAND = 1e-6
-SKEW = 0.875  # where a part after a split at no crossing is split (see _side)
 SCAN_BELOW = 2  # intervals of fewer grid jerks are scanned: a certificate costs about two checks
 SEARCH_BAND_TIGHT = 1e-9
 
@@ -1448,25 +1447,24 @@ class _GridSearch:
         def scan(lo: int, hi: int) -> int | None:
             return next((i for i in range(lo, hi + 1) if acc(seq[i])), None)
 
-        def search(lo: int, hi: int, first: bool, skew: bool) -> int | None:
+        def search(lo: int, hi: int, first: bool) -> int | None:
             """``first``: ``seq[lo]`` is predicted accepted, so it is checked before the
-            certificate; ``skew``: the part after a split at no crossing, whose certificate
-            fails most often because of its far end (split near it)."""
+            certificate."""
             if hi - lo < SCAN_BELOW:
                 return scan(lo, hi)
             if first and acc(seq[lo]):
                 return lo
             if self._excluded(seq[hi] if down else seq[lo], seq[lo] if down else seq[hi], alts):
                 return None
-            k, crossed, peel = self._split(seq, lo, hi, alts, SKEW if skew else 0.5)
+            k, crossed, peel = self._split(seq, lo, hi, alts)
             start = lo + 1 if first else lo  # seq[lo] is decided when first
             end = k - 2 if crossed else k - 1  # the jerk before a crossing: on its own
-            got = search(start, end, False, False) if end >= start else None
+            got = search(start, end, False) if end >= start else None
             if got is None and crossed and k - 1 >= start and acc(seq[k - 1]):
                 got = k - 1
-            return got if got is not None else search(k, hi, peel, not crossed)
+            return got if got is not None else search(k, hi, peel)
 
-        return search(0, limit - 1, False, False)
+        return search(0, limit - 1, False)
 
     # ---- certificates ---------------------------------------------------------------------
     def _prefix_bounds(self, A: _Probe, B: _Probe) -> tuple[float, float, float, list[Segment], bool] | None:
@@ -1649,16 +1647,15 @@ class _GridSearch:
         return self._front_fails(lower, alt.front_need)
 
     def _split(
-        self, seq: Sequence[float], lo: int, hi: int, alts: Sequence[_Alternative], at: float
+        self, seq: Sequence[float], lo: int, hi: int, alts: Sequence[_Alternative]
     ) -> tuple[int, bool, bool]:
-        """Where to split ``seq[lo..hi]`` (``seq[lo]`` not accepted): ``(k, peel)``, the parts
-        ``seq[lo + 1..k - 1]`` and ``seq[k..hi]`` with ``lo < k <= hi``, ``crossed`` and
-        ``accepted``. ``k`` is the first jerk past a crossing (``crossed``): where the step or
-        the leave stands or not (no envelope spans both), else where the stop's zone margin or
-        the leave's smallest headway crosses its need (``accepted``: ``k`` is predicted
-        accepted), or where the leave's number of whole steps of +j_emg changes (the front
-        check's envelope takes the fewest), found on the probes (:meth:`_crossing`); else the
-        fraction ``at`` of the way."""
+        """Where to split ``seq[lo..hi]``: ``(k, crossed, accepted)``, the parts ``seq[lo..k - 1]``
+        and ``seq[k..hi]`` with ``lo < k <= hi``. ``k`` is the first jerk past a crossing
+        (``crossed``): where the step or the leave stands or not (no envelope spans both), else
+        where the stop's zone margin or the leave's smallest headway crosses its need
+        (``accepted``: ``k`` is predicted accepted), else where the leave's number of whole
+        steps of +j_emg changes (the front check's envelope takes the fewest), found on the
+        probes (:meth:`_crossing`); else the middle. A heuristic: it decides no verdict."""
         ends = (self.probe(seq[lo]), self.probe(seq[hi]))
         tests: list[tuple[Callable[[_Probe], float | None], bool]] = [
             (self._step_stand_excess, False),
@@ -1685,7 +1682,7 @@ class _GridSearch:
                     k = self._crossing(seq, lo, hi, test, fa, fb)
                     if k is not None:
                         return k, True, False
-        return min(max(lo + 1, lo + round(at * (hi - lo))), hi), False, False
+        return (lo + hi + 1) // 2, False, False
 
     def _crossing(
         self,
@@ -1709,7 +1706,7 @@ class _GridSearch:
             m = (a + b) // 2
             if stall < 2 and f1 != f0:
                 x = p1 - f1 * (p1 - p0) / (f1 - f0)
-                if x == x:
+                if math.isfinite(x):  # an infinite margin (never cleared) gives no secant
                     m = min(max(int(x + 0.5), a + 1), b - 1)
             else:
                 stall = 0
