@@ -918,7 +918,7 @@ def emergency_candidates(config: Config) -> tuple[float, ...]:
 def emergency_action(scene: Scene, config: Config | None = None) -> EmergencyAction:
     """The PSA jerk of smallest magnitude on the 0.01 m/s^3 grid of ``[-j_emg, j_emg]``
     (ties: the negative), ``verified=True``: the first of :func:`emergency_candidates` that is
-    PSA. The PSA set need not be an interval; the search (:func:`_grid_first`) decides every
+    PSA. The PSA set need not be an interval; the search (:class:`_GridSearch`) decides every
     candidate it skips by a certificate over an interval of jerks (``proofs/monotone.py``) and
     checks the candidate it returns, so its answer is the scan's.
 
