@@ -478,7 +478,8 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
                 safe = shield.safe_actions(self._scene, self.shield_config)
             self._mask = np.array([a in safe for a in self.actions], dtype=bool)
         else:
-            self._mask = self._all_true
+            # a fresh array per step: gymnasium's check_env wants no object shared between infos
+            self._mask = self._all_true.copy()
         if self.policy_mask:
             safe = shield.safe_actions(self._scene, self.policy_config)
             self._policy_mask: np.ndarray | None = np.array([a in safe for a in self.actions], dtype=bool)
