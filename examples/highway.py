@@ -86,11 +86,11 @@ def main(argv: list[str] | None = None) -> int:
         f"intersection-v0, policy {args.policy!r}, {args.episodes} episodes from seed {args.seed}, "
         f"duration {args.duration:g} s"
     )
-    head = ("goals", "crashes", "followers", "interferences", "unverified", "decisions")
+    head = ("goals", "crashes", "followers", "interferences", "unverified", "decisions", "decisions/s")
     print(f"{'':<11} " + " ".join(f"{h:>13}" for h in head))
     for name, r in res.items():
         keys = ("goals", "crashes", "follower_crashes", "interferences", "unverified", "decisions")
-        row = tuple(r[k] for k in keys)
+        row = [str(r[k]) for k in keys] + [f"{r['decisions'] / r['wall_s']:.1f}"]  # wall: env + shield
         print(f"{name:<11} " + " ".join(f"{x:>13}" for x in row))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -256,9 +256,11 @@ def benchmark_ppo(
 
 def compare(
     episodes: int, seed: int, sigma_d: float | None, p_coop: float | None, iqn_alpha: float, workers: int
-) -> list[dict[str, Any]]:
-    """The shipped agents on the same episodes (rule-based, DQN, IQN)."""
-    from examples.evaluate import EvalSpec, run_many
+) -> tuple[list[dict[str, Any]], dict[str, str]]:
+    """The shipped agents on the same episodes (rule-based, DQN, IQN): their summaries, and for
+    each shipped checkpoint that does not load on this simulator why (it is skipped, not failed:
+    a checkpoint trained on an older observation layout is refused by its signature check)."""
+    from examples.evaluate import EvalSpec, checkpoint_info, run_many
 
     kw = {"episodes": episodes, "seed": seed, "sigma_d": sigma_d, "p_coop": p_coop}
     specs = [
@@ -266,7 +268,15 @@ def compare(
         EvalSpec("dqn", checkpoint="checkpoints/dqn", **kw),  # type: ignore[arg-type]
         EvalSpec("iqn", checkpoint="checkpoints/iqn", alpha=iqn_alpha, **kw),  # type: ignore[arg-type]
     ]
-    return run_many(specs, workers=workers, progress=False)
+    skipped: dict[str, str] = {}
+    usable = []
+    for spec in specs:
+        ok, msg = (True, "") if spec.checkpoint is None else checkpoint_info(spec.policy, spec.checkpoint)
+        if ok:
+            usable.append(spec)
+        else:
+            skipped[spec.policy] = msg
+    return run_many(usable, workers=workers, progress=False), skipped
 
 
 def _row(name: str, s: dict[str, Any]) -> str:
@@ -326,8 +336,12 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     ppo = benchmark_ppo(args.model, args.episodes, args.seed, args.sigma_d, args.p_coop, not args.stochastic)
     results = {"maskable_ppo": ppo}
+    skipped: dict[str, str] = {}
     if args.compare:
-        for s in compare(args.episodes, args.seed, args.sigma_d, args.p_coop, args.iqn_alpha, args.workers):
+        ran, skipped = compare(
+            args.episodes, args.seed, args.sigma_d, args.p_coop, args.iqn_alpha, args.workers
+        )
+        for s in ran:
             results[s["spec"]["policy"]] = s
     cfg = f"sigma_d={args.sigma_d if args.sigma_d is not None else 'random'}, " + (
         f"p_coop={args.p_coop if args.p_coop is not None else 'random'}"
@@ -335,10 +349,15 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{args.episodes} benchmark episodes, seed {args.seed}, {cfg}")
     for name, s in results.items():
         print(_row(name, s))
+    for name, why in skipped.items():
+        print(f"{name:<14} not run: the shipped checkpoint does not load ({why})")
     if args.json is not None:
         from shield.types import json_safe
 
-        slim = {k: {kk: vv for kk, vv in v.items() if kk != "records"} for k, v in results.items()}
+        slim: dict[str, Any] = {
+            k: {kk: vv for kk, vv in v.items() if kk != "records"} for k, v in results.items()
+        }
+        slim.update({k: {"not_run": why} for k, why in skipped.items()})
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(json_safe(slim), indent=2, allow_nan=False) + "\n")
     return 0
