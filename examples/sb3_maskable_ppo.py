@@ -108,14 +108,21 @@ class ProgressShaping(gym.Wrapper[Any, Any, Any, Any]):
 
 
 def make_train_env(
-    env_kwargs: dict[str, Any] | None = None, lam: float = 1.0, step_penalty: float = 0.0, mode: str = "train"
+    env_kwargs: dict[str, Any] | None = None,
+    lam: float = 1.0,
+    step_penalty: float = 0.0,
+    mode: str = "train",
+    shaping_gamma: float = GAMMA,
 ) -> gym.Env[Any, Any]:
-    """The training env: simulator -> shaping -> scaled observation -> ShieldWrapper("train")."""
+    """The training env: simulator -> shaping -> scaled observation -> ShieldWrapper("train").
+    ``shaping_gamma``: the shaping's discount (``GAMMA``: potential-based, policy-invariant; 1:
+    plain progress ``(d_goal - d_goal') / scale``, without the ``(1 - gamma) d_goal / scale`` a
+    negative potential pays per step for standing still)."""
     import examples.sim  # noqa: F401  (registers the simulator)
     from rl_adapters import ShieldWrapper
 
     env = gym.make(ENV_ID, use_shield=False, **(env_kwargs or {}))
-    shaped = ProgressShaping(env, step_penalty=step_penalty)
+    shaped = ProgressShaping(env, gamma=shaping_gamma, step_penalty=step_penalty)
     return ShieldWrapper(ScaledObservation(shaped), mode=mode, lam=lam)  # type: ignore[arg-type]
 
 
@@ -133,6 +140,7 @@ def train(
     batch_size: int = 256,
     step_penalty: float = 0.0,
     mode: str = "train",
+    shaping_gamma: float = GAMMA,
 ) -> dict[str, Any]:
     """Train MaskablePPO for ``steps`` env steps, or until ``budget`` seconds of wall-clock time
     have passed (checked after every rollout); saves ``out/model.zip`` (also after every 20
@@ -165,7 +173,9 @@ def train(
     out.mkdir(parents=True, exist_ok=True)
     venv = DummyVecEnv(
         [
-            lambda: Monitor(make_train_env(env_kwargs, step_penalty=step_penalty, mode=mode))
+            lambda: Monitor(
+                make_train_env(env_kwargs, step_penalty=step_penalty, mode=mode, shaping_gamma=shaping_gamma)
+            )
             for _ in range(n_envs)
         ]
     )
@@ -192,8 +202,10 @@ def train(
         "command": f"python -m examples.sb3_maskable_ppo train --steps {steps} --seed {seed} --out {out}"
         + (f" --budget {budget:g}" if budget is not None else "")
         + (f" --step-penalty {step_penalty:g}" if step_penalty else "")
-        + (f" --wrapper-mode {mode}" if mode != "train" else ""),
+        + (f" --wrapper-mode {mode}" if mode != "train" else "")
+        + (f" --shaping-gamma {shaping_gamma:g}" if shaping_gamma != GAMMA else ""),
         "step_penalty": step_penalty,
+        "shaping_gamma": shaping_gamma,
         "wrapper_mode": mode,
         "steps": steps_done,
         "steps_asked": steps,
@@ -306,6 +318,13 @@ def main(argv: list[str] | None = None) -> int:
         "and penalised, the episode goes on)",
     )
     t.add_argument("--step-penalty", type=float, default=0.0, help="reward per step subtracted (0: none)")
+    t.add_argument(
+        "--shaping-gamma",
+        type=float,
+        default=GAMMA,
+        help=f"discount of the progress shaping ({GAMMA}: potential-based; 1: plain progress, "
+        "no reward for waiting)",
+    )
     t.add_argument("--budget", type=float, default=None, help="wall-clock budget [s] (stops and saves)")
     t.add_argument("--no-progress", action="store_true")
     e = sub.add_parser("evaluate", help="benchmark a trained model (and the shipped agents)")
@@ -331,6 +350,7 @@ def main(argv: list[str] | None = None) -> int:
             budget=args.budget,
             step_penalty=args.step_penalty,
             mode=args.wrapper_mode,
+            shaping_gamma=args.shaping_gamma,
         )
         print(json.dumps(meta, indent=2))
         return 0

@@ -34,10 +34,12 @@ def test_sb3_finds_the_masks_of_the_shielded_env():
     )
 
 
-def test_progress_shaping_is_potential_based():
+@pytest.mark.parametrize("gamma", [P.GAMMA, 1.0])
+def test_progress_shaping_is_potential_based(gamma):
     """Sum of shaped rewards = sum of rewards + discounted telescoping potential: checked on an
-    episode against the simulator's own distances (independent of the wrapper's bookkeeping)."""
-    env = P.make_train_env(TINY)
+    episode against the simulator's own distances (independent of the wrapper's bookkeeping);
+    ``gamma = 1`` (``--shaping-gamma 1``) is plain progress."""
+    env = P.make_train_env(TINY, shaping_gamma=gamma)
     raw = env.unwrapped
     env.reset(seed=1)
     phi0 = -max(0.0, raw.geo.s_goal - raw.ego_state()[0]) / P.PHI_SCALE
@@ -51,7 +53,7 @@ def test_progress_shaping_is_potential_based():
         s = raw.ego_state()[0]
         phi = 0.0 if term else -max(0.0, raw.geo.s_goal - s) / P.PHI_SCALE
         shaped.append(float(r))
-        plain.append(float(r) - (P.GAMMA * phi - phis[-1]))
+        plain.append(float(r) - (gamma * phi - phis[-1]))
         phis.append(phi)
         assert np.all(np.abs(np.concatenate([np.ravel(v) for v in obs.values()])) <= 1.0)  # scaled
         if term or trunc:
