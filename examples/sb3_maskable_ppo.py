@@ -11,14 +11,18 @@ policy samples only PSA actions; when none is PSA the mask is all False, the mas
 is uniform and the wrapper counts the choice as an interference. The shield's configuration is the
 simulator's own (``env.unwrapped.shield_config``, taken by the wrapper).
 
-The recipe (what it took to cross rather than wait; issue 14 measured 0-15 % success with the
-plain reward over 50k-300k steps):
+The recipe (against waiting: issue 14 measured 0-15 % success with the plain reward over
+50k-300k steps; what this recipe measures is in the README's "Measured figures": on the
+calibrated simulator 35 % greedy / 63 % sampled after 127k steps, against 100 % rule-based, so
+it does not yet cross as reliably as the shipped agents):
 
 * **potential-based progress shaping** (Ng, Harada and Russell 1999): reward ``+ gamma phi(s') -
   phi(s)`` with ``phi = -d_goal / 50 m`` and ``phi = 0`` in terminal states. It leaves the optimal
   policy of the sparse goal reward unchanged, but a step toward the goal pays at once instead of
   only when the goal is reached; without it PPO's advantage estimates see nothing but the rare
-  ``-lam`` of an unavoidable interference and waiting wins;
+  ``-lam`` of an unavoidable interference and waiting wins. A negative potential also pays
+  ``(1 - gamma) d_goal / 50 m`` per step for standing still; ``--shaping-gamma 1`` drops that
+  (plain progress, no longer exactly policy-invariant under discounting);
 * observations divided by ``obs_cap`` (100: every entry in [-1, 1]);
 * 4 environments in a ``DummyVecEnv``, ``n_steps = 512`` each, ``batch_size = 256``,
   ``ent_coef = 0.01``, ``gamma = 0.99``, otherwise sb3's defaults; one torch thread;
