@@ -12,17 +12,18 @@ is uniform and the wrapper counts the choice as an interference. The shield's co
 simulator's own (``env.unwrapped.shield_config``, taken by the wrapper).
 
 The recipe (against waiting: issue 14 measured 0-15 % success with the plain reward over
-50k-300k steps; what this recipe measures is in the README's "Measured figures": on the
-calibrated simulator 35 % greedy / 63 % sampled after 127k steps, against 100 % rule-based, so
-it does not yet cross as reliably as the shipped agents):
+50k-300k steps; measured in the README's "Measured figures", on the 60 benchmark episodes of
+seed 0 against 100 % for the rule-based policy: 90 % greedy after 300k steps with the default
+``--shaping-gamma 1``; 35 % after 127k steps with the potential-based ``--shaping-gamma 0.99``):
 
-* **potential-based progress shaping** (Ng, Harada and Russell 1999): reward ``+ gamma phi(s') -
-  phi(s)`` with ``phi = -d_goal / 50 m`` and ``phi = 0`` in terminal states. It leaves the optimal
-  policy of the sparse goal reward unchanged, but a step toward the goal pays at once instead of
-  only when the goal is reached; without it PPO's advantage estimates see nothing but the rare
-  ``-lam`` of an unavoidable interference and waiting wins. A negative potential also pays
-  ``(1 - gamma) d_goal / 50 m`` per step for standing still; ``--shaping-gamma 1`` drops that
-  (plain progress, no longer exactly policy-invariant under discounting);
+* **progress shaping**: reward ``+ g phi(s') - phi(s)`` with ``phi = -d_goal / 50 m`` and
+  ``phi = 0`` in terminal states: a step toward the goal pays at once instead of only when the
+  goal is reached; without it PPO's advantage estimates see nothing but the rare ``-lam`` of an
+  unavoidable interference and waiting wins. With ``g = gamma`` (``--shaping-gamma 0.99``) it is
+  potential-based (Ng, Harada and Russell 1999: the optimal policy is unchanged), but a negative
+  potential then pays ``(1 - gamma) d_goal / 50 m`` per step for standing still, and PPO learned
+  to wait; the default ``g = 1`` is plain progress ``(d_goal - d_goal') / 50 m`` (standing still
+  pays 0), no longer exactly policy-invariant under discounting;
 * observations divided by ``obs_cap`` (100: every entry in [-1, 1]);
 * 4 environments in a ``DummyVecEnv``, ``n_steps = 512`` each, ``batch_size = 256``,
   ``ent_coef = 0.01``, ``gamma = 0.99``, otherwise sb3's defaults; one torch thread;
@@ -52,6 +53,7 @@ import numpy as np
 ENV_ID = "shield/OccludedIntersection-v0"
 PHI_SCALE = 50.0  # [m] the progress potential's distance scale
 GAMMA = 0.99
+SHAPING_GAMMA = 1.0  # the recipe's shaping discount: plain progress (see the module docstring)
 
 
 def scale_obs(obs: dict[str, np.ndarray], cap: float = 100.0) -> dict[str, np.ndarray]:
@@ -116,7 +118,7 @@ def make_train_env(
     lam: float = 1.0,
     step_penalty: float = 0.0,
     mode: str = "train",
-    shaping_gamma: float = GAMMA,
+    shaping_gamma: float = SHAPING_GAMMA,
 ) -> gym.Env[Any, Any]:
     """The training env: simulator -> shaping -> scaled observation -> ShieldWrapper("train").
     ``shaping_gamma``: the shaping's discount (``GAMMA``: potential-based, policy-invariant; 1:
@@ -144,7 +146,7 @@ def train(
     batch_size: int = 256,
     step_penalty: float = 0.0,
     mode: str = "train",
-    shaping_gamma: float = GAMMA,
+    shaping_gamma: float = SHAPING_GAMMA,
 ) -> dict[str, Any]:
     """Train MaskablePPO for ``steps`` env steps, or until ``budget`` seconds of wall-clock time
     have passed (checked after every rollout); saves ``out/model.zip`` (also after every 20
@@ -207,7 +209,7 @@ def train(
         + (f" --budget {budget:g}" if budget is not None else "")
         + (f" --step-penalty {step_penalty:g}" if step_penalty else "")
         + (f" --wrapper-mode {mode}" if mode != "train" else "")
-        + (f" --shaping-gamma {shaping_gamma:g}" if shaping_gamma != GAMMA else ""),
+        + (f" --shaping-gamma {shaping_gamma:g}" if shaping_gamma != SHAPING_GAMMA else ""),
         "step_penalty": step_penalty,
         "shaping_gamma": shaping_gamma,
         "wrapper_mode": mode,
@@ -325,9 +327,9 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument(
         "--shaping-gamma",
         type=float,
-        default=GAMMA,
-        help=f"discount of the progress shaping ({GAMMA}: potential-based; 1: plain progress, "
-        "no reward for waiting)",
+        default=SHAPING_GAMMA,
+        help=f"discount of the progress shaping (default {SHAPING_GAMMA:g}: plain progress, no reward for "
+        f"waiting; {GAMMA}: potential-based)",
     )
     t.add_argument("--budget", type=float, default=None, help="wall-clock budget [s] (stops and saves)")
     t.add_argument("--no-progress", action="store_true")
