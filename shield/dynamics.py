@@ -125,7 +125,8 @@ def run(
         a = 0.0
     if v > v_max:
         v = v_max
-    if _FAST and duration < INF and v > 0.0 and not (v >= v_max and (a > 0.0 or (a == 0.0 and jerk > 0.0))):
+    pinned = v >= v_max and (a > 0.0 or (a == 0.0 and jerk > 0.0))
+    if _FAST and 0.0 < duration < INF and v > 0.0 and not pinned:  # no time: the loop writes no segment
         # The common step: one free phase that certainly outlasts the duration, computed
         # without the loop's roots. The acceleration bound is not reached (the loop's own
         # comparison) and the speed stays away from 0 and v_max over 1.001 duration by 1e-6 of

@@ -564,7 +564,7 @@ def fast_path_inputs(draw: st.DrawFn) -> tuple[float, float, float, float, Confi
     v = draw(st.one_of(fl(0.0, cfg.v_max), tiny, st.just(cfg.v_max), fl(cfg.v_max * (1 - 1e-6), cfg.v_max)))
     a = draw(st.one_of(fl(cfg.a_min, cfg.a_max), st.sampled_from([cfg.a_min, cfg.a_max, 0.0]), tiny))
     j = draw(st.one_of(fl(-20.0, 20.0), st.just(0.0), st.just(-a / cfg.dt if a else 1.0)))
-    duration = draw(st.one_of(st.just(cfg.dt), fl(1e-6, 3.0)))
+    duration = draw(st.one_of(st.just(cfg.dt), fl(1e-6, 3.0), st.just(0.0)))
     return v, a, j, duration, cfg
 
 
@@ -572,6 +572,7 @@ def fast_path_inputs(draw: st.DrawFn) -> tuple[float, float, float, float, Confi
 @given(fast_path_inputs())
 @example((0.5, -4.0, 0.0, 0.3, Config()))  # stands inside the step (the margin's case below)
 @example((14.0 - 1e-7, 1.0, 0.0, 0.3, Config()))  # reaches v_max inside the step
+@example((1.0, 0.0, 0.0, 0.0, Config()))  # no time: the loop writes no segment (the fast path wrote one)
 def test_the_fast_path_is_the_loop_bit_for_bit(case):
     """run's one-phase fast path (no roots computed when the speed stays clear of 0 and v_max)
     returns the loop's (s, v, a) and segments, bit for bit; a broken fast path (its margin
