@@ -11,14 +11,19 @@ policy samples only PSA actions; when none is PSA the mask is all False, the mas
 is uniform and the wrapper counts the choice as an interference. The shield's configuration is the
 simulator's own (``env.unwrapped.shield_config``, taken by the wrapper).
 
-The recipe (what it took to cross rather than wait; issue 14 measured 0-15 % success with the
-plain reward over 50k-300k steps):
+The recipe (against waiting: issue 14 measured 0-15 % success with the plain reward over
+50k-300k steps; measured in the README's "Measured figures", on the 60 benchmark episodes of
+seed 0 against 100 % for the rule-based policy: 90 % greedy after 300k steps with the default
+``--shaping-gamma 1``; 35 % after 127k steps with the potential-based ``--shaping-gamma 0.99``):
 
-* **potential-based progress shaping** (Ng, Harada and Russell 1999): reward ``+ gamma phi(s') -
-  phi(s)`` with ``phi = -d_goal / 50 m`` and ``phi = 0`` in terminal states. It leaves the optimal
-  policy of the sparse goal reward unchanged, but a step toward the goal pays at once instead of
-  only when the goal is reached; without it PPO's advantage estimates see nothing but the rare
-  ``-lam`` of an unavoidable interference and waiting wins;
+* **progress shaping**: reward ``+ g phi(s') - phi(s)`` with ``phi = -d_goal / 50 m`` and
+  ``phi = 0`` in terminal states: a step toward the goal pays at once instead of only when the
+  goal is reached; without it PPO's advantage estimates see nothing but the rare ``-lam`` of an
+  unavoidable interference and waiting wins. With ``g = gamma`` (``--shaping-gamma 0.99``) it is
+  potential-based (Ng, Harada and Russell 1999: the optimal policy is unchanged), but a negative
+  potential then pays ``(1 - gamma) d_goal / 50 m`` per step for standing still, and PPO learned
+  to wait; the default ``g = 1`` is plain progress ``(d_goal - d_goal') / 50 m`` (standing still
+  pays 0), no longer exactly policy-invariant under discounting;
 * observations divided by ``obs_cap`` (100: every entry in [-1, 1]);
 * 4 environments in a ``DummyVecEnv``, ``n_steps = 512`` each, ``batch_size = 256``,
   ``ent_coef = 0.01``, ``gamma = 0.99``, otherwise sb3's defaults; one torch thread;
@@ -48,6 +53,7 @@ import numpy as np
 ENV_ID = "shield/OccludedIntersection-v0"
 PHI_SCALE = 50.0  # [m] the progress potential's distance scale
 GAMMA = 0.99
+SHAPING_GAMMA = 1.0  # the recipe's shaping discount: plain progress (see the module docstring)
 
 
 def scale_obs(obs: dict[str, np.ndarray], cap: float = 100.0) -> dict[str, np.ndarray]:
@@ -108,14 +114,21 @@ class ProgressShaping(gym.Wrapper[Any, Any, Any, Any]):
 
 
 def make_train_env(
-    env_kwargs: dict[str, Any] | None = None, lam: float = 1.0, step_penalty: float = 0.0, mode: str = "train"
+    env_kwargs: dict[str, Any] | None = None,
+    lam: float = 1.0,
+    step_penalty: float = 0.0,
+    mode: str = "train",
+    shaping_gamma: float = SHAPING_GAMMA,
 ) -> gym.Env[Any, Any]:
-    """The training env: simulator -> shaping -> scaled observation -> ShieldWrapper("train")."""
+    """The training env: simulator -> shaping -> scaled observation -> ShieldWrapper("train").
+    ``shaping_gamma``: the shaping's discount (``GAMMA``: potential-based, policy-invariant; 1:
+    plain progress ``(d_goal - d_goal') / scale``, without the ``(1 - gamma) d_goal / scale`` a
+    negative potential pays per step for standing still)."""
     import examples.sim  # noqa: F401  (registers the simulator)
     from rl_adapters import ShieldWrapper
 
     env = gym.make(ENV_ID, use_shield=False, **(env_kwargs or {}))
-    shaped = ProgressShaping(env, step_penalty=step_penalty)
+    shaped = ProgressShaping(env, gamma=shaping_gamma, step_penalty=step_penalty)
     return ShieldWrapper(ScaledObservation(shaped), mode=mode, lam=lam)  # type: ignore[arg-type]
 
 
@@ -133,6 +146,7 @@ def train(
     batch_size: int = 256,
     step_penalty: float = 0.0,
     mode: str = "train",
+    shaping_gamma: float = SHAPING_GAMMA,
 ) -> dict[str, Any]:
     """Train MaskablePPO for ``steps`` env steps, or until ``budget`` seconds of wall-clock time
     have passed (checked after every rollout); saves ``out/model.zip`` (also after every 20
@@ -165,7 +179,9 @@ def train(
     out.mkdir(parents=True, exist_ok=True)
     venv = DummyVecEnv(
         [
-            lambda: Monitor(make_train_env(env_kwargs, step_penalty=step_penalty, mode=mode))
+            lambda: Monitor(
+                make_train_env(env_kwargs, step_penalty=step_penalty, mode=mode, shaping_gamma=shaping_gamma)
+            )
             for _ in range(n_envs)
         ]
     )
@@ -192,8 +208,10 @@ def train(
         "command": f"python -m examples.sb3_maskable_ppo train --steps {steps} --seed {seed} --out {out}"
         + (f" --budget {budget:g}" if budget is not None else "")
         + (f" --step-penalty {step_penalty:g}" if step_penalty else "")
-        + (f" --wrapper-mode {mode}" if mode != "train" else ""),
+        + (f" --wrapper-mode {mode}" if mode != "train" else "")
+        + (f" --shaping-gamma {shaping_gamma:g}" if shaping_gamma != SHAPING_GAMMA else ""),
         "step_penalty": step_penalty,
+        "shaping_gamma": shaping_gamma,
         "wrapper_mode": mode,
         "steps": steps_done,
         "steps_asked": steps,
@@ -256,9 +274,11 @@ def benchmark_ppo(
 
 def compare(
     episodes: int, seed: int, sigma_d: float | None, p_coop: float | None, iqn_alpha: float, workers: int
-) -> list[dict[str, Any]]:
-    """The shipped agents on the same episodes (rule-based, DQN, IQN)."""
-    from examples.evaluate import EvalSpec, run_many
+) -> tuple[list[dict[str, Any]], dict[str, str]]:
+    """The shipped agents on the same episodes (rule-based, DQN, IQN): their summaries, and for
+    each shipped checkpoint that does not load on this simulator why (it is skipped, not failed:
+    a checkpoint trained on an older observation layout is refused by its signature check)."""
+    from examples.evaluate import EvalSpec, checkpoint_info, run_many
 
     kw = {"episodes": episodes, "seed": seed, "sigma_d": sigma_d, "p_coop": p_coop}
     specs = [
@@ -266,7 +286,15 @@ def compare(
         EvalSpec("dqn", checkpoint="checkpoints/dqn", **kw),  # type: ignore[arg-type]
         EvalSpec("iqn", checkpoint="checkpoints/iqn", alpha=iqn_alpha, **kw),  # type: ignore[arg-type]
     ]
-    return run_many(specs, workers=workers, progress=False)
+    skipped: dict[str, str] = {}
+    usable = []
+    for spec in specs:
+        ok, msg = (True, "") if spec.checkpoint is None else checkpoint_info(spec.policy, spec.checkpoint)
+        if ok:
+            usable.append(spec)
+        else:
+            skipped[spec.policy] = msg
+    return run_many(usable, workers=workers, progress=False), skipped
 
 
 def _row(name: str, s: dict[str, Any]) -> str:
@@ -296,6 +324,13 @@ def main(argv: list[str] | None = None) -> int:
         "and penalised, the episode goes on)",
     )
     t.add_argument("--step-penalty", type=float, default=0.0, help="reward per step subtracted (0: none)")
+    t.add_argument(
+        "--shaping-gamma",
+        type=float,
+        default=SHAPING_GAMMA,
+        help=f"discount of the progress shaping (default {SHAPING_GAMMA:g}: plain progress, no reward for "
+        f"waiting; {GAMMA}: potential-based)",
+    )
     t.add_argument("--budget", type=float, default=None, help="wall-clock budget [s] (stops and saves)")
     t.add_argument("--no-progress", action="store_true")
     e = sub.add_parser("evaluate", help="benchmark a trained model (and the shipped agents)")
@@ -321,13 +356,18 @@ def main(argv: list[str] | None = None) -> int:
             budget=args.budget,
             step_penalty=args.step_penalty,
             mode=args.wrapper_mode,
+            shaping_gamma=args.shaping_gamma,
         )
         print(json.dumps(meta, indent=2))
         return 0
     ppo = benchmark_ppo(args.model, args.episodes, args.seed, args.sigma_d, args.p_coop, not args.stochastic)
     results = {"maskable_ppo": ppo}
+    skipped: dict[str, str] = {}
     if args.compare:
-        for s in compare(args.episodes, args.seed, args.sigma_d, args.p_coop, args.iqn_alpha, args.workers):
+        ran, skipped = compare(
+            args.episodes, args.seed, args.sigma_d, args.p_coop, args.iqn_alpha, args.workers
+        )
+        for s in ran:
             results[s["spec"]["policy"]] = s
     cfg = f"sigma_d={args.sigma_d if args.sigma_d is not None else 'random'}, " + (
         f"p_coop={args.p_coop if args.p_coop is not None else 'random'}"
@@ -335,10 +375,15 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{args.episodes} benchmark episodes, seed {args.seed}, {cfg}")
     for name, s in results.items():
         print(_row(name, s))
+    for name, why in skipped.items():
+        print(f"{name:<14} not run: the shipped checkpoint does not load ({why})")
     if args.json is not None:
         from shield.types import json_safe
 
-        slim = {k: {kk: vv for kk, vv in v.items() if kk != "records"} for k, v in results.items()}
+        slim: dict[str, Any] = {
+            k: {kk: vv for kk, vv in v.items() if kk != "records"} for k, v in results.items()
+        }
+        slim.update({k: {"not_run": why} for k, why in skipped.items()})
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(json_safe(slim), indent=2, allow_nan=False) + "\n")
     return 0
