@@ -1418,17 +1418,14 @@ def _observe(
                     vh.box = _new_box(vh, vis_prev[ln.id], ln.v_max, cfg, rng)
             if not vh.seen:
                 continue
-            both_known = spec.length_known and zt.length_known
-            past = vh.x - (zt.length + spec.length)
-            if (past > 0.0 and not both_known) or past > SPAWN_BEHIND:
+            if _left_for_good(vh, zt):
                 vh.removed = True  # the caller removes tracks that have left
                 continue
             length = spec.length if spec.length_known else None
             if mode == "box" and vh.box is not None:
                 tracks.append(Track.from_bounds(*vh.box, length=length))
             elif mode == "noisy" and (spec.sigma_d > 0.0 or spec.sigma_v > 0.0):
-                d_m = -vh.x + _trunc_normal(rng, spec.sigma_d, kw)
-                v_m = vh.v + _trunc_normal(rng, spec.sigma_v, kw)
+                d_m, v_m = _measured(vh, rng, kw)
                 tracks.append(Track(d_m, v_m, spec.sigma_d, spec.sigma_v, length))
             else:
                 tracks.append(Track(-vh.x, vh.v, 0.0, 0.0, length))
@@ -1534,14 +1531,12 @@ class _Occlusions:
                 spec = vh.spec
                 if spec.lane != ln.id or not vh.active or vh.removed:
                     continue
-                past = vh.x - (zt.length + spec.length)
-                if (past > 0.0 and not (spec.length_known and zt.length_known)) or past > SPAWN_BEHIND:
+                if _left_for_good(vh, zt):
                     vh.removed = True  # the caller removes tracks that have left
                     continue
                 if -vh.x > vis:
                     continue  # hidden
-                d_m = -vh.x + _trunc_normal(rng, spec.sigma_d, kw)
-                v_m = vh.v + _trunc_normal(rng, spec.sigma_v, kw)
+                d_m, v_m = _measured(vh, rng, kw)
                 length = spec.length if spec.length_known else None
                 tracks.append(Track(d_m, v_m, spec.sigma_d, spec.sigma_v, length, id=i))
                 reported.add(i)
@@ -1564,6 +1559,21 @@ class _Occlusions:
                 id=FRONT_ID,
             )
         return Scene(ego, zones, tuple(lanes), fo)
+
+
+def _left_for_good(vh: _Veh, zt: ZoneTruth) -> bool:
+    """Whether a vehicle is no longer reported: its rear is past its zone and a length is
+    missing to let the shield see it (the shield would hold it inside), or it is beyond
+    ``SPAWN_BEHIND`` past the zone."""
+    past = vh.x - (zt.length + vh.spec.length)
+    return (past > 0.0 and not (vh.spec.length_known and zt.length_known)) or past > SPAWN_BEHIND
+
+
+def _measured(vh: _Veh, rng: np.random.Generator, kw: float) -> tuple[float, float]:
+    """A noisy measurement ``(d, v)`` [m, m/s] of a vehicle: truncated normal errors (at ``kw``
+    sigma) on the distance to its zone entry, then on its speed (this order: the draws are the
+    campaign's random stream)."""
+    return -vh.x + _trunc_normal(rng, vh.spec.sigma_d, kw), vh.v + _trunc_normal(rng, vh.spec.sigma_v, kw)
 
 
 def _new_box(
