@@ -637,6 +637,312 @@ def test_random_corruption_reports_first_bad_row() -> None:
 
 
 # ----------------------------------------------------------------------------------------
+# Every field rule at its edges, and the container's own argument rules
+
+_NX = math.nextafter
+_INF = math.inf
+# The contract's ranges (DESIGN.md / the README's "Units, signs and ranges" table), written out
+# here by hand, not read from shield.types.FIELDS, so that a rule changed in either validator
+# is caught: (array, scene field suffix, lo, hi, kind). "closed": lo <= x <= hi; "or inf": also
+# +inf; "positive": 0 < x <= hi, NaN = None.
+_RANGES = [
+    ("ego_v", "ego.v", 0.0, 1e3, "closed"),
+    ("ego_a", "ego.a", -1e3, 1e3, "closed"),
+    ("zone_length_on_lane", "zones[0].length_on_lane", 0.0, 1e6, "positive"),
+    ("lane_v_max", "lanes[0].v_max", 1e-3, 1e3, "closed"),
+    ("lane_visible_until", "lanes[0].visible_until", -1e6, 1e6, "or inf"),
+    ("track_d", "lanes[0].tracks[0].d", -1e6, 1e6, "closed"),
+    ("track_v", "lanes[0].tracks[0].v", -1e3, 1e3, "closed"),
+    ("track_sigma_d", "lanes[0].tracks[0].sigma_d", 0.0, 1e6, "closed"),
+    ("track_sigma_v", "lanes[0].tracks[0].sigma_v", 0.0, 1e3, "closed"),
+    ("track_length", "lanes[0].tracks[0].length", 0.0, 1e6, "positive"),
+    ("front_gap", "front.gap", -1e6, 1e6, "closed"),
+    ("front_v", "front.v", -1e3, 1e3, "closed"),
+    ("front_sigma_d", "front.sigma_d", 0.0, 1e6, "closed"),
+    ("front_sigma_v", "front.sigma_v", 0.0, 1e3, "closed"),
+]
+
+
+def _edge_values(lo: float, hi: float, kind: str) -> list[tuple[float, bool]]:
+    """(value, accepted) at and just beyond the edges of a rule (one ulp out), NaN and infs."""
+    if kind == "positive":
+        return [
+            (5e-324, True), (hi, True), (math.nan, True), (0.0, False), (-0.0, False),
+            (-5e-324, False), (_NX(hi, _INF), False), (_INF, False), (-_INF, False),
+        ]  # fmt: skip
+    return [
+        (lo, True), (hi, True), (_NX(lo, -_INF), False), (_NX(hi, _INF), False),
+        (math.nan, False), (-_INF, False), (_INF, kind == "or inf"),
+    ]  # fmt: skip
+
+
+def _cell(name: str, row: int) -> tuple[int, ...]:
+    """The cell of ``name`` that row ``row`` of ``_base()`` reads as the field in ``_RANGES``:
+    zone slot 0, its lane's track 0, the front."""
+    if name.startswith("track_"):
+        return (row, 0, 0)
+    if name.startswith(("zone_", "lane_")):
+        return (row, 0)
+    return (row,)
+
+
+def _scalar_error(build: Any) -> ShieldInputError | None:
+    try:
+        build()
+    except ShieldInputError as exc:
+        return exc
+    return None
+
+
+_EDGE_CASES = [
+    (name, field, value, ok)
+    for name, field, lo, hi, kind in _RANGES
+    for value, ok in _edge_values(lo, hi, kind)
+]
+
+
+@pytest.mark.parametrize("name, field, value, accepted", _EDGE_CASES)
+def test_every_field_rule_at_its_edges(name: str, field: str, value: float, accepted: bool) -> None:
+    """Each construction-time rule, one ulp inside and outside each edge: the value is
+    accepted, or the row is refused naming the field, with the scalar constructor's message."""
+    row = 4
+    arrays = _base()
+    arrays[name][_cell(name, row)] = value
+    if accepted:
+        b = BatchScenes(**arrays)
+        got = getattr(b, name)[_cell(name, row)]
+        assert got == value or (math.isnan(value) and math.isnan(got))
+        return
+    with pytest.raises(ShieldInputError) as e:
+        BatchScenes(**arrays)
+    assert (e.value.row, e.value.field) == (row, field)
+    # the same value in the scalar constructor: the same message
+    one = {k: (None if v is None else v[:1]) for k, v in _arrays(BatchScenes(**_base())).items()}
+    one[name][_cell(name, 0)] = value
+    with pytest.raises(ShieldInputError) as e1:
+        BatchScenes(**one)
+    assert e1.value.message == e.value.message and e1.value.row == 0
+
+
+@pytest.mark.parametrize(
+    "enter, exit_, accepted",
+    [
+        (10.0, 10.0, False),  # exit > enter, strictly
+        (10.0, _NX(10.0, -_INF), False),
+        (10.0, _NX(10.0, _INF), True),
+        (-1e6, -1e6 + 1.0, True),  # the closed range [-1e6, 1e6] of both ends
+        (_NX(-1e6, -_INF), 0.0, False),
+        (0.0, 1e6, True),
+        (0.0, _NX(1e6, _INF), False),
+        (math.nan, 16.0, False),
+        (10.0, math.nan, False),
+        (-_INF, 16.0, False),
+        (10.0, _INF, False),
+    ],
+)
+def test_zone_ends_at_their_edges(enter: float, exit_: float, accepted: bool) -> None:
+    arrays = _base()
+    arrays["zone_enter"][3, 1] = enter
+    arrays["zone_exit"][3, 1] = exit_
+    want = _scalar_error(lambda: Zone(enter, exit_, 1))
+    assert (want is None) == accepted  # the scalar constructor agrees with the table
+    if accepted:
+        BatchScenes(**arrays)
+        return
+    with pytest.raises(ShieldInputError) as e:
+        BatchScenes(**arrays)
+    assert want is not None
+    assert (e.value.row, e.value.field, e.value.message) == (3, want.field.replace("zone", "zones[1]"), want.message)
+
+
+def _boxed_base() -> dict[str, Any]:
+    """``_base()`` with an exact box (d_lo, d_hi, v_lo, v_hi) on track 0 of zone slot 0."""
+    arrays = _base()
+    bounds = np.full(arrays["track_d"].shape + (4,), math.nan)
+    bounds[:, 0, 0] = (18.0, 22.0, 4.0, 6.0)
+    arrays["track_bounds"] = bounds
+    return arrays
+
+
+@pytest.mark.parametrize(
+    "box, field",
+    [
+        ((18.0, 18.0, 4.0, 4.0), None),  # a point box
+        ((-1e6, 1e6, -1e3, 1e3), None),  # the ranges' edges
+        ((-1e6, -1e6, -1e3, 0.0), None),  # v_hi = 0 is allowed (v_hi >= 0)
+        ((math.nan,) * 4, None),  # no box: the k-sigma box of (d, v, sigma)
+        ((18.0, _NX(18.0, -_INF), 4.0, 6.0), "bounds[1]"),  # d_hi < d_lo
+        ((18.0, 22.0, 4.0, _NX(4.0, -_INF)), "bounds[3]"),  # v_hi < v_lo
+        ((18.0, 22.0, -1.0, -5e-324), "bounds[3]"),  # v_hi < 0
+        ((_NX(-1e6, -_INF), 22.0, 4.0, 6.0), "bounds[0]"),
+        ((18.0, _NX(1e6, _INF), 4.0, 6.0), "bounds[1]"),
+        ((18.0, 22.0, _NX(-1e3, -_INF), 6.0), "bounds[2]"),
+        ((18.0, 22.0, 4.0, _NX(1e3, _INF)), "bounds[3]"),
+        ((math.nan, 22.0, 4.0, 6.0), "bounds[0]"),  # a box with a hole is no box
+        ((18.0, math.nan, 4.0, 6.0), "bounds[1]"),
+        ((18.0, 22.0, math.nan, 6.0), "bounds[2]"),
+        ((18.0, 22.0, 4.0, math.nan), "bounds[3]"),
+        ((18.0, _INF, 4.0, 6.0), "bounds[1]"),
+    ],
+)
+def test_every_box_rule_at_its_edges(box: tuple[float, ...], field: str | None) -> None:
+    arrays = _boxed_base()
+    arrays["track_bounds"][2, 0, 0] = box
+    if field is None:
+        b = BatchScenes(**arrays)
+        tr = b.scene(2).lanes[0].tracks[0]
+        assert tr.bounds == (None if math.isnan(box[0]) else box)
+        return
+    with pytest.raises(ShieldInputError) as e:
+        BatchScenes(**arrays)
+    want = _scalar_error(lambda: Track(20.0, 5.0, 0.0, 0.0, bounds=box))
+    assert want is not None and want.field == "track." + field
+    assert (e.value.row, e.value.field, e.value.message) == (2, "lanes[0].tracks[0]." + field, want.message)
+
+
+_C = DEFAULT  # v_max 14, a in [-8, 2], k 3
+
+
+@pytest.mark.parametrize(
+    "name, cell, value, field",
+    [
+        ("ego_v", (1,), _C.v_max, None),
+        ("ego_v", (1,), _NX(_C.v_max, _INF), "ego.v"),
+        ("ego_a", (1,), _C.a_min, None),
+        ("ego_a", (1,), _NX(_C.a_min, -_INF), "ego.a"),
+        ("ego_a", (1,), _C.a_max, None),
+        ("ego_a", (1,), _NX(_C.a_max, _INF), "ego.a"),
+        # v + k sigma_v >= 0: with sigma_v = 0.5 and k = 3, v = -1.5 exactly is the edge
+        ("track_v", (1, 1, 0), -1.5, None),
+        ("track_v", (1, 1, 0), _NX(-1.5, -_INF), "lanes[1].tracks[0].v"),
+        ("front_v", (1,), -1.5, None),
+        ("front_v", (1,), _NX(-1.5, -_INF), "front.v"),
+    ],
+)
+def test_every_config_rule_at_its_edges(name: str, cell: tuple[int, ...], value: float, field: str | None) -> None:
+    """The rules ``validate_scene`` adds under a config, at their edges: accepted (the masks
+    equal the scalar API's), or the row refused naming the field with the scalar's message."""
+    arrays = _base()
+    arrays["track_sigma_v"][1, 1, 0] = 0.5
+    arrays["front_sigma_v"][1] = 0.5
+    arrays[name][cell] = value
+    b = BatchScenes(**arrays)
+    want = _scalar_error(lambda: safe_action_mask(b.scene(1), _C))
+    if field is None:
+        assert want is None
+        assert_same(b, _C)
+        b.validate(_C)
+        return
+    assert want is not None and want.field == field
+    for check in (lambda: safe_action_masks(b, _C), lambda: b.validate(_C)):
+        with pytest.raises(ShieldInputError) as e:
+            check()
+        assert (e.value.row, e.value.field, e.value.message) == (1, field, want.message)
+
+
+def test_a_box_lifts_the_speed_rule() -> None:
+    """A track with an exact box is read by its box: its (d, v, sigma) are not checked against
+    ``v + k sigma_v >= 0`` (the scalar API reads it so too); without the box they are."""
+    arrays = _boxed_base()
+    arrays["track_v"][2, 0, 0] = -5.0  # v + 3 * 0.2 < 0, but the box is (18, 22, 4, 6)
+    b = BatchScenes(**arrays)
+    assert_same(b, _C)
+    arrays["track_bounds"][2, 0, 0] = math.nan
+    b = BatchScenes(**arrays)
+    with pytest.raises(ShieldInputError) as e:
+        safe_action_masks(b, _C)
+    assert (e.value.row, e.value.field) == (2, "lanes[0].tracks[0].v")
+
+
+def test_omitted_arrays_take_their_defaults() -> None:
+    """Omitted sigmas are 0 and omitted lengths None (NaN); no tracks, no front: empty."""
+    arrays = _base()
+    for name in ("track_sigma_d", "track_sigma_v", "track_length"):
+        arrays[name] = None
+    b = BatchScenes(**arrays)
+    shape = arrays["track_d"].shape
+    assert b.track_sigma_d is not None and b.track_sigma_v is not None and b.track_length is not None
+    assert b.track_sigma_d.shape == b.track_sigma_v.shape == b.track_length.shape == shape
+    assert (b.track_sigma_d == 0.0).all() and (b.track_sigma_v == 0.0).all()
+    assert np.isnan(b.track_length).all()
+    tr = b.scene(0).lanes[0].tracks[0]
+    assert (tr.sigma_d, tr.sigma_v, tr.length) == (0.0, 0.0, None)
+    arrays = _base()
+    for name in ("front_sigma_d", "front_sigma_v"):
+        arrays[name] = None
+    b = BatchScenes(**arrays)
+    front = b.scene(0).front
+    assert front is not None and (front.gap, front.v, front.sigma_d, front.sigma_v) == (20.0, 3.0, 0.0, 0.0)
+    arrays = _base()
+    for name in list(arrays):
+        if name.startswith(("track_", "front_")):
+            arrays[name] = None
+    b = BatchScenes(**arrays)
+    assert b.max_tracks == 0 and b.scene(0).front is None and b.scene(0).lanes[0].tracks == ()
+    assert b.track_mask is not None and b.track_mask.shape == (6, 2, 0)
+    assert b.front_mask is not None and b.front_mask.shape == (6,) and not b.front_mask.any()
+
+
+@pytest.mark.parametrize(
+    "given, field",
+    [
+        (("track_d", "track_mask"), "track_v"),
+        (("track_d", "track_v"), "track_mask"),
+        (("front_gap", "front_mask"), "front_v"),
+        (("front_gap", "front_v"), "front_mask"),
+    ],
+)
+def test_required_companions(given: tuple[str, str], field: str) -> None:
+    """``track_d`` needs ``track_v`` and ``track_mask``; ``front_gap`` needs ``front_v`` and
+    ``front_mask``: the missing one is named."""
+    arrays = _base()
+    group = "track_" if given[0].startswith("track") else "front_"
+    for name in list(arrays):
+        if name.startswith(group) and name not in given:
+            arrays[name] = None
+    with pytest.raises(ShieldInputError) as e:
+        BatchScenes(**arrays)
+    assert e.value.field == field
+    assert e.value.message == "required with " + given[0]
+
+
+@pytest.mark.parametrize(
+    "name, value",
+    [
+        ("track_mask", np.ones((6, 2, 2))),  # not bool
+        ("track_mask", np.ones((6, 2, 3), dtype=bool)),  # wrong shape
+        ("front_mask", np.ones(6)),
+        ("front_mask", np.ones(5, dtype=bool)),
+        ("front_v", np.zeros(5)),
+        ("track_bounds", np.zeros((6, 2, 2, 3))),
+        ("track_sigma_d", np.zeros((6, 2, 3))),
+    ],
+)
+def test_bad_companion_arrays_raise(name: str, value: Any) -> None:
+    arrays = _base()
+    arrays[name] = value
+    with pytest.raises(ShieldInputError) as e:
+        BatchScenes(**arrays)
+    assert e.value.field == name
+
+
+def test_the_arrays_are_read_only_copies() -> None:
+    """Construction copies every array and makes it read-only: changing the caller's arrays
+    afterwards cannot make a validated batch invalid."""
+    arrays = _boxed_base()
+    b = BatchScenes(**arrays)
+    for f in dataclasses.fields(b):
+        x = getattr(b, f.name)
+        assert isinstance(x, np.ndarray) and not x.flags.writeable, f.name
+        assert x is not arrays[f.name] and not np.shares_memory(x, arrays[f.name]), f.name
+    arrays["track_mask"][:] = False
+    arrays["front_mask"][:] = False
+    arrays["zone_mask"][:] = False
+    s = b.scene(0)
+    assert len(s.zones) == 2 and len(s.lanes[0].tracks) == 2 and s.front is not None
+
+
+# ----------------------------------------------------------------------------------------
 # The vectorised ego dynamics are shield.dynamics.run, bit for bit
 
 
