@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from typing import Any
 
 import numpy as np
@@ -752,7 +753,8 @@ def test_zone_ends_at_their_edges(enter: float, exit_: float, accepted: bool) ->
     with pytest.raises(ShieldInputError) as e:
         BatchScenes(**arrays)
     assert want is not None
-    assert (e.value.row, e.value.field, e.value.message) == (3, want.field.replace("zone", "zones[1]"), want.message)
+    field = want.field.replace("zone", "zones[1]")
+    assert (e.value.row, e.value.field, e.value.message) == (3, field, want.message)
 
 
 def _boxed_base() -> dict[str, Any]:
@@ -819,7 +821,9 @@ _C = DEFAULT  # v_max 14, a in [-8, 2], k 3
         ("front_v", (1,), _NX(-1.5, -_INF), "front.v"),
     ],
 )
-def test_every_config_rule_at_its_edges(name: str, cell: tuple[int, ...], value: float, field: str | None) -> None:
+def test_every_config_rule_at_its_edges(
+    name: str, cell: tuple[int, ...], value: float, field: str | None
+) -> None:
     """The rules ``validate_scene`` adds under a config, at their edges: accepted (the masks
     equal the scalar API's), or the row refused naming the field with the scalar's message."""
     arrays = _base()
@@ -1076,3 +1080,28 @@ def test_a_track_a_subnormal_distance_from_the_zone_is_not_dropped() -> None:
     scene = Scene(Ego(8.0, 0.0), (Zone(-1.0, 6.0, "A", 4.0),), (Lane("A", 10.0, math.inf, (stalled,)),))
     assert safe_action_mask(scene, cfg) == (False, False, False)
     assert not safe_action_masks(BatchScenes.from_scenes([scene]), cfg).any()
+
+
+@pytest.mark.parametrize("cfg, seed", [(DEFAULT, 11), (OTHER, 12)])
+def test_the_batch_path_does_not_depend_on_numpy_error_state(cfg: Config, seed: int) -> None:
+    """A caller may run with ``np.seterr(all="raise")`` (underflow aside) or warnings as
+    errors: every inf / NaN the batch twin computes on purpose (no ghost, a standing ego, an
+    empty piece) is inside its own ``np.errstate``, so construction and the masks are the
+    same, and nothing is raised."""
+    rng = np.random.default_rng(seed)
+    b = random_batch(rng, 1500, cfg, nz=2, nt=3)
+    ref = safe_action_masks(b, cfg)
+    kw = _arrays(b)
+    v, a, j, dur = _adversarial_states(rng, 4000, cfg)
+    # numpy's default warns on these three (underflow is silent by default, and subnormal
+    # states are part of the contract's inputs)
+    with np.errstate(divide="raise", over="raise", invalid="raise"), warnings.catch_warnings():
+        warnings.simplefilter("error")
+        again = BatchScenes(**kw)
+        got = safe_action_masks(again, cfg)
+        s_b, v_b, a_b, _ = batch_run(v, a, j, dur, cfg)
+        s3, v3, a3 = batch_step(v, a, cfg.actions, cfg)
+    assert (got == ref).all()
+    assert (safe_action_masks(b, cfg) == ref).all()
+    assert np.array_equal(s_b, batch_run(v, a, j, dur, cfg)[0], equal_nan=True)
+    assert np.array_equal(s3, batch_step(v, a, cfg.actions, cfg)[0], equal_nan=True)

@@ -238,6 +238,55 @@ def test_a_merged_front_vehicle_keeps_its_measured_lower_speed():
     assert b[:3] == (3.0, 4.0, 0.0) and close_above(b[3], Q(1, 2) + A * DT)
 
 
+def test_a_merged_front_vehicle_seen_on_two_lanes_takes_the_lower_speed_bound():
+    # ids are unique per lane only: the vehicle "m" was a track on both lanes (5 m/s at most on
+    # a, 2 m/s at most on b); as the front vehicle its speed is bounded by both propagated
+    # bounds, so by the lower, 2 + A dt = 2.3 m/s (mutation survivor: only the first lane's)
+    first = scene(
+        EGO, 0.0,
+        lane(80.0, box(-12.0, -11.0, 4.0, 5.0, "m")),
+        lane(80.0, box(-12.5, -11.5, 1.0, 2.0, "m"), lane_id="b"),
+    )  # fmt: skip
+    f1 = FrontVehicle.from_bounds(3.0, 4.0, 0.0, 9.0, "m")
+    tr, _, out, _ = two_steps(first, (lane(-20.0), lane(-20.0, lane_id="b")), front=f1)
+    b = out.front.bounds
+    assert b[:3] == (3.0, 4.0, 0.0) and close_above(b[3], Q(2) + A * DT)
+    assert tr.hidden == () and tr.inconsistencies == 0
+
+
+def test_a_merged_front_vehicle_faster_than_its_track_is_counted_and_named():
+    # measured at 9-10 m/s, above the track's bound 5 + A dt: the world broke H; the measured
+    # box is returned (fail closed) and the note names the vehicle and the bound
+    first = scene(EGO, 0.0, lane(80.0, box(-12.0, -11.0, 4.0, 5.0, "m")))
+    f1 = FrontVehicle.from_bounds(3.0, 4.0, 9.0, 10.0, "m")
+    tr, _, out, _ = two_steps(first, (lane(-20.0),), front=f1)
+    assert out.front.bounds == (3.0, 4.0, 9.0, 10.0)
+    assert tr.inconsistencies == 1 and len(tr.last_inconsistencies) == 1
+    note = tr.last_inconsistencies[0]
+    assert isinstance(note, str) and "'m'" in note and "above" in note
+
+
+@pytest.mark.parametrize("axis", [0, 2])
+def test_the_touch_rule_at_exactly_its_tolerance(axis):
+    # TOLERANCE is relative: an intersection empty by at most TOLERANCE * (1 + |lo|) is a touch.
+    # With lo = 0 the allowance is exactly 1e-9, and 0 - (-1e-9) = 1e-9 in floats (exact): a
+    # touch, returned as the sliver (hi, lo); one ulp further it is empty (None).
+    tr = Tracker(CFG)
+    measured = [0.0, 1.0, 0.0, 1.0]
+    far = [-5.0, 1.0, -5.0, 1.0]
+    for hi, want in ((-1e-9, True), (math.nextafter(-1e-9, -math.inf), False)):
+        prop = list(far)
+        prop[axis + 1] = hi
+        got = tr.intersect(tuple(measured), tuple(prop))
+        if want:
+            sliver = list(measured)
+            sliver[axis], sliver[axis + 1] = hi, 0.0
+            assert got == tuple(sliver)
+        else:
+            assert got is None
+    assert shield.tracker.TOLERANCE == 1e-9
+
+
 def test_explain_state_names_the_tracked_boxes():
     # the ego cannot stop before the zone; a slow car just before it hides behind an occlusion:
     # the leave's worst case is that hidden track, named by its id
