@@ -22,9 +22,11 @@ from .verifier import (
     emergency_action,
     emergency_candidates,
     explain_state,
+    is_safe_action,
     is_safe_state,
     safe_action_mask,
     safe_actions,
+    safe_actions_under,
 )
 
 __version__ = "0.1.0"
@@ -52,8 +54,10 @@ __all__ = [
     "emergency_action",
     "emergency_candidates",
     "explain_state",
+    "is_safe_action",
     "is_safe_state",
     "safe_action_mask",
     "safe_actions",
+    "safe_actions_under",
     "step_ego",
 ]

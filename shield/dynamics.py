@@ -63,6 +63,12 @@ class Segment(NamedTuple):
         return self.acc0 + self.acc_rate * (t - self.t0)
 
 
+def _segment(fields: tuple[float, float, float, float, float, float, float, float]) -> Segment:
+    """``Segment(*fields)`` without the keyword handling of a NamedTuple's constructor (half
+    its cost; run builds several per maneuver)."""
+    return tuple.__new__(Segment, fields)
+
+
 def first_positive_root(p0: float, p1: float, p2: float) -> float:
     """Smallest ``tau > 0`` with ``p0 + p1 tau + p2 tau^2 = 0`` [s], ``inf`` if none.
 
@@ -159,7 +165,7 @@ def run(
             quiet = lo > margin and hi < v_max - margin
         if quiet:
             if segments is not None:
-                segments.append(Segment(t_start, t_start + duration, s_start, v, a, jk, a, jk))
+                segments.append(_segment((t_start, t_start + duration, s_start, v, a, jk, a, jk)))
             s = s_start
             s += duration * (v + duration * (0.5 * a + duration * jk / 6.0))
             v_new = v + duration * (a + 0.5 * jk * duration)
@@ -183,7 +189,7 @@ def run(
         # Standing: a = 0 while the jerk does not push forward.
         if v <= 0.0 and a <= 0.0 and jerk <= 0.0:
             if segments is not None:
-                segments.append(Segment(t_start + t, t_start + duration, s, 0.0, 0.0, 0.0, 0.0, 0.0))
+                segments.append(_segment((t_start + t, t_start + duration, s, 0.0, 0.0, 0.0, 0.0, 0.0)))
             return s, 0.0, 0.0
         # Pinned at v_max: v held, the acceleration state follows the jerk.
         if v >= v_max and (a > 0.0 or (a == 0.0 and jerk > 0.0)):
@@ -195,7 +201,7 @@ def run(
                 tau, rate, target = INF, 0.0, a
             step = tau if tau < rem else rem
             if segments is not None:
-                segments.append(Segment(t_start + t, t_start + t + step, s, v_max, 0.0, 0.0, a, rate))
+                segments.append(_segment((t_start + t, t_start + t + step, s, v_max, 0.0, 0.0, a, rate)))
             s += v_max * step
             t += step
             v = v_max
@@ -213,16 +219,20 @@ def run(
             tau_a = (a_min - a) / jk
         else:
             tau_a = INF
-        tau_0 = first_positive_root(v, a, 0.5 * jk)
-        tau_m = first_positive_root(v - v_max, a, 0.5 * jk)
+        # A polynomial whose coefficients all have one sign has no positive root, and
+        # first_positive_root returns inf for it exactly (signed zeros and the underflow
+        # rescaling included; tests/test_dynamics.py): skip the call where the sign rule
+        # decides (accelerating: no standstill; braking below v_max: no limiter).
+        tau_0 = INF if v > 0.0 and a >= 0.0 and jk >= 0.0 else first_positive_root(v, a, 0.5 * jk)
+        tau_m = INF if v < v_max and a <= 0.0 and jk <= 0.0 else first_positive_root(v - v_max, a, 0.5 * jk)
         tau = min(tau_a, tau_0, tau_m)
         if tau == INF and rem == INF:  # no event ever: this motion goes on forever
             if segments is not None:
-                segments.append(Segment(t_start + t, INF, s, v, a, jk, a, jk))
+                segments.append(_segment((t_start + t, INF, s, v, a, jk, a, jk)))
             return (INF if v > 0.0 or a > 0.0 or jk > 0.0 else s), v, a
         step = tau if tau < rem else rem
         if segments is not None:
-            segments.append(Segment(t_start + t, t_start + t + step, s, v, a, jk, a, jk))
+            segments.append(_segment((t_start + t, t_start + t + step, s, v, a, jk, a, jk)))
         s += step * (v + step * (0.5 * a + step * jk / 6.0))
         v_new = v + step * (a + 0.5 * jk * step)
         a_new = a + jk * step

@@ -510,11 +510,18 @@ def _time_to_reach(segments: list[Segment], target: float) -> float:
     the returned ``t`` satisfies ``position(t) - POSITION_SLACK >= target``; ``inf`` if never."""
     goal = target + POSITION_SLACK
     for seg in segments:
-        end = seg.position(seg.t1) if seg.t1 < INF else (INF if seg.v0 > 0.0 else seg.s0)
+        t0, t1, s0, v0, a0, j = seg[:6]
+        # seg.position(t1), spelled out (here and below: the same operations, so the same
+        # floats, without a method call per evaluation; this is the leave check's inner loop)
+        if t1 < INF:
+            tau = t1 - t0
+            end = s0 + tau * (v0 + tau * (0.5 * a0 + tau * j / 6.0))
+        else:
+            end = INF if v0 > 0.0 else s0
         if end < goal:
             continue
-        if seg.t1 == INF:  # cruising at constant speed
-            t = seg.t0 + (goal - seg.s0) / seg.v0
+        if t1 == INF:  # cruising at constant speed
+            t = t0 + (goal - s0) / v0
         else:
             t = _solve_monotone(seg, goal)
         # Certify: step up from the float root by a few ulps, doubling, until the evaluated
@@ -522,12 +529,13 @@ def _time_to_reach(segments: list[Segment], target: float) -> float:
         # ulp keeps the certified time within ~1e-15 s of the float root, so recomputing it
         # from a stepped state drifts by no more than that (the float-drift continuation).
         step = math.ulp(t) if t > 0.0 else math.ulp(1.0)
-        while t < seg.t1:
-            if seg.position(t) >= goal:
+        while t < t1:
+            tau = t - t0
+            if s0 + tau * (v0 + tau * (0.5 * a0 + tau * j / 6.0)) >= goal:
                 return t
             t += step
             step *= 2.0
-        return seg.t1 if seg.t1 < INF else INF
+        return t1 if t1 < INF else INF
     return INF
 
 
@@ -535,23 +543,30 @@ def _solve_monotone(seg: Segment, goal: float) -> float:
     """Float root of ``seg.position(t) = goal`` in ``[t0, t1]`` (position is nondecreasing):
     safeguarded Newton on the bracket, started from the tangent at ``t0`` (which also serves
     absurdly long segments, such as the 1e251 s ramp of a 1e-250 m/s^2 acceleration, where
-    bisection alone would not reach the tolerance)."""
-    lo, hi = seg.t0, seg.t1
-    if seg.position(lo) >= goal:
+    bisection alone would not reach the tolerance). Positions and speeds are
+    ``Segment.position`` / ``Segment.speed`` spelled out (the same floats)."""
+    t0, hi, s0, v0, a0, j = seg[:6]
+    lo = t0
+    half_a0 = 0.5 * a0
+    half_j = 0.5 * j
+    tau = lo - t0
+    p_lo = s0 + tau * (v0 + tau * (half_a0 + tau * j / 6.0))
+    if p_lo >= goal:
         return lo
-    v_lo = seg.speed(lo)
-    t = lo + (goal - seg.position(lo)) / v_lo if v_lo > 0.0 else 0.5 * (lo + hi)
+    v_lo = v0 + tau * (a0 + half_j * tau)
+    t = lo + (goal - p_lo) / v_lo if v_lo > 0.0 else 0.5 * (lo + hi)
     if not lo < t < hi:
         t = 0.5 * (lo + hi)
     for _ in range(200):
-        f = seg.position(t) - goal
+        tau = t - t0
+        f = s0 + tau * (v0 + tau * (half_a0 + tau * j / 6.0)) - goal
         if f >= 0.0:
             hi = t
         else:
             lo = t
         if hi - lo <= 1e-13 * (1.0 + hi):
             break
-        v = seg.speed(t)
+        v = v0 + tau * (a0 + half_j * tau)
         nt = t - f / v if v > 0.0 else 0.5 * (lo + hi)
         if abs(nt - t) <= 1e-14 * (1.0 + t):
             return hi if f >= 0.0 else nt  # converged; the caller certifies the bound
@@ -890,6 +905,41 @@ def safe_actions(scene: Scene, config: Config | None = None) -> tuple[float, ...
     cfg = DEFAULT_CONFIG if config is None else config
     prep = _prepare(scene, cfg)
     return tuple([j for j in cfg.actions if _evaluate(prep, j, False).safe])
+
+
+def is_safe_action(scene: Scene, jerk: float, config: Config | None = None) -> bool:
+    """PSA of one jerk [m/s^3]: ``check(scene, jerk, config).safe`` without the margins and
+    witnesses (the same fast search decides both), for jerks outside ``config.actions``."""
+    cfg = DEFAULT_CONFIG if config is None else config
+    j = read_jerk(jerk)
+    return _evaluate(_prepare(scene, cfg), j, explain=False).safe
+
+
+def safe_actions_under(scene: Scene, configs: Sequence[Config]) -> tuple[tuple[float, ...], ...]:
+    """``safe_actions(scene, c)`` for each config ``c`` of ``configs``, in order (e.g. an env's
+    shield mask and a policy's own). The scene is validated against each config; the
+    worst-case arrivals and the front box, which read only ``k`` and ``other_a_max`` of a
+    config, are computed once for configs that agree on both."""
+    if isinstance(configs, Config) or not isinstance(configs, Sequence):
+        raise ShieldInputError("configs", "must be a sequence of Config")
+    out: list[tuple[float, ...]] = []
+    shared: list[_Prepared] = []
+    for i, cfg in enumerate(configs):
+        if not isinstance(cfg, Config):
+            raise ShieldInputError(f"configs[{i}]", f"must be a Config, got {type(cfg).__name__}")
+        # (== on the floats themselves: a tuple compare would call one NaN object equal to itself)
+        prep = next((p for p in shared if p.config.k == cfg.k and p.config.other_a_max == cfg.other_a_max),
+                    None)
+        if prep is None:
+            prep = _prepare(scene, cfg)
+            shared.append(prep)
+        else:  # what _prepare checks of the config and of the scene against it
+            validate_scene(scene, cfg)
+            if _config_has_nan(cfg):
+                raise ShieldInputError("config", "a field is NaN (validation bypassed)")
+            prep = prep._replace(config=cfg)
+        out.append(tuple([j for j in cfg.actions if _evaluate(prep, j, False).safe]))
+    return tuple(out)
 
 
 def safe_action_mask(scene: Scene, config: Config | None = None) -> tuple[bool, ...]:

@@ -24,7 +24,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import shield
-from shield import Config, Ego, FrontVehicle, Lane, Scene, ShieldInputError, Track, Zone
+from shield import DEFAULT_CONFIG, Config, Ego, FrontVehicle, Lane, Scene, ShieldInputError, Track, Zone
 from shield.__main__ import main
 from shield.batch import BatchScenes, safe_action_masks
 
@@ -287,7 +287,12 @@ def _probes(value: float | None, field: str) -> list[float | None]:
 
 def _verdicts(sc: Scene) -> tuple[set[float], bool, Any] | None:
     try:
-        return set(shield.safe_actions(sc)), shield.is_safe_state(sc), shield.emergency_action(sc)
+        acts = shield.safe_actions(sc)
+        safe = set(acts)
+        # the other entry points decide the same fast verdicts, NaN or not
+        assert {j for j in DEFAULT_CONFIG.actions if shield.is_safe_action(sc, j)} == safe
+        assert shield.safe_actions_under(sc, (DEFAULT_CONFIG, DEFAULT_CONFIG)) == (acts, acts)
+        return safe, shield.is_safe_state(sc), shield.emergency_action(sc)
     except ShieldInputError:
         return None
 
@@ -353,7 +358,15 @@ def test_the_issue_probes_of_bypassed_nan_now_raise(place, field):
 def test_nan_written_into_a_validated_config_is_refused(field):
     cfg = Config()
     object.__setattr__(cfg, field, NAN)
-    for call in (shield.safe_actions, shield.is_safe_state, shield.emergency_action):
+    for call in (
+        shield.safe_actions,
+        shield.is_safe_state,
+        shield.emergency_action,
+        lambda s, c: shield.is_safe_action(s, 0.0, c),
+        lambda s, c: shield.safe_actions_under(s, (c,)),
+        lambda s, c: shield.safe_actions_under(s, (Config(), c)),  # shared with a sound config
+        lambda s, c: shield.safe_actions_under(s, (c, Config())),
+    ):
         with pytest.raises(ShieldInputError):
             call(BASE, cfg)
 

@@ -25,6 +25,7 @@ from hypothesis import strategies as st
 
 import shield  # noqa: E402
 from shield import Config, Ego  # noqa: E402
+from shield.dynamics import first_positive_root  # noqa: E402
 
 CFG = Config()
 LIM = O.Limits.of(CFG)
@@ -601,3 +602,31 @@ def test_the_fast_path_comparison_catches_a_missing_margin():
     s = v * cfg.dt + 0.5 * a * cfg.dt**2  # what a fast path without the margin would return
     assert loop[1] == 0.0 and abs(loop[0] - v * v / (2 * -a)) < 1e-12 and abs(s - loop[0]) > 0.01
     assert shield.dynamics.run(v, a, j, cfg.dt, cfg) == loop
+
+
+_MAGNITUDES = st.one_of(
+    st.floats(0.0, 1e300, allow_subnormal=True),
+    st.sampled_from([0.0, 5e-324, 1e-310, 2.2250738585072014e-308, 1e-200, 1e-12, 1.0, 1e200]),
+)
+
+
+@settings(max_examples=O.n_examples(3000), deadline=None)
+@given(_MAGNITUDES, _MAGNITUDES, _MAGNITUDES, st.booleans(), st.booleans(), st.booleans())
+@example(1e-300, 0.0, 5e-324, True, False, False)  # the discriminant underflows: rescaled
+@example(1.0, 0.0, 1.0, False, True, True)  # -0.0 as p1 and p2
+def test_same_signed_coefficients_have_no_positive_root(m0, m1, m2, neg, z1, z2):
+    """The sign rule run uses to skip first_positive_root (p0 > 0, p1 >= 0, p2 >= 0, or all
+    three the other way, signed zeros included): the call returns inf exactly there."""
+    if m0 == 0.0:
+        m0 = 5e-324  # p0 nonzero: run's rule needs v > 0 (standstill) or v < v_max (limiter)
+    sign = -1.0 if neg else 1.0
+    p1 = -sign * 0.0 if z1 else sign * m1  # z1: a zero of the "wrong" sign (-0.0 when p0 > 0)
+    p2 = -sign * 0.0 if z2 else sign * m2
+    assert first_positive_root(sign * m0, p1, p2) == math.inf
+
+
+def test_the_sign_rule_test_catches_a_rule_that_ignores_a_sign():
+    """A rule that skipped the call on the sign of p0 alone would miss the roots of
+    1 - 3 tau + tau^2 (0.38 s and 2.6 s), which first_positive_root finds."""
+    assert abs(first_positive_root(1.0, -3.0, 1.0) - (3.0 - math.sqrt(5.0)) / 2.0) < 1e-15
+    assert first_positive_root(-1.0, 3.0, -1.0) < math.inf

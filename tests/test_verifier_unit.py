@@ -633,6 +633,43 @@ def test_check_safe_actions_mask_and_state_agree(scene):
         assert v.safe == (v.maneuver is not None) and (v.reasons == ()) == v.safe
     st_ = shield.explain_state(scene, cfg)
     assert st_.safe == shield.is_safe_state(scene, cfg)
+    assert tuple(j for j in cfg.actions if shield.is_safe_action(scene, j, cfg)) == acts
+    # several configs at once: each answer is its own config's (shared worst cases: the
+    # first two agree on k and other_a_max; the third does not)
+    gentle = Config(actions=cfg.actions[:4], j_emg=1.5)
+    wary = Config(actions=cfg.actions, k=4.0, other_a_max=3.0)
+    assert shield.safe_actions_under(scene, (cfg, gentle, wary)) == (
+        acts, shield.safe_actions(scene, gentle), shield.safe_actions(scene, wary)
+    )
+
+
+def test_safe_actions_under_shares_worst_cases_only_where_the_configs_agree():
+    """A track 30 m out at 8 m/s with sigma_d 2 m, the ego at 10 m/s 15 m before the zone: the
+    track's worst case arrives sooner under k = 4 than under k = 3 (every jerk PSA under k = 3,
+    none under k = 4), so a config that shared k = 3's arrivals would pass jerks k = 4 refuses;
+    safe_actions_under gives each config its own answer (and a broken sharing is caught)."""
+    scene = Scene(
+        Ego(10.0, 0.0),
+        (Zone(15.0, 22.0, "A", 3.5),),
+        (Lane("A", 12.0, INF, (Track(30.0, 8.0, 2.0, 0.0, 4.5, "c1"),)),),
+    )
+    loose, wary = Config(k=3.0), Config(k=4.0)
+    got = shield.safe_actions_under(scene, (loose, wary))
+    assert got == (shield.safe_actions(scene, loose), shield.safe_actions(scene, wary))
+    assert got == ((-1.5, 0.0, 1.5), ())  # the scene tells the two apart: the check below can fail
+    prep = verifier._prepare(scene, loose)
+    shared = verifier._prepare(scene, loose)._replace(config=wary)  # what a broken sharing does
+    assert tuple(j for j in wary.actions if verifier._evaluate(shared, j, False).safe) != got[1]
+    assert prep.zones[0].t_arr > verifier._prepare(scene, wary).zones[0].t_arr
+
+
+def test_safe_actions_under_reads_a_sequence_of_configs():
+    scene = Scene(Ego(0.0, 0.0), (), ())
+    assert shield.safe_actions_under(scene, ()) == ()
+    for bad, field in ((Config(), "configs"), ([Config(), "x"], "configs[1]"), (None, "configs")):
+        with pytest.raises(shield.ShieldInputError) as ei:
+            shield.safe_actions_under(scene, bad)  # type: ignore[arg-type]
+        assert ei.value.field == field
 
 
 @settings(max_examples=O.n_examples(150), deadline=None, suppress_health_check=[HealthCheck.too_slow])

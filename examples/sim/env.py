@@ -298,7 +298,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
             index = self.actions.index(jerk)
         if index is not None:
             return bool(self._mask[index])
-        return bool(shield.check(self._scene, jerk, self.shield_config).safe)
+        return shield.is_safe_action(self._scene, jerk, self.shield_config)
 
     def _traffic_step(self, ego: float | None) -> tuple[bool, bool]:
         """Advance the world by one decision step; ``ego`` = the ego's jerk (``None``: the ego is
@@ -470,6 +470,11 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
     def _compute_mask(self, safe: tuple[float, ...] | None = None) -> None:
         """The two action masks of the current scene (see the module docstring's info);
         ``safe``: ``safe_actions(scene, shield_config)`` when the caller has it already."""
+        policy_safe: tuple[float, ...] | None = None
+        if self.use_shield and safe is None and self.policy_mask:
+            # both masks in one call: the scene's worst cases are computed once for the two
+            configs = (self.shield_config, self.policy_config)
+            safe, policy_safe = shield.safe_actions_under(self._scene, configs)
         if self.use_shield:
             if safe is None:
                 safe = shield.safe_actions(self._scene, self.shield_config)
@@ -479,8 +484,10 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
             # infos sharing no object (one shared read-only array failed it)
             self._mask = np.ones(len(self.actions), dtype=bool)
         if self.policy_mask:
-            safe = shield.safe_actions(self._scene, self.policy_config)
-            self._policy_mask: np.ndarray | None = np.array([a in safe for a in self.actions], dtype=bool)
+            if policy_safe is None:
+                policy_safe = shield.safe_actions(self._scene, self.policy_config)
+            self._policy_mask: np.ndarray | None = np.array([a in policy_safe for a in self.actions],
+                                                            dtype=bool)
         else:
             self._policy_mask = None
 
