@@ -541,10 +541,12 @@ def _time_to_reach(segments: list[Segment], target: float) -> float:
 
 def _solve_monotone(seg: Segment, goal: float) -> float:
     """Float root of ``seg.position(t) = goal`` in ``[t0, t1]`` (position is nondecreasing):
-    safeguarded Newton on the bracket, started from the tangent at ``t0`` (which also serves
-    absurdly long segments, such as the 1e251 s ramp of a 1e-250 m/s^2 acceleration, where
-    bisection alone would not reach the tolerance). Positions and speeds are
-    ``Segment.position`` / ``Segment.speed`` spelled out (the same floats)."""
+    safeguarded Newton on the bracket, started from the quadratic's root on a segment of
+    constant positive acceleration (most of a leave: ``a_max`` held) and from the tangent at
+    ``t0`` otherwise (which also serves absurdly long segments, such as the 1e251 s ramp of a
+    1e-250 m/s^2 acceleration, where bisection alone would not reach the tolerance). The start
+    only changes how soon Newton stops: the caller certifies whatever it returns. Positions and
+    speeds are ``Segment.position`` / ``Segment.speed`` spelled out (the same floats)."""
     t0, hi, s0, v0, a0, j = seg[:6]
     lo = t0
     half_a0 = 0.5 * a0
@@ -554,7 +556,13 @@ def _solve_monotone(seg: Segment, goal: float) -> float:
     if p_lo >= goal:
         return lo
     v_lo = v0 + tau * (a0 + half_j * tau)
-    t = lo + (goal - p_lo) / v_lo if v_lo > 0.0 else 0.5 * (lo + hi)
+    if j == 0.0 and a0 > 0.0:
+        # constant acceleration: the quadratic's root in its cancellation-free form, a start
+        # within a few ulps of the float root (Newton then stops at once)
+        d = goal - p_lo
+        t = lo + 2.0 * d / (v_lo + math.sqrt(v_lo * v_lo + 2.0 * a0 * d))
+    else:
+        t = lo + (goal - p_lo) / v_lo if v_lo > 0.0 else 0.5 * (lo + hi)
     if not lo < t < hi:
         t = 0.5 * (lo + hi)
     for _ in range(200):

@@ -1017,3 +1017,32 @@ def test_out_of_range_numbers_written_into_a_lane_are_decided_at_once():
     with pytest.raises(shield.ShieldInputError, match=r"lanes\[0\]\.tracks\[0\]"):
         shield.safe_actions(scene)
     assert not verifier._in_range(scene.lanes[0], CFG)
+
+
+@settings(max_examples=O.n_examples(400), deadline=None)
+@given(
+    st.floats(0.0, 30.0),
+    st.floats(1e-6, 8.0),
+    st.floats(1e-9, 500.0),
+    st.sampled_from([0.0, 0.3, 7.25]),
+    st.floats(-50.0, 50.0),
+)
+@example(0.0, 2.0, 1e-9, 0.0, 0.0)  # from standstill, a hair's breadth
+@example(30.0, 1e-6, 500.0, 0.3, -50.0)  # almost no acceleration: the tangent is nearly exact
+def test_time_to_reach_on_a_constant_acceleration_segment_is_certified_and_tight(v0, a0, dist, t0, s0):
+    """On a segment of constant acceleration (the leave's ``a_max`` hold) the root search starts
+    from the quadratic's closed-form root: the bound it returns is still certified (the exact
+    position, in mpmath, reaches the target plus POSITION_SLACK's worth less float error) and
+    within 1e-12 (1 + t) s of the exact first time the segment's front reaches the goal it aims
+    at (the target plus POSITION_SLACK, the allowance for the float error of positions)."""
+    seg = shield.Segment(t0, t0 + 1e4, s0, v0, a0, 0.0, a0, 0.0)  # ends long after the target
+    target = s0 + dist
+    t = _time_to_reach([seg], target)
+    with mpmath.workdps(60):
+        V0, A0, T0, S0 = (mpmath.mpf(x) for x in (v0, a0, t0, s0))
+        goal = mpmath.mpf(target)
+        aim = mpmath.mpf(target + verifier.POSITION_SLACK)  # the float goal the search aims at
+        exact = T0 + 2 * (aim - S0) / (V0 + mpmath.sqrt(V0 * V0 + 2 * A0 * (aim - S0)))
+        reached = S0 + (mpmath.mpf(t) - T0) * (V0 + (mpmath.mpf(t) - T0) * A0 / 2)
+    assert reached >= goal, (t, exact)  # certified: the exact position there is past the target
+    assert t - float(exact) <= 1e-12 * (1.0 + t), (t, exact)  # tight
