@@ -832,6 +832,8 @@ def _leave_check(
             if not front_ok:
                 feasible = False
                 witnesses.append(_front_witness("leave", t_min, front_gap, prep))
+    if not explain:
+        return _FAST_PASS if feasible else _FAST_FAIL
     return ManeuverCheck(feasible, margin, tuple(headways), front_gap, tuple(witnesses))
 
 
@@ -880,6 +882,8 @@ def _evaluate(prep: _Prepared, jerk: float | None, explain: bool) -> Verdict:
     if stop.feasible and not explain:
         return _FAST_SAFE  # (a failed step has returned above)
     leave = _leave_check(prep, s1, v1, a1, t1, jerk, explain)
+    if not explain:  # (no step witness: a failed step has returned above)
+        return _FAST_SAFE if leave.feasible else _FAST_UNSAFE
     held = "stop" if stop.feasible else ("leave" if leave.feasible else None)
     safe = held is not None and not step_witnesses
     return Verdict(safe, jerk, held if safe else None, stop, leave, tuple(step_witnesses))
