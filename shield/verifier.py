@@ -855,16 +855,19 @@ def _step_segments(prep: _Prepared, jerk: float | None) -> list[Segment]:
     return segs
 
 
-def _evaluate(prep: _Prepared, jerk: float | None, explain: bool) -> Verdict:
+def _evaluate(
+    prep: _Prepared, jerk: float | None, explain: bool, after: tuple[float, float, float] | None = None
+) -> Verdict:
     """PSA of ``jerk`` (``None``: PSS of the current state). With ``explain=False`` only
-    ``.safe`` of the result means anything (see ``_FAST_SAFE``)."""
+    ``.safe`` of the result means anything (see ``_FAST_SAFE``). ``after``: the step's
+    ``run(ego.v, ego.a, jerk, dt, config)`` when the caller has it already."""
     cfg = prep.config
     ego = prep.ego
     step_witnesses: list[Witness] = []
     if jerk is None:
         s1, v1, a1, t1 = 0.0, ego.v, ego.a, 0.0
     else:
-        s1, v1, a1 = run(ego.v, ego.a, jerk, cfg.dt, cfg)
+        s1, v1, a1 = run(ego.v, ego.a, jerk, cfg.dt, cfg) if after is None else after
         t1 = cfg.dt
         # Zones the ego leaves during the step: PSS at dt no longer sees them.
         step: list[Segment] | None = None
@@ -936,6 +939,8 @@ def safe_actions_under(scene: Scene, configs: Sequence[Config]) -> tuple[tuple[f
         raise ShieldInputError("configs", "must be a sequence of Config")
     out: list[tuple[float, ...]] = []
     shared: list[_Prepared] = []
+    # the step of each jerk, shared by configs with the same dt and ego limits (all run reads)
+    steps: dict[tuple[float, float, float, float, float], tuple[float, float, float]] = {}
     for i, cfg in enumerate(configs):
         if not isinstance(cfg, Config):
             raise ShieldInputError(f"configs[{i}]", f"must be a Config, got {type(cfg).__name__}")
@@ -950,7 +955,15 @@ def safe_actions_under(scene: Scene, configs: Sequence[Config]) -> tuple[tuple[f
             if _config_has_nan(cfg):
                 raise ShieldInputError("config", "a field is NaN (validation bypassed)")
             prep = prep._replace(config=cfg)
-        out.append(tuple([j for j in cfg.actions if _evaluate(prep, j, False).safe]))
+        safe = []
+        for j in cfg.actions:
+            key = (j, cfg.dt, cfg.v_max, cfg.a_max, cfg.a_min)  # floats from validated configs
+            after = steps.get(key)
+            if after is None:
+                after = steps[key] = run(prep.ego.v, prep.ego.a, j, cfg.dt, cfg)
+            if _evaluate(prep, j, False, after).safe:
+                safe.append(j)
+        out.append(tuple(safe))
     return tuple(out)
 
 

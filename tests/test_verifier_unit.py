@@ -635,11 +635,13 @@ def test_check_safe_actions_mask_and_state_agree(scene):
     assert st_.safe == shield.is_safe_state(scene, cfg)
     assert tuple(j for j in cfg.actions if shield.is_safe_action(scene, j, cfg)) == acts
     # several configs at once: each answer is its own config's (shared worst cases: the
-    # first two agree on k and other_a_max; the third does not)
+    # first two agree on k and other_a_max; the third does not; the fourth shares the worst
+    # cases but not the step (another a_max and dt)
     gentle = Config(actions=cfg.actions[:4], j_emg=1.5)
     wary = Config(actions=cfg.actions, k=4.0, other_a_max=3.0)
-    assert shield.safe_actions_under(scene, (cfg, gentle, wary)) == (
-        acts, shield.safe_actions(scene, gentle), shield.safe_actions(scene, wary)
+    brisk = Config(actions=cfg.actions, a_max=4.0, dt=0.2)
+    assert shield.safe_actions_under(scene, (cfg, gentle, wary, brisk)) == tuple(
+        shield.safe_actions(scene, c) for c in (cfg, gentle, wary, brisk)
     )
 
 
