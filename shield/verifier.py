@@ -510,11 +510,18 @@ def _time_to_reach(segments: list[Segment], target: float) -> float:
     the returned ``t`` satisfies ``position(t) - POSITION_SLACK >= target``; ``inf`` if never."""
     goal = target + POSITION_SLACK
     for seg in segments:
-        end = seg.position(seg.t1) if seg.t1 < INF else (INF if seg.v0 > 0.0 else seg.s0)
+        t0, t1, s0, v0, a0, j = seg[:6]
+        # seg.position(t1), spelled out (here and below: the same operations, so the same
+        # floats, without a method call per evaluation; this is the leave check's inner loop)
+        if t1 < INF:
+            tau = t1 - t0
+            end = s0 + tau * (v0 + tau * (0.5 * a0 + tau * j / 6.0))
+        else:
+            end = INF if v0 > 0.0 else s0
         if end < goal:
             continue
-        if seg.t1 == INF:  # cruising at constant speed
-            t = seg.t0 + (goal - seg.s0) / seg.v0
+        if t1 == INF:  # cruising at constant speed
+            t = t0 + (goal - s0) / v0
         else:
             t = _solve_monotone(seg, goal)
         # Certify: step up from the float root by a few ulps, doubling, until the evaluated
@@ -522,36 +529,52 @@ def _time_to_reach(segments: list[Segment], target: float) -> float:
         # ulp keeps the certified time within ~1e-15 s of the float root, so recomputing it
         # from a stepped state drifts by no more than that (the float-drift continuation).
         step = math.ulp(t) if t > 0.0 else math.ulp(1.0)
-        while t < seg.t1:
-            if seg.position(t) >= goal:
+        while t < t1:
+            tau = t - t0
+            if s0 + tau * (v0 + tau * (0.5 * a0 + tau * j / 6.0)) >= goal:
                 return t
             t += step
             step *= 2.0
-        return seg.t1 if seg.t1 < INF else INF
+        return t1 if t1 < INF else INF
     return INF
 
 
 def _solve_monotone(seg: Segment, goal: float) -> float:
     """Float root of ``seg.position(t) = goal`` in ``[t0, t1]`` (position is nondecreasing):
-    safeguarded Newton on the bracket, started from the tangent at ``t0`` (which also serves
-    absurdly long segments, such as the 1e251 s ramp of a 1e-250 m/s^2 acceleration, where
-    bisection alone would not reach the tolerance)."""
-    lo, hi = seg.t0, seg.t1
-    if seg.position(lo) >= goal:
+    safeguarded Newton on the bracket, started from the quadratic's root on a segment of
+    constant positive acceleration (most of a leave: ``a_max`` held) and from the tangent at
+    ``t0`` otherwise (which also serves absurdly long segments, such as the 1e251 s ramp of a
+    1e-250 m/s^2 acceleration, where bisection alone would not reach the tolerance). The start
+    only changes how soon Newton stops: the caller certifies whatever it returns. Positions and
+    speeds are ``Segment.position`` / ``Segment.speed`` spelled out (the same floats)."""
+    t0, hi, s0, v0, a0, j = seg[:6]
+    lo = t0
+    half_a0 = 0.5 * a0
+    half_j = 0.5 * j
+    tau = lo - t0
+    p_lo = s0 + tau * (v0 + tau * (half_a0 + tau * j / 6.0))
+    if p_lo >= goal:
         return lo
-    v_lo = seg.speed(lo)
-    t = lo + (goal - seg.position(lo)) / v_lo if v_lo > 0.0 else 0.5 * (lo + hi)
+    v_lo = v0 + tau * (a0 + half_j * tau)
+    if j == 0.0 and a0 > 0.0:
+        # constant acceleration: the quadratic's root in its cancellation-free form, a start
+        # within a few ulps of the float root (Newton then stops at once)
+        d = goal - p_lo
+        t = lo + 2.0 * d / (v_lo + math.sqrt(v_lo * v_lo + 2.0 * a0 * d))
+    else:
+        t = lo + (goal - p_lo) / v_lo if v_lo > 0.0 else 0.5 * (lo + hi)
     if not lo < t < hi:
         t = 0.5 * (lo + hi)
     for _ in range(200):
-        f = seg.position(t) - goal
+        tau = t - t0
+        f = s0 + tau * (v0 + tau * (half_a0 + tau * j / 6.0)) - goal
         if f >= 0.0:
             hi = t
         else:
             lo = t
         if hi - lo <= 1e-13 * (1.0 + hi):
             break
-        v = seg.speed(t)
+        v = v0 + tau * (a0 + half_j * tau)
         nt = t - f / v if v > 0.0 else 0.5 * (lo + hi)
         if abs(nt - t) <= 1e-14 * (1.0 + t):
             return hi if f >= 0.0 else nt  # converged; the caller certifies the bound
@@ -809,6 +832,8 @@ def _leave_check(
             if not front_ok:
                 feasible = False
                 witnesses.append(_front_witness("leave", t_min, front_gap, prep))
+    if not explain:
+        return _FAST_PASS if feasible else _FAST_FAIL
     return ManeuverCheck(feasible, margin, tuple(headways), front_gap, tuple(witnesses))
 
 
@@ -830,16 +855,19 @@ def _step_segments(prep: _Prepared, jerk: float | None) -> list[Segment]:
     return segs
 
 
-def _evaluate(prep: _Prepared, jerk: float | None, explain: bool) -> Verdict:
+def _evaluate(
+    prep: _Prepared, jerk: float | None, explain: bool, after: tuple[float, float, float] | None = None
+) -> Verdict:
     """PSA of ``jerk`` (``None``: PSS of the current state). With ``explain=False`` only
-    ``.safe`` of the result means anything (see ``_FAST_SAFE``)."""
+    ``.safe`` of the result means anything (see ``_FAST_SAFE``). ``after``: the step's
+    ``run(ego.v, ego.a, jerk, dt, config)`` when the caller has it already."""
     cfg = prep.config
     ego = prep.ego
     step_witnesses: list[Witness] = []
     if jerk is None:
         s1, v1, a1, t1 = 0.0, ego.v, ego.a, 0.0
     else:
-        s1, v1, a1 = run(ego.v, ego.a, jerk, cfg.dt, cfg)
+        s1, v1, a1 = run(ego.v, ego.a, jerk, cfg.dt, cfg) if after is None else after
         t1 = cfg.dt
         # Zones the ego leaves during the step: PSS at dt no longer sees them.
         step: list[Segment] | None = None
@@ -857,6 +885,8 @@ def _evaluate(prep: _Prepared, jerk: float | None, explain: bool) -> Verdict:
     if stop.feasible and not explain:
         return _FAST_SAFE  # (a failed step has returned above)
     leave = _leave_check(prep, s1, v1, a1, t1, jerk, explain)
+    if not explain:  # (no step witness: a failed step has returned above)
+        return _FAST_SAFE if leave.feasible else _FAST_UNSAFE
     held = "stop" if stop.feasible else ("leave" if leave.feasible else None)
     safe = held is not None and not step_witnesses
     return Verdict(safe, jerk, held if safe else None, stop, leave, tuple(step_witnesses))
@@ -890,6 +920,51 @@ def safe_actions(scene: Scene, config: Config | None = None) -> tuple[float, ...
     cfg = DEFAULT_CONFIG if config is None else config
     prep = _prepare(scene, cfg)
     return tuple([j for j in cfg.actions if _evaluate(prep, j, False).safe])
+
+
+def is_safe_action(scene: Scene, jerk: float, config: Config | None = None) -> bool:
+    """PSA of one jerk [m/s^3]: ``check(scene, jerk, config).safe`` without the margins and
+    witnesses (the same fast search decides both), for jerks outside ``config.actions``."""
+    cfg = DEFAULT_CONFIG if config is None else config
+    j = read_jerk(jerk)
+    return _evaluate(_prepare(scene, cfg), j, explain=False).safe
+
+
+def safe_actions_under(scene: Scene, configs: Sequence[Config]) -> tuple[tuple[float, ...], ...]:
+    """``safe_actions(scene, c)`` for each config ``c`` of ``configs``, in order (e.g. an env's
+    shield mask and a policy's own). The scene is validated against each config; the
+    worst-case arrivals and the front box, which read only ``k`` and ``other_a_max`` of a
+    config, are computed once for configs that agree on both."""
+    if isinstance(configs, Config) or not isinstance(configs, Sequence):
+        raise ShieldInputError("configs", "must be a sequence of Config")
+    out: list[tuple[float, ...]] = []
+    shared: list[_Prepared] = []
+    # the step of each jerk, shared by configs with the same dt and ego limits (all run reads)
+    steps: dict[tuple[float, float, float, float, float], tuple[float, float, float]] = {}
+    for i, cfg in enumerate(configs):
+        if not isinstance(cfg, Config):
+            raise ShieldInputError(f"configs[{i}]", f"must be a Config, got {type(cfg).__name__}")
+        # (== on the floats themselves: a tuple compare would call one NaN object equal to itself)
+        prep = next((p for p in shared if p.config.k == cfg.k and p.config.other_a_max == cfg.other_a_max),
+                    None)
+        if prep is None:
+            prep = _prepare(scene, cfg)
+            shared.append(prep)
+        else:  # what _prepare checks of the config and of the scene against it
+            validate_scene(scene, cfg)
+            if _config_has_nan(cfg):
+                raise ShieldInputError("config", "a field is NaN (validation bypassed)")
+            prep = prep._replace(config=cfg)
+        safe = []
+        for j in cfg.actions:
+            key = (j, cfg.dt, cfg.v_max, cfg.a_max, cfg.a_min)  # floats from validated configs
+            after = steps.get(key)
+            if after is None:
+                after = steps[key] = run(prep.ego.v, prep.ego.a, j, cfg.dt, cfg)
+            if _evaluate(prep, j, False, after).safe:
+                safe.append(j)
+        out.append(tuple(safe))
+    return tuple(out)
 
 
 def safe_action_mask(scene: Scene, config: Config | None = None) -> tuple[bool, ...]:
