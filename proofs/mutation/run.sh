@@ -25,7 +25,10 @@ JOBS=${JOBS:-2}
 test -x "$BIN/mutmut" || "$PY" -m pip install --quiet "mutmut==3.8.1"
 WORK=$(mktemp -d /tmp/shield-mutation.XXXXXX)
 trap 'test -n "${KEEP:-}" || rm -rf "$WORK"' EXIT
-cp -r "$ROOT/shield" "$ROOT/proofs" "$WORK/"
+# examples/ too: tests/test_batch.py's simulator scenes import it, and without a copy here the
+# venv's editable install would hand them another checkout's examples (a main that is ahead of
+# this tree's shield failed the stats run on 21 Dec 2026)
+cp -r "$ROOT/shield" "$ROOT/proofs" "$ROOT/examples" "$WORK/"
 mkdir "$WORK/tests"
 TESTS=${TESTS:-tests/test_proofs_grid.py tests/test_proofs_verdicts.py tests/test_proofs_drift.py tests/test_proofs_bugs.py tests/test_fail_closed.py tests/test_verifier_unit.py tests/test_batch.py tests/test_tracker_unit.py tests/test_tracker_props.py tests/test_tracker_broken.py}
 for t in $TESTS; do cp "$ROOT/$t" "$WORK/tests/"; done
@@ -44,7 +47,9 @@ cd "$WORK"
   echo "source_paths = shield"
   echo "only_mutate ="
   for m in $MUTATE; do echo "    $m"; done
-  echo "also_copy = proofs"
+  echo "also_copy ="
+  echo "    proofs"
+  echo "    examples"
   echo "pytest_add_cli_args_test_selection ="
   for t in $TESTS; do echo "    $t"; done
   echo "pytest_add_cli_args = -p no:cacheprovider -x -q"
