@@ -1105,3 +1105,31 @@ def test_the_batch_path_does_not_depend_on_numpy_error_state(cfg: Config, seed: 
     assert (safe_action_masks(b, cfg) == ref).all()
     assert np.array_equal(s_b, batch_run(v, a, j, dur, cfg)[0], equal_nan=True)
     assert np.array_equal(s3, batch_step(v, a, cfg.actions, cfg)[0], equal_nan=True)
+
+
+@pytest.mark.parametrize("depth, budget", [(6, 125), (7, 250)])
+def test_front_budget_bound_where_the_tree_is_full(
+    monkeypatch: pytest.MonkeyPatch, depth: int, budget: int
+) -> None:
+    """The node-count bound at its worst case: the ego brakes at a_min = -front_b_max at the
+    front vehicle's speed, so the gap is constant over the stop's piece of length L and the
+    scalar branch and bound splits every interval down to widths below w* = sqrt((gap - sg_d)
+    / c), c = -a_min / 8 = 1: a full dyadic tree of 2^(depth + 1) - 1 nodes when L / w* lies
+    just above 2^(depth - 1), against the batch's bound 4 L / w* + 1 (tight there to a few
+    nodes). With the scalar budget just below the tree, the scalar fails closed and the batch
+    must not call the maneuver front-safe (mutation survivor: c = -a_min / 9 undercounts 6 %)."""
+    import shield.batch.verifier as batch_mod
+    import shield.verifier as verifier_mod
+
+    cfg = Config(front_b_max=8.0, dt=1e-3, actions=(0.0,))
+    v = 8.0
+    length = v / 8.0 - cfg.dt  # the stop's piece: from the step's end to the common standstill
+    x = np.linspace(2 ** (depth - 1) * 0.99, 2 ** (depth - 1) * 1.06, 60)  # L / w*
+    scenes = [
+        Scene(Ego(v, -8.0), front=FrontVehicle.from_bounds(g, g, v, v)) for g in cfg.sg_d + (length / x) ** 2
+    ]
+    monkeypatch.setattr(verifier_mod, "_MAX_FRONT_NODES", budget)
+    monkeypatch.setattr(batch_mod, "_FRONT_BUDGET", budget - 1)
+    ref = scalar_masks(scenes, cfg)
+    assert ref.any() and not ref.all()  # the budget binds on some rows, not on all
+    assert_same(BatchScenes.from_scenes(scenes), cfg)
