@@ -1133,3 +1133,29 @@ def test_front_budget_bound_where_the_tree_is_full(
     ref = scalar_masks(scenes, cfg)
     assert ref.any() and not ref.all()  # the budget binds on some rows, not on all
     assert_same(BatchScenes.from_scenes(scenes), cfg)
+
+
+@pytest.mark.parametrize(
+    "name, without",
+    [
+        ("track_v", "track_d"),
+        ("track_sigma_d", "track_d"),
+        ("track_length", "track_d"),
+        ("track_mask", "track_d"),
+        ("track_bounds", "track_d"),
+        ("front_v", "front_gap"),
+        ("front_sigma_v", "front_gap"),
+        ("front_mask", "front_gap"),
+    ],
+)
+def test_companions_given_without_their_array_are_refused(name: str, without: str) -> None:
+    """A track (front) array without ``track_d`` (``front_gap``) is an error naming it, never
+    silently dropped."""
+    arrays = _boxed_base()
+    group = "track_" if without == "track_d" else "front_"
+    for k in list(arrays):
+        if k.startswith(group) and k != name:
+            arrays[k] = None
+    with pytest.raises(ShieldInputError) as e:
+        BatchScenes(**arrays)
+    assert (e.value.field, e.value.message) == (name, "given without " + without)
