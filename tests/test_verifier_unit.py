@@ -1048,3 +1048,44 @@ def test_time_to_reach_on_a_constant_acceleration_segment_is_certified_and_tight
         reached = S0 + (mpmath.mpf(t) - T0) * (V0 + (mpmath.mpf(t) - T0) * A0 / 2)
     assert reached >= goal, (t, exact)  # certified: the exact position there is past the target
     assert t - float(exact) <= 1e-12 * (1.0 + t), (t, exact)  # tight
+
+
+def test_a_vehicle_at_the_zone_entry_arrives_at_zero_not_before():
+    # d_lo <= 0: the vehicle is at (or in) the zone, its arrival bound is 0 exactly; the
+    # formulas at d = 0 would give 2 * 0 / (...) = 0 rounded down, -5e-324, a negative time
+    # (mutation survivor: `d_lo <= 0` -> `< 0`). Both twins.
+    import numpy as np
+
+    from shield import kinematics
+    from shield.batch import kinematics as batch_kinematics
+
+    for d in (0.0, -0.0, -1.0):
+        for v_hi, v_cap in ((0.0, 10.0), (5.0, 10.0), (10.0, 10.0)):
+            t = kinematics.earliest_arrival(d, v_hi, v_cap, 1.0)
+            assert t == 0.0 and math.copysign(1.0, t) == 1.0, (d, v_hi, v_cap, t)
+            tb = batch_kinematics.earliest_arrival(*(np.array([x]) for x in (d, v_hi, v_cap)), 1.0)
+            assert tb[0] == 0.0, (d, v_hi, v_cap, tb)
+
+
+def test_safe_actions_under_refuses_a_bypassed_nan_in_a_later_config():
+    # a second config sharing k and other_a_max with the first (so its prepared scene is
+    # reused) with NaN written into sg_d: refused as safe_actions refuses that config alone
+    from dataclasses import replace
+
+    scene = Scene(Ego(5.0, 0.0), (Zone(10.0, 15.0, "a"),), (Lane("a", 10.0, math.inf, ()),))
+    good = Config()
+    bad = replace(good, sg_t=1.0)
+    object.__setattr__(bad, "sg_d", math.nan)  # validation bypassed
+    with pytest.raises(shield.ShieldInputError) as alone:
+        shield.safe_actions(scene, bad)
+    with pytest.raises(shield.ShieldInputError) as e:
+        verifier.safe_actions_under(scene, [good, bad])
+    assert (e.value.field, e.value.message) == (alone.value.field, alone.value.message)
+    assert e.value.field == "config" and "NaN" in e.value.message
+
+
+def test_ego_trajectory_refuses_a_non_sequence_of_jerks():
+    for jerks in ("1.0", 1.0, None):
+        with pytest.raises(shield.ShieldInputError) as e:
+            shield.ego_trajectory(Ego(5.0, 0.0), jerks, 0.3, Config())  # type: ignore[arg-type]
+        assert (e.value.field, e.value.message) == ("jerks", "must be a sequence of jerks")
