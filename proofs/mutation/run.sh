@@ -32,8 +32,9 @@ cp -r "$ROOT/shield" "$ROOT/proofs" "$ROOT/examples" "$WORK/"
 mkdir "$WORK/tests"
 TESTS=${TESTS:-tests/test_proofs_grid.py tests/test_proofs_verdicts.py tests/test_proofs_drift.py tests/test_proofs_bugs.py tests/test_fail_closed.py tests/test_verifier_unit.py tests/test_batch.py tests/test_tracker_unit.py tests/test_tracker_props.py tests/test_tracker_broken.py}
 for t in $TESTS; do cp "$ROOT/$t" "$WORK/tests/"; done
-# the tests' shared helpers (oracles, worlds, broken variants): every non-test module
-for h in "$ROOT"/tests/*.py; do case $(basename "$h") in test_*|conftest.py) ;; *) cp "$h" "$WORK/tests/";; esac; done
+# the tests' shared helpers (oracles, worlds, broken variants) and data (the emergency search's
+# worst scenes, the regression files): everything in tests/ but the test files and conftest.py
+for h in "$ROOT"/tests/*; do case $(basename "$h") in test_*|conftest.py|__pycache__) ;; *) cp -r "$h" "$WORK/tests/";; esac; done
 # Derandomized Hypothesis: the same examples for every mutant, so runs are reproducible.
 cat > "$WORK/tests/conftest.py" <<'PY'
 from hypothesis import settings
