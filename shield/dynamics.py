@@ -253,10 +253,17 @@ def advance_ego(ego: Ego, jerk: float, dt: float, config: Config) -> tuple[float
 
     Input is checked (``ShieldInputError`` naming the field): ``ego`` within the config's
     limits, ``jerk`` a finite real, ``dt`` in ``[0, MAX_DURATION]``."""
+    s, v, a = advance_ego_state(ego, jerk, dt, config)
+    return s, Ego(v, a)
+
+
+def advance_ego_state(ego: Ego, jerk: float, dt: float, config: Config) -> tuple[float, float, float]:
+    """:func:`advance_ego` as plain floats ``(distance [m], v [m/s], a [m/s^2])``, input checked
+    the same way (for callers that only compare the new state: ``Ego``'s constructor costs as
+    much as the step itself)."""
     validate_ego(ego, config)
     j = read_jerk(jerk)
-    s, v, a = run(ego.v, ego.a, j, read_duration(dt), config)
-    return s, Ego(v, a)
+    return run(ego.v, ego.a, j, read_duration(dt), config)
 
 
 def step_ego(ego: Ego, jerk: float, dt: float, config: Config) -> Ego:

@@ -97,7 +97,7 @@ import math
 from collections.abc import Sequence
 from typing import TypeVar
 
-from .dynamics import advance_ego
+from .dynamics import advance_ego_state
 from .errors import ShieldInputError
 from .kinematics import front_position, has_left_zone, perception_box
 from .types import (
@@ -112,6 +112,7 @@ from .types import (
     Track,
     VehicleId,
     Zone,
+    field_ok,
     read_jerk,
     validate_scene,
 )
@@ -322,13 +323,13 @@ class Tracker:
         else:
             prev_lanes, prev_front = self._lanes, self._front
             jerk = read_jerk(executed_jerk, "executed_jerk")
-            moved, expected = advance_ego(last.ego, jerk, cfg.dt, cfg)
+            moved, exp_v, exp_a = advance_ego_state(last.ego, jerk, cfg.dt, cfg)
             ego = scene.ego
-            if not (abs(ego.v - expected.v) <= EGO_TOLERANCE and abs(ego.a - expected.a) <= EGO_TOLERANCE):
+            if not (abs(ego.v - exp_v) <= EGO_TOLERANCE and abs(ego.a - exp_a) <= EGO_TOLERANCE):
                 raise ShieldInputError(
                     "ego",
                     f"({ego.v!r}, {ego.a!r}) is not step_ego(previous ego, executed_jerk={jerk!r}) = "
-                    f"({expected.v!r}, {expected.a!r}): a skipped reset or the wrong jerk",
+                    f"({exp_v!r}, {exp_a!r}): a skipped reset or the wrong jerk",
                 )
         notes: list[str] = []
         front = scene.front
@@ -353,9 +354,14 @@ class Tracker:
         out_lanes: dict[LaneId, Lane] = {}
         new_mem: dict[LaneId, _LaneMemory] = {}
         hidden: list[tuple[LaneId, VehicleId | None]] = []
+        first_index: dict[LaneId, int] = {}  # lane id -> index of the first lane with that id
+        for i, ln in enumerate(scene.lanes):
+            first_index.setdefault(ln.id, i)
         for zi, zone in enumerate(scene.zones):
-            lane = scene.lane_of(zi)
-            li = _lane_index(scene, lane.id)
+            li = first_index.get(zone.lane, -1)  # as Scene.lane_of(zi), _lane_index
+            if li < 0:
+                raise AssertionError("validated on construction")
+            lane = scene.lanes[li]
             where = f"lanes[{li}]"
             mem = prev_lanes.get(lane.id)
             v_max = lane.v_max
@@ -426,11 +432,11 @@ class Tracker:
                 kept.append((vid, hbox, length, reach))
                 tracks.append(_emit_track(hbox, length, vid, where, len(tracks)))
                 hidden.append((lane.id, vid))
-            out_lanes[lane.id] = Lane(lane.id, v_max, vis, tuple(tracks))
+            out_lanes[lane.id] = _emit_lane(lane.id, v_max, vis, tuple(tracks))
             new_mem[lane.id] = _LaneMemory(v_max, vis, kept, zone.enter, zone.exit)
 
         out_front, front_mem = self._track_front(front, prev_front, moved, merged_speed, notes)
-        result = Scene(scene.ego, scene.zones, tuple(out_lanes[ln.id] for ln in scene.lanes), out_front)
+        result = _emit_scene(scene, tuple(out_lanes[ln.id] for ln in scene.lanes), out_front)
         # commit: nothing above changed the tracker's state
         self._scene = result
         self._lanes = new_mem
@@ -499,10 +505,6 @@ class Tracker:
         return _emit_front(box, front.id), (box, front.id)
 
 
-def _lane_index(scene: Scene, lane_id: LaneId) -> int:
-    return next(i for i, ln in enumerate(scene.lanes) if ln.id == lane_id)
-
-
 def _track_box(t: Track, k: float) -> Box:
     """The measured box of a track, ``v_lo`` clipped at 0 (as the verifier reads it)."""
     if t.bounds is not None:
@@ -564,6 +566,40 @@ def _trusted(cls: type[_V], box: Box, **extra: object) -> _V:
     else:
         fields.update(gap=centre, v=speed, sigma_d=0.0, sigma_v=0.0, **extra, bounds=box)
     return obj
+
+
+def _emit_lane(lane_id: LaneId, v_max: float, visible_until: float, tracks: tuple[Track, ...]) -> Lane:
+    """``Lane(lane_id, v_max, visible_until, tracks)`` without its validation where the fields
+    are what that validation would return: ``tracks`` are ``_emit_track``'s, the id and
+    ``v_max`` the input lane's, ``visible_until`` is checked by its field rule here. Anything
+    else (a value of another type, outside its rule) goes through the validated constructor,
+    which converts it or raises naming the field. (The constructor costs 4-6 us, a third of an
+    update; ``tests/test_tracker_unit.py`` checks equality with it.)"""
+    if (
+        type(visible_until) is float
+        and type(v_max) is float
+        and (type(lane_id) is str or type(lane_id) is int)
+        and field_ok(visible_until, "lane.visible_until")
+        and field_ok(v_max, "lane.v_max")
+    ):
+        ln = _new(Lane)
+        ln.__dict__.update(id=lane_id, v_max=v_max, visible_until=visible_until, tracks=tracks)
+        return ln
+    return Lane(lane_id, v_max, visible_until, tracks)
+
+
+def _emit_scene(scene: Scene, lanes: tuple[Lane, ...], front: FrontVehicle | None) -> Scene:
+    """``Scene(scene.ego, scene.zones, lanes, front)`` without its validation: the ego and the
+    zones are the validated input scene's; ``lanes`` are ``_emit_lane``'s with the input's ids in
+    its order (so unique, each feeding the zone it fed), their tracks' ids unique (the measured
+    ones are checked in ``update``; a hidden track's id is one of the last returned lane's that
+    is not measured now); ``front`` is ``_emit_front``'s. Zones other than a tuple (an input that
+    bypassed ``Scene``'s validation) go through the validated constructor."""
+    if type(scene.zones) is not tuple:
+        return Scene(scene.ego, scene.zones, lanes, front)
+    sc = _new(Scene)
+    sc.__dict__.update(ego=scene.ego, zones=scene.zones, lanes=lanes, front=front)
+    return sc
 
 
 def _meet(a: Box, b: Box) -> bool:

@@ -68,8 +68,9 @@ def episode_digest(h: Any, env: OccludedIntersectionEnv, seed: int, max_steps: i
     obs, info = env.reset(seed=seed)
     _put(h, env, obs, info)
     n = 0
-    for n in range(1, max_steps + 1):
+    while n < max_steps:
         obs, r, term, trunc, info = env.step(_action(rng, info))
+        n += 1
         _put(h, env, obs, info, r, term, trunc)
         if term or trunc:
             break

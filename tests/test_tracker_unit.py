@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 import shield
 from shield import Config, Ego, FrontVehicle, Lane, Scene, ShieldInputError, Track, Tracker, Zone
 from shield.kinematics import perception_box
-from shield.tracker import _emit_front, _emit_track
+from shield.tracker import _emit_front, _emit_lane, _emit_track
 
 CFG = Config()  # dt 0.3, other_a_max 1, front_b_max 10, k 3
 DT, A, B = Q(CFG.dt), Q(CFG.other_a_max), Q(CFG.front_b_max)
@@ -374,6 +374,49 @@ def test_the_trusted_constructors_equal_from_bounds(a, b, u, w, length, vid):
     f = _emit_front((lo, hi, v_lo, v_hi), vid)
     fref = FrontVehicle.from_bounds(lo, hi, v_lo, v_hi, vid)
     assert f == fref and list(vars(f).items()) == list(vars(fref).items())
+
+
+def _validated(sc: Scene) -> Scene:
+    """``sc`` rebuilt through the validated constructors."""
+    lanes = tuple(Lane(ln.id, ln.v_max, ln.visible_until, ln.tracks) for ln in sc.lanes)
+    return Scene(sc.ego, sc.zones, lanes, sc.front)
+
+
+def test_the_trusted_lanes_and_scenes_equal_the_validated_ones():
+    """The tracker builds its returned lanes and scene without re-validating them
+    (``_emit_lane``, ``_emit_scene``): the same objects as the validated constructors' (equal,
+    same fields in the same order), on histories with hidden tracks, id switches, fronts."""
+    import tracker_world as W
+
+    n = 0
+    for seed in range(12):
+        tracker = Tracker(CFG)
+        for obs in W.history(seed, CFG, W.Knobs(n_lanes=1 + seed % 3)):
+            out = tracker.update(obs.scene, obs.jerk)
+            ref = _validated(out)
+            assert out == ref and list(vars(out).items()) == list(vars(ref).items())
+            for ln, ln_ref in zip(out.lanes, ref.lanes, strict=True):
+                assert list(vars(ln).items()) == list(vars(ln_ref).items())
+            n += len(out.lanes)
+    assert n > 100
+
+
+def test_the_trusted_lane_falls_back_to_the_validated_constructor():
+    """A field that is not a plain float within its rule goes through ``Lane``: converted, or
+    refused naming the field."""
+    t = (box(1.0, 2.0, 0.0, 3.0, 7),)
+    import numpy as np
+
+    got = _emit_lane("a", 12.0, np.float64(30.0), t)  # type: ignore[arg-type]
+    assert got == Lane("a", 12.0, 30.0, t) and type(got.visible_until) is float
+    assert _emit_lane("a", 12.0, math.inf, t) == Lane("a", 12.0, math.inf, t)
+    for vis in (math.nan, -math.inf, 2e6):
+        with pytest.raises(ShieldInputError, match="lane.visible_until"):
+            _emit_lane("a", 12.0, vis, t)
+    with pytest.raises(ShieldInputError, match="lane.v_max"):
+        _emit_lane("a", 2e3, 30.0, t)
+    with pytest.raises(ShieldInputError, match="lane.id"):
+        _emit_lane(True, 12.0, 30.0, t)  # type: ignore[arg-type]
 
 
 def test_a_tracked_scene_survives_json():
