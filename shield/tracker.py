@@ -466,6 +466,11 @@ class Tracker:
         return (lo, hi, v_lo, v_hi)
 
     def _check_zone(self, zone: Zone, mem: _LaneMemory, moved: float, zi: int) -> None:
+        if (
+            abs(zone.enter - (mem.enter - moved)) <= ZONE_TOLERANCE
+            and abs(zone.exit - (mem.exit - moved)) <= ZONE_TOLERANCE
+        ):
+            return  # (the common case; the loop below finds the field that moved)
         for name, now, before in (("enter", zone.enter, mem.enter), ("exit", zone.exit, mem.exit)):
             want = before - moved
             if not abs(now - want) <= ZONE_TOLERANCE:

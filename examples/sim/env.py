@@ -273,6 +273,15 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
 
     def _parse_action(self, action: Any) -> tuple[float, int | None]:
         """``(jerk, index)``: an integer is an index into ``actions``, a float a jerk."""
+        kind = type(action)  # the common cases first (what the checks below do to them)
+        if kind is int:
+            if not 0 <= action < len(self.actions):
+                raise ValueError(f"action index {action} outside 0..{len(self.actions) - 1}")
+            return self.actions[action], action
+        if kind is float:
+            if not (math.isfinite(action) and abs(action) <= self._jerk_limit):
+                raise ValueError(f"jerk {action} outside [-{self._jerk_limit}, {self._jerk_limit}]")
+            return action, None
         if isinstance(action, np.ndarray):
             if action.size != 1:
                 raise ValueError(f"action array must have one element, got shape {action.shape}")
@@ -313,19 +322,23 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         L = p.ego_length
         mi = self._merge_lane
         merged = present and mi >= 0 and s >= geo.lanes[mi].s_exit
-        # 1. yielding decisions (the ego is "close" while d_stl <= trigger and its zone is not clear)
         close = present and -s <= p.yield_trigger
+        cleared = self._cleared
+        y_dist, v_lane = p.yield_distance, p.lane_v_max
         for i, lg in enumerate(geo.lanes):
-            active = close and not self._cleared[i]
-            u_y = lg.u_in - p.yield_distance
-            for veh in lanes[i]:
+            vehicles = lanes[i]
+            if not vehicles:
+                continue
+            # (lanes do not interact: each lane's yielding and IDM step in one pass)
+            # 1. yielding decisions (the ego is "close" while d_stl <= trigger and its zone is not clear)
+            u_y = lg.u_in - y_dist
+            active = close and not cleared[i]
+            for veh in vehicles:
                 if veh.coop and veh.yield_state != DONE:
                     update_yield(veh, active, t, u_y, idm, p.yield_timeout, p.yield_notice)
-        # 2. IDM accelerations (synchronous), fixed for the step
-        for i, lg in enumerate(geo.lanes):
+            # 2. IDM accelerations (synchronous within the lane), fixed for the step
             leader = (geo.ego_u(s) - L, v) if (merged and i == mi) else None
-            vehicles = lanes[i]
-            accs = lane_accelerations(vehicles, idm, p.lane_v_max, dt, lg.u_in - p.yield_distance, leader)
+            accs = lane_accelerations(vehicles, idm, v_lane, dt, u_y, leader)
             for veh, acc in zip(vehicles, accs, strict=True):
                 plan_step(veh, acc, dt)
         collision = follower = False
@@ -337,27 +350,28 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
             self._s, self._v, self._a = s1, v1, a1
             for i, lg in enumerate(geo.lanes):
                 if s1 >= lg.s_exit:
-                    self._cleared[i] = True
+                    cleared[i] = True
             self._step_count += 1
         # 4. move, remove, spawn (the spawn draws are made whatever the lane state, so the traffic
         #    stream does not depend on the ego)
         rt, ep = self._rng_traffic, self.episode
+        since_spawn = self._since_spawn
         for i, lg in enumerate(geo.lanes):
             vehicles = lanes[i]
             for veh in vehicles:
                 finish_step(veh, dt)
             while vehicles and vehicles[0].u - vehicles[0].length > lg.u_remove:
                 vehicles.pop(0)
-            self._since_spawn[i] += dt
+            since_spawn[i] += dt
             if rt.random() < ep.p_new:
                 v_des = draw_desired_speed(rt, ep.mu, ep.sigma, p.v_des_min, p.lane_v_max, p.v_des_redraw)
                 length = rt.uniform(*p.vehicle_length)
                 coop = rt.random() < ep.p_coop
-                if self._since_spawn[i] >= p.spawn_headway - 1e-9:
+                if since_spawn[i] >= p.spawn_headway - 1e-9:
                     v0 = spawn_speed(vehicles, lg.u_spawn, v_des, idm)
                     if v0 is not None:
                         vehicles.append(self._new_vehicle(lg.u_spawn, v0, length, v_des, coop))
-                        self._since_spawn[i] = 0.0
+                        since_spawn[i] = 0.0
         return collision, follower
 
     def _contacts(self, segs: list[Segment], merged: bool) -> tuple[bool, bool]:
