@@ -263,13 +263,20 @@ def lane_extent_of_body(path: Path, s_lo: float, s_hi: float, direction: int, le
     return float(u.min()) - ds, float(u.max()) + ds
 
 
+def coverage_samples(path: Path, s_lo: float, s_hi: float, ds: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """The sensor positions ``(x, y)`` of :func:`lane_coverage`: the path over ``[s_lo, s_hi]``
+    sampled every ``ds`` (one grid serves every lane)."""
+    return path.points(np.append(np.arange(s_lo, s_hi, ds), s_hi))
+
+
 def lane_coverage(path: Path, s_lo: float, s_hi: float, y_line: float, sensor_range: float,
-                  ds: float = 1.0) -> tuple[float, float]:
+                  ds: float = 1.0,
+                  samples: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[float, float]:
     """``x``-interval [m] of the line ``y = y_line`` within ``sensor_range`` of any sensor
     position on the path over ``[s_lo, s_hi]`` (sampled every ``ds``; callers add a margin
-    larger than ``ds``)."""
-    s = np.append(np.arange(s_lo, s_hi, ds), s_hi)
-    x, y = path.points(s)
+    larger than ``ds``). ``samples``: :func:`coverage_samples` of the same grid, when the
+    caller has it."""
+    x, y = samples if samples is not None else coverage_samples(path, s_lo, s_hi, ds)
     h = np.abs(y - y_line)
     ok = h < sensor_range
     half = np.sqrt(np.maximum(sensor_range**2 - h[ok] ** 2, 0.0))
@@ -332,6 +339,7 @@ def make_geometry(scenario: str, rng: random.Random, params: WorldParams,
     lanes = []
     # one sampled grid serves the conflict zones of both lanes (turns only)
     samples = body_samples(path, s_search, L, W) if scenario != "crossing" else None
+    sensor_samples = coverage_samples(path, s_lo, s_goal)  # one grid for both lanes too
     for lane_id, y_c, direction in (("near", -0.5 * w, 1), ("far", 0.5 * w, -1)):
         band = (y_c - 0.5 * Wv, y_c + 0.5 * Wv)
         merge = scenario == "merging" and lane_id == "far"
@@ -351,7 +359,7 @@ def make_geometry(scenario: str, rng: random.Random, params: WorldParams,
             u_lo, u_hi = lane_extent_of_body(path, s_enter, s_exit, direction, L, W)
         if merge:
             u_hi = u_merge  # the merge zone ends at the merge point (DESIGN.md)
-        x_lo, x_hi = lane_coverage(path, s_lo, s_goal, y_c, params.sensor_range)
+        x_lo, x_hi = lane_coverage(path, s_lo, s_goal, y_c, params.sensor_range, samples=sensor_samples)
         cov_lo, cov_hi = (x_lo, x_hi) if direction > 0 else (-x_hi, -x_lo)
         margin = 5.0  # > coverage sampling step (1 m): spawns are surely out of range
         lanes.append(
