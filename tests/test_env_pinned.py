@@ -101,6 +101,33 @@ def test_pinned_trajectory(name: str) -> None:
     assert trajectory_digest(overrides, seed) == PINNED[name]
 
 
+# tests/env_fingerprint.py's full fingerprint (every scene's and measured scene's repr, ids
+# included; the tracker's state; observations, infos, the true vehicles) of the env with its
+# defaults over a few seeds, and the Tracker's outputs on tracker_world histories: a speed-up
+# of the simulator or the tracker must leave both unchanged (a new field in a scene type
+# changes the reprs: regenerate then, and say why).
+FULL_SEEDS = range(8)
+FULL_DEFAULTS = "cdde98dcf06cf7432272c8aa3e902d8d2582e3f0b296d9f34d9636fe2230c0e1"
+TRACKER_HISTORIES = 25
+FULL_TRACKER = "35a7f2c45a0688cdca6d73615d127bde596a9308c4d92189fa18f083aec68991"
+
+
+def test_the_full_fingerprint_of_the_default_env_is_pinned() -> None:
+    import env_fingerprint
+
+    assert env_fingerprint.fingerprint(FULL_SEEDS)[0] == FULL_DEFAULTS
+
+
+def test_the_trackers_outputs_on_random_histories_are_pinned() -> None:
+    import env_fingerprint
+
+    assert env_fingerprint.tracker_fingerprint(TRACKER_HISTORIES)[0] == FULL_TRACKER
+
+
 if __name__ == "__main__":
+    import env_fingerprint
+
     for name in sorted(CASES):
         print(f'    "{name}": "{trajectory_digest(*CASES[name])}",')
+    print(f'FULL_DEFAULTS = "{env_fingerprint.fingerprint(FULL_SEEDS)[0]}"')
+    print(f'FULL_TRACKER = "{env_fingerprint.tracker_fingerprint(TRACKER_HISTORIES)[0]}"')
