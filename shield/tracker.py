@@ -95,7 +95,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import TypeVar
 
 from .dynamics import advance_ego_state
 from .errors import ShieldInputError
@@ -124,7 +123,6 @@ ZONE_TOLERANCE = 1e-6  # [m] how far a zone may be from where the ego's displace
 TOLERANCE = 1e-9  # relative float error under which an empty intersection is a touch
 
 Box = tuple[float, float, float, float]  # (lo, hi, v_lo, v_hi) [m, m, m/s, m/s]
-_V = TypeVar("_V", Track, FrontVehicle)
 
 
 # ---- the formulas (each a proof obligation in proofs/tracker.py) ------------------------
@@ -339,7 +337,9 @@ class Tracker:
         if prev_front is not None and prev_front[1] is not None:
             known.add(prev_front[1])
         for remembered in prev_lanes.values():
-            known.update(entry[0] for entry in remembered.tracks if entry[0] is not None)
+            for entry in remembered.tracks:
+                if entry[0] is not None:
+                    known.add(entry[0])
         # A lane track of last step that is this step's front vehicle (a merge): not hidden.
         to_front: VehicleId | None = None
         if (
@@ -525,6 +525,15 @@ def _front_box(f: FrontVehicle, k: float) -> Box:
     return perception_box(f.gap, f.v, f.sigma_d, f.sigma_v, k)
 
 
+# ``_emit_track`` and ``_emit_front`` build ``from_bounds``'s objects without its validation,
+# which would cost most of an update (12 us of 20 per track, measured): the tracker's boxes are
+# ordered floats within the scene's ranges by construction. The fields are exactly
+# ``from_bounds``'s, in the dataclass's field order (its centre, sigmas 0, the box);
+# ``tests/test_tracker_unit.py`` checks equality with ``from_bounds`` on random boxes, so the
+# two cannot drift apart.
+_new = object.__new__
+
+
 def _emit_track(box: Box, length: float | None, vid: VehicleId | None, where: str, index: int) -> Track:
     """``Track.from_bounds`` of ``box``, its distances clamped to the scene's magnitude range
     (no verdict depends on a distance beyond 1e6 m: a track that far past its entry arrives at
@@ -538,7 +547,17 @@ def _emit_track(box: Box, length: float | None, vid: VehicleId | None, where: st
     d_lo = d_lo if d_lo > -MAX_DISTANCE else -MAX_DISTANCE
     d_hi = d_hi if d_hi < MAX_DISTANCE else MAX_DISTANCE
     d_lo = d_lo if d_lo < d_hi else d_hi
-    return _trusted(Track, (d_lo, d_hi, v_lo, v_hi), length=length, id=vid)
+    t = _new(Track)  # Track.from_bounds without its validation (see _new)
+    t.__dict__.update(
+        d=0.5 * (d_lo + d_hi),
+        v=0.5 * (v_lo + v_hi),
+        sigma_d=0.0,
+        sigma_v=0.0,
+        length=length,
+        id=vid,
+        bounds=(d_lo, d_hi, v_lo, v_hi),
+    )
+    return t
 
 
 def _emit_front(box: Box, vid: VehicleId | None) -> FrontVehicle:
@@ -551,26 +570,17 @@ def _emit_front(box: Box, vid: VehicleId | None) -> FrontVehicle:
     g_hi = g_hi if g_hi < MAX_DISTANCE else MAX_DISTANCE
     v_hi = v_hi if v_hi < MAX_SPEED else MAX_SPEED
     g_hi = g_hi if g_hi > g_lo else g_lo
-    return _trusted(FrontVehicle, (g_lo, g_hi, v_lo, v_hi if v_hi > v_lo else v_lo), id=vid)
-
-
-_new = object.__new__
-
-
-def _trusted(cls: type[_V], box: Box, **extra: object) -> _V:
-    """``cls.from_bounds(*box, **extra)`` without its validation, which would cost most of an
-    update (12 us of 20 per track, measured): the tracker's boxes are ordered floats within the
-    scene's ranges by construction (``_emit_track``, ``_emit_front``). The fields are exactly
-    ``from_bounds``'s (its centre, sigmas 0, the box); ``tests/test_tracker_unit.py`` checks
-    equality with ``from_bounds`` on random boxes, so the two cannot drift apart."""
-    obj = _new(cls)
-    centre, speed = 0.5 * (box[0] + box[1]), 0.5 * (box[2] + box[3])
-    fields = obj.__dict__  # in the dataclass's field order, as the constructor sets them
-    if cls is Track:
-        fields.update(d=centre, v=speed, sigma_d=0.0, sigma_v=0.0, **extra, bounds=box)
-    else:
-        fields.update(gap=centre, v=speed, sigma_d=0.0, sigma_v=0.0, **extra, bounds=box)
-    return obj
+    v_hi = v_hi if v_hi > v_lo else v_lo
+    f = _new(FrontVehicle)  # FrontVehicle.from_bounds without its validation (see _new)
+    f.__dict__.update(
+        gap=0.5 * (g_lo + g_hi),
+        v=0.5 * (v_lo + v_hi),
+        sigma_d=0.0,
+        sigma_v=0.0,
+        id=vid,
+        bounds=(g_lo, g_hi, v_lo, v_hi),
+    )
+    return f
 
 
 def _emit_lane(lane_id: LaneId, v_max: float, visible_until: float, tracks: tuple[Track, ...]) -> Lane:
