@@ -148,7 +148,13 @@ class ObservationEncoder:
         if len(items) > MAX_VEHICLES:
             items = sorted(items, key=lambda it: it[0])[:MAX_VEHICLES]
         slot_of, free_since = self.slot_of, self._free_since
-        if len(slot_of) > len(items) or any(it[3].vid not in slot_of for it in items):
+        stale = len(slot_of) > len(items)  # a slot's vehicle is gone (or one is new: below)
+        if not stale:
+            for it in items:
+                if it[3].vid not in slot_of:
+                    stale = True
+                    break
+        if stale:
             keep = {it[3].vid for it in items}
             for vid in [vid for vid in slot_of if vid not in keep]:
                 free_since[slot_of.pop(vid)] = step
