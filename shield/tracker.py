@@ -604,14 +604,21 @@ def _emit_lane(lane_id: LaneId, v_max: float, visible_until: float, tracks: tupl
 
 
 def _emit_scene(scene: Scene, lanes: tuple[Lane, ...], front: FrontVehicle | None) -> Scene:
-    """``Scene(scene.ego, scene.zones, lanes, front)`` without its validation: the ego and the
-    zones are the validated input scene's; ``lanes`` are ``_emit_lane``'s with the input's ids in
-    its order (so unique, each feeding the zone it fed), their tracks' ids unique (the measured
-    ones are checked in ``update``; a hidden track's id is one of the last returned lane's that
-    is not measured now); ``front`` is ``_emit_front``'s. Zones other than a tuple (an input that
-    bypassed ``Scene``'s validation) go through the validated constructor."""
-    if type(scene.zones) is not tuple:
-        return Scene(scene.ego, scene.zones, lanes, front)
+    """``Scene(scene.ego, scene.zones, lanes, front)`` without its validation where it holds by
+    construction: the ego and the zones are the input scene's (validated when it was built;
+    ``validate_scene`` checked the ego again), ``lanes`` are ``_emit_lane``'s with the input's
+    ids in its order (each feeding the zone it fed), their tracks' ids unique (the measured ones
+    are checked in ``update``; a hidden track's id is one of the last returned lane's that is
+    not measured now); ``front`` is ``_emit_front``'s. An input that bypassed ``Scene``'s
+    validation (zones not a tuple of ``Zone``, a lane id twice) goes through the validated
+    constructor, which refuses it as before, naming the field."""
+    zones = scene.zones
+    if (
+        type(zones) is not tuple
+        or any(type(z) is not Zone for z in zones)
+        or len({ln.id for ln in lanes}) != len(lanes)
+    ):
+        return Scene(scene.ego, zones, lanes, front)
     sc = _new(Scene)
     sc.__dict__.update(ego=scene.ego, zones=scene.zones, lanes=lanes, front=front)
     return sc

@@ -419,6 +419,22 @@ def test_the_trusted_lane_falls_back_to_the_validated_constructor():
         _emit_lane(True, 12.0, 30.0, t)  # type: ignore[arg-type]
 
 
+def test_a_scene_that_bypassed_validation_is_refused_as_by_the_validated_constructors():
+    """The tracker builds its returned scene unvalidated only where its structure holds by
+    construction: an input built around ``Scene``'s checks with a lane id twice (or a zone
+    that is no ``Zone``) is still refused, naming the field."""
+    ln = lane(80.0, box(30.0, 31.0, 2.0, 3.0, 7))
+    z = Zone(30.0, 40.0, "a", 5.0)
+    bad = object.__new__(Scene)
+    bad.__dict__.update(ego=EGO, zones=(z, z), lanes=(ln, ln), front=None)
+    with pytest.raises(ShieldInputError, match=r"lanes\[1\]\.id"):
+        Tracker(CFG).update(bad, None)
+    odd = object.__new__(Scene)
+    odd.__dict__.update(ego=EGO, zones=[z], lanes=(ln,), front=None)  # a list, not a tuple
+    out = Tracker(CFG).update(odd, None)
+    assert type(out.zones) is tuple and out.zones == (z,)
+
+
 def test_a_tracked_scene_survives_json():
     first = scene(
         EGO, 0.0, lane(80.0, box(30.0, 31.0, 2.0, 3.0, 7)), front=FrontVehicle(20, 8, 0.3, 0.3, "f")
