@@ -436,7 +436,8 @@ class Tracker:
             new_mem[lane.id] = _LaneMemory(v_max, vis, kept, zone.enter, zone.exit)
 
         out_front, front_mem = self._track_front(front, prev_front, moved, merged_speed, notes)
-        result = _emit_scene(scene, tuple(out_lanes[ln.id] for ln in scene.lanes), out_front)
+        lanes_out = tuple(out_lanes[ln.id] for ln in scene.lanes)  # the input's ids, in its order
+        result = _emit_scene(scene, lanes_out, out_front, len(first_index) == len(scene.lanes))
         # commit: nothing above changed the tracker's state
         self._scene = result
         self._lanes = new_mem
@@ -603,21 +604,23 @@ def _emit_lane(lane_id: LaneId, v_max: float, visible_until: float, tracks: tupl
     return Lane(lane_id, v_max, visible_until, tracks)
 
 
-def _emit_scene(scene: Scene, lanes: tuple[Lane, ...], front: FrontVehicle | None) -> Scene:
+def _emit_scene(scene: Scene, lanes: tuple[Lane, ...], front: FrontVehicle | None, unique: bool) -> Scene:
     """``Scene(scene.ego, scene.zones, lanes, front)`` without its validation where it holds by
     construction: the ego and the zones are the input scene's (validated when it was built;
     ``validate_scene`` checked the ego again), ``lanes`` are ``_emit_lane``'s with the input's
-    ids in its order (each feeding the zone it fed), their tracks' ids unique (the measured ones
-    are checked in ``update``; a hidden track's id is one of the last returned lane's that is
-    not measured now); ``front`` is ``_emit_front``'s. An input that bypassed ``Scene``'s
-    validation (zones not a tuple of ``Zone``, a lane id twice) goes through the validated
-    constructor, which refuses it as before, naming the field."""
+    ids in its order (each feeding the zone it fed; ``unique``: the input's lane ids are), their
+    tracks' ids unique (the measured ones are checked in ``update``; a hidden track's id is one
+    of the last returned lane's that is not measured now); ``front`` is ``_emit_front``'s. An
+    input that bypassed ``Scene``'s validation (zones not a tuple of ``Zone``, a lane id twice)
+    goes through the validated constructor, which refuses it as before, naming the field."""
     zones = scene.zones
-    if (
-        type(zones) is not tuple
-        or any(type(z) is not Zone for z in zones)
-        or len({ln.id for ln in lanes}) != len(lanes)
-    ):
+    ok = unique and type(zones) is tuple
+    if ok:
+        for z in zones:
+            if type(z) is not Zone:
+                ok = False
+                break
+    if not ok:
         return Scene(scene.ego, zones, lanes, front)
     sc = _new(Scene)
     sc.__dict__.update(ego=scene.ego, zones=scene.zones, lanes=lanes, front=front)
