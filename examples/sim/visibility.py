@@ -36,13 +36,15 @@ def shadow_on_line(sx: float, sy: float, box: Box, y_line: float) -> Interval | 
     dy_line = y_line - sy
     for cy in (c0, c1):
         dy = cy - sy
+        level = abs(dy) < 1e-12
+        scale = 0.0 if level else dy_line / dy  # (per corner row, not per corner)
         for cx in (box.x0, box.x1):
-            if abs(dy) < 1e-12:
+            if level:
                 if cx == sx:  # sensor on the box boundary: hides everything (never happens)
                     return (-INF, INF)
                 x = -INF if cx < sx else INF  # the ray runs parallel to the line
             else:
-                x = sx + (cx - sx) * (dy_line / dy)
+                x = sx + (cx - sx) * scale
             if x < lo:
                 lo = x
             if x > hi:
