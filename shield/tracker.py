@@ -95,9 +95,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import TypeVar
 
-from .dynamics import advance_ego
+from .dynamics import advance_ego_state
 from .errors import ShieldInputError
 from .kinematics import front_position, has_left_zone, perception_box
 from .types import (
@@ -112,6 +111,7 @@ from .types import (
     Track,
     VehicleId,
     Zone,
+    field_ok,
     read_jerk,
     validate_scene,
 )
@@ -123,7 +123,6 @@ ZONE_TOLERANCE = 1e-6  # [m] how far a zone may be from where the ego's displace
 TOLERANCE = 1e-9  # relative float error under which an empty intersection is a touch
 
 Box = tuple[float, float, float, float]  # (lo, hi, v_lo, v_hi) [m, m, m/s, m/s]
-_V = TypeVar("_V", Track, FrontVehicle)
 
 
 # ---- the formulas (each a proof obligation in proofs/tracker.py) ------------------------
@@ -322,13 +321,13 @@ class Tracker:
         else:
             prev_lanes, prev_front = self._lanes, self._front
             jerk = read_jerk(executed_jerk, "executed_jerk")
-            moved, expected = advance_ego(last.ego, jerk, cfg.dt, cfg)
+            moved, exp_v, exp_a = advance_ego_state(last.ego, jerk, cfg.dt, cfg)
             ego = scene.ego
-            if not (abs(ego.v - expected.v) <= EGO_TOLERANCE and abs(ego.a - expected.a) <= EGO_TOLERANCE):
+            if not (abs(ego.v - exp_v) <= EGO_TOLERANCE and abs(ego.a - exp_a) <= EGO_TOLERANCE):
                 raise ShieldInputError(
                     "ego",
                     f"({ego.v!r}, {ego.a!r}) is not step_ego(previous ego, executed_jerk={jerk!r}) = "
-                    f"({expected.v!r}, {expected.a!r}): a skipped reset or the wrong jerk",
+                    f"({exp_v!r}, {exp_a!r}): a skipped reset or the wrong jerk",
                 )
         notes: list[str] = []
         front = scene.front
@@ -338,7 +337,9 @@ class Tracker:
         if prev_front is not None and prev_front[1] is not None:
             known.add(prev_front[1])
         for remembered in prev_lanes.values():
-            known.update(entry[0] for entry in remembered.tracks if entry[0] is not None)
+            for entry in remembered.tracks:
+                if entry[0] is not None:
+                    known.add(entry[0])
         # A lane track of last step that is this step's front vehicle (a merge): not hidden.
         to_front: VehicleId | None = None
         if (
@@ -353,9 +354,14 @@ class Tracker:
         out_lanes: dict[LaneId, Lane] = {}
         new_mem: dict[LaneId, _LaneMemory] = {}
         hidden: list[tuple[LaneId, VehicleId | None]] = []
+        first_index: dict[LaneId, int] = {}  # lane id -> index of the first lane with that id
+        for i, ln in enumerate(scene.lanes):
+            first_index.setdefault(ln.id, i)
         for zi, zone in enumerate(scene.zones):
-            lane = scene.lane_of(zi)
-            li = _lane_index(scene, lane.id)
+            li = first_index.get(zone.lane, -1)  # as Scene.lane_of(zi), _lane_index
+            if li < 0:
+                raise AssertionError("validated on construction")
+            lane = scene.lanes[li]
             where = f"lanes[{li}]"
             mem = prev_lanes.get(lane.id)
             v_max = lane.v_max
@@ -426,11 +432,12 @@ class Tracker:
                 kept.append((vid, hbox, length, reach))
                 tracks.append(_emit_track(hbox, length, vid, where, len(tracks)))
                 hidden.append((lane.id, vid))
-            out_lanes[lane.id] = Lane(lane.id, v_max, vis, tuple(tracks))
+            out_lanes[lane.id] = _emit_lane(lane.id, v_max, vis, tuple(tracks))
             new_mem[lane.id] = _LaneMemory(v_max, vis, kept, zone.enter, zone.exit)
 
         out_front, front_mem = self._track_front(front, prev_front, moved, merged_speed, notes)
-        result = Scene(scene.ego, scene.zones, tuple(out_lanes[ln.id] for ln in scene.lanes), out_front)
+        lanes_out = tuple(out_lanes[ln.id] for ln in scene.lanes)  # the input's ids, in its order
+        result = _emit_scene(scene, lanes_out, out_front, len(first_index) == len(scene.lanes))
         # commit: nothing above changed the tracker's state
         self._scene = result
         self._lanes = new_mem
@@ -460,6 +467,11 @@ class Tracker:
         return (lo, hi, v_lo, v_hi)
 
     def _check_zone(self, zone: Zone, mem: _LaneMemory, moved: float, zi: int) -> None:
+        if (
+            abs(zone.enter - (mem.enter - moved)) <= ZONE_TOLERANCE
+            and abs(zone.exit - (mem.exit - moved)) <= ZONE_TOLERANCE
+        ):
+            return  # (the common case; the loop below finds the field that moved)
         for name, now, before in (("enter", zone.enter, mem.enter), ("exit", zone.exit, mem.exit)):
             want = before - moved
             if not abs(now - want) <= ZONE_TOLERANCE:
@@ -499,10 +511,6 @@ class Tracker:
         return _emit_front(box, front.id), (box, front.id)
 
 
-def _lane_index(scene: Scene, lane_id: LaneId) -> int:
-    return next(i for i, ln in enumerate(scene.lanes) if ln.id == lane_id)
-
-
 def _track_box(t: Track, k: float) -> Box:
     """The measured box of a track, ``v_lo`` clipped at 0 (as the verifier reads it)."""
     if t.bounds is not None:
@@ -518,6 +526,15 @@ def _front_box(f: FrontVehicle, k: float) -> Box:
     return perception_box(f.gap, f.v, f.sigma_d, f.sigma_v, k)
 
 
+# ``_emit_track`` and ``_emit_front`` build ``from_bounds``'s objects without its validation,
+# which would cost most of an update (12 us of 20 per track, measured): the tracker's boxes are
+# ordered floats within the scene's ranges by construction. The fields are exactly
+# ``from_bounds``'s, in the dataclass's field order (its centre, sigmas 0, the box);
+# ``tests/test_tracker_unit.py`` checks equality with ``from_bounds`` on random boxes, so the
+# two cannot drift apart.
+_new = object.__new__
+
+
 def _emit_track(box: Box, length: float | None, vid: VehicleId | None, where: str, index: int) -> Track:
     """``Track.from_bounds`` of ``box``, its distances clamped to the scene's magnitude range
     (no verdict depends on a distance beyond 1e6 m: a track that far past its entry arrives at
@@ -531,7 +548,17 @@ def _emit_track(box: Box, length: float | None, vid: VehicleId | None, where: st
     d_lo = d_lo if d_lo > -MAX_DISTANCE else -MAX_DISTANCE
     d_hi = d_hi if d_hi < MAX_DISTANCE else MAX_DISTANCE
     d_lo = d_lo if d_lo < d_hi else d_hi
-    return _trusted(Track, (d_lo, d_hi, v_lo, v_hi), length=length, id=vid)
+    t = _new(Track)  # Track.from_bounds without its validation (see _new)
+    t.__dict__.update(
+        d=0.5 * (d_lo + d_hi),
+        v=0.5 * (v_lo + v_hi),
+        sigma_d=0.0,
+        sigma_v=0.0,
+        length=length,
+        id=vid,
+        bounds=(d_lo, d_hi, v_lo, v_hi),
+    )
+    return t
 
 
 def _emit_front(box: Box, vid: VehicleId | None) -> FrontVehicle:
@@ -544,26 +571,60 @@ def _emit_front(box: Box, vid: VehicleId | None) -> FrontVehicle:
     g_hi = g_hi if g_hi < MAX_DISTANCE else MAX_DISTANCE
     v_hi = v_hi if v_hi < MAX_SPEED else MAX_SPEED
     g_hi = g_hi if g_hi > g_lo else g_lo
-    return _trusted(FrontVehicle, (g_lo, g_hi, v_lo, v_hi if v_hi > v_lo else v_lo), id=vid)
+    v_hi = v_hi if v_hi > v_lo else v_lo
+    f = _new(FrontVehicle)  # FrontVehicle.from_bounds without its validation (see _new)
+    f.__dict__.update(
+        gap=0.5 * (g_lo + g_hi),
+        v=0.5 * (v_lo + v_hi),
+        sigma_d=0.0,
+        sigma_v=0.0,
+        id=vid,
+        bounds=(g_lo, g_hi, v_lo, v_hi),
+    )
+    return f
 
 
-_new = object.__new__
+def _emit_lane(lane_id: LaneId, v_max: float, visible_until: float, tracks: tuple[Track, ...]) -> Lane:
+    """``Lane(lane_id, v_max, visible_until, tracks)`` without its validation where the fields
+    are what that validation would return: ``tracks`` are ``_emit_track``'s, the id and
+    ``v_max`` the input lane's, ``visible_until`` is checked by its field rule here. Anything
+    else (a value of another type, outside its rule) goes through the validated constructor,
+    which converts it or raises naming the field. (The constructor costs 4-6 us, a third of an
+    update; ``tests/test_tracker_unit.py`` checks equality with it.)"""
+    if (
+        type(visible_until) is float
+        and type(v_max) is float
+        and (type(lane_id) is str or type(lane_id) is int)
+        and field_ok(visible_until, "lane.visible_until")
+        and field_ok(v_max, "lane.v_max")
+    ):
+        ln = _new(Lane)
+        ln.__dict__.update(id=lane_id, v_max=v_max, visible_until=visible_until, tracks=tracks)
+        return ln
+    return Lane(lane_id, v_max, visible_until, tracks)
 
 
-def _trusted(cls: type[_V], box: Box, **extra: object) -> _V:
-    """``cls.from_bounds(*box, **extra)`` without its validation, which would cost most of an
-    update (12 us of 20 per track, measured): the tracker's boxes are ordered floats within the
-    scene's ranges by construction (``_emit_track``, ``_emit_front``). The fields are exactly
-    ``from_bounds``'s (its centre, sigmas 0, the box); ``tests/test_tracker_unit.py`` checks
-    equality with ``from_bounds`` on random boxes, so the two cannot drift apart."""
-    obj = _new(cls)
-    centre, speed = 0.5 * (box[0] + box[1]), 0.5 * (box[2] + box[3])
-    fields = obj.__dict__  # in the dataclass's field order, as the constructor sets them
-    if cls is Track:
-        fields.update(d=centre, v=speed, sigma_d=0.0, sigma_v=0.0, **extra, bounds=box)
-    else:
-        fields.update(gap=centre, v=speed, sigma_d=0.0, sigma_v=0.0, **extra, bounds=box)
-    return obj
+def _emit_scene(scene: Scene, lanes: tuple[Lane, ...], front: FrontVehicle | None, unique: bool) -> Scene:
+    """``Scene(scene.ego, scene.zones, lanes, front)`` without its validation where it holds by
+    construction: the ego and the zones are the input scene's (validated when it was built;
+    ``validate_scene`` checked the ego again), ``lanes`` are ``_emit_lane``'s with the input's
+    ids in its order (each feeding the zone it fed; ``unique``: the input's lane ids are), their
+    tracks' ids unique (the measured ones are checked in ``update``; a hidden track's id is one
+    of the last returned lane's that is not measured now); ``front`` is ``_emit_front``'s. An
+    input that bypassed ``Scene``'s validation (zones not a tuple of ``Zone``, a lane id twice)
+    goes through the validated constructor, which refuses it as before, naming the field."""
+    zones = scene.zones
+    ok = unique and type(zones) is tuple
+    if ok:
+        for z in zones:
+            if type(z) is not Zone:
+                ok = False
+                break
+    if not ok:
+        return Scene(scene.ego, zones, lanes, front)
+    sc = _new(Scene)
+    sc.__dict__.update(ego=scene.ego, zones=scene.zones, lanes=lanes, front=front)
+    return sc
 
 
 def _meet(a: Box, b: Box) -> bool:
