@@ -444,13 +444,6 @@ def _all0(x: BArr) -> BArr:
     return out
 
 
-def _min0(x: FArr) -> FArr:
-    out = x[0].copy() if x.shape[0] else np.full(x.shape[1:], _INF)
-    for i in range(1, x.shape[0]):
-        np.minimum(out, x[i], out=out)
-    return out
-
-
 def _max0(x: FArr) -> FArr:
     out = x[0].copy() if x.shape[0] else np.full(x.shape[1:], -_INF)
     for i in range(1, x.shape[0]):
