@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# make mutation: mutmut over the trusted base (shield/ less shield/testing/: the scalar verifier,
+# make mutation: mutmut over the trusted base (shield/ less shield/testing/: the field rules and
+# validators, the scalar verifier,
 # dynamics, closed forms, the tracker and the batch twin) against the proofs' grid, drift,
 # batch, tracker and regression tests.
 # Runs in a scratch copy (mutmut needs a [mutmut] config, which lives there, not in the
@@ -17,7 +18,7 @@ set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/../.." && pwd)
 PY=${PY:-$ROOT/.venv/bin/python}
 BIN=$(dirname "$PY")
-MUTATE=${MUTATE:-shield/kinematics.py shield/dynamics.py shield/verifier.py shield/tracker.py shield/batch/types.py shield/batch/dynamics.py shield/batch/kinematics.py shield/batch/verifier.py}
+MUTATE=${MUTATE:-shield/types.py shield/kinematics.py shield/dynamics.py shield/verifier.py shield/tracker.py shield/batch/types.py shield/batch/dynamics.py shield/batch/kinematics.py shield/batch/verifier.py}
 SAMPLE=${SAMPLE:-}
 TARGET=${TARGET:-93}
 REPORT=${REPORT:-$ROOT/runs/mutation-report.txt}
