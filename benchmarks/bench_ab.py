@@ -8,8 +8,8 @@ copied to a scratch directory as ``shield_base`` and imported beside this tree's
 Timed, CPU per scene, each round running base then this tree:
 
 * ``safe_actions`` on ``bench_shield.random_scene``'s standard scenes;
-* both masks of the simulator on the tracked scenes of ``--steps`` env steps (random safe
-  action, the emergency action when none): this tree's ``safe_actions_under(scene,
+* both masks of the simulator on the tracked scenes of ``--steps`` steps of ``bench_env.py``'s
+  episodes (random safe action, the emergency action when none): this tree's ``safe_actions_under(scene,
   (shield_config, policy_config))``, or two ``safe_actions`` calls where ``DIR`` has no
   ``safe_actions_under``; the base side always makes what ``DIR``'s API offers.
 
@@ -35,6 +35,7 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from bench_env import all_included  # noqa: E402
 from bench_shield import random_scene  # noqa: E402
 
 import shield  # noqa: E402
@@ -50,20 +51,16 @@ def load_base(root: Path) -> Any:
 
 
 def sim_scenes(n_steps: int, seed: int) -> tuple[list[shield.Scene], shield.Config, shield.Config]:
+    """The tracked scenes of bench_env.py's episodes (its driver, replayed: the world does not
+    depend on what is perceived, so the scenes are the ones it checked)."""
+    episodes, _ = all_included(n_steps, seed)
     env = OccludedIntersectionEnv()
-    rng = random.Random(seed)
     scenes: list[shield.Scene] = []
-    ep = 0
-    while len(scenes) < n_steps:
-        _, info = env.reset(seed=seed * 100_000 + ep)
-        ep += 1
-        while len(scenes) < n_steps:
+    for episode_seed, actions in episodes:
+        _, info = env.reset(seed=episode_seed)
+        for a in actions:
             scenes.append(info["scene"])
-            ok = [i for i, m in enumerate(info["safe_actions"]) if m]
-            a = rng.choice(ok) if ok else shield.emergency_action(info["scene"], env.shield_config).jerk
-            _, _, term, trunc, info = env.step(a)
-            if term or trunc:
-                break
+            _, _, _, _, info = env.step(a)
     return scenes, env.shield_config, env.policy_config
 
 

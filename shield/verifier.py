@@ -460,10 +460,15 @@ def _config_has_nan(config: Config) -> bool:
     return total != total
 
 
-def _prepare(scene: Scene, config: Config) -> _Prepared:
+def _validate(scene: Scene, config: Config) -> None:
+    """What every check requires of the scene against the config, and of the config itself."""
     validate_scene(scene, config)
     if _config_has_nan(config):
         raise ShieldInputError("config", "a field is NaN (validation bypassed)")
+
+
+def _prepare(scene: Scene, config: Config) -> _Prepared:
+    _validate(scene, config)
     zones = []
     for i, z in enumerate(scene.zones):
         if not z.enter < z.exit:  # also false for NaN: validation was bypassed
@@ -950,10 +955,8 @@ def safe_actions_under(scene: Scene, configs: Sequence[Config]) -> tuple[tuple[f
         if prep is None:
             prep = _prepare(scene, cfg)
             shared.append(prep)
-        else:  # what _prepare checks of the config and of the scene against it
-            validate_scene(scene, cfg)
-            if _config_has_nan(cfg):
-                raise ShieldInputError("config", "a field is NaN (validation bypassed)")
+        else:
+            _validate(scene, cfg)
             prep = prep._replace(config=cfg)
         safe = []
         for j in cfg.actions:

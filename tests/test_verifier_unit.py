@@ -1037,17 +1037,7 @@ def test_time_to_reach_on_a_constant_acceleration_segment_is_certified_and_tight
     position, in mpmath, reaches the target plus POSITION_SLACK's worth less float error) and
     within 1e-12 (1 + t) s of the exact first time the segment's front reaches the goal it aims
     at (the target plus POSITION_SLACK, the allowance for the float error of positions)."""
-    seg = shield.Segment(t0, t0 + 1e4, s0, v0, a0, 0.0, a0, 0.0)  # ends long after the target
-    target = s0 + dist
-    t = _time_to_reach([seg], target)
-    with mpmath.workdps(60):
-        V0, A0, T0, S0 = (mpmath.mpf(x) for x in (v0, a0, t0, s0))
-        goal = mpmath.mpf(target)
-        aim = mpmath.mpf(target + verifier.POSITION_SLACK)  # the float goal the search aims at
-        exact = T0 + 2 * (aim - S0) / (V0 + mpmath.sqrt(V0 * V0 + 2 * A0 * (aim - S0)))
-        reached = S0 + (mpmath.mpf(t) - T0) * (V0 + (mpmath.mpf(t) - T0) * A0 / 2)
-    assert reached >= goal, (t, exact)  # certified: the exact position there is past the target
-    assert t - float(exact) <= 1e-12 * (1.0 + t), (t, exact)  # tight
+    _time_to_reach_is_certified_and_tight(v0, a0, dist, t0, s0)
 
 
 def test_a_vehicle_at_the_zone_entry_arrives_at_zero_not_before():
@@ -1089,3 +1079,31 @@ def test_ego_trajectory_refuses_a_non_sequence_of_jerks():
         with pytest.raises(shield.ShieldInputError) as e:
             shield.ego_trajectory(Ego(5.0, 0.0), jerks, 0.3, Config())  # type: ignore[arg-type]
         assert (e.value.field, e.value.message) == ("jerks", "must be a sequence of jerks")
+
+
+def _time_to_reach_is_certified_and_tight(v0: float, a0: float, dist: float, t0: float, s0: float) -> None:
+    """_time_to_reach on one segment of constant acceleration ``a0`` from ``v0`` at ``(t0, s0)``
+    against the closed-form root in mpmath: certified and within 1e-12 (1 + t) s."""
+    seg = shield.Segment(t0, t0 + 1e4, s0, v0, a0, 0.0, a0, 0.0)  # ends long after the target
+    target = s0 + dist
+    t = _time_to_reach([seg], target)
+    with mpmath.workdps(60):
+        V0, A0, T0, S0 = (mpmath.mpf(x) for x in (v0, a0, t0, s0))
+        goal = mpmath.mpf(target)
+        aim = mpmath.mpf(target + verifier.POSITION_SLACK)  # the float goal the search aims at
+        exact = T0 + 2 * (aim - S0) / (V0 + mpmath.sqrt(V0 * V0 + 2 * A0 * (aim - S0)))
+        reached = S0 + (mpmath.mpf(t) - T0) * (V0 + (mpmath.mpf(t) - T0) * A0 / 2)
+    assert reached >= goal, (t, exact)  # certified: the exact position there is past the target
+    assert t - float(exact) <= 1e-12 * (1.0 + t), (t, exact)  # tight
+
+
+def test_the_tightness_check_catches_a_root_search_that_stops_at_its_start(monkeypatch):
+    """A root search that returned the tangent's root (Newton skipped) gives a certified bound,
+    but one far past the exact time on an accelerating segment: the check above fails it."""
+
+    def tangent_only(seg, goal):
+        return seg.t0 + (goal - seg.s0) / seg.v0
+
+    monkeypatch.setattr(verifier, "_solve_monotone", tangent_only)
+    with pytest.raises(AssertionError):
+        _time_to_reach_is_certified_and_tight(5.0, 2.0, 50.0, 0.3, 1.0)
