@@ -13,58 +13,21 @@ keep a verified emergency action. A broken shield without the continuation fails
 from __future__ import annotations
 
 import math
-import random
 
 import oracles as O
 import pytest
+from emergency_oracle import drift_scenes, front_scene, leave_scene, on_threshold, stop_scene
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from psa_oracle import oracle_psa, predicted_scene
 
 import shield
 from shield import Config, Ego, FrontVehicle, Lane, Scene, Zone, verifier
-from shield.verifier import _maneuver, _time_to_reach
 
 CFG = Config()
 J = CFG.j_emg
 INF = math.inf
 STEPS = 1000
-
-
-def leave_scene(v: float, a: float, exit_: float, delta: float, cfg: Config = CFG) -> Scene:
-    """The ego inside a zone whose ghost arrives ``sg_t + delta`` s after the leave clears it."""
-    tc = _time_to_reach(_maneuver(v, a, ((cfg.j_emg, INF),), cfg, 0.0, 0.0), exit_)
-    vis = (tc + cfg.sg_t + delta) * 10.0
-    return Scene(Ego(v, a), (Zone(-1.0, exit_, 0),), (Lane(0, 10.0, vis, ()),))
-
-
-def stop_scene(v: float, a: float, delta: float, cfg: Config = CFG) -> Scene:
-    """A zone whose entry lies ``sg_d + delta`` m beyond the emergency stop's end."""
-    d = shield.kinematics.stopping_distance(v, a, cfg)
-    enter = d + cfg.sg_d + delta
-    return Scene(Ego(v, a), (Zone(enter, enter + 5.0, 0),), (Lane(0, 10.0, 0.0, ()),))
-
-
-def front_scene(v: float, a: float, delta: float, cfg: Config = CFG) -> Scene:
-    """A standing car ahead, ``sg_d + delta`` m beyond the emergency stop's end."""
-    d = shield.kinematics.stopping_distance(v, a, cfg)
-    return Scene(
-        Ego(v, a), (), (), FrontVehicle(d + cfg.sg_d + delta + verifier.POSITION_SLACK, 0.0, 0.0, 0.0)
-    )
-
-
-def drift_scenes(n: int, seed: int) -> list[Scene]:
-    """States on the leave headway threshold that are PSS while +j_emg is not PSA."""
-    rng = random.Random(seed)
-    out: list[Scene] = []
-    while len(out) < n:
-        v, a, exit_ = rng.uniform(0, 14), rng.uniform(-8, 2), rng.uniform(0.5, 40)
-        for delta in (1e-16, 1e-15, 1e-14):
-            sc = leave_scene(v, a, exit_, delta)
-            if shield.is_safe_state(sc) and J not in shield.safe_actions(sc, Config(actions=(J,))):
-                out.append(sc)
-                break
-    return out
 
 
 DRIFT = drift_scenes(6, seed=5)
@@ -121,16 +84,6 @@ def test_a_drift_state_continues_verified(scene):
 def test_drift_states_keep_a_verified_action_for_1000_steps(scene):
     k, reasons = follow(scene)
     assert k == -1, (k, reasons[-3:])
-
-
-def on_threshold(build) -> Scene:
-    """The PSS state closest to the threshold: ``build(delta)`` for the smallest ``delta`` in
-    1e-16 * 2^k that comes out PSS in floats."""
-    delta = 1e-16
-    while not shield.is_safe_state(build(delta)):
-        delta *= 2.0
-        assert delta < 1e-6, "no PSS state near the threshold"
-    return build(delta)
 
 
 BOUNDARY = {
