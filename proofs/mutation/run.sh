@@ -2,7 +2,7 @@
 # make mutation: mutmut over the trusted base (shield/ less shield/testing/: the field rules and
 # validators, the scalar verifier,
 # dynamics, closed forms, the tracker and the batch twin) against the proofs' grid, drift,
-# batch, tracker and regression tests.
+# batch, tracker and regression tests and the mutation-sized emergency search oracle.
 # Runs in a scratch copy (mutmut needs a [mutmut] config, which lives there, not in the
 # repo), prints killed / surviving mutants per file and the survivors, writes the report to
 # $REPORT (default: runs/mutation-report.txt, git-ignored) and exits non-zero when fewer than
@@ -12,7 +12,7 @@
 #                                                       deterministic sample (default: every mutant)
 #   PROOFS_EXAMPLES=20                                  hypothesis examples per test per mutant
 #   JOBS=2                                              parallel mutant runs
-#   TESTS="tests/test_proofs_verdicts.py ..."           the test files (default: the ten below)
+#   TESTS="tests/test_proofs_verdicts.py ..."           the test files (default: the eleven below)
 #   KEEP=1                                              keep the scratch copy (mutmut show NAME there)
 set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/../.." && pwd)
@@ -31,7 +31,7 @@ trap 'test -n "${KEEP:-}" || rm -rf "$WORK"' EXIT
 # this tree's shield failed the stats run on 21 Dec 2026)
 cp -r "$ROOT/shield" "$ROOT/proofs" "$ROOT/examples" "$WORK/"
 mkdir "$WORK/tests"
-TESTS=${TESTS:-tests/test_proofs_grid.py tests/test_proofs_verdicts.py tests/test_proofs_drift.py tests/test_proofs_bugs.py tests/test_fail_closed.py tests/test_verifier_unit.py tests/test_batch.py tests/test_tracker_unit.py tests/test_tracker_props.py tests/test_tracker_broken.py}
+TESTS=${TESTS:-tests/test_proofs_grid.py tests/test_proofs_verdicts.py tests/test_proofs_drift.py tests/test_proofs_bugs.py tests/test_fail_closed.py tests/test_verifier_unit.py tests/test_batch.py tests/test_tracker_unit.py tests/test_tracker_props.py tests/test_tracker_broken.py tests/test_emergency_mutation.py}
 for t in $TESTS; do cp "$ROOT/$t" "$WORK/tests/"; done
 # the tests' shared helpers (oracles, worlds, broken variants) and data (the emergency search's
 # worst scenes, the regression files): everything in tests/ but the test files and conftest.py

@@ -1,0 +1,138 @@
+"""A mutation-sized oracle for the emergency search and the float-drift continuation.
+
+``tests/test_emergency_search.py`` meets ``emergency_action`` with the brute-force scan of the grid
+(``emergency_oracle.brute_force``, DESIGN.md "Maneuvers, PSS, PSA" and "Float drift") on 10,000
+generated boundary scenes, and ``tests/test_float_drift.py`` follows drift states for 1,000 steps:
+3-4 minutes per mutant under mutmut, too slow for ``make mutation``. Here the same oracle runs on a
+fixed, recorded set of scenes (``emergency_mutation_scenes.json``): each was picked, by running the
+mutants of the search in-process (proofs/README.md, "Mutation testing"), as the first scene of the
+pool (the drift states below, the benchmark's costliest scenes, then ``boundary_scenes(1000 + c,
+500)``) that kills some mutant, so that together they reach the search's certificates, its splits
+and crossings, the fallback and both drift continuations. A second test keeps the search within
+issue 13's worst-case budget of 40 PSA checks on them (the certificates do work, not only the
+final check), and a third holds the continuation to its definition by construction, not through
+the verifier's own ``_continued_by``: states built on a threshold (``emergency_oracle``'s
+builders) that are PSS within ``DRIFT_FLOOR`` continue verified, the successor being PSA within
+the floor by the 50-digit oracle (``psa_oracle.oracle_psa``), and states built 2e-9 below it do not.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+
+import emergency_oracle as EO
+import pytest
+from psa_oracle import oracle_psa
+
+import shield
+from shield import Config, FrontVehicle, Scene, verifier
+
+DATA = json.loads((Path(__file__).parent / "emergency_mutation_scenes.json").read_text())
+RECORDED = [
+    (case["label"], Scene.from_dict(case["scene"]), Config.from_dict(case["config"]))
+    for case in DATA["scenes"]
+]
+BUDGET = 40  # issue 13: PSA checks of the search on its worst scene
+
+
+def test_emergency_action_is_the_scan_of_the_grid_on_the_recorded_scenes() -> None:
+    kinds: dict[str, int] = {}
+    for label, scene, cfg in RECORDED:
+        want_j, want_verified, how = EO.brute_force(scene, cfg)
+        ea = verifier.emergency_action(scene, cfg)
+        assert (ea.jerk, ea.verified) == (want_j, want_verified), (label, how)
+        assert (ea.reason == "PSA") == (how == "PSA"), (label, ea.reason, how)
+        end = how if how != "fallback" else ("leave" if ea.jerk > 0.0 else "brake") + " fallback"
+        kinds[end] = kinds.get(end, 0) + 1
+    # the set reaches every way an emergency call can end (so that it cannot rot into one kind)
+    assert set(kinds) == {"PSA", "stop", "leave", "brake fallback", "leave fallback"}, kinds
+
+
+def test_the_search_stays_within_its_budget_on_the_recorded_scenes(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The certificates decide the skipped candidates: a certificate weakened on the safe side
+    (the answers unchanged) makes the search check jerk after jerk."""
+    counts: list[int] = []
+    first = verifier._GridSearch.first
+
+    def counted(self: verifier._GridSearch, accept: Callable[[float], bool], alts: object) -> float | None:
+        got = first(self, accept, alts)  # type: ignore[arg-type]
+        counts.append(self.evaluations)
+        return got
+
+    monkeypatch.setattr(verifier._GridSearch, "first", counted)
+    for label, scene, cfg in RECORDED:
+        if label not in DATA["budgeted"]:
+            continue
+        counts.clear()
+        verifier.emergency_action(scene, cfg)
+        assert sum(counts) <= BUDGET, (label, counts)
+
+
+CFG = Config()
+
+
+def _within_floor(cfg: Config) -> Config:
+    """``cfg`` with both thresholds lowered by the continuation's floor (and the oracle's own
+    error, far below it): PSA under it is PSA within the floor."""
+    return replace(
+        cfg, sg_d=cfg.sg_d - 1.5 * verifier.DRIFT_FLOOR, sg_t=cfg.sg_t - 1.5 * verifier.DRIFT_FLOOR
+    )
+
+
+# name: (the state, whether DESIGN.md's continuation must give a verified action there)
+BUILT: dict[str, tuple[Callable[[], Scene], bool]] = {
+    "leave_tight": (lambda: EO.on_threshold(lambda d: EO.leave_scene(6.0, -4.0, 18.0, d)), True),
+    "leave_from_braking": (lambda: EO.on_threshold(lambda d: EO.leave_scene(3.0, -8.0, 9.0, d)), True),
+    "stop_tight": (lambda: EO.on_threshold(lambda d: EO.stop_scene(9.0, -1.0, d)), True),
+    "stop_accelerating": (lambda: EO.on_threshold(lambda d: EO.stop_scene(12.0, 2.0, d)), True),
+    "front_tight": (lambda: EO.on_threshold(lambda d: EO.front_scene(9.0, 1.0, d)), True),
+    "drift0": (lambda: EO.drift_scenes(1, seed=5)[0], True),
+    "drift0_with_front": (
+        lambda: replace(EO.drift_scenes(1, seed=5)[0], front=FrontVehicle.from_bounds(60.0, 61.0, 8.0, 9.0)),
+        True,
+    ),
+    "leave_below_floor": (lambda: EO.leave_scene(6.0, -4.0, 18.0, -2e-9), False),
+    "stop_below_floor": (lambda: EO.stop_scene(9.0, -1.0, -2e-9), False),
+}
+
+
+@pytest.mark.parametrize("name", list(BUILT))
+def test_states_built_on_a_threshold_continue_as_defined(name: str) -> None:
+    build, verified = BUILT[name]
+    scene = build()
+    assert shield.is_safe_state(scene, CFG) is verified
+    ea = verifier.emergency_action(scene, CFG)
+    assert ea.verified is verified, ea
+    if verified:
+        assert ea.reason == "PSA" or "float drift: continued the" in ea.reason, ea
+        assert oracle_psa(scene, ea.jerk, _within_floor(CFG))[0], ea
+
+
+def _leave_margin(scene: Scene) -> float:
+    """The emergency leave's headway margin [s] of ``scene``'s one zone, as the continuation
+    computes it for this state."""
+    prep = verifier._prepare(scene, CFG)
+    margins = verifier._leave_margins(prep, (0.0, scene.ego.v, scene.ego.a, 0.0), [], None)
+    assert margins is not None
+    return margins.zones[0]
+
+
+def test_a_margin_exactly_the_floor_below_its_threshold_has_held() -> None:
+    """DESIGN.md: "no more than 1e-9 below its threshold": a headway margin of exactly
+    ``sg_t - DRIFT_FLOOR`` has held (and the continuation goes on from it), one ulp less has not.
+    The state: the leave clears the zone 1.5 m ahead, the ghost's visibility put (by an ulp
+    search, recorded) where the recomputed margin is that float exactly."""
+    at = EO.leave_scene(6.0, 0.0, 1.5, -verifier.DRIFT_FLOOR)
+    at = replace(at, lanes=(replace(at.lanes[0], visible_until=7.478844868679137),))
+    below = replace(at, lanes=(replace(at.lanes[0], visible_until=math.nextafter(7.478844868679137, 0.0)),))
+    assert _leave_margin(at) == CFG.sg_t - verifier.DRIFT_FLOOR > _leave_margin(below)
+    assert [h.name for h in verifier._held_maneuvers(verifier._prepare(at, CFG))] == ["leave"]
+    assert verifier._held_maneuvers(verifier._prepare(below, CFG)) == []
+    ea = verifier.emergency_action(at, CFG)
+    assert ea.verified and "float drift" in ea.reason, ea
+    assert oracle_psa(at, ea.jerk, _within_floor(CFG))[0]
+    assert not verifier.emergency_action(below, CFG).verified
