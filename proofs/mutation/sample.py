@@ -12,7 +12,8 @@ import random
 import sys
 from pathlib import Path
 
-TRUSTED = (
+TRUSTED = (  # MUTATE's default in run.sh (sample-2026-12-21/22.txt were drawn before types.py joined)
+    "shield/types.py",
     "shield/kinematics.py",
     "shield/dynamics.py",
     "shield/verifier.py",
