@@ -34,8 +34,26 @@ def mutant_names(path: Path) -> list[str]:
     return [get_mutant_name(path, name) for name in mutated.mutant_names]
 
 
+def _mutmut_config_dir() -> None:
+    """mutmut reads its ``[mutmut]`` configuration from the working directory when imported;
+    the repo has none (``run.sh`` writes it into its scratch copy), so work from a temporary
+    directory that has one and links ``shield`` (the names are relative to it)."""
+    import atexit
+    import os
+    import shutil
+    import tempfile
+
+    root = Path(__file__).resolve().parents[2]
+    work = Path(tempfile.mkdtemp(prefix="shield-sample."))
+    (work / "setup.cfg").write_text("[mutmut]\nsource_paths = shield\n")
+    (work / "shield").symlink_to(root / "shield")
+    os.chdir(work)
+    atexit.register(shutil.rmtree, work, True)
+
+
 def main(argv: list[str]) -> int:
     seed, n = int(argv[0]), int(argv[1])
+    _mutmut_config_dir()
     names = [m for f in (argv[2:] or TRUSTED) for m in mutant_names(Path(f))]
     print(f"{len(names)} mutants", file=sys.stderr)
     print("\n".join(random.Random(seed).sample(names, n)))
