@@ -59,8 +59,6 @@ def _alarm(*_: object) -> None:
 
 def scratch() -> Path:
     """A scratch copy of shield/ and tests/ with mutmut's mutated verifier.py in it."""
-    from mutmut.__main__ import write_all_mutants_to_file
-
     work = Path(tempfile.mkdtemp(prefix="shield-lab."))
     shutil.copytree(ROOT / "shield", work / "shield")
     shutil.copytree(ROOT / "tests", work / "tests")
@@ -68,8 +66,10 @@ def scratch() -> Path:
     src = work / "shield" / "verifier.py"
     out = io.StringIO()
     cwd = os.getcwd()
-    os.chdir(work)
+    os.chdir(work)  # mutmut reads its configuration from the working directory on import
     try:
+        from mutmut.__main__ import write_all_mutants_to_file
+
         write_all_mutants_to_file(out=out, source=src.read_text(), filename=Path("shield/verifier.py"))
     finally:
         os.chdir(cwd)
