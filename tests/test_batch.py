@@ -1159,3 +1159,21 @@ def test_companions_given_without_their_array_are_refused(name: str, without: st
     with pytest.raises(ShieldInputError) as e:
         BatchScenes(**arrays)
     assert (e.value.field, e.value.message) == (name, "given without " + without)
+
+
+def test_a_ragged_array_is_refused_naming_its_field() -> None:
+    """numpy cannot build an array of rows of different lengths: the field is named, and the
+    message says it is not an array (DESIGN.md: bad input raises naming the field)."""
+    b = BatchScenes.from_scenes([Scene(Ego(1.0, 0.0), (), (), None)])
+    with pytest.raises(ShieldInputError) as ei:
+        dataclasses.replace(b, ego_v=[[1.0], [1.0, 2.0]])
+    assert ei.value.field == "ego_v" and ei.value.message.startswith("not an array: ")
+
+
+def test_more_zones_than_max_zones_is_refused_naming_the_row() -> None:
+    lanes = (Lane(0, 10.0, 0.0, ()), Lane(1, 10.0, 0.0, ()))
+    two = Scene(Ego(1.0, 0.0), (Zone(5.0, 9.0, 0), Zone(12.0, 15.0, 1)), lanes)
+    with pytest.raises(ShieldInputError) as ei:
+        BatchScenes.from_scenes([Scene(Ego(1.0, 0.0), (), (), None), two], max_zones=1)
+    assert (ei.value.field, ei.value.row) == ("zones", 1)
+    assert ei.value.message == "2 zones, more than max_zones=1"

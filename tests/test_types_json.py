@@ -267,7 +267,7 @@ def test_config_defaults_unknown_keys_and_types():
     assert Config.from_dict({"dt": 0.2}) == Config(dt=0.2)
     with pytest.raises(ShieldInputError) as ei:
         Config.from_dict({"n_stack": 5})  # the RL stacking is not the truncation k
-    assert ei.value.field == "config.n_stack"
+    assert (ei.value.field, ei.value.message) == ("config.n_stack", "unknown key")
     with pytest.raises(ShieldInputError) as ei:
         Config.from_dict({"actions": "1.5"})
     assert ei.value.field == "config.actions"
