@@ -528,3 +528,18 @@ def test_an_ego_allowance_subtracted_again_loses_it(monkeypatch):
 
     monkeypatch.setattr(T, "front_box_after", with_slack)
     assert not all(_wait_behind_a_stopped_car(200))
+
+
+def test_the_last_front_vehicle_on_a_lane_gets_no_new_id_bound():
+    # ids anywhere in the last returned scene are known, the front vehicle's too: the front
+    # vehicle "f" turning onto lane a (visible to 20 m a step ago) did not come from beyond that
+    # visibility, so its measured box is not cut by the new-id bound (about 16 m here); a tracker
+    # that forgets the front vehicle's id would claim it is beyond 16 m while measured from 8 m
+    # (mutation survivor: the front's id replaced by None in the known ids)
+    first = scene(EGO, 0.0, lane(20.0), front=FrontVehicle.from_bounds(10.0, 11.0, 5.0, 6.0, "f"))
+    tr, _, out, _ = two_steps(first, (lane(20.0, box(8.0, 25.0, 0.0, 9.0, "f")),))
+    assert track_of(out, "f").bounds == (8.0, 25.0, 0.0, 9.0)
+    assert tr.inconsistencies == 0
+    # the same measurement under an id nobody had is cut at the bound (the rule that applies)
+    tr, _, out, _ = two_steps(first, (lane(20.0, box(8.0, 25.0, 0.0, 9.0, "g")),))
+    assert track_of(out, "g").bounds[0] > 8.0
