@@ -5,9 +5,10 @@
 generated boundary scenes, and ``tests/test_float_drift.py`` follows drift states for 1,000 steps:
 3-4 minutes per mutant under mutmut, too slow for ``make mutation``. Here the same oracle runs on a
 fixed, recorded set of scenes (``emergency_mutation_scenes.json``): each was picked, by running the
-mutants of the search in-process (proofs/README.md, "Mutation testing"), as the first scene of the
-pool (the drift states below, the benchmark's costliest scenes, then ``boundary_scenes(1000 + c,
-500)``) that kills some mutant, so that together they reach the search's certificates, its splits
+mutants of the search in-process (``proofs/mutation/lab.py``; proofs/README.md, "Mutation
+testing"), as the first scene of the pool (the drift states below, the benchmark's costliest
+scenes, then ``boundary_scenes(1000 + c, 500)``) that kills some mutant (for two survivors of that
+pool, a later boundary scene), so that together they reach the search's certificates, its splits
 and crossings, the fallback and both drift continuations. A second test keeps the search within
 issue 13's worst-case budget of 40 PSA checks on them (the certificates do work, not only the
 final check), and a third holds the continuation to its definition by construction, not through

@@ -45,8 +45,13 @@ SEARCH = re.compile(
     r"x__first_stand|x__moves_from|x__go_time|x__moving|x__band|x__grid_sides|x__psa_alternatives|"
     r"x_emergency_action|x_emergency_candidates|x__fallback|x__leave_front_positive)"
 )
-# killed in the first pick run by a scene of chunk 18, which later runs' pools leave out
-KNOWN = [{"name": "x__continued_by__mutmut_45", "how": "TypeError", "scene": "b1018:25"}]
+# killed by scenes beyond the pick runs' pool (boundary_scenes(1000 + c, 500), c = 0..19, searched
+# for these survivors of the pick record one by one): chunk 18, and chunk 2 for a search that
+# skips the candidate after a predicted-accepted jerk (an answer that differs from the scan's)
+KNOWN = [
+    {"name": "x__continued_by__mutmut_45", "how": "TypeError", "scene": "b1018:25"},
+    {"name": "xǁ_GridSearchǁ_side__mutmut_44", "how": "differs", "scene": "b1002:320"},
+]
 
 
 class Timeout(Exception):
