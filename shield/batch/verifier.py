@@ -596,10 +596,9 @@ def _leave_check(p: _Pairs, need: BArr, stop_y: BArr, stop_n: BArr) -> tuple[BAr
         ok_n &= np.isfinite(x)
         dur = np.where(ok_n, np.ceil(x), 1.0) * dt
         sn, vn, an, _ = run(v1[rs], a1[rs], J, dur, cfg, dt, s1[rs])
-        at = {int(r): i for i, r in enumerate(rs)}
 
         def segments(rs2: IArr) -> list[Segments]:
-            d = dur[[at[int(r)] for r in rs2]]
+            d = dur[np.searchsorted(rs, rs2)]  # rs2 is a subset of rs, and both are sorted
             _, _, _, pre = run(p.v0[rs2], p.a0[rs2], p.jerk[rs2], dt, cfg, record=True)
             sa, va, aa, man1 = run(v1[rs2], a1[rs2], J, d, cfg, dt, s1[rs2], record=True)
             _, _, _, man2 = run(va, aa, -J, _INF, cfg, dt + d, sa, record=True)
