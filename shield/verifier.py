@@ -460,9 +460,16 @@ def _config_has_nan(config: Config) -> bool:
     return total != total
 
 
-def _validate(scene: Scene, config: Config) -> None:
-    """What every check requires of the scene against the config, and of the config itself."""
-    validate_scene(scene, config)
+def _validate(scene: Scene, config: Config, passed: Config | None = None) -> None:
+    """What every check requires of the scene against the config, and of the config itself.
+    ``passed``: a config the scene has passed already. ``validate_scene`` reads only ``v_max``,
+    ``a_min``, ``a_max`` and ``k`` of a config, so where those equal ``passed``'s it would pass
+    again, and is skipped (NaN is never equal)."""
+    if passed is None or not (
+        config.v_max == passed.v_max and config.a_min == passed.a_min and config.a_max == passed.a_max
+        and config.k == passed.k
+    ):
+        validate_scene(scene, config)
     if _config_has_nan(config):
         raise ShieldInputError("config", "a field is NaN (validation bypassed)")
 
@@ -956,8 +963,8 @@ def safe_actions_under(scene: Scene, configs: Sequence[Config]) -> tuple[tuple[f
             prep = _prepare(scene, cfg)
             shared.append(prep)
         else:
-            _validate(scene, cfg)
-            prep = prep._replace(config=cfg)
+            _validate(scene, cfg, prep.config)
+            prep = _Prepared(cfg, prep.ego, prep.zones, prep.front, prep.front_id)
         safe = []
         for j in cfg.actions:
             key = (j, cfg.dt, cfg.v_max, cfg.a_max, cfg.a_min)  # floats from validated configs

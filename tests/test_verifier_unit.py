@@ -665,6 +665,55 @@ def test_safe_actions_under_shares_worst_cases_only_where_the_configs_agree():
     assert prep.zones[0].t_arr > verifier._prepare(scene, wary).zones[0].t_arr
 
 
+def _validated_under(scene, configs):
+    """Which configs ``safe_actions_under`` refuses the scene under (their indices)."""
+    refused = []
+    for i, c in enumerate(configs):
+        try:
+            shield.safe_actions_under(scene, (Config(), c))
+        except shield.ShieldInputError:
+            refused.append(i)
+    return refused
+
+
+def test_safe_actions_under_validates_the_scene_under_each_config():
+    """The scene passes under the first config; a second config that differs in one of the
+    fields validate_scene reads (v_max, a_min, a_max: the ego's limits; k: the speed boxes)
+    must refuse it on its own, while one that differs elsewhere shares the first's result.
+    A broken skip (validation skipped whenever a config has been validated) is caught."""
+    ego_fast = Scene(Ego(13.0, 0.0), (), ())  # v = 13 under v_max 14 (the default), not under 12
+    ego_braking = Scene(Ego(5.0, -4.0), (), ())  # a = -4 above a_min -5, not above -3.5
+    ego_pushing = Scene(Ego(5.0, 1.9), (), ())  # a = 1.9 below a_max 2, not below 1.5
+    # a measured speed of -3 m/s with sigma_v 1.1: its box v + k sigma_v reaches 0 under k = 3
+    # (0.3), not under k = 2 (-0.8)
+    box = Track(30.0, -3.0, 0.5, 1.1, 4.5, "c")
+    slow_box = Scene(Ego(5.0, 0.0), (Zone(15.0, 22.0, "A", 3.5),), (Lane("A", 12.0, INF, (box,)),))
+    cases = [
+        (ego_fast, Config(v_max=12.0)),
+        (ego_braking, Config(a_min=-3.5)),
+        (ego_pushing, Config(a_max=1.5)),
+        (slow_box, Config(k=2.0)),
+    ]
+    for scene, cfg in cases:
+        shield.safe_actions(scene, Config())  # the scene passes under the first config
+        with pytest.raises(shield.ShieldInputError):
+            shield.safe_actions(scene, cfg)
+        assert _validated_under(scene, [cfg, Config(j_emg=3.0), Config(sg_d=2.0)]) == [0]
+    # the broken skip lets the ego cases through (a config with another k never shares the
+    # first's preparation, so _prepare validates it: refused either way)
+    orig = verifier._validate
+
+    def skip_when_validated(scene, config, passed=None):
+        if passed is None:
+            orig(scene, config)
+
+    verifier._validate = skip_when_validated
+    try:
+        assert [_validated_under(sc, [c]) for sc, c in cases] == [[], [], [], [0]]
+    finally:
+        verifier._validate = orig
+
+
 def test_safe_actions_under_reads_a_sequence_of_configs():
     scene = Scene(Ego(0.0, 0.0), (), ())
     assert shield.safe_actions_under(scene, ()) == ()
