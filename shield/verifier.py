@@ -820,7 +820,8 @@ def _leave_check(
             if not _nx(z.t_arr - _nx(t1 + lower, -INF), INF) > cfg.sg_t:
                 return _FAST_FAIL
     if remaining:
-        leave = _maneuver(v1, a1, ((cfg.j_emg, INF),), cfg, t1, s1)
+        leave: list[Segment] = []
+        run(v1, a1, cfg.j_emg, INF, cfg, leave, t1, s1)  # = _maneuver(v1, a1, ((j_emg, inf),), ...)
         for z in remaining:
             t_clear = _time_to_reach(leave, z.exit)
             headway = dn(z.t_arr - t_clear)
@@ -1110,7 +1111,8 @@ def _leave_margins(
     zones = {}
     t_last = t1
     if remaining:
-        leave = _maneuver(v1, a1, ((cfg.j_emg, INF),), cfg, t1, s1)
+        leave: list[Segment] = []
+        run(v1, a1, cfg.j_emg, INF, cfg, leave, t1, s1)  # = _maneuver(v1, a1, ((j_emg, inf),), ...)
         for z in remaining:
             t_clear = _time_to_reach(leave, z.exit)
             if t_clear == INF:
