@@ -155,6 +155,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         self.idm = IdmParams.from_world(params)
         self._perception = Perception(params, fast_scene)
         self._encoder = ObservationEncoder(params.n_stack, params.obs_cap, n_pm)
+        self._all_safe = np.ones(len(self.actions), dtype=bool)  # the mask without shield
         self._done = True
         self.geo: Geometry | None = None
 
@@ -495,8 +496,9 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
             self._mask = np.array([a in safe for a in self.actions], dtype=bool)
         else:
             # a new array each step: gymnasium's check_env requires that reset and step return
-            # infos sharing no object (one shared read-only array failed it)
-            self._mask = np.ones(len(self.actions), dtype=bool)
+            # infos sharing no object (one shared read-only array failed it); a copy of a
+            # template costs a fifth of np.ones
+            self._mask = self._all_safe.copy()
         if self.policy_mask:
             if policy_safe is None:
                 policy_safe = shield.safe_actions(self._scene, self.policy_config)

@@ -82,21 +82,22 @@ def observation_space(n_stack: int, cap: float, n_policy_mask: int = 0) -> space
     )
 
 
-def views(buf: np.ndarray) -> dict[str, np.ndarray]:
-    """The observation dict as views of a ``(n_stack, FRAME_SIZE + A)`` buffer, ``A`` the
-    length of the policy mask (0: none) (written out: this runs every step)."""
-    n = buf.shape[0]
-    obs = {
-        "ego": buf[:, 0:4],
-        "vehicles": buf[:, _VEH:_VMASK].reshape(n, MAX_VEHICLES, 3),
-        "vehicles_mask": buf[:, _VMASK:_GHOST],
-        "ghosts": buf[:, _GHOST:_GMASK].reshape(n, MAX_LANES, 3),
-        "ghosts_mask": buf[:, _GMASK:_FRONT],
-        "front": buf[:, _FRONT:FRAME_SIZE],
-    }
-    if buf.shape[1] > FRAME_SIZE:
-        obs["policy_mask"] = buf[:, FRAME_SIZE:]
-    return obs
+def frame_dtype(n_policy_mask: int = 0) -> np.dtype:
+    """One frame as a numpy structured type: the fields of :data:`OBS_LAYOUT` in its order,
+    then ``policy_mask`` (``n_policy_mask`` entries; 0: none), float32, packed (its item is the
+    flat frame's bytes)."""
+    fields: list[tuple[str, type, tuple[int, ...]]] = [(k, np.float32, shape) for k, _, shape in OBS_LAYOUT]
+    if n_policy_mask:
+        fields.append(("policy_mask", np.float32, (n_policy_mask,)))
+    return np.dtype(fields)
+
+
+def views(rows: np.ndarray) -> dict[str, np.ndarray]:
+    """The observation dict as views of a stack of frames, a 1-d array of :func:`frame_dtype`
+    (each entry a ``(n_stack, *shape)`` float32 view, the same strides as slicing the flat
+    ``(n_stack, width)`` buffer: a field view costs a third of a slice and a reshape, and this
+    runs every step)."""
+    return {name: rows[name] for name in rows.dtype.names}  # type: ignore[union-attr]
 
 
 class ObservationEncoder:
@@ -122,13 +123,14 @@ class ObservationEncoder:
         self.width = FRAME_SIZE + n_policy_mask
         self._pack = struct.Struct(f"={self.width}f").pack
         self._row_bytes = 4 * self.width
+        self._dtype = frame_dtype(n_policy_mask)
         self.reset()
 
     def reset(self) -> None:
         self.slot_of: dict[int, int] = {}
         self._free_since = [-(10**9)] * MAX_VEHICLES
         self._frames = bytes(self._row_bytes * self.n_stack)
-        self.obs = views(np.zeros((self.n_stack, self.width), np.float32))
+        self.obs = views(np.zeros(self.n_stack, self._dtype))
 
     def frame(self, d_stl: float, v: float, d_goal: float, a: float, percept: Percept,
               step: int, policy_mask: np.ndarray | None = None) -> list[float]:
@@ -198,6 +200,5 @@ class ObservationEncoder:
             self._frames = packed * self.n_stack
         else:
             self._frames = packed + self._frames[: -self._row_bytes]
-        buf = np.frombuffer(bytearray(self._frames), np.float32).reshape(self.n_stack, self.width)
-        self.obs = views(buf)
+        self.obs = views(np.frombuffer(bytearray(self._frames), self._dtype))
         return self.obs
