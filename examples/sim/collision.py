@@ -41,11 +41,12 @@ def _bisect(seg: Segment, x: float, strict_low: bool) -> float:
     """Time in ``seg`` at which the monotone front position crosses ``x``: the boundary between
     ``s <= x`` and ``s > x`` (``strict_low``) or between ``s < x`` and ``s >= x``."""
     lo, hi = seg.t0, seg.t1
+    position = seg.position  # (bound once: ~55 halvings to adjacent floats)
     for _ in range(200):
         mid = 0.5 * (lo + hi)
         if mid <= lo or mid >= hi:
             break
-        p = seg.position(mid)
+        p = position(mid)
         below = p <= x if strict_low else p < x
         if below:
             lo = mid

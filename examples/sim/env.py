@@ -387,7 +387,9 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
             if self._cleared[i] and t0 - log.ego_exit[i] > 2.0:
                 continue
             ego_iv = None
-            if not self._cleared[i]:
+            # (ego_zone_interval's own first test, done here: in most steps the ego is nowhere
+            # near a zone)
+            if not self._cleared[i] and s_end > lg.s_enter and s < lg.s_exit:
                 ego_iv = ego_zone_interval(segs, lg.s_enter, lg.s_exit)
                 if ego_iv is not None:
                     log.ego_enter[i] = min(log.ego_enter[i], t0 + ego_iv[0])
