@@ -202,8 +202,14 @@ def _uniform(rng: random.Random, lo_hi: tuple[float, float]) -> float:
 
 
 def _band_overlap(ys: np.ndarray, lo: float, hi: float) -> np.ndarray:
-    """Whether each body (rows of corner ``y``) overlaps the open band ``lo < y < hi``."""
-    out: np.ndarray = (ys.max(axis=1) > lo) & (ys.min(axis=1) < hi)
+    """Whether each body (rows of corner ``y``) overlaps the open band ``lo < y < hi``.
+
+    (The rows' extremes as column-wise maxima and minima: a reduction along rows of four is
+    three times slower, and the comparisons do not depend on which of equal values is kept.)"""
+    c0, c1, c2, c3 = ys[:, 0], ys[:, 1], ys[:, 2], ys[:, 3]
+    top = np.maximum(np.maximum(c0, c1), np.maximum(c2, c3))
+    bottom = np.minimum(np.minimum(c0, c1), np.minimum(c2, c3))
+    out: np.ndarray = (top > lo) & (bottom < hi)
     return out
 
 
