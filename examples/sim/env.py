@@ -156,6 +156,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         self._perception = Perception(params, fast_scene)
         self._encoder = ObservationEncoder(params.n_stack, params.obs_cap, n_pm)
         self._all_safe = np.ones(len(self.actions), dtype=bool)  # the mask without shield
+        self._masks: dict[tuple[float, ...], np.ndarray] = {}  # _mask_over_actions' templates
         self._done = True
         self.geo: Geometry | None = None
 
@@ -495,7 +496,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         if self.use_shield:
             if safe is None:
                 safe = shield.safe_actions(self._scene, self.shield_config)
-            self._mask = np.array([a in safe for a in self.actions], dtype=bool)
+            self._mask = self._mask_over_actions(safe)
         else:
             # a new array each step: gymnasium's check_env requires that reset and step return
             # infos sharing no object (one shared read-only array failed it); a copy of a
@@ -504,10 +505,18 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         if self.policy_mask:
             if policy_safe is None:
                 policy_safe = shield.safe_actions(self._scene, self.policy_config)
-            self._policy_mask: np.ndarray | None = np.array([a in policy_safe for a in self.actions],
-                                                            dtype=bool)
+            self._policy_mask: np.ndarray | None = self._mask_over_actions(policy_safe)
         else:
             self._policy_mask = None
+
+    def _mask_over_actions(self, safe: tuple[float, ...]) -> np.ndarray:
+        """A new bool array over ``actions``: True where the action is in ``safe``. A copy of a
+        template kept per ``safe`` (a subset of the config's actions: at most 2^|A| of them; a
+        copy costs a third of building the array from a list every step)."""
+        template = self._masks.get(safe)
+        if template is None:
+            template = self._masks[safe] = np.array([a in safe for a in self.actions], dtype=bool)
+        return template.copy()
 
     # ------------------------------------------------------------------ observation
     def _observe(self, first: bool = False) -> dict[str, np.ndarray]:
@@ -550,7 +559,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
             return self._mask.copy()
         if getattr(self, "_mask_of", None) is not self._scene:
             safe = shield.safe_actions(self._scene, self.shield_config)
-            self._lazy_mask = np.array([a in safe for a in self.actions], dtype=bool)
+            self._lazy_mask = self._mask_over_actions(safe)
             self._mask_of = self._scene
         return self._lazy_mask.copy()
 

@@ -24,31 +24,40 @@ Interval = tuple[float, float]
 def shadow_on_line(sx: float, sy: float, box: Box, y_line: float) -> Interval | None:
     """Open ``x``-interval [m] of the line ``y = y_line`` that ``box`` hides from ``(sx, sy)``,
     or ``None``. Endpoints may be infinite (sensor level with the box: the shadow runs off)."""
+    x0, y0, x1, y1 = box
+    # the box clipped to the slab between the sensor and the line (as max / min: ties keep the
+    # box's own value)
     if y_line > sy:
-        c0, c1 = max(box.y0, sy), min(box.y1, y_line)
+        c0, c1 = (sy if sy > y0 else y0), (y_line if y_line < y1 else y1)
     elif y_line < sy:
-        c0, c1 = max(box.y0, y_line), min(box.y1, sy)
+        c0, c1 = (y_line if y_line > y0 else y0), (sy if sy < y1 else y1)
     else:
         return None  # rays along the line itself; boxes never touch a lane
     if c0 >= c1:
         return None  # the box is not between the sensor and the line
+    # The hull of the four projected corners, row by row (the two corners of a row written out:
+    # this runs for every box between the sensor and a lane, every step).
     lo, hi = INF, -INF
     dy_line = y_line - sy
     for cy in (c0, c1):
         dy = cy - sy
-        level = abs(dy) < 1e-12
-        scale = 0.0 if level else dy_line / dy  # (per corner row, not per corner)
-        for cx in (box.x0, box.x1):
-            if level:
-                if cx == sx:  # sensor on the box boundary: hides everything (never happens)
-                    return (-INF, INF)
-                x = -INF if cx < sx else INF  # the ray runs parallel to the line
-            else:
-                x = sx + (cx - sx) * scale
-            if x < lo:
-                lo = x
-            if x > hi:
-                hi = x
+        if abs(dy) < 1e-12:  # the row is level with the sensor: its rays run parallel to the line
+            if x0 == sx or x1 == sx:  # sensor on the box boundary: hides everything (never happens)
+                return (-INF, INF)
+            xa = -INF if x0 < sx else INF
+            xb = -INF if x1 < sx else INF
+        else:
+            scale = dy_line / dy
+            xa = sx + (x0 - sx) * scale
+            xb = sx + (x1 - sx) * scale
+        if xa < lo:
+            lo = xa
+        if xa > hi:
+            hi = xa
+        if xb < lo:
+            lo = xb
+        if xb > hi:
+            hi = xb
     return (lo, hi)
 
 
