@@ -79,9 +79,9 @@ from .traffic import (
     IdmParams,
     Vehicle,
     draw_desired_speed,
-    finish_step,
+    finish_lane,
     lane_accelerations,
-    plan_step,
+    plan_lane,
     spawn_speed,
     update_yield,
 )
@@ -340,9 +340,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
                     update_yield(veh, active, t, u_y, idm, p.yield_timeout, p.yield_notice)
             # 2. IDM accelerations (synchronous within the lane), fixed for the step
             leader = (geo.ego_u(s) - L, v) if (merged and i == mi) else None
-            accs = lane_accelerations(vehicles, idm, v_lane, dt, u_y, leader)
-            for veh, acc in zip(vehicles, accs, strict=True):
-                plan_step(veh, acc, dt)
+            plan_lane(vehicles, lane_accelerations(vehicles, idm, v_lane, dt, u_y, leader), dt)
         collision = follower = False
         if ego is not None:
             # 3. the ego's exact trajectory for the step
@@ -360,8 +358,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         since_spawn = self._since_spawn
         for i, lg in enumerate(geo.lanes):
             vehicles = lanes[i]
-            for veh in vehicles:
-                finish_step(veh, dt)
+            finish_lane(vehicles, dt)
             while vehicles and vehicles[0].u - vehicles[0].length > lg.u_remove:
                 vehicles.pop(0)
             since_spawn[i] += dt

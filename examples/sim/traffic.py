@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 import random
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from .config import WorldParams
@@ -127,27 +128,42 @@ class Vehicle:
         return f"Vehicle({self.vid}, u={self.u:.2f}, v={self.v:.2f}, L={self.length:.2f})"
 
 
+def plan_lane(vehicles: Sequence[Vehicle], accs: Sequence[float], dt: float) -> None:
+    """Fix each vehicle's motion for the coming step with its constant acceleration (exact);
+    ``accs`` in the order of ``vehicles`` (a lane at a time: one call per lane, not per car)."""
+    for veh, acc in zip(vehicles, accs, strict=True):
+        v = veh.v
+        veh.u0 = veh.u
+        veh.v0 = v
+        veh.acc = acc
+        if acc < 0.0 and v + acc * dt < 0.0:
+            veh.t_stop = -v / acc
+        else:
+            veh.t_stop = INF
+
+
+def finish_lane(vehicles: Sequence[Vehicle], dt: float) -> None:
+    """Move each vehicle to the end of its planned step."""
+    for veh in vehicles:
+        if veh.t_stop <= dt:
+            t = veh.t_stop
+            veh.u = veh.u0 + t * (veh.v0 + 0.5 * veh.acc * t)
+            veh.v = 0.0
+        else:
+            v0, acc = veh.v0, veh.acc
+            veh.u = veh.u0 + dt * (v0 + 0.5 * acc * dt)
+            v = v0 + acc * dt
+            veh.v = v if v > 0.0 else 0.0
+
+
 def plan_step(veh: Vehicle, acc: float, dt: float) -> None:
-    """Fix ``veh``'s motion for the coming step with constant acceleration ``acc`` (exact)."""
-    veh.u0 = veh.u
-    veh.v0 = veh.v
-    veh.acc = acc
-    if acc < 0.0 and veh.v + acc * dt < 0.0:
-        veh.t_stop = -veh.v / acc
-    else:
-        veh.t_stop = INF
+    """:func:`plan_lane` for one vehicle."""
+    plan_lane((veh,), (acc,), dt)
 
 
 def finish_step(veh: Vehicle, dt: float) -> None:
-    """Move ``veh`` to the end of the planned step."""
-    if veh.t_stop <= dt:
-        t = veh.t_stop
-        veh.u = veh.u0 + t * (veh.v0 + 0.5 * veh.acc * t)
-        veh.v = 0.0
-    else:
-        veh.u = veh.u0 + dt * (veh.v0 + 0.5 * veh.acc * dt)
-        v = veh.v0 + veh.acc * dt
-        veh.v = v if v > 0.0 else 0.0
+    """:func:`finish_lane` for one vehicle."""
+    finish_lane((veh,), dt)
 
 
 def lane_accelerations(
