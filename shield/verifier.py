@@ -279,12 +279,19 @@ class _ZoneBound:
     the caller's id of that track; ``note``: e.g. a track counted as inside the zone for lack of
     a length.
 
-    :func:`_prepare` defers the arrival (:meth:`deferred`) when every number of the lane and its
-    tracks lies in its validated range: no formula can then produce a NaN, nothing can raise, and
-    the arrival is computed on first use by :func:`_zone_bound` itself (most verdicts never read
-    it: a stop that holds does not). A lane with a number outside its range (a NaN or an infinity
-    written into a validated object) is computed at once, so its error is raised where it always
-    was (the NaN detection of issue 10)."""
+    ``_prepare(..., defer=True)`` (the fast verdicts) defers the arrival (:meth:`deferred`) when
+    every number of the lane and its tracks lies in its validated range: no formula can then
+    produce a NaN, nothing can raise, and the arrival is computed by :func:`_zone_bound` itself
+    when :meth:`resolved` is first called (most fast verdicts never need it: a stop that holds
+    does not). A lane with a number outside its range (a NaN or an infinity written into a
+    validated object) is computed at once, so its error is raised where it always was (the NaN
+    detection of issue 10). Until resolved, a deferred bound has no ``t_arr``, ``vehicle``,
+    ``vehicle_id``, ``note`` or ``box``: reading one raises ``AttributeError`` (fails closed), so
+    every reader of those in the fast path resolves first (``_leave_check``, ``_evaluate``'s
+    zones left during the step); the other paths prepare without deferring. (Resolved on an
+    explicit call rather than by ``__getattr__``: a class with ``__getattr__`` sends every
+    attribute read through the interpreter's generic path, ``enter`` and ``exit`` included,
+    which the checks read most.)"""
 
     __slots__ = ("_pending", "box", "enter", "exit", "lane", "note", "t_arr", "vehicle", "vehicle_id", "zone")
 
@@ -314,17 +321,18 @@ class _ZoneBound:
         out._pending = (scene, config)
         return out
 
-    def __getattr__(self, name: str) -> object:  # only reached for a deferred arrival's fields
-        pending = object.__getattribute__(self, "_pending")
-        if pending is None or name not in ("t_arr", "vehicle", "vehicle_id", "note", "box"):
-            raise AttributeError(name)
-        b = _zone_bound(pending[0], self.zone, pending[1])
-        self.t_arr, self.vehicle, self.vehicle_id, self.note = b.t_arr, b.vehicle, b.vehicle_id, b.note
-        self.box = b.box
-        self._pending = None
-        return getattr(self, name)
+    def resolved(self) -> _ZoneBound:
+        """This bound with its arrival computed (a deferred one computes it now, once)."""
+        pending = self._pending
+        if pending is not None:
+            b = _zone_bound(pending[0], self.zone, pending[1])
+            self.t_arr, self.vehicle, self.vehicle_id, self.note = b.t_arr, b.vehicle, b.vehicle_id, b.note
+            self.box = b.box
+            self._pending = None
+        return self
 
     def __repr__(self) -> str:
+        self.resolved()
         fields = ("zone", "enter", "exit", "t_arr", "lane", "vehicle", "vehicle_id", "note", "box")
         return "_ZoneBound(" + ", ".join(f"{f}={getattr(self, f)!r}" for f in fields) + ")"
 
@@ -474,7 +482,9 @@ def _validate(scene: Scene, config: Config, passed: Config | None = None) -> Non
         raise ShieldInputError("config", "a field is NaN (validation bypassed)")
 
 
-def _prepare(scene: Scene, config: Config) -> _Prepared:
+def _prepare(scene: Scene, config: Config, defer: bool = False) -> _Prepared:
+    """What every check of ``scene`` reads. ``defer``: leave the arrivals of lanes in range
+    for :meth:`_ZoneBound.resolved` (the fast verdicts, which resolve what they read)."""
     _validate(scene, config)
     zones = []
     for i, z in enumerate(scene.zones):
@@ -482,7 +492,7 @@ def _prepare(scene: Scene, config: Config) -> _Prepared:
             raise ShieldInputError(f"zones[{i}]", f"needs enter < exit, got {z.enter!r}, {z.exit!r}")
         if z.exit <= 0.0:
             continue  # behind the ego: no longer counts
-        if _in_range(scene.lane_of(i), config):
+        if defer and _in_range(scene.lane_of(i), config):
             zones.append(_ZoneBound.deferred(scene, i, config))
         else:
             zones.append(_zone_bound(scene, i, config))
@@ -811,7 +821,7 @@ def _leave_check(
     feasible = True
     margin = INF
     t_last = t1
-    remaining = [z for z in prep.zones if z.exit > s1]
+    remaining = [z.resolved() for z in prep.zones if z.exit > s1]
     if not explain:
         for z in remaining:
             # No history covers the distance sooner than at v_max, or than from v1 at a_max:
@@ -886,6 +896,7 @@ def _evaluate(
         step: list[Segment] | None = None
         for z in prep.zones:
             if z.exit <= s1:
+                z = z.resolved()
                 if step is None:
                     step = _step_segments(prep, jerk)
                 t_out = min(_time_to_reach(step, z.exit), cfg.dt)
@@ -925,13 +936,13 @@ def explain_state(scene: Scene, config: Config | None = None) -> Verdict:
 def is_safe_state(scene: Scene, config: Config | None = None) -> bool:
     """PSS: the emergency stop or leave is feasible (front-safe) from the current state."""
     cfg = DEFAULT_CONFIG if config is None else config
-    return _evaluate(_prepare(scene, cfg), None, explain=False).safe
+    return _evaluate(_prepare(scene, cfg, defer=True), None, explain=False).safe
 
 
 def safe_actions(scene: Scene, config: Config | None = None) -> tuple[float, ...]:
     """The proactively safe actions (PSA) among ``config.actions``, in order."""
     cfg = DEFAULT_CONFIG if config is None else config
-    prep = _prepare(scene, cfg)
+    prep = _prepare(scene, cfg, defer=True)
     return tuple([j for j in cfg.actions if _evaluate(prep, j, False).safe])
 
 
@@ -940,7 +951,7 @@ def is_safe_action(scene: Scene, jerk: float, config: Config | None = None) -> b
     witnesses (the same fast search decides both), for jerks outside ``config.actions``."""
     cfg = DEFAULT_CONFIG if config is None else config
     j = read_jerk(jerk)
-    return _evaluate(_prepare(scene, cfg), j, explain=False).safe
+    return _evaluate(_prepare(scene, cfg, defer=True), j, explain=False).safe
 
 
 def safe_actions_under(scene: Scene, configs: Sequence[Config]) -> tuple[tuple[float, ...], ...]:
@@ -961,7 +972,7 @@ def safe_actions_under(scene: Scene, configs: Sequence[Config]) -> tuple[tuple[f
         prep = next((p for p in shared if p.config.k == cfg.k and p.config.other_a_max == cfg.other_a_max),
                     None)
         if prep is None:
-            prep = _prepare(scene, cfg)
+            prep = _prepare(scene, cfg, defer=True)
             shared.append(prep)
         else:
             _validate(scene, cfg, prep.config)
@@ -981,7 +992,7 @@ def safe_actions_under(scene: Scene, configs: Sequence[Config]) -> tuple[tuple[f
 def safe_action_mask(scene: Scene, config: Config | None = None) -> tuple[bool, ...]:
     """PSA of each of ``config.actions``, in order."""
     cfg = DEFAULT_CONFIG if config is None else config
-    prep = _prepare(scene, cfg)
+    prep = _prepare(scene, cfg, defer=True)
     return tuple([_evaluate(prep, j, False).safe for j in cfg.actions])
 
 

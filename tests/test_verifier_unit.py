@@ -1041,18 +1041,28 @@ def _random_lane_scene(rng: random.Random) -> Scene:
 
 
 def test_deferred_arrivals_are_the_eager_ones():
-    """_prepare defers the arrival bounds of lanes whose numbers are all in range; read later,
-    they are _zone_bound's, field for field (zone_arrival computes them at once)."""
+    """_prepare(defer=True) defers the arrival bounds of lanes whose numbers are all in range;
+    resolved later, they are _zone_bound's, field for field (zone_arrival computes them at
+    once). Unresolved, a deferred bound has no arrival to read (AttributeError: a reader that
+    forgot to resolve fails closed instead of reading something else); without defer, nothing
+    is deferred."""
     rng = random.Random(5)
     deferred = 0
+    fields = ("t_arr", "vehicle", "vehicle_id", "note", "box", "enter", "exit", "lane")
     for _ in range(400):
         scene = _random_lane_scene(rng)
-        prep = verifier._prepare(scene, CFG)
-        for z in prep.zones:
-            deferred += z._pending is not None
+        prep = verifier._prepare(scene, CFG, defer=True)
+        eager_prep = verifier._prepare(scene, CFG)
+        for z, e in zip(prep.zones, eager_prep.zones, strict=True):
+            assert e._pending is None
             eager = verifier._zone_bound(scene, z.zone, CFG)
-            fields = ("t_arr", "vehicle", "vehicle_id", "note", "enter", "exit", "lane")
+            if z._pending is not None:
+                deferred += 1
+                with pytest.raises(AttributeError):
+                    _ = z.t_arr
+            assert z.resolved() is z and z._pending is None
             assert [getattr(z, f) for f in fields] == [getattr(eager, f) for f in fields]
+            assert [getattr(e, f) for f in fields] == [getattr(eager, f) for f in fields]
     assert deferred > 300
 
 
