@@ -370,15 +370,27 @@ def _in_range(lane: Lane, config: Config) -> bool:
     return True
 
 
-class _Prepared(NamedTuple):
+class _Prepared:
     """What every check of one scene reads, computed once (built on every call: a frozen
-    dataclass costs a microsecond more to build)."""
+    dataclass costs a microsecond more to build, and a NamedTuple's fields read at half the
+    speed of slots, which the checks read dozens of times per jerk)."""
 
-    config: Config
-    ego: Ego
-    zones: tuple[_ZoneBound, ...]  # zones not yet cleared (exit > 0), in scene order
-    front: tuple[float, float] | None  # (gap_lo [m], v_lo [m/s]) of the worst-case front vehicle
-    front_id: VehicleId | None = None
+    __slots__ = ("config", "ego", "front", "front_id", "zones")
+
+    def __init__(
+        self,
+        config: Config,
+        ego: Ego,
+        zones: tuple[_ZoneBound, ...],  # zones not yet cleared (exit > 0), in scene order
+        front: tuple[float, float] | None,  # (gap_lo [m], v_lo [m/s]) of the worst-case front vehicle
+        front_id: VehicleId | None = None,
+    ) -> None:
+        self.config, self.ego, self.zones, self.front, self.front_id = config, ego, zones, front, front_id
+
+    def under(self, config: Config) -> _Prepared:
+        """The same scene's preparation read under another config (safe_actions_under shares it
+        between configs that agree on what it was computed from)."""
+        return _Prepared(config, self.ego, self.zones, self.front, self.front_id)
 
 
 def zone_arrival(scene: Scene, zone_index: int, config: Config) -> tuple[float, str]:
@@ -976,7 +988,7 @@ def safe_actions_under(scene: Scene, configs: Sequence[Config]) -> tuple[tuple[f
             shared.append(prep)
         else:
             _validate(scene, cfg, prep.config)
-            prep = _Prepared(cfg, prep.ego, prep.zones, prep.front, prep.front_id)
+            prep = prep.under(cfg)
         safe = []
         for j in cfg.actions:
             key = (j, cfg.dt, cfg.v_max, cfg.a_max, cfg.a_min)  # floats from validated configs

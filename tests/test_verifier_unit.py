@@ -660,7 +660,7 @@ def test_safe_actions_under_shares_worst_cases_only_where_the_configs_agree():
     assert got == (shield.safe_actions(scene, loose), shield.safe_actions(scene, wary))
     assert got == ((-1.5, 0.0, 1.5), ())  # the scene tells the two apart: the check below can fail
     prep = verifier._prepare(scene, loose)
-    shared = verifier._prepare(scene, loose)._replace(config=wary)  # what a broken sharing does
+    shared = verifier._prepare(scene, loose).under(wary)  # what a broken sharing does
     assert tuple(j for j in wary.actions if verifier._evaluate(shared, j, False).safe) != got[1]
     assert prep.zones[0].t_arr > verifier._prepare(scene, wary).zones[0].t_arr
 
