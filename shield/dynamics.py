@@ -48,19 +48,24 @@ class Segment(NamedTuple):
     acc0: float
     acc_rate: float
 
+    # (The methods unpack the tuple: a NamedTuple's fields read by name at twice the cost, and
+    # position is the front-gap search's inner loop.)
     def position(self, t: float) -> float:
         """Front position [m] at time ``t``."""
-        tau = t - self.t0
-        return self.s0 + tau * (self.v0 + tau * (0.5 * self.a0 + tau * self.j / 6.0))
+        t0, _, s0, v0, a0, j, _, _ = self
+        tau = t - t0
+        return s0 + tau * (v0 + tau * (0.5 * a0 + tau * j / 6.0))
 
     def speed(self, t: float) -> float:
         """Speed [m/s] at time ``t``."""
-        tau = t - self.t0
-        return self.v0 + tau * (self.a0 + 0.5 * self.j * tau)
+        t0, _, _, v0, a0, j, _, _ = self
+        tau = t - t0
+        return v0 + tau * (a0 + 0.5 * j * tau)
 
     def acceleration(self, t: float) -> float:
         """Acceleration state [m/s^2] at time ``t``."""
-        return self.acc0 + self.acc_rate * (t - self.t0)
+        t0, _, _, _, _, _, acc0, acc_rate = self
+        return acc0 + acc_rate * (t - t0)
 
 
 def _segment(fields: tuple[float, float, float, float, float, float, float, float]) -> Segment:
