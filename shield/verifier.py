@@ -279,12 +279,19 @@ class _ZoneBound:
     the caller's id of that track; ``note``: e.g. a track counted as inside the zone for lack of
     a length.
 
-    :func:`_prepare` defers the arrival (:meth:`deferred`) when every number of the lane and its
-    tracks lies in its validated range: no formula can then produce a NaN, nothing can raise, and
-    the arrival is computed on first use by :func:`_zone_bound` itself (most verdicts never read
-    it: a stop that holds does not). A lane with a number outside its range (a NaN or an infinity
-    written into a validated object) is computed at once, so its error is raised where it always
-    was (the NaN detection of issue 10)."""
+    ``_prepare(..., defer=True)`` (the fast verdicts) defers the arrival (:meth:`deferred`) when
+    every number of the lane and its tracks lies in its validated range: no formula can then
+    produce a NaN, nothing can raise, and the arrival is computed by :func:`_zone_bound` itself
+    when :meth:`resolved` is first called (most fast verdicts never need it: a stop that holds
+    does not). A lane with a number outside its range (a NaN or an infinity written into a
+    validated object) is computed at once, so its error is raised where it always was (the NaN
+    detection of issue 10). Until resolved, a deferred bound has no ``t_arr``, ``vehicle``,
+    ``vehicle_id``, ``note`` or ``box``: reading one raises ``AttributeError`` (fails closed), so
+    every reader of those in the fast path resolves first (``_leave_check``, ``_evaluate``'s
+    zones left during the step); the other paths prepare without deferring. (Resolved on an
+    explicit call rather than by ``__getattr__``: a class with ``__getattr__`` sends every
+    attribute read through the interpreter's generic path, ``enter`` and ``exit`` included,
+    which the checks read most.)"""
 
     __slots__ = ("_pending", "box", "enter", "exit", "lane", "note", "t_arr", "vehicle", "vehicle_id", "zone")
 
@@ -314,17 +321,18 @@ class _ZoneBound:
         out._pending = (scene, config)
         return out
 
-    def __getattr__(self, name: str) -> object:  # only reached for a deferred arrival's fields
-        pending = object.__getattribute__(self, "_pending")
-        if pending is None or name not in ("t_arr", "vehicle", "vehicle_id", "note", "box"):
-            raise AttributeError(name)
-        b = _zone_bound(pending[0], self.zone, pending[1])
-        self.t_arr, self.vehicle, self.vehicle_id, self.note = b.t_arr, b.vehicle, b.vehicle_id, b.note
-        self.box = b.box
-        self._pending = None
-        return getattr(self, name)
+    def resolved(self) -> _ZoneBound:
+        """This bound with its arrival computed (a deferred one computes it now, once)."""
+        pending = self._pending
+        if pending is not None:
+            b = _zone_bound(pending[0], self.zone, pending[1])
+            self.t_arr, self.vehicle, self.vehicle_id, self.note = b.t_arr, b.vehicle, b.vehicle_id, b.note
+            self.box = b.box
+            self._pending = None
+        return self
 
     def __repr__(self) -> str:
+        self.resolved()
         fields = ("zone", "enter", "exit", "t_arr", "lane", "vehicle", "vehicle_id", "note", "box")
         return "_ZoneBound(" + ", ".join(f"{f}={getattr(self, f)!r}" for f in fields) + ")"
 
@@ -362,15 +370,27 @@ def _in_range(lane: Lane, config: Config) -> bool:
     return True
 
 
-class _Prepared(NamedTuple):
+class _Prepared:
     """What every check of one scene reads, computed once (built on every call: a frozen
-    dataclass costs a microsecond more to build)."""
+    dataclass costs a microsecond more to build, and a NamedTuple's fields read at half the
+    speed of slots, which the checks read dozens of times per jerk)."""
 
-    config: Config
-    ego: Ego
-    zones: tuple[_ZoneBound, ...]  # zones not yet cleared (exit > 0), in scene order
-    front: tuple[float, float] | None  # (gap_lo [m], v_lo [m/s]) of the worst-case front vehicle
-    front_id: VehicleId | None = None
+    __slots__ = ("config", "ego", "front", "front_id", "zones")
+
+    def __init__(
+        self,
+        config: Config,
+        ego: Ego,
+        zones: tuple[_ZoneBound, ...],  # zones not yet cleared (exit > 0), in scene order
+        front: tuple[float, float] | None,  # (gap_lo [m], v_lo [m/s]) of the worst-case front vehicle
+        front_id: VehicleId | None = None,
+    ) -> None:
+        self.config, self.ego, self.zones, self.front, self.front_id = config, ego, zones, front, front_id
+
+    def under(self, config: Config) -> _Prepared:
+        """The same scene's preparation read under another config (safe_actions_under shares it
+        between configs that agree on what it was computed from)."""
+        return _Prepared(config, self.ego, self.zones, self.front, self.front_id)
 
 
 def zone_arrival(scene: Scene, zone_index: int, config: Config) -> tuple[float, str]:
@@ -460,14 +480,23 @@ def _config_has_nan(config: Config) -> bool:
     return total != total
 
 
-def _validate(scene: Scene, config: Config) -> None:
-    """What every check requires of the scene against the config, and of the config itself."""
-    validate_scene(scene, config)
+def _validate(scene: Scene, config: Config, passed: Config | None = None) -> None:
+    """What every check requires of the scene against the config, and of the config itself.
+    ``passed``: a config the scene has passed already. ``validate_scene`` reads only ``v_max``,
+    ``a_min``, ``a_max`` and ``k`` of a config, so where those equal ``passed``'s it would pass
+    again, and is skipped (NaN is never equal)."""
+    if passed is None or not (
+        config.v_max == passed.v_max and config.a_min == passed.a_min and config.a_max == passed.a_max
+        and config.k == passed.k
+    ):
+        validate_scene(scene, config)
     if _config_has_nan(config):
         raise ShieldInputError("config", "a field is NaN (validation bypassed)")
 
 
-def _prepare(scene: Scene, config: Config) -> _Prepared:
+def _prepare(scene: Scene, config: Config, defer: bool = False) -> _Prepared:
+    """What every check of ``scene`` reads. ``defer``: leave the arrivals of lanes in range
+    for :meth:`_ZoneBound.resolved` (the fast verdicts, which resolve what they read)."""
     _validate(scene, config)
     zones = []
     for i, z in enumerate(scene.zones):
@@ -475,7 +504,7 @@ def _prepare(scene: Scene, config: Config) -> _Prepared:
             raise ShieldInputError(f"zones[{i}]", f"needs enter < exit, got {z.enter!r}, {z.exit!r}")
         if z.exit <= 0.0:
             continue  # behind the ego: no longer counts
-        if _in_range(scene.lane_of(i), config):
+        if defer and _in_range(scene.lane_of(i), config):
             zones.append(_ZoneBound.deferred(scene, i, config))
         else:
             zones.append(_zone_bound(scene, i, config))
@@ -804,7 +833,7 @@ def _leave_check(
     feasible = True
     margin = INF
     t_last = t1
-    remaining = [z for z in prep.zones if z.exit > s1]
+    remaining = [z.resolved() for z in prep.zones if z.exit > s1]
     if not explain:
         for z in remaining:
             # No history covers the distance sooner than at v_max, or than from v1 at a_max:
@@ -813,7 +842,8 @@ def _leave_check(
             if not _nx(z.t_arr - _nx(t1 + lower, -INF), INF) > cfg.sg_t:
                 return _FAST_FAIL
     if remaining:
-        leave = _maneuver(v1, a1, ((cfg.j_emg, INF),), cfg, t1, s1)
+        leave: list[Segment] = []
+        run(v1, a1, cfg.j_emg, INF, cfg, leave, t1, s1)  # = _maneuver(v1, a1, ((j_emg, inf),), ...)
         for z in remaining:
             t_clear = _time_to_reach(leave, z.exit)
             headway = dn(z.t_arr - t_clear)
@@ -878,6 +908,7 @@ def _evaluate(
         step: list[Segment] | None = None
         for z in prep.zones:
             if z.exit <= s1:
+                z = z.resolved()
                 if step is None:
                     step = _step_segments(prep, jerk)
                 t_out = min(_time_to_reach(step, z.exit), cfg.dt)
@@ -917,13 +948,13 @@ def explain_state(scene: Scene, config: Config | None = None) -> Verdict:
 def is_safe_state(scene: Scene, config: Config | None = None) -> bool:
     """PSS: the emergency stop or leave is feasible (front-safe) from the current state."""
     cfg = DEFAULT_CONFIG if config is None else config
-    return _evaluate(_prepare(scene, cfg), None, explain=False).safe
+    return _evaluate(_prepare(scene, cfg, defer=True), None, explain=False).safe
 
 
 def safe_actions(scene: Scene, config: Config | None = None) -> tuple[float, ...]:
     """The proactively safe actions (PSA) among ``config.actions``, in order."""
     cfg = DEFAULT_CONFIG if config is None else config
-    prep = _prepare(scene, cfg)
+    prep = _prepare(scene, cfg, defer=True)
     return tuple([j for j in cfg.actions if _evaluate(prep, j, False).safe])
 
 
@@ -932,7 +963,7 @@ def is_safe_action(scene: Scene, jerk: float, config: Config | None = None) -> b
     witnesses (the same fast search decides both), for jerks outside ``config.actions``."""
     cfg = DEFAULT_CONFIG if config is None else config
     j = read_jerk(jerk)
-    return _evaluate(_prepare(scene, cfg), j, explain=False).safe
+    return _evaluate(_prepare(scene, cfg, defer=True), j, explain=False).safe
 
 
 def safe_actions_under(scene: Scene, configs: Sequence[Config]) -> tuple[tuple[float, ...], ...]:
@@ -953,11 +984,11 @@ def safe_actions_under(scene: Scene, configs: Sequence[Config]) -> tuple[tuple[f
         prep = next((p for p in shared if p.config.k == cfg.k and p.config.other_a_max == cfg.other_a_max),
                     None)
         if prep is None:
-            prep = _prepare(scene, cfg)
+            prep = _prepare(scene, cfg, defer=True)
             shared.append(prep)
         else:
-            _validate(scene, cfg)
-            prep = prep._replace(config=cfg)
+            _validate(scene, cfg, prep.config)
+            prep = prep.under(cfg)
         safe = []
         for j in cfg.actions:
             key = (j, cfg.dt, cfg.v_max, cfg.a_max, cfg.a_min)  # floats from validated configs
@@ -973,7 +1004,7 @@ def safe_actions_under(scene: Scene, configs: Sequence[Config]) -> tuple[tuple[f
 def safe_action_mask(scene: Scene, config: Config | None = None) -> tuple[bool, ...]:
     """PSA of each of ``config.actions``, in order."""
     cfg = DEFAULT_CONFIG if config is None else config
-    prep = _prepare(scene, cfg)
+    prep = _prepare(scene, cfg, defer=True)
     return tuple([_evaluate(prep, j, False).safe for j in cfg.actions])
 
 
@@ -1103,7 +1134,8 @@ def _leave_margins(
     zones = {}
     t_last = t1
     if remaining:
-        leave = _maneuver(v1, a1, ((cfg.j_emg, INF),), cfg, t1, s1)
+        leave: list[Segment] = []
+        run(v1, a1, cfg.j_emg, INF, cfg, leave, t1, s1)  # = _maneuver(v1, a1, ((j_emg, inf),), ...)
         for z in remaining:
             t_clear = _time_to_reach(leave, z.exit)
             if t_clear == INF:

@@ -79,9 +79,9 @@ from .traffic import (
     IdmParams,
     Vehicle,
     draw_desired_speed,
-    finish_step,
+    finish_lane,
     lane_accelerations,
-    plan_step,
+    plan_lane,
     spawn_speed,
     update_yield,
 )
@@ -155,6 +155,8 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         self.idm = IdmParams.from_world(params)
         self._perception = Perception(params, fast_scene)
         self._encoder = ObservationEncoder(params.n_stack, params.obs_cap, n_pm)
+        self._all_safe = np.ones(len(self.actions), dtype=bool)  # the mask without shield
+        self._masks: dict[tuple[float, ...], np.ndarray] = {}  # _mask_over_actions' templates
         self._done = True
         self.geo: Geometry | None = None
 
@@ -338,9 +340,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
                     update_yield(veh, active, t, u_y, idm, p.yield_timeout, p.yield_notice)
             # 2. IDM accelerations (synchronous within the lane), fixed for the step
             leader = (geo.ego_u(s) - L, v) if (merged and i == mi) else None
-            accs = lane_accelerations(vehicles, idm, v_lane, dt, u_y, leader)
-            for veh, acc in zip(vehicles, accs, strict=True):
-                plan_step(veh, acc, dt)
+            plan_lane(vehicles, lane_accelerations(vehicles, idm, v_lane, dt, u_y, leader), dt)
         collision = follower = False
         if ego is not None:
             # 3. the ego's exact trajectory for the step
@@ -358,8 +358,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         since_spawn = self._since_spawn
         for i, lg in enumerate(geo.lanes):
             vehicles = lanes[i]
-            for veh in vehicles:
-                finish_step(veh, dt)
+            finish_lane(vehicles, dt)
             while vehicles and vehicles[0].u - vehicles[0].length > lg.u_remove:
                 vehicles.pop(0)
             since_spawn[i] += dt
@@ -386,7 +385,9 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
             if self._cleared[i] and t0 - log.ego_exit[i] > 2.0:
                 continue
             ego_iv = None
-            if not self._cleared[i]:
+            # (ego_zone_interval's own first test, done here: in most steps the ego is nowhere
+            # near a zone)
+            if not self._cleared[i] and s_end > lg.s_enter and s < lg.s_exit:
                 ego_iv = ego_zone_interval(segs, lg.s_enter, lg.s_exit)
                 if ego_iv is not None:
                     log.ego_enter[i] = min(log.ego_enter[i], t0 + ego_iv[0])
@@ -492,18 +493,27 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
         if self.use_shield:
             if safe is None:
                 safe = shield.safe_actions(self._scene, self.shield_config)
-            self._mask = np.array([a in safe for a in self.actions], dtype=bool)
+            self._mask = self._mask_over_actions(safe)
         else:
             # a new array each step: gymnasium's check_env requires that reset and step return
-            # infos sharing no object (one shared read-only array failed it)
-            self._mask = np.ones(len(self.actions), dtype=bool)
+            # infos sharing no object (one shared read-only array failed it); a copy of a
+            # template costs a fifth of np.ones
+            self._mask = self._all_safe.copy()
         if self.policy_mask:
             if policy_safe is None:
                 policy_safe = shield.safe_actions(self._scene, self.policy_config)
-            self._policy_mask: np.ndarray | None = np.array([a in policy_safe for a in self.actions],
-                                                            dtype=bool)
+            self._policy_mask: np.ndarray | None = self._mask_over_actions(policy_safe)
         else:
             self._policy_mask = None
+
+    def _mask_over_actions(self, safe: tuple[float, ...]) -> np.ndarray:
+        """A new bool array over ``actions``: True where the action is in ``safe``. A copy of a
+        template kept per ``safe`` (a subset of the config's actions: at most 2^|A| of them; a
+        copy costs a third of building the array from a list every step)."""
+        template = self._masks.get(safe)
+        if template is None:
+            template = self._masks[safe] = np.array([a in safe for a in self.actions], dtype=bool)
+        return template.copy()
 
     # ------------------------------------------------------------------ observation
     def _observe(self, first: bool = False) -> dict[str, np.ndarray]:
@@ -546,7 +556,7 @@ class OccludedIntersectionEnv(gym.Env[dict[str, np.ndarray], Any]):
             return self._mask.copy()
         if getattr(self, "_mask_of", None) is not self._scene:
             safe = shield.safe_actions(self._scene, self.shield_config)
-            self._lazy_mask = np.array([a in safe for a in self.actions], dtype=bool)
+            self._lazy_mask = self._mask_over_actions(safe)
             self._mask_of = self._scene
         return self._lazy_mask.copy()
 
