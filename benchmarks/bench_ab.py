@@ -28,7 +28,7 @@ import statistics
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -116,11 +116,18 @@ def main() -> None:
         rows["std"].append(cpu_per_item(lambda s: shield.safe_actions(s, cfg), std))
         rows["sim_b"].append(cpu_per_item(masks_b, sim_b))
         rows["sim"].append(cpu_per_item(masks, sim))
-    for key, name in (("std", "safe_actions, standard scenes"), ("sim", "both masks, simulator scenes")):
+    names = (("std", "safe_actions, standard scenes"), ("sim", "both masks, simulator scenes"))
+    print_ratios(rows, names, "us")
+
+
+def print_ratios(rows: dict[str, list[float]], names: Sequence[tuple[str, str]], unit: str) -> None:
+    """One line per ``(key, name)``: the base's rounds ``rows[key + "_b"]`` and this tree's
+    ``rows[key]`` (min, median) and the median of the per-round ratios (this / base)."""
+    for key, name in names:
         b, m = rows[key + "_b"], rows[key]
         ratio = statistics.median(y / x for x, y in zip(b, m, strict=True))
-        print(f"{name}: base min {min(b):.1f} median {statistics.median(b):.1f} us | "
-              f"this tree min {min(m):.1f} median {statistics.median(m):.1f} us | "
+        print(f"{name}: base min {min(b):.1f} median {statistics.median(b):.1f} {unit} | "
+              f"this tree min {min(m):.1f} median {statistics.median(m):.1f} {unit} | "
               f"median of per-round ratios {ratio:.3f}")
 
 

@@ -27,7 +27,6 @@ import hashlib
 import importlib
 import re
 import shutil
-import statistics
 import sys
 import tempfile
 import time
@@ -37,6 +36,7 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from bench_ab import print_ratios  # noqa: E402
 from bench_env import Episodes, all_included  # noqa: E402
 
 import examples.sim  # noqa: E402
@@ -109,12 +109,7 @@ def main() -> None:
         rows["c"].append(cpu_per_step(examples.sim, episodes, True))
     rows["t_b"] = [c - b for b, c in zip(rows["b_b"], rows["c_b"], strict=True)]
     rows["t"] = [c - b for b, c in zip(rows["b"], rows["c"], strict=True)]
-    for key, name in (("b", "sim own"), ("c", "sim own + tracker"), ("t", "tracker (C - B)")):
-        b, m = rows[key + "_b"], rows[key]
-        ratio = statistics.median(y / x for x, y in zip(b, m, strict=True))
-        print(f"{name}: base min {min(b):.1f} median {statistics.median(b):.1f} us/step | "
-              f"this tree min {min(m):.1f} median {statistics.median(m):.1f} us/step | "
-              f"median of per-round ratios {ratio:.3f}")
+    print_ratios(rows, (("b", "sim own"), ("c", "sim own + tracker"), ("t", "tracker (C - B)")), "us/step")
 
 
 if __name__ == "__main__":
