@@ -314,7 +314,8 @@ class _ZoneBound:
 
     @classmethod
     def deferred(cls, scene: Scene, zone_index: int, config: Config) -> _ZoneBound:
-        """The zone with its arrival left for :func:`_zone_bound` to compute on first use."""
+        """The zone with its arrival left for :func:`_zone_bound` to compute when
+        :meth:`resolved` is first called (until then it has no arrival fields)."""
         out = cls.__new__(cls)
         zone = scene.zones[zone_index]
         out.zone, out.enter, out.exit, out.lane = zone_index, zone.enter, zone.exit, zone.lane
