@@ -308,3 +308,40 @@ def certificates(variant: str | None) -> Outcome:
             "the fewest whole steps": steps,
         }
     )
+
+
+@obligation(
+    "monotone.standing_side",
+    solver="z3",
+    statement="the grid search decides every jerk <= 0 with one verdict (at 0) when "
+    "dynamics.stands_under_braking(v, a), i.e. v < TINY and a < TINY: run's reading of "
+    "subnormals (v < TINY reads as 0, with a < 0 as 0; then |a| < TINY reads as 0) leaves "
+    "v = a = 0, so its fast path (v > 0) is not taken and its loop's first phase is the "
+    "standing branch (v <= 0, a <= 0, jerk <= 0), whose segment and state do not contain the "
+    "jerk: every such jerk gets the same step, and the search's predicates read the jerk only "
+    "through the step",
+    assumptions="run as written (its entry reading, fast-path guard and first loop phase "
+    "modelled over the reals, TINY = the smallest normal float > 0); a duration > 0 (at 0 "
+    "run returns the read state with no segment, the same for every jerk too); the "
+    "predicates' reading of the jerk through run only is checked by the tests "
+    "(tests/test_dynamics.py, test_emergency_search.py)",
+    variants={
+        "v_at_tiny": "the predicate with v <= TINY (a speed of exactly TINY is not read as 0: "
+        "the car moves and the braking jerks stop it at different points)",
+        "a_at_tiny": "the predicate with a <= TINY",
+        "positive_jerks": "the side claimed for jerks >= 0 too",
+    },
+)
+def standing_side(variant: str | None) -> Outcome:
+    v, a, j, tiny = z3.Reals("v a j tiny")
+    v_ok = v <= tiny if variant == "v_at_tiny" else v < tiny
+    a_ok = a <= tiny if variant == "a_at_tiny" else a < tiny
+    # run's entry reading, as written
+    v1 = z3.If(v < tiny, z3.RealVal(0), v)
+    a1 = z3.If(z3.And(v < tiny, a < 0), z3.RealVal(0), a)
+    a2 = z3.If(z3.And(-tiny < a1, a1 < tiny), z3.RealVal(0), a1)
+    side = j <= 0 if variant != "positive_jerks" else j >= 0
+    hyps = [tiny > 0, v >= 0, v_ok, a_ok, side]
+    fast_path = v1 > 0
+    standing_branch = z3.And(v1 <= 0, a2 <= 0, j <= 0)
+    return prove(hyps, z3.And(z3.Not(fast_path), standing_branch, v1 == 0, a2 == 0))

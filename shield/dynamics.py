@@ -263,6 +263,17 @@ def run(
     return s, v, a
 
 
+def stands_under_braking(v: float, a: float) -> bool:
+    """Whether :func:`run` from speed ``v`` [m/s] and acceleration ``a`` [m/s^2] stands for
+    the whole duration at every jerk ``<= 0`` (``-0.0`` included), whatever the duration and
+    the config: its reading of subnormals makes ``v`` and ``a`` both ``0`` (a speed below the
+    smallest normal float reads as ``0`` and a negative acceleration with it; an acceleration
+    below that float reads as ``0``), its fast path needs ``v > 0``, and its loop's first
+    phase is then the standing branch, which returns at once. So the segments and the state
+    it returns are the same at every such jerk: it reads the jerk only to choose that branch."""
+    return v < _TINY and a < _TINY
+
+
 def advance_ego(ego: Ego, jerk: float, dt: float, config: Config) -> tuple[float, Ego]:
     """Apply ``jerk`` [m/s^3] for ``dt`` [s]; return the distance travelled [m] and the new state.
 

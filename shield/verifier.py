@@ -32,7 +32,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from .dynamics import Segment, run
+from .dynamics import Segment, run, stands_under_braking
 from .errors import ShieldInputError
 from .kinematics import (
     dn,
@@ -1505,6 +1505,8 @@ class _GridSearch:
         self.neg, self.pos = _grid_sides(prep.config)
         self._probes: dict[float, _Probe] = {}
         self.evaluations = 0
+        # every jerk <= 0 gives the same step (run's standing branch): see _side
+        self.stands = stands_under_braking(prep.ego.v, prep.ego.a)
 
     @property
     def probes(self) -> int:
@@ -1518,7 +1520,9 @@ class _GridSearch:
 
     def first(self, accept: Callable[[float], bool], alternatives: Sequence[_Alternative]) -> float | None:
         """The first candidate ``accept`` takes (None: none). ``alternatives`` state what
-        ``accept`` requires (a jerk it accepts satisfies one of them), for the certificates."""
+        ``accept`` requires (a jerk it accepts satisfies one of them), for the certificates.
+        ``accept`` must read the jerk only through the step, ``run(ego.v, ego.a, jerk, dt,
+        config)``'s segments and state (the PSA verdict and the drift continuation's test do)."""
         memo: dict[float, bool] = {}
 
         def acc(j: float) -> bool:
@@ -1554,6 +1558,10 @@ class _GridSearch:
         split at the crossing itself gave on scenes with a flat margin: the worst cost)."""
         if limit <= 0:
             return None
+        if down and self.stands:
+            # The ego stands and every jerk of this side (all <= 0) gives run's standing step:
+            # the same segments and state, so ``accept`` gives one answer to them all.
+            return 0 if acc(seq[0]) else None
 
         def scan(lo: int, hi: int) -> int | None:
             return next((i for i in range(lo, hi + 1) if acc(seq[i])), None)

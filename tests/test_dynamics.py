@@ -630,3 +630,43 @@ def test_the_sign_rule_test_catches_a_rule_that_ignores_a_sign():
     1 - 3 tau + tau^2 (0.38 s and 2.6 s), which first_positive_root finds."""
     assert abs(first_positive_root(1.0, -3.0, 1.0) - (3.0 - math.sqrt(5.0)) / 2.0) < 1e-15
     assert first_positive_root(-1.0, 3.0, -1.0) < math.inf
+
+
+# ------------------------------------------------------- stands_under_braking (the search's shortcut)
+_SUBNORMAL = 5e-324
+_STANDING_STATES = [  # (v, a): at rest, subnormal readings, and a braking car at rest
+    (0.0, 0.0), (0.0, -8.0), (_SUBNORMAL, -3.0), (_SUBNORMAL, 0.0), (0.0, _SUBNORMAL), (0.0, -0.0),
+    (math.nextafter(shield.dynamics._TINY, 0.0), math.nextafter(shield.dynamics._TINY, 0.0)),
+]
+
+
+def _run_with_segments(v: float, a: float, j: float, duration: float, cfg: Config) -> tuple:
+    segs: list = []
+    return shield.dynamics.run(v, a, j, duration, cfg, segs, 0.7, 3.0), tuple(segs)
+
+
+@settings(max_examples=O.n_examples(200), deadline=None)
+@given(
+    st.sampled_from(_STANDING_STATES),
+    st.lists(st.floats(-20.0, 0.0), min_size=1, max_size=6),
+    st.floats(0.0, 5.0),
+)
+def test_a_standing_ego_takes_the_same_step_at_every_braking_jerk(state, jerks, duration):
+    """``stands_under_braking(v, a)`` claims that ``run`` gives one step (segments and state,
+    bit for bit) to every jerk <= 0 (``-0.0`` included): the grid search decides the whole
+    negative side of the emergency grid with one verdict on it."""
+    v, a = state
+    assert shield.dynamics.stands_under_braking(v, a)
+    want = _run_with_segments(v, a, 0.0, duration, CFG)
+    for j in [*jerks, -0.0, -CFG.j_emg]:
+        assert _run_with_segments(v, a, j, duration, CFG) == want, (v, a, j)
+
+
+def test_stands_under_braking_is_false_where_the_step_depends_on_the_jerk():
+    """At the smallest normal speed or acceleration the car moves, and how far depends on the
+    braking jerk: the predicate must not claim those (a ``<=`` in it would)."""
+    tiny = shield.dynamics._TINY
+    for v, a in ((tiny, 0.0), (0.0, tiny), (1e-3, -1.0), (2.0, 0.0)):
+        assert not shield.dynamics.stands_under_braking(v, a)
+        steps = {_run_with_segments(v, a, j, 1.0, CFG) for j in (-0.01, -1.0, -5.0)}
+        assert len(steps) > 1, (v, a)

@@ -92,3 +92,43 @@ def test_a_search_that_takes_the_leave_for_an_up_set_is_caught(monkeypatch: pyte
         if wrong:
             break
     assert wrong > 0
+
+
+def _standing_scenes(seed: int, n: int) -> list[tuple[Scene, Config]]:
+    """Boundary scenes whose ego stands (``stands_under_braking``): at rest at the stop line."""
+    return [(s, c) for s, c in boundary_scenes(seed, n) if verifier.stands_under_braking(s.ego.v, s.ego.a)]
+
+
+def test_a_standing_ego_has_its_braking_side_decided_by_one_verdict() -> None:
+    """Every jerk <= 0 gives a standing ego the same step, so the search decides that side of
+    the grid with one verdict (at 0), where the certificates' bands left ties to a scan of
+    every candidate (236 PSA checks on a scene of 1,000 boundary scenes before). Its answer is
+    the scan's on the same scenes."""
+    scenes = _standing_scenes(1000, 1000)
+    assert len(scenes) >= 50, len(scenes)
+    for scene, cfg in scenes:
+        prep = verifier._prepare(scene, cfg)
+        braking: list[float] = []
+
+        def psa(j: float, prep: verifier._Prepared = prep, seen: list[float] = braking) -> bool:
+            if j <= 0.0:
+                seen.append(j)
+            return verifier._evaluate(prep, j, explain=False).safe
+
+        verifier._GridSearch(prep).first(psa, verifier._psa_alternatives(cfg))
+        assert braking == [0.0], (scene, cfg, len(braking))
+        ea = verifier.emergency_action(scene, cfg)
+        assert (ea.jerk, ea.verified) == brute_force(scene, cfg)[:2]
+
+
+def test_a_search_that_takes_a_moving_ego_for_standing_is_caught(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Broken: the braking side decided by its first verdict for every ego (a moving ego's
+    braking jerks stop it at different points): the scan of the grid tells it apart."""
+    monkeypatch.setattr(verifier, "stands_under_braking", lambda v, a: True)
+    wrong = 0
+    for scene, cfg in boundary_scenes(1000, 1000):
+        ea = verifier.emergency_action(scene, cfg)
+        wrong += (ea.jerk, ea.verified) != brute_force(scene, cfg)[:2]
+        if wrong:
+            break
+    assert wrong > 0

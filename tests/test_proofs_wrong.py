@@ -37,6 +37,7 @@ EXPECTED = (
     "leave.optimal_nonstanding",
     "leave.stop_first_bound",
     "monotone.certificates",
+    "monotone.standing_side",
     "monotone.comparison",
     "monotone.envelopes",
     "others.accel_form_lower_bound",
