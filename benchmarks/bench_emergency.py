@@ -13,6 +13,11 @@ the float-drift continuation, the unverified fallback), then how many scenes cos
 calls and the ``--top`` costliest (index of the emergency call in the run, cost, PSA checks, the
 jerk). ``--root`` imports ``shield`` from another checkout (to measure a baseline with the same
 scenes and the same script).
+
+``--boundary N`` measures instead ``N`` scenes of ``tests/emergency_oracle.boundary_scenes(1000 +
+seed, N)``, each with its own config: the scenes ``tests/test_emergency_search.py`` compares with
+the scan of the grid, built with a margin within 0 to 1e-3 of its threshold, where the
+certificates' bands leave the most to single checks (the search's worst case off the simulator).
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ def _args() -> argparse.Namespace:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--root", type=Path, default=ROOT, help="checkout to import shield from")
     ap.add_argument("--top", type=int, default=10, help="how many of the costliest scenes to list")
+    ap.add_argument("--boundary", type=int, default=0, help="measure N boundary scenes of the tests instead")
     return ap.parse_args()
 
 
@@ -81,8 +87,16 @@ def main() -> None:
     from examples.sim import OccludedIntersectionEnv
     from shield import verifier
 
-    cfg = OccludedIntersectionEnv(use_shield=True).shield_config
-    scenes = emergency_scenes(args.steps, args.seed)
+    if args.boundary:
+        sys.path.insert(2, str(ROOT / "tests"))
+        from emergency_oracle import boundary_scenes
+
+        pairs = boundary_scenes(1000 + args.seed, args.boundary)
+        source = f"{args.boundary} boundary scenes of tests/emergency_oracle.py (seed {1000 + args.seed})"
+    else:
+        cfg = OccludedIntersectionEnv(use_shield=True).shield_config
+        pairs = [(sc, cfg) for sc in emergency_scenes(args.steps, args.seed)]
+        source = f"{len(pairs)} emergency scenes of bench_env.py (--steps {args.steps} --seed {args.seed})"
     ratios, evals, cpu, jerks = [], [], [], []
     ends = {"PSA": 0, "drift": 0, "fallback": 0}
     original = verifier._evaluate
@@ -92,7 +106,7 @@ def main() -> None:
         counter[0] += 1
         return original(*a, **k)  # type: ignore[arg-type]
 
-    for sc in scenes:
+    for sc, cfg in pairs:
         t_sa = best(lambda: shield.safe_actions(sc, cfg), args.repeats)  # noqa: B023
         t_ea = best(lambda: shield.emergency_action(sc, cfg), args.repeats)  # noqa: B023
         ratios.append(t_ea / t_sa)
@@ -106,8 +120,8 @@ def main() -> None:
         ends["PSA" if ea.reason == "PSA" else ("drift" if ea.verified else "fallback")] += 1
     q = statistics.quantiles(ratios, n=10)
     print(
-        f"emergency_action on {len(scenes)} emergency scenes of bench_env.py (--steps {args.steps} --seed "
-        f"{args.seed}; shield from {args.root}): cost in safe_actions calls on the same scene: median "
+        f"emergency_action on {source}; shield from {args.root}: cost in safe_actions calls on the same "
+        f"scene: median "
         f"{statistics.median(ratios):.1f}, p90 {q[-1]:.1f}, worst {max(ratios):.1f}; "
         f"{1e3 * statistics.mean(cpu):.3f} ms CPU per call "
         f"(mean; median {1e3 * statistics.median(cpu):.3f}); "
