@@ -173,3 +173,43 @@ def node_values(variant: str | None) -> Outcome:
             ),
         }
     )
+
+
+@obligation(
+    "front.within_sg_d_now",
+    solver="z3",
+    statement="when the worst-case front vehicle's gap lower bound gap_lo is <= sg_d now, no "
+    "jerk is PSA, so emergency_action skips its PSA search (verifier._front_within_sg_d): "
+    "every front check starts at time 0, where every trajectory is at position 0, and the "
+    "fast front check passes only through a value above sg_d among the stop's quick bound "
+    "gap_lo - (s1 + D + POSITION_SLACK), the branch and bound's quick bound gap_lo - (P + "
+    "POSITION_SLACK) with P the maneuver's final position, and its first node front_position(0) "
+    "- (position(0) + POSITION_SLACK), each rounded outward; every one of them is at most "
+    "gap_lo, because the evaluated positions are >= -POSITION_SLACK, D >= 0 and "
+    "front_position(0) <= gap_lo",
+    assumptions="|evaluated position - exact position| <= POSITION_SLACK (E2) with exact "
+    "positions >= 0 (the ego never goes back from 0); the code's dn/up roundings move each "
+    "value in the stated direction (E3); D = stopping_distance >= 0; front_position(0) <= "
+    "gap_lo (its rounding is down); the fast front check passes only through those three values "
+    "(verifier._stop_check, _front_gap: the other exits fail)",
+    variants={
+        "within_sg_d_plus_slack": "the skip taken for gap_lo <= sg_d + POSITION_SLACK (a first "
+        "node at an evaluated position of -POSITION_SLACK is then above sg_d)",
+        "positions_unbounded_below": "the evaluated positions only bounded above by the exact "
+        "ones plus the slack (E2 read one way)",
+    },
+)
+def within_sg_d_now(variant: str | None) -> Outcome:
+    g, sgd, S, D = z3.Reals("gap_lo sg_d slack D")
+    s1, s1x, P, Px, p0, p0x, F0 = z3.Reals("s1 s1_exact P P_exact pos0 pos0_exact F0")
+    quick_stop, quick_front, node0 = z3.Reals("quick_stop quick_front node0")
+    limit = sgd + S if variant == "within_sg_d_plus_slack" else sgd
+    hyps = [S > 0, D >= 0, g <= limit, F0 <= g, s1x >= 0, Px >= 0, p0x >= 0]
+    for ev, ex in ((s1, s1x), (P, Px), (p0, p0x)):
+        hyps.append(ev - ex <= S)
+        if variant != "positions_unbounded_below":
+            hyps.append(ex - ev <= S)
+    # E3: each value rounded outward below its exact form
+    hyps += [quick_stop <= g - (s1 + D + S), quick_front <= g - (P + S), node0 <= F0 - (p0 + S)]
+    passes = z3.Or(quick_stop > sgd, quick_front > sgd, node0 > sgd)
+    return prove(hyps, z3.Not(passes))

@@ -1025,6 +1025,16 @@ def emergency_candidates(config: Config) -> tuple[float, ...]:
     return tuple(out)
 
 
+def _front_within_sg_d(prep: _Prepared) -> bool:
+    """Whether the worst-case front vehicle is no more than ``sg_d`` ahead now (``gap_lo <=
+    sg_d``): then no jerk is PSA (``proofs``: ``monotone.front_now``). Every check of the front
+    gap starts where every trajectory does, at position 0 at time 0: its quick bounds
+    (``gap_lo`` less a final position, which is ``>= -POSITION_SLACK``, less the slack) and
+    its first node (the front's position at 0, ``<= gap_lo``, less the slack) are all at
+    most ``gap_lo``, so neither maneuver's front check passes, at any jerk."""
+    return prep.front is not None and not prep.front[0] > prep.config.sg_d
+
+
 def emergency_action(scene: Scene, config: Config | None = None) -> EmergencyAction:
     """The PSA jerk of smallest magnitude on the 0.01 m/s^3 grid of ``[-j_emg, j_emg]``
     (ties: the negative), ``verified=True``: the first of :func:`emergency_candidates` that is
@@ -1040,7 +1050,9 @@ def emergency_action(scene: Scene, config: Config | None = None) -> EmergencyAct
     """
     cfg = DEFAULT_CONFIG if config is None else config
     prep = _prepare(scene, cfg)
-    j = _GridSearch(prep).first(lambda j: _evaluate(prep, j, explain=False).safe, _psa_alternatives(cfg))
+    j = None
+    if not _front_within_sg_d(prep):
+        j = _GridSearch(prep).first(lambda j: _evaluate(prep, j, explain=False).safe, _psa_alternatives(cfg))
     if j is not None:
         return EmergencyAction(j, True, "PSA")
     continued = _continue_within_drift(prep)

@@ -18,12 +18,13 @@ brute-force scan each, in the gate's budget (measured: README, "Measured figures
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
 from emergency_oracle import boundary_scenes, brute_force
 
-from shield import Config, Scene, verifier
+from shield import Config, FrontVehicle, Scene, verifier
 
 CHUNKS = 20
 PER_CHUNK = 500  # 20 x 500 = 10,000 scenes
@@ -127,6 +128,59 @@ def test_a_search_that_takes_a_moving_ego_for_standing_is_caught(monkeypatch: py
     monkeypatch.setattr(verifier, "stands_under_braking", lambda v, a: True)
     wrong = 0
     for scene, cfg in boundary_scenes(1000, 1000):
+        ea = verifier.emergency_action(scene, cfg)
+        wrong += (ea.jerk, ea.verified) != brute_force(scene, cfg)[:2]
+        if wrong:
+            break
+    assert wrong > 0
+
+
+def _front_at(scenes: list[tuple[Scene, Config]], offsets: tuple[float, ...]) -> list[tuple[Scene, Config]]:
+    """The scenes with a front vehicle, its gap lower bound put at ``sg_d + offset``."""
+    out = []
+    for i, (scene, cfg) in enumerate(scenes):
+        if scene.front is None or scene.front.bounds is None:
+            continue
+        g0, g1, v0, v1 = scene.front.bounds
+        lo = cfg.sg_d + offsets[i % len(offsets)]
+        out.append((replace(scene, front=FrontVehicle.from_bounds(lo, lo + (g1 - g0), v0, v1)), cfg))
+    return out
+
+
+def test_a_front_vehicle_within_sg_d_now_leaves_no_psa_jerk_to_search() -> None:
+    """``gap_lo <= sg_d`` now: no jerk is PSA (``front.within_sg_d_now``), and emergency_action
+    goes to the continuation or the fallback without one PSA check; the brute-force scan of the
+    grid finds no PSA jerk either, and the answer is the scan's."""
+    scenes = _front_at(boundary_scenes(3000, 600), (0.0, -1e-15, -1e-9, -1e-3, -0.5, -3.0))
+    assert len(scenes) >= 200, len(scenes)
+    original = verifier._evaluate
+    calls = [0]
+
+    def counting(*a, **k):  # type: ignore[no-untyped-def]
+        calls[0] += 1
+        return original(*a, **k)
+
+    for scene, cfg in scenes:
+        calls[0] = 0
+        verifier._evaluate = counting  # type: ignore[assignment]
+        try:
+            ea = verifier.emergency_action(scene, cfg)
+        finally:
+            verifier._evaluate = original  # type: ignore[assignment]
+        want_j, want_verified, how = brute_force(scene, cfg)
+        assert how != "PSA", (scene, cfg)
+        assert calls[0] == 0 and (ea.jerk, ea.verified) == (want_j, want_verified), (scene, cfg, how)
+
+
+def test_a_skip_taken_above_sg_d_is_caught(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Broken: the search skipped for ``gap_lo <= sg_d + 1e-6``, where a gap just above sg_d
+    can still be kept (a standing ego behind a car that drives off): the scan tells it apart."""
+    def loose(prep: verifier._Prepared) -> bool:
+        return prep.front is not None and prep.front[0] <= prep.config.sg_d + 1e-6
+
+    monkeypatch.setattr(verifier, "_front_within_sg_d", loose)
+    wrong = 0
+    for scene, cfg in _front_at(boundary_scenes(3000, 600), (1e-7, 5e-7, 1e-6)):
         ea = verifier.emergency_action(scene, cfg)
         wrong += (ea.jerk, ea.verified) != brute_force(scene, cfg)[:2]
         if wrong:

@@ -32,6 +32,7 @@ EXPECTED = (
     "front.interpolation",
     "front.min_before_standstill",
     "front.node_values",
+    "front.within_sg_d_now",
     "leave.clearing_time_lower",
     "leave.example_6_4",
     "leave.optimal_nonstanding",
