@@ -201,15 +201,15 @@ def node_values(variant: str | None) -> Outcome:
 )
 def within_sg_d_now(variant: str | None) -> Outcome:
     g, sgd, S, D = z3.Reals("gap_lo sg_d slack D")
-    s1, s1x, P, Px, p0, p0x, F0 = z3.Reals("s1 s1_exact P P_exact pos0 pos0_exact F0")
+    s1, s1x, P, Px, p0, p0x, f0 = z3.Reals("s1 s1_exact P P_exact pos0 pos0_exact F0")
     quick_stop, quick_front, node0 = z3.Reals("quick_stop quick_front node0")
     limit = sgd + S if variant == "within_sg_d_plus_slack" else sgd
-    hyps = [S > 0, D >= 0, g <= limit, F0 <= g, s1x >= 0, Px >= 0, p0x >= 0]
+    hyps = [S > 0, D >= 0, g <= limit, f0 <= g, s1x >= 0, Px >= 0, p0x >= 0]
     for ev, ex in ((s1, s1x), (P, Px), (p0, p0x)):
         hyps.append(ev - ex <= S)
         if variant != "positions_unbounded_below":
             hyps.append(ex - ev <= S)
     # E3: each value rounded outward below its exact form
-    hyps += [quick_stop <= g - (s1 + D + S), quick_front <= g - (P + S), node0 <= F0 - (p0 + S)]
+    hyps += [quick_stop <= g - (s1 + D + S), quick_front <= g - (P + S), node0 <= f0 - (p0 + S)]
     passes = z3.Or(quick_stop > sgd, quick_front > sgd, node0 > sgd)
     return prove(hyps, z3.Not(passes))
