@@ -1,5 +1,6 @@
 """Instructions per call, counted by valgrind's callgrind: a figure no other load on the machine
-moves (the same code, inputs and interpreter give the same count, to the instruction), for
+moves (the same code, inputs and interpreter give the same count within a few thousand
+instructions a run, with numpy's BLAS and OpenMP pools held to one thread), for
 comparing two revisions where a timing ratio is lost in the noise of a shared machine.
 
     python benchmarks/bench_instructions.py [--what env|masks|safe_actions] [--n N] [--base DIR]
@@ -67,7 +68,11 @@ def count(root: Path, what: str, n: int, inputs: int, seed: int) -> int:
     script = root / "benchmarks" / "bench_instructions.py"
     if not script.exists():  # a checkout from before this script: run this one on its tree
         script = Path(__file__).resolve()
-    env = dict(os.environ, PYTHONHASHSEED="0", PYTHONPATH=str(root), BENCH_INSTRUCTIONS_ROOT=str(root))
+    # One BLAS / OpenMP thread: idle pool threads spin, and callgrind counts their spinning,
+    # which depends on timing (measured: +-30 M instructions a run with the default pools,
+    # +-5 k with one thread, out of 1.6 G)
+    threads = {k: "1" for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+    env = dict(os.environ, PYTHONHASHSEED="0", PYTHONPATH=str(root), BENCH_INSTRUCTIONS_ROOT=str(root), **threads)
     cmd = ["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null", sys.executable, str(script),
            "--inner", what, str(n), str(inputs), str(seed)]
     out = subprocess.run(cmd, env=env, cwd=root, capture_output=True, text=True, check=True)
