@@ -72,7 +72,8 @@ def count(root: Path, what: str, n: int, inputs: int, seed: int) -> int:
     # which depends on timing (measured: +-30 M instructions a run with the default pools,
     # +-5 k with one thread, out of 1.6 G)
     threads = {k: "1" for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
-    env = dict(os.environ, PYTHONHASHSEED="0", PYTHONPATH=str(root), BENCH_INSTRUCTIONS_ROOT=str(root), **threads)
+    env = dict(os.environ, PYTHONHASHSEED="0", PYTHONPATH=str(root), BENCH_INSTRUCTIONS_ROOT=str(root))
+    env.update(threads)
     cmd = ["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null", sys.executable, str(script),
            "--inner", what, str(n), str(inputs), str(seed)]
     out = subprocess.run(cmd, env=env, cwd=root, capture_output=True, text=True, check=True)

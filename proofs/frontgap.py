@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from fractions import Fraction
+
 import z3
 
 from .core import Outcome, obligation, prove, prove_all, satisfiable
@@ -213,3 +215,36 @@ def within_sg_d_now(variant: str | None) -> Outcome:
     hyps += [quick_stop <= g - (s1 + D + S), quick_front <= g - (P + S), node0 <= f0 - (p0 + S)]
     passes = z3.Or(quick_stop > sgd, quick_front > sgd, node0 > sgd)
     return prove(hyps, z3.Not(passes))
+
+
+@obligation(
+    "front.brake_end",
+    solver="z3",
+    statement="the leave's front check skips building its brake (verifier._brake_clear_of_front) "
+    "only with the verdict of the branch and bound's quick bound on the brake's segments: when "
+    "dn(gap_lo - up(s + D) + 4 POSITION_SLACK) > sg_d with D = stopping_distance(v, a) from the "
+    "state (s, v, a) where the brake begins, then dn(gap_lo - up(P + POSITION_SLACK)) > sg_d for "
+    "the brake's evaluated final position P, since P <= s + D + POSITION_SLACK (D bounds the "
+    "exact brake, the evaluated end is within the slack of the exact one) and every rounding of "
+    "the quick bound errs by at most 2 ulps of a value below 2^20 m",
+    assumptions="E2: |evaluated position - exact position| <= POSITION_SLACK; D >= the exact "
+    "distance of the brake from (v, a) (stop.* obligations: the stop check's margin rests on "
+    "it); gap_lo <= 1e6 m (types.LIMITS, validated) and sg_d >= 0, so where the bound holds "
+    "every value is below 2^20 m and each rounded operation errs by at most 2 ulps <= 2^-32 m "
+    "in the stated direction; 4 POSITION_SLACK rounded by at most a relative 2^-52",
+    variants={
+        "slack_once": "the brake's end bounded by s + D + POSITION_SLACK (the evaluated end's "
+        "own slack spent, none left for the roundings)",
+        "ulps_unbounded": "roundings of up to 1e-8 m (values of any magnitude)",
+    },
+)
+def brake_end(variant: str | None) -> Outcome:
+    g, sgd, slack, s, d, p, end, new, inner, old, u = z3.Reals("gap_lo sg_d slack s D P end new inner old u")
+    four = Fraction(4) * (1 - Fraction(1, 2**52))  # 4 POSITION_SLACK, rounded
+    spare = z3.RealVal(Fraction(1) if variant == "slack_once" else four)
+    ulp = Fraction(1, 10**8) if variant == "ulps_unbounded" else Fraction(1, 2**32)
+    hyps = [slack == z3.RealVal(Fraction(1, 10**9)), u > 0, u <= z3.RealVal(ulp)]
+    hyps += [p <= s + d + slack]  # E2 with D >= the exact brake's distance
+    hyps += [end >= s + d + spare * slack, new <= g - end, new > sgd]  # the skip's bound, rounded up / down
+    hyps += [inner <= p + slack + u, old >= g - inner - u]  # the quick bound on the segments, rounded
+    return prove(hyps, old > sgd)

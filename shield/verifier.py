@@ -807,12 +807,31 @@ def _stop_check(
     return ManeuverCheck(feasible, margin, (), front_gap, tuple(witnesses))
 
 
+def _leave_steps(t_last: float, t_start: float, config: Config) -> int:
+    """The whole decision steps of +j_emg the leave takes from ``t_start`` [s] before its brake:
+    ``ceil((t_last - t_start) / dt)`` with ``t_last`` [s] when the last zone is cleared,
+    rounded up, so the brake never starts before the last zone is cleared."""
+    return math.ceil(up(up(t_last - t_start) / config.dt)) if t_last > t_start else 0
+
+
+def _brake_clear_of_front(prep: _Prepared, s: float, v: float, a: float) -> bool:
+    """Whether the front gap holds along a brake at -j_emg from ``(s, v, a)`` [m, m/s, m/s^2]
+    to standstill by :func:`_front_gap`'s quick bound with the brake's final position bounded
+    above by ``s + stopping_distance(v, a) + 4 POSITION_SLACK`` (proofs: ``front.brake_end``):
+    where it does, the quick bound on the brake's own segments holds too (their evaluated end
+    is within ``POSITION_SLACK`` of the exact one, and as ``gap_lo <= 1e6`` m, the validated
+    limit, every value is then below 2^20 m, where each rounding errs by under 2^-32 m, far
+    below the 2 POSITION_SLACK to spare), so the verdict is the same without them."""
+    assert prep.front is not None
+    cfg = prep.config
+    end = _nx(_nx(s + stopping_distance(v, a, cfg), INF) + 4.0 * POSITION_SLACK, INF)
+    return _nx(prep.front[0] - end, -INF) > cfg.sg_d
+
+
 def _leave_then_brake(t_last: float, t_start: float, config: Config) -> tuple[tuple[float, float], ...]:
     """The leave maneuver from time ``t_start`` [s] as one constant jerk per decision step
-    (DESIGN.md): +j_emg for ``ceil((t_last - t_start) / dt)`` whole steps, where ``t_last``
-    [s] is when the last zone is cleared, then -j_emg to standstill. The step count is
-    rounded up, so the brake never starts before the last zone is cleared."""
-    n_steps = math.ceil(up(up(t_last - t_start) / config.dt)) if t_last > t_start else 0
+    (DESIGN.md): +j_emg for :func:`_leave_steps` whole steps, then -j_emg to standstill."""
+    n_steps = _leave_steps(t_last, t_start, config)
     if n_steps == 0:
         return ((-config.j_emg, INF),)
     return ((config.j_emg, n_steps * config.dt), (-config.j_emg, INF))
@@ -862,12 +881,22 @@ def _leave_check(
         if t_last == INF:
             feasible = False  # the leave never clears the last zone
         else:
-            plan = _leave_then_brake(t_last, t1, cfg)
-            segs = _step_segments(prep, jerk) + _maneuver(v1, a1, plan, cfg, t1, s1)
-            front_ok, front_gap, t_min = _front_verdict(segs, prep.front, cfg, explain)
-            if not front_ok:
-                feasible = False
-                witnesses.append(_front_witness("leave", t_min, front_gap, prep))
+            # The plan of _leave_then_brake, built phase by phase (as _maneuver does) so that
+            # its brake is built only where the quick bound with the brake's end bounded
+            # (_brake_clear_of_front) does not decide the gap already.
+            plan_segs: list[Segment] = []
+            s, v, a, t = s1, v1, a1, t1
+            n_steps = _leave_steps(t_last, t1, cfg)
+            if n_steps:
+                s, v, a = run(v1, a1, cfg.j_emg, n_steps * cfg.dt, cfg, plan_segs, t1, s1)
+                t += n_steps * cfg.dt
+            if explain or not _brake_clear_of_front(prep, s, v, a):
+                run(v, a, -cfg.j_emg, INF, cfg, plan_segs, t, s)
+                segs = _step_segments(prep, jerk) + plan_segs
+                front_ok, front_gap, t_min = _front_verdict(segs, prep.front, cfg, explain)
+                if not front_ok:
+                    feasible = False
+                    witnesses.append(_front_witness("leave", t_min, front_gap, prep))
     if not explain:
         return _FAST_PASS if feasible else _FAST_FAIL
     return ManeuverCheck(feasible, margin, tuple(headways), front_gap, tuple(witnesses))

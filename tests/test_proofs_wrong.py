@@ -33,6 +33,7 @@ EXPECTED = (
     "front.min_before_standstill",
     "front.node_values",
     "front.within_sg_d_now",
+    "front.brake_end",
     "leave.clearing_time_lower",
     "leave.example_6_4",
     "leave.optimal_nonstanding",
