@@ -624,6 +624,7 @@ def _front_gap(
     required: float,
     thorough: bool,
     tolerance: float = FRONT_TOLERANCE,
+    verdict_only: bool = False,
 ) -> tuple[float, float]:
     """Lower bound [m] on the smallest gap to the worst-case front vehicle over the whole
     trajectory ``segments`` (which ends standing), and the time [s] where it is smallest.
@@ -632,7 +633,13 @@ def _front_gap(
     decided: it returns a certified lower bound above ``required``, or a gap the worst case
     actually reaches at or below it. Thorough mode refines every interval until its bound is
     within ``FRONT_TOLERANCE`` of its nodes, so it returns a certified lower bound within that
-    tolerance of the true minimum (exhausting the budget only makes the bound lower)."""
+    tolerance of the true minimum (exhausting the budget only makes the bound lower).
+
+    ``verdict_only`` (fast mode, for callers that read only whether ``gap > required``): the
+    node at the end of the last moving segment is checked before the others. The branch and
+    bound checks that node in any case unless it has found another at or below ``required``
+    (every segment's ends are nodes, checked even with the budget spent), so the verdict is the
+    same; only the gap and time returned for a failure may be another node's."""
     gap_lo, v_lo = front
     b = config.front_b_max
     curvature = -config.a_min / 8.0  # g'' <= -a_min: interpolation error per width^2
@@ -659,6 +666,10 @@ def _front_gap(
     lowest, lowest_t = gap(first, first.t0), first.t0  # the certified bound and where it is attained
     if not thorough and not lowest > required:
         return lowest, lowest_t
+    if verdict_only:  # the ego's standstill: where a failing gap is most often found
+        at_end = gap(last, t_end)
+        if not at_end > required:
+            return at_end, t_end
     budget = _MAX_FRONT_NODES
     for seg in moving:
         cuts = [seg.t0, seg.t1]
@@ -700,7 +711,7 @@ def _front_verdict(
     and the time of the smallest gap. The verdict always comes from the fast search (so
     ``check`` and ``safe_actions`` agree); ``explain`` adds the tight bound of the thorough
     one, and of two certified lower bounds the larger is reported when the gap holds."""
-    gap, t_min = _front_gap(segments, front, config, config.sg_d, False)
+    gap, t_min = _front_gap(segments, front, config, config.sg_d, False, verdict_only=not explain)
     ok = gap > config.sg_d
     if explain:
         tight, t_tight = _front_gap(segments, front, config, config.sg_d, True)

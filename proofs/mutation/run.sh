@@ -31,7 +31,7 @@ trap 'test -n "${KEEP:-}" || rm -rf "$WORK"' EXIT
 # this tree's shield failed the stats run on 21 Dec 2026)
 cp -r "$ROOT/shield" "$ROOT/proofs" "$ROOT/examples" "$WORK/"
 mkdir "$WORK/tests"
-TESTS=${TESTS:-tests/test_proofs_grid.py tests/test_proofs_verdicts.py tests/test_proofs_drift.py tests/test_proofs_bugs.py tests/test_fail_closed.py tests/test_verifier_unit.py tests/test_batch.py tests/test_tracker_unit.py tests/test_tracker_props.py tests/test_tracker_broken.py tests/test_emergency_mutation.py tests/test_types_json.py tests/test_bad_input.py tests/test_leave_brake_bound.py}
+TESTS=${TESTS:-tests/test_proofs_grid.py tests/test_proofs_verdicts.py tests/test_proofs_drift.py tests/test_proofs_bugs.py tests/test_fail_closed.py tests/test_verifier_unit.py tests/test_batch.py tests/test_tracker_unit.py tests/test_tracker_props.py tests/test_tracker_broken.py tests/test_emergency_mutation.py tests/test_types_json.py tests/test_bad_input.py tests/test_front_shortcuts.py}
 for t in $TESTS; do cp "$ROOT/$t" "$WORK/tests/"; done
 # the tests' shared helpers (oracles, worlds, broken variants) and data (the emergency search's
 # worst scenes, the regression files): everything in tests/ but the test files and conftest.py
