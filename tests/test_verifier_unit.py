@@ -20,7 +20,7 @@ from psa_oracle import oracle_arrival, oracle_min_gap, oracle_psa, predicted_sce
 
 import shield  # noqa: E402
 from shield import Config, Ego, FrontVehicle, Lane, Scene, Track, Zone, verifier  # noqa: E402
-from shield.kinematics import ghost_arrival, stopping_distance  # noqa: E402
+from shield.kinematics import ghost_arrival, perception_box, stopping_distance  # noqa: E402
 from shield.verifier import _maneuver, _time_to_reach, zone_arrival  # noqa: E402
 
 CFG = Config()
@@ -1166,3 +1166,61 @@ def test_the_tightness_check_catches_a_root_search_that_stops_at_its_start(monke
     monkeypatch.setattr(verifier, "_solve_monotone", tangent_only)
     with pytest.raises(AssertionError):
         _time_to_reach_is_certified_and_tight(5.0, 2.0, 50.0, 0.3, 1.0)
+
+
+# The witnesses' explanation fields, from the scene's own data: the box a headway witness's worst
+# case was taken from, the "no length known" note and the front vehicle's id (user-visible in
+# Verdict.witnesses, reason() and to_dict(); make mutation's survivors _ZoneBound.__init__'s box,
+# _zone_bound's note condition and _prepare's front id were caught by none of its test files).
+_NO_LENGTH = "counted as inside the zone until removed: no length known to tell it has left"
+_AHEAD, _AT = Zone(12.0, 22.0, "main", 4.0), Zone(-1.0, 6.0, "main", 7.0)
+_WITNESS_TRACKS = {
+    # name: (the track, the zone, whether its worst case is inside the zone with a length unknown)
+    "approaching, length known": (Track(10.0, 9.0, 1.0, 2.0, 4.5, "car7"), _AHEAD, False),
+    "approaching, no length": (Track(10.0, 9.0, 1.0, 2.0, None, "car7"), _AHEAD, False),
+    "inside, no length": (Track(-30.0, 5.0, 0.0, 0.0, None, 8), Zone(-1.0, 6.0, "main"), True),
+    "inside, both lengths": (Track(-2.0, 5.0, 0.3, 0.3, 4.5, "car9"), _AT, False),
+    "inside, no track length": (Track(-2.0, 5.0, 0.3, 0.3, None, "car9"), _AT, True),
+    "tracked box, no length": (Track.from_bounds(-4.0, -1.5, 3.0, 6.0, None, "t1"), _AT, True),
+    "tracked box ahead": (Track.from_bounds(8.0, 9.0, 8.0, 9.5, None, "t2"), _AHEAD, False),
+}
+
+
+@pytest.mark.parametrize("name", list(_WITNESS_TRACKS))
+def test_a_headway_witness_names_its_tracks_box_id_and_the_missing_length(name: str) -> None:
+    """The one track on the lane (the ghost never arrives: the lane is visible to infinity) is the
+    worst case of every headway witness: the witness carries that track's box (its k-sigma box by
+    ``perception_box``, or the given exact box of a tracked one), its id, and the "no length
+    known" note exactly when the box reaches the zone's entry (``d_lo <= 0``: counted inside)
+    while a length is missing, in check(), explain_state() and to_dict()."""
+    track, zone, noted = _WITNESS_TRACKS[name]
+    scene = Scene(Ego(9.0, 0.0), (zone,), (Lane("main", 14.0, INF, (track,)),))
+    box = track.bounds or perception_box(track.d, track.v, track.sigma_d, track.sigma_v, CFG.k)
+    assert noted == (box[0] <= 0.0 and (track.length is None or zone.length_on_lane is None))
+    verdicts = [shield.check(scene, j, CFG) for j in (1.5, -5.0)] + [shield.explain_state(scene, CFG)]
+    for verdict in verdicts:
+        headway = [w for w in verdict.witnesses if w.cause == "headway"]
+        assert headway, verdict
+        for w in headway:
+            assert (w.vehicle, w.vehicle_id, w.box) == ("track 0", track.id, box), w
+            assert w.note == (_NO_LENGTH if noted else ""), w
+            assert (_NO_LENGTH in w.reason()) is noted
+        records = [r for r in verdict.to_dict()["witnesses"] if r["cause"] == "headway"]
+        assert [(r["box"], r.get("note", "")) for r in records] == [
+            (list(box), _NO_LENGTH if noted else "")
+        ] * len(headway)
+
+
+@pytest.mark.parametrize("vid", [42, "lead-3", None])
+def test_a_front_witness_names_the_front_vehicles_id(vid: object) -> None:
+    """A front vehicle 2 m ahead, standing: every maneuver fails on the front gap, and every front
+    witness names the scene's front vehicle by its id (none when it has none)."""
+    for front in (FrontVehicle(2.0, 0.0, 0.0, 0.0, vid), FrontVehicle.from_bounds(1.5, 2.5, 0.0, 0.5, vid)):  # type: ignore[arg-type]
+        scene = Scene(Ego(8.0, 0.0), (), (), front)
+        for verdict in (shield.check(scene, 1.5, CFG), shield.explain_state(scene, CFG)):
+            fronts = [w for w in verdict.witnesses if w.cause == "front"]
+            assert {w.maneuver for w in fronts} >= {"stop", "leave"}, verdict
+            assert all((w.vehicle, w.vehicle_id) == ("front vehicle", vid) for w in fronts), fronts
+            assert all((f"id {vid!r}" in w.reason()) is (vid is not None) for w in fronts)
+            records = [r for r in verdict.to_dict()["witnesses"] if r["cause"] == "front"]
+            assert [r.get("vehicle_id") for r in records] == [vid] * len(fronts)
