@@ -51,6 +51,33 @@ def brute_force(scene: Scene, cfg: Config) -> tuple[float, bool, str]:
     return fb.jerk, fb.verified, "fallback"
 
 
+def search_cost(scene: Scene, cfg: Config) -> tuple[int, int]:
+    """What ``emergency_action(scene, cfg)`` costs its grid searches (the PSA search and the
+    drift continuation's, summed): (predicate calls, i.e. PSA checks for the first; probes, the
+    grid jerks whose step and maneuvers were computed). Deterministic: no timing."""
+    counts: list[tuple[int, int]] = []
+    first = verifier._GridSearch.first
+
+    def counted(self: verifier._GridSearch, accept, alternatives):  # type: ignore[no-untyped-def]
+        got = first(self, accept, alternatives)
+        counts.append((self.evaluations, self.probes))
+        return got
+
+    verifier._GridSearch.first = counted  # type: ignore[method-assign]
+    try:
+        verifier.emergency_action(scene, cfg)
+    finally:
+        verifier._GridSearch.first = first  # type: ignore[method-assign]
+    return sum(c[0] for c in counts), sum(c[1] for c in counts)
+
+
+def cost_bound(recorded: int) -> int:
+    """The most a recorded cost (``search_cost``'s either count, measured on the unmutated
+    search) may become: a quarter's slack, room for a re-tuned split heuristic, far below
+    what the weakened certificates and estimates of ``emergency_cost_scenes.json`` cost."""
+    return recorded + recorded // 4
+
+
 def random_scene(rng: random.Random, cfg: Config) -> Scene:
     kind = rng.random()
     if kind < 0.3:  # hard braking at low speed: stands in the step, or the leave dips

@@ -38,6 +38,7 @@ RECORDED = [
     for case in DATA["scenes"]
 ]
 BUDGET = 40  # issue 13: PSA checks of the search on its worst scene
+COSTS = json.loads((Path(__file__).parent / "emergency_cost_scenes.json").read_text())
 
 
 def test_emergency_action_is_the_scan_of_the_grid_on_the_recorded_scenes() -> None:
@@ -71,6 +72,22 @@ def test_the_search_stays_within_its_budget_on_the_recorded_scenes(monkeypatch: 
         counts.clear()
         verifier.emergency_action(scene, cfg)
         assert sum(counts) <= BUDGET, (label, counts)
+
+
+@pytest.mark.parametrize("case", COSTS["scenes"], ids=[c["label"] for c in COSTS["scenes"]])
+def test_the_search_costs_no_more_than_recorded_on_the_cost_scenes(case: dict[str, object]) -> None:
+    """Deterministic cost, no timing: on each scene of ``emergency_cost_scenes.json`` the grid
+    searches make no more PSA checks and compute no more probes than ``cost_bound`` of the counts
+    recorded there (measured on this search; the budget above bounds only the checks, and only on
+    two scenes). A certificate that certifies less or a split estimate that is lost leaves the
+    answers alone but costs more: the mutants recorded beside each scene (weakened leave
+    certificate, a cruise's clearing estimate made ``inf``, a stand test that splits at the wrong
+    place) cost 1.2 to 30 times the bound there. ``b1004:474`` costs 0 checks and 4 probes: both
+    sides of the grid excluded as a whole by a certificate read on their two ends, no jerk checked."""
+    scene, cfg = Scene.from_dict(case["scene"]), Config.from_dict(case["config"])  # type: ignore[arg-type]
+    evaluations, probes = EO.search_cost(scene, cfg)
+    assert evaluations <= EO.cost_bound(case["evaluations"]), (case["label"], evaluations)  # type: ignore[arg-type]
+    assert probes <= EO.cost_bound(case["probes"]), (case["label"], probes)  # type: ignore[arg-type]
 
 
 CFG = Config()

@@ -12,6 +12,12 @@ search costs milliseconds per scene instead of a pytest run.
       of the pool that make the set reach every end of an emergency call
   python -m proofs.mutation.lab kills NAMES.txt OUT.jsonl  tests/test_emergency_mutation.py's own
       test functions run in-process per mutant (a test longer than 20 s: a timeout)
+  python -m proofs.mutation.lab costs NAMES.txt OUT.jsonl   per mutant, the scenes of the pool
+      (boundary_scenes(1000 + c, 500), c = 0..19, too) on which emergency_action's cost
+      (emergency_oracle.search_cost: PSA checks, probes) exceeds emergency_oracle.cost_bound of
+      the unmutated cost, the answer unchanged (the largest excess first)
+  python -m proofs.mutation.lab record-costs OUT.jsonl     write tests/emergency_cost_scenes.json:
+      for each mutant of OUT.jsonl its two scenes of largest excess, with the unmutated costs
 
 The pool: the drift states of ``emergency_oracle`` (and two 2e-9 below their threshold), the
 benchmark's costliest scenes (``tests/emergency_worst_scenes.json``), then ``boundary_scenes(1000 +
@@ -282,6 +288,82 @@ def kills(names_path: str, out_path: str) -> None:
             out.flush()
 
 
+COST_CHUNKS = list(range(20))
+
+
+def _excess(base: tuple[int, int], cost: tuple[int, int]) -> float:
+    """How far ``cost`` exceeds the bound of ``base`` (> 1: the budget test fails), the larger of
+    the two counts' ratios."""
+    from emergency_oracle import cost_bound
+
+    return max(c / max(1, cost_bound(b)) for b, c in zip(base, cost, strict=True))
+
+
+def costs(names_path: str, out_path: str) -> None:
+    from emergency_oracle import cost_bound, search_cost
+
+    from shield import verifier
+
+    labels, pool = build_pool(COST_CHUNKS)
+    activate("")
+    base = [search_cost(sc, cfg) for sc, cfg in pool]
+    answers = [verifier.emergency_action(sc, cfg) for sc, cfg in pool]
+    with open(out_path, "w") as out:
+        for m in Path(names_path).read_text().split():
+            activate(m)
+            rows = []
+            try:
+                for i, (sc, cfg) in enumerate(pool):
+                    cost = search_cost(sc, cfg)
+                    if any(c > cost_bound(b) for b, c in zip(base[i], cost, strict=True)):
+                        same = verifier.emergency_action(sc, cfg) == answers[i]
+                        row = {"scene": labels[i], "base": base[i], "mutant": cost}
+                        rows.append({**row, "same_answer": same})
+            finally:
+                activate("")
+            rows.sort(key=lambda r: -_excess(r["base"], r["mutant"]))
+            out.write(json.dumps({"name": m, "scenes": len(rows), "top": rows[:5]}) + "\n")
+            out.flush()
+
+
+def record_costs(in_path: str) -> None:
+    from emergency_oracle import search_cost
+
+    labels, pool = build_pool(COST_CHUNKS)
+    by = dict(zip(labels, pool, strict=True))
+    chosen: dict[str, dict[str, list[int]]] = {}
+    for line in Path(in_path).read_text().splitlines():
+        r = json.loads(line)
+        for row in [x for x in r["top"] if x["same_answer"]][:2]:
+            chosen.setdefault(row["scene"], {})[r["name"]] = row["mutant"]
+    activate("")
+    data = {
+        "note": (
+            "Recorded by measurement (python -m proofs.mutation.lab costs / record-costs; proofs/README.md, "
+            "Mutation testing): emergency_action's cost on each scene (emergency_oracle.search_cost: the "
+            "grid searches' predicate calls and probes, unmutated, at the tree of 21 Dec 2026) and what the "
+            "listed mutants (mutmut 3.8.1 names in shield/verifier.py) cost there, their answers unchanged. "
+            "A change that makes the search cost more than emergency_oracle.cost_bound of a recorded count "
+            "fails the test: re-record only when that cost is understood and accepted."
+        ),
+        "scenes": [
+            {
+                "label": lb,
+                "evaluations": cost[0],
+                "probes": cost[1],
+                "mutants": dict(sorted(chosen[lb].items())),
+                "scene": by[lb][0].to_dict(),
+                "config": by[lb][1].to_dict(),
+            }
+            for lb in labels
+            if lb in chosen
+            for cost in [search_cost(*by[lb])]
+        ],
+    }
+    (ROOT / "tests" / "emergency_cost_scenes.json").write_text(json.dumps(data, indent=1) + "\n")
+    print(len(data["scenes"]), "scenes")
+
+
 def main(argv: list[str]) -> int:
     if os.environ.get("SHIELD_LAB") is None:  # set up the scratch copy, then run inside it
         work = scratch()
@@ -300,6 +382,10 @@ def main(argv: list[str]) -> int:
         record(args[0], args[1:])
     elif cmd == "kills":
         kills(args[0], args[1])
+    elif cmd == "costs":
+        costs(args[0], args[1])
+    elif cmd == "record-costs":
+        record_costs(args[0])
     else:
         print(__doc__)
         return 2
