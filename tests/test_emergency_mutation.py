@@ -37,6 +37,7 @@ RECORDED = [
     (case["label"], Scene.from_dict(case["scene"]), Config.from_dict(case["config"]))
     for case in DATA["scenes"]
 ]
+INF = math.inf
 BUDGET = 40  # issue 13: PSA checks of the search on its worst scene
 COSTS = json.loads((Path(__file__).parent / "emergency_cost_scenes.json").read_text())
 
@@ -154,3 +155,44 @@ def test_a_margin_exactly_the_floor_below_its_threshold_has_held() -> None:
     assert ea.verified and "float drift" in ea.reason, ea
     assert oracle_psa(at, ea.jerk, _within_floor(CFG))[0]
     assert not verifier.emergency_action(below, CFG).verified
+
+
+def test_the_first_leave_certificate_holds_on_its_band_edge() -> None:
+    """``_GridSearch._leave_fails``'s first certificate at the edge of its band: over the jerks
+    [-5, 0] (the leave from -5 dips to a standstill, the one from 0 does not, so there is no
+    upper envelope: this certificate alone decides, and no front vehicle) the zone ahead is
+    cleared no sooner than ``t`` (``_clearing_time_lower`` from the interval's highest state
+    after the step), so every member's headway is at most ``t_arr - t``. Where that bound equals
+    the need less the band exactly, the leave fails at every member (each headway is below the
+    need by the band) and the certificate says so (the comparison is closed, as the check's own
+    ``headway > need`` is open); one ulp of need less, it does not certify. The need is the float
+    next to ``sg_t`` where the equality is exact (searched below, a few ulps)."""
+    scene = Scene(shield.Ego(0.8, -1.0), (shield.Zone(5.0, 10.0, 0),), (shield.Lane(0, 10.0, 36.913, ()),))
+    prep = verifier._prepare(scene, CFG)
+    search = verifier._GridSearch(prep)
+    A, B = search.probe(-5.0), search.probe(0.0)
+    assert verifier._first_stand(A.leave()) is not None and verifier._first_stand(B.leave()) is None
+    assert search._leave_upper(A, B) is None and prep.front is None
+    bounds = search._prefix_bounds(A, B)
+    assert bounds is not None
+    _, s_hi, v_hi, _, _ = bounds
+    (z,) = prep.zones
+    assert s_hi < z.exit  # never left in the step
+    t = verifier.dn(CFG.dt + verifier._clearing_time_lower(verifier.dn(z.exit - s_hi), v_hi, CFG))
+    edge = z.t_arr - t
+    assert abs(edge - CFG.sg_t) < 1e-3  # the scene puts the bound near the real need
+    need = edge + verifier._band(z.t_arr, t)
+    for _ in range(8):  # the float need whose band's lower edge is the bound exactly
+        if need - verifier._band(z.t_arr, t) == edge:
+            break
+        need = math.nextafter(need, INF if need - verifier._band(z.t_arr, t) < edge else -INF)
+    assert need - verifier._band(z.t_arr, t) == edge
+    # sound at the edge: every member's certified clearing time leaves a headway below the need
+    for j in verifier._grid_sides(CFG)[0]:
+        assert z.t_arr - search.probe(j).clear(z) < need, j
+
+    def alt(n: float) -> verifier._Alternative:
+        return verifier._Alternative("leave", lambda _: n, lambda _: n, CFG.sg_d)
+
+    assert search._leave_fails(A, B, s_hi, v_hi, [z], alt(need))
+    assert not search._leave_fails(A, B, s_hi, v_hi, [z], alt(math.nextafter(need, -INF)))
