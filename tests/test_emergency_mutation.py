@@ -196,3 +196,61 @@ def test_the_first_leave_certificate_holds_on_its_band_edge() -> None:
 
     assert search._leave_fails(A, B, s_hi, v_hi, [z], alt(need))
     assert not search._leave_fails(A, B, s_hi, v_hi, [z], alt(math.nextafter(need, -INF)))
+
+
+def _at(segs: list[verifier.Segment], t: float) -> float:
+    """Position [m] at time ``t`` [s] on a trajectory's segments (its last position once it
+    ends standing)."""
+    for sg in segs:
+        if sg.t0 <= t <= sg.t1:
+            return sg.position(t)
+    return verifier._end(segs)
+
+
+# ego states that brake into a standstill (the step's, or the leave's dip after it) and go again
+_STAND_AND_GO = [(0.8, -1.0), (0.3, -2.0), (0.05, -0.5), (1.2, -6.0), (0.02, -1.0), (0.01, -0.2)]
+
+
+def test_the_envelopes_of_a_family_that_stands_and_goes_again_bound_every_member() -> None:
+    """The certificates read a family of grid jerks ``[ja, jb]`` through envelopes (proofs/
+    monotone.py): ``_lower`` must lie at or below every member's trajectory at every instant
+    and ``_prefix_bounds``' step envelope at or above every member's step. Checked on members
+    spread over the family (every 20th grid jerk and its ends) on a 0.02 s time grid, for egos
+    that stand and go again: the step family (where every member stands and goes again in the
+    step) and the leave's front family (``n`` whole steps of +j_emg, then -j_emg) with the
+    highest member's leave as the go reference (which may never stand)."""
+    checked = {"step": 0, "leave": 0, "no go reference": 0}
+    for cfg in (CFG, Config(j_emg=1.0)):
+        J, dt = cfg.j_emg, cfg.dt
+        ts = [k * 0.02 for k in range(int((3 * dt + 2.0) / 0.02))]
+        sides = (verifier._grid_sides(cfg)[0][::-1], verifier._grid_sides(cfg)[1])  # each ascending
+        for v, a in _STAND_AND_GO:
+            search = verifier._GridSearch(verifier._prepare(Scene(shield.Ego(v, a), (), ()), cfg))
+            for grid in sides:
+                last = len(grid) - 1
+                for lo, hi in ((0, last), (0, last // 2), (3 * last // 4, last)):
+                    A, B = search.probe(grid[lo]), search.probe(grid[hi])
+                    members = [search.probe(j) for j in (*grid[lo:hi:20], grid[hi])]
+                    bounds = search._prefix_bounds(A, B)
+                    if bounds is not None and bounds[4]:
+                        checked["step"] += 1
+                        lower = search._lower(A.step, B.step, A.j, ())
+                        for t in (x for x in ts if x <= dt):
+                            for m in members:
+                                at = _at(m.step, t)
+                                assert _at(lower, t) <= at + 1e-9 and at <= _at(bounds[3], t) + 1e-9, (
+                                    v,
+                                    a,
+                                    m.j,
+                                    t,
+                                )
+                    for n in (0, 2):
+                        lower = search._lower(A.leave_front(n), B.leave(), A.j, ((J, dt + n * dt), (-J, INF)))
+                        if lower is A.leave_front(n):
+                            continue  # no standstill followed by a move: the lowest member itself
+                        checked["leave"] += 1
+                        checked["no go reference"] += verifier._first_stand(B.leave()) is None
+                        for t in ts:
+                            for m in members:
+                                assert _at(lower, t) <= _at(m.leave_front(n), t) + 1e-9, (v, a, n, m.j, t)
+    assert min(checked.values()) > 0, checked  # each kind of family is reached
