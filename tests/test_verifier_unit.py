@@ -1224,3 +1224,29 @@ def test_a_front_witness_names_the_front_vehicles_id(vid: object) -> None:
             assert all((f"id {vid!r}" in w.reason()) is (vid is not None) for w in fronts)
             records = [r for r in verdict.to_dict()["witnesses"] if r["cause"] == "front"]
             assert [r.get("vehicle_id") for r in records] == [vid] * len(fronts)
+
+
+@pytest.mark.parametrize(
+    "ego,gap,v_front,exit_",
+    [
+        ((10.0, 0.0), 12.0, 6.0, None),  # no zone: the leave brakes at once
+        ((8.0, 1.0), 20.0, 4.0, None),
+        ((6.0, 0.0), 25.0, 5.0, 4.0),  # inside a zone: +j_emg until it is cleared, then brake
+        ((3.0, -1.0), 18.0, 2.0, 2.0),
+    ],
+)
+def test_the_leaves_front_gap_is_tight_against_the_oracle(ego, gap, v_front, exit_):
+    """explain_state reports the leave's front gap as the thorough bound: a certified lower
+    bound within 1 cm of the true smallest gap along the leave's plan (the 50-digit oracle on
+    +j_emg for the whole steps until the zone is cleared, by the oracle's own clearing time,
+    then -j_emg), also where the gap holds by far (where the fast search stops early)."""
+    zones, lanes = (), ()
+    plan: list[tuple[float, float]] = [(-J, INF)]
+    if exit_ is not None:
+        zones, lanes = (Zone(-1.0, exit_, "z"),), (Lane("z", 10.0, 500.0, ()),)
+        t_clear = float(O.mp_run(ego[0], ego[1], [(J, INF)], LIM).time_to_reach(exit_))
+        plan = [(J, math.ceil(t_clear / CFG.dt) * CFG.dt), (-J, INF)]
+    v = shield.explain_state(Scene(Ego(*ego), zones, lanes, FrontVehicle(gap, v_front, 0.0, 0.0)), CFG)
+    true_min, _, _ = oracle_min_gap(ego[0], ego[1], plan, gap, v_front, CFG.front_b_max, LIM)
+    assert v.leave.front_gap is not None
+    assert true_min - 0.011 <= v.leave.front_gap <= true_min + 1e-9, (v.leave.front_gap, true_min)
