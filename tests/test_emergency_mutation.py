@@ -254,3 +254,42 @@ def test_the_envelopes_of_a_family_that_stands_and_goes_again_bound_every_member
                             for m in members:
                                 assert _at(lower, t) <= _at(m.leave_front(n), t) + 1e-9, (v, a, n, m.j, t)
     assert min(checked.values()) > 0, checked  # each kind of family is reached
+
+
+def test_the_step_certificate_computes_each_exit_time_once_per_interval(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Deterministic cost of ``_GridSearch._step_fails``: the time the step's upper envelope
+    leaves a zone is one number per interval, shared by the alternatives (``_excluded`` passes
+    them one dict): every ``_time_to_reach`` made inside the certificate is stored there, none
+    is made twice. The scene: the ego at 10 m/s leaves the zone it is in during the step at
+    every jerk (the ghost far), and cannot stop short of the next one, so the stop alternative
+    is certified failing and the leave's reads the same zone again."""
+    scene = Scene(
+        shield.Ego(10.0, 0.0),
+        (shield.Zone(-2.0, 1.0, 0), shield.Zone(5.0, 10.0, 1)),
+        (shield.Lane(0, 10.0, 400.0, ()), shield.Lane(1, 10.0, 400.0, ())),
+    )
+    calls = {"inside": False, "n": 0}
+    dicts: list[dict[int, float]] = []
+    step_fails, time_to_reach = verifier._GridSearch._step_fails, verifier._time_to_reach
+
+    def counted_reach(segs: list[verifier.Segment], target: float) -> float:
+        calls["n"] += calls["inside"]
+        return time_to_reach(segs, target)
+
+    def counted(self: verifier._GridSearch, passed, upper, alt, out):  # type: ignore[no-untyped-def]
+        if all(d is not out for d in dicts):
+            dicts.append(out)
+        calls["inside"] = True
+        try:
+            return step_fails(self, passed, upper, alt, out)
+        finally:
+            calls["inside"] = False
+
+    monkeypatch.setattr(verifier, "_time_to_reach", counted_reach)
+    monkeypatch.setattr(verifier._GridSearch, "_step_fails", counted)
+    verifier.emergency_action(scene, CFG)
+    reads = sum(len(d) for d in dicts)
+    assert reads > 0 and len(dicts) > 0
+    assert calls["n"] == reads, (calls["n"], reads)
