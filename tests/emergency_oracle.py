@@ -73,7 +73,7 @@ def search_cost(scene: Scene, cfg: Config) -> tuple[int, int]:
 
 def cost_bound(recorded: int) -> int:
     """The most a recorded cost (``search_cost``'s either count, measured on the unmutated
-    search) may become: a quarter's slack, room for a re-tuned split heuristic, far below
+    search) may become: a quarter's slack, room for a re-tuned split heuristic, below
     what the weakened certificates and estimates of ``emergency_cost_scenes.json`` cost."""
     return recorded + recorded // 4
 

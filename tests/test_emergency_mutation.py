@@ -83,8 +83,9 @@ def test_the_search_costs_no_more_than_recorded_on_the_cost_scenes(case: dict[st
     two scenes). A certificate that certifies less or a split estimate that is lost leaves the
     answers alone but costs more: the mutants recorded beside each scene (weakened leave
     certificate, a cruise's clearing estimate made ``inf``, a stand test that splits at the wrong
-    place) cost 1.2 to 30 times the bound there. ``b1004:474`` costs 0 checks and 4 probes: both
-    sides of the grid excluded as a whole by a certificate read on their two ends, no jerk checked."""
+    place) cost 2.5 to 24 times the bound there (in checks or in probes). ``b1004:474`` costs 0
+    checks and 4 probes: both sides of the grid excluded as a whole by a certificate read on
+    their two ends, no jerk checked."""
     scene, cfg = Scene.from_dict(case["scene"]), Config.from_dict(case["config"])  # type: ignore[arg-type]
     evaluations, probes = EO.search_cost(scene, cfg)
     assert evaluations <= EO.cost_bound(case["evaluations"]), (case["label"], evaluations)  # type: ignore[arg-type]
