@@ -37,7 +37,9 @@ RECORDED = [
     (case["label"], Scene.from_dict(case["scene"]), Config.from_dict(case["config"]))
     for case in DATA["scenes"]
 ]
+INF = math.inf
 BUDGET = 40  # issue 13: PSA checks of the search on its worst scene
+COSTS = json.loads((Path(__file__).parent / "emergency_cost_scenes.json").read_text())
 
 
 def test_emergency_action_is_the_scan_of_the_grid_on_the_recorded_scenes() -> None:
@@ -71,6 +73,23 @@ def test_the_search_stays_within_its_budget_on_the_recorded_scenes(monkeypatch: 
         counts.clear()
         verifier.emergency_action(scene, cfg)
         assert sum(counts) <= BUDGET, (label, counts)
+
+
+@pytest.mark.parametrize("case", COSTS["scenes"], ids=[c["label"] for c in COSTS["scenes"]])
+def test_the_search_costs_no_more_than_recorded_on_the_cost_scenes(case: dict[str, object]) -> None:
+    """Deterministic cost, no timing: on each scene of ``emergency_cost_scenes.json`` the grid
+    searches make no more PSA checks and compute no more probes than ``cost_bound`` of the counts
+    recorded there (measured on this search; the budget above bounds only the checks, and only on
+    two scenes). A certificate that certifies less or a split estimate that is lost leaves the
+    answers alone but costs more: the mutants recorded beside each scene (weakened leave
+    certificate, a cruise's clearing estimate made ``inf``, a stand test that splits at the wrong
+    place) cost 2.5 to 24 times the bound there (in checks or in probes). ``b1004:474`` costs 0
+    checks and 4 probes: both sides of the grid excluded as a whole by a certificate read on
+    their two ends, no jerk checked."""
+    scene, cfg = Scene.from_dict(case["scene"]), Config.from_dict(case["config"])  # type: ignore[arg-type]
+    evaluations, probes = EO.search_cost(scene, cfg)
+    assert evaluations <= EO.cost_bound(case["evaluations"]), (case["label"], evaluations)  # type: ignore[arg-type]
+    assert probes <= EO.cost_bound(case["probes"]), (case["label"], probes)  # type: ignore[arg-type]
 
 
 CFG = Config()
@@ -137,3 +156,141 @@ def test_a_margin_exactly_the_floor_below_its_threshold_has_held() -> None:
     assert ea.verified and "float drift" in ea.reason, ea
     assert oracle_psa(at, ea.jerk, _within_floor(CFG))[0]
     assert not verifier.emergency_action(below, CFG).verified
+
+
+def test_the_first_leave_certificate_holds_on_its_band_edge() -> None:
+    """``_GridSearch._leave_fails``'s first certificate at the edge of its band: over the jerks
+    [-5, 0] (the leave from -5 dips to a standstill, the one from 0 does not, so there is no
+    upper envelope: this certificate alone decides, and no front vehicle) the zone ahead is
+    cleared no sooner than ``t`` (``_clearing_time_lower`` from the interval's highest state
+    after the step), so every member's headway is at most ``t_arr - t``. Where that bound equals
+    the need less the band exactly, the leave fails at every member (each headway is below the
+    need by the band) and the certificate says so (the comparison is closed, as the check's own
+    ``headway > need`` is open); one ulp of need less, it does not certify. The need is the float
+    next to ``sg_t`` where the equality is exact (searched below, a few ulps)."""
+    scene = Scene(shield.Ego(0.8, -1.0), (shield.Zone(5.0, 10.0, 0),), (shield.Lane(0, 10.0, 36.913, ()),))
+    prep = verifier._prepare(scene, CFG)
+    search = verifier._GridSearch(prep)
+    A, B = search.probe(-5.0), search.probe(0.0)
+    assert verifier._first_stand(A.leave()) is not None and verifier._first_stand(B.leave()) is None
+    assert search._leave_upper(A, B) is None and prep.front is None
+    bounds = search._prefix_bounds(A, B)
+    assert bounds is not None
+    _, s_hi, v_hi, _, _ = bounds
+    (z,) = prep.zones
+    assert s_hi < z.exit  # never left in the step
+    t = verifier.dn(CFG.dt + verifier._clearing_time_lower(verifier.dn(z.exit - s_hi), v_hi, CFG))
+    edge = z.t_arr - t
+    assert abs(edge - CFG.sg_t) < 1e-3  # the scene puts the bound near the real need
+    need = edge + verifier._band(z.t_arr, t)
+    for _ in range(8):  # the float need whose band's lower edge is the bound exactly
+        if need - verifier._band(z.t_arr, t) == edge:
+            break
+        need = math.nextafter(need, INF if need - verifier._band(z.t_arr, t) < edge else -INF)
+    assert need - verifier._band(z.t_arr, t) == edge
+    # sound at the edge: every member's certified clearing time leaves a headway below the need
+    for j in verifier._grid_sides(CFG)[0]:
+        assert z.t_arr - search.probe(j).clear(z) < need, j
+
+    def alt(n: float) -> verifier._Alternative:
+        return verifier._Alternative("leave", lambda _: n, lambda _: n, CFG.sg_d)
+
+    assert search._leave_fails(A, B, s_hi, v_hi, [z], alt(need))
+    assert not search._leave_fails(A, B, s_hi, v_hi, [z], alt(math.nextafter(need, -INF)))
+
+
+def _at(segs: list[verifier.Segment], t: float) -> float:
+    """Position [m] at time ``t`` [s] on a trajectory's segments (its last position once it
+    ends standing)."""
+    for sg in segs:
+        if sg.t0 <= t <= sg.t1:
+            return sg.position(t)
+    return verifier._end(segs)
+
+
+# ego states that brake into a standstill (the step's, or the leave's dip after it) and go again
+_STAND_AND_GO = [(0.8, -1.0), (0.3, -2.0), (0.05, -0.5), (1.2, -6.0), (0.02, -1.0), (0.01, -0.2)]
+
+
+def test_the_envelopes_of_a_family_that_stands_and_goes_again_bound_every_member() -> None:
+    """The certificates read a family of grid jerks ``[ja, jb]`` through envelopes (proofs/
+    monotone.py): ``_lower`` must lie at or below every member's trajectory at every instant
+    and ``_prefix_bounds``' step envelope at or above every member's step. Checked on members
+    spread over the family (every 20th grid jerk and its ends) on a 0.02 s time grid, for egos
+    that stand and go again: the step family (where every member stands and goes again in the
+    step) and the leave's front family (``n`` whole steps of +j_emg, then -j_emg) with the
+    highest member's leave as the go reference (which may never stand)."""
+    checked = {"step": 0, "leave": 0, "no go reference": 0}
+    for cfg in (CFG, Config(j_emg=1.0)):
+        J, dt = cfg.j_emg, cfg.dt
+        ts = [k * 0.02 for k in range(int((3 * dt + 2.0) / 0.02))]
+        sides = (verifier._grid_sides(cfg)[0][::-1], verifier._grid_sides(cfg)[1])  # each ascending
+        for v, a in _STAND_AND_GO:
+            search = verifier._GridSearch(verifier._prepare(Scene(shield.Ego(v, a), (), ()), cfg))
+            for grid in sides:
+                last = len(grid) - 1
+                for lo, hi in ((0, last), (0, last // 2), (3 * last // 4, last)):
+                    A, B = search.probe(grid[lo]), search.probe(grid[hi])
+                    members = [search.probe(j) for j in (*grid[lo:hi:20], grid[hi])]
+                    bounds = search._prefix_bounds(A, B)
+                    if bounds is not None and bounds[4]:
+                        checked["step"] += 1
+                        lower = search._lower(A.step, B.step, A.j, ())
+                        for t in (x for x in ts if x <= dt):
+                            for m in members:
+                                at = _at(m.step, t)
+                                assert _at(lower, t) <= at + 1e-9 and at <= _at(bounds[3], t) + 1e-9, (
+                                    v,
+                                    a,
+                                    m.j,
+                                    t,
+                                )
+                    for n in (0, 2):
+                        lower = search._lower(A.leave_front(n), B.leave(), A.j, ((J, dt + n * dt), (-J, INF)))
+                        if lower is A.leave_front(n):
+                            continue  # no standstill followed by a move: the lowest member itself
+                        checked["leave"] += 1
+                        checked["no go reference"] += verifier._first_stand(B.leave()) is None
+                        for t in ts:
+                            for m in members:
+                                assert _at(lower, t) <= _at(m.leave_front(n), t) + 1e-9, (v, a, n, m.j, t)
+    assert min(checked.values()) > 0, checked  # each kind of family is reached
+
+
+def test_the_step_certificate_computes_each_exit_time_once_per_interval(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Deterministic cost of ``_GridSearch._step_fails``: the time the step's upper envelope
+    leaves a zone is one number per interval, shared by the alternatives (``_excluded`` passes
+    them one dict): every ``_time_to_reach`` made inside the certificate is stored there, none
+    is made twice. The scene: the ego at 10 m/s leaves the zone it is in during the step at
+    every jerk (the ghost far), and cannot stop short of the next one, so the stop alternative
+    is certified failing and the leave's reads the same zone again."""
+    scene = Scene(
+        shield.Ego(10.0, 0.0),
+        (shield.Zone(-2.0, 1.0, 0), shield.Zone(5.0, 10.0, 1)),
+        (shield.Lane(0, 10.0, 400.0, ()), shield.Lane(1, 10.0, 400.0, ())),
+    )
+    calls = {"inside": False, "n": 0}
+    dicts: list[dict[int, float]] = []
+    step_fails, time_to_reach = verifier._GridSearch._step_fails, verifier._time_to_reach
+
+    def counted_reach(segs: list[verifier.Segment], target: float) -> float:
+        calls["n"] += calls["inside"]
+        return time_to_reach(segs, target)
+
+    def counted(self: verifier._GridSearch, passed, upper, alt, out):  # type: ignore[no-untyped-def]
+        if all(d is not out for d in dicts):
+            dicts.append(out)
+        calls["inside"] = True
+        try:
+            return step_fails(self, passed, upper, alt, out)
+        finally:
+            calls["inside"] = False
+
+    monkeypatch.setattr(verifier, "_time_to_reach", counted_reach)
+    monkeypatch.setattr(verifier._GridSearch, "_step_fails", counted)
+    verifier.emergency_action(scene, CFG)
+    reads = sum(len(d) for d in dicts)
+    assert reads > 0 and len(dicts) > 0
+    assert calls["n"] == reads, (calls["n"], reads)
