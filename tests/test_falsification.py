@@ -397,7 +397,9 @@ _orig_perception_box = verifier.perception_box
 _orig_earliest_arrival = verifier.earliest_arrival
 
 
-def _front_gap_at_standstill_only(segments, front, config, required, thorough):  # type: ignore[no-untyped-def]
+def _front_gap_at_standstill_only(  # type: ignore[no-untyped-def]
+    segments, front, config, required, thorough, tolerance=None, verdict_only=False
+):
     """Broken: the gap to the worst-case front vehicle compared only once both stand."""
     gap_lo, v_lo = front
     moving = [s for s in segments if s.t1 > s.t0 and not (s.v0 == 0.0 and s.a0 == 0.0 and s.j == 0.0)]
