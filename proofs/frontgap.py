@@ -226,10 +226,12 @@ def within_sg_d_now(variant: str | None) -> Outcome:
     "state (s, v, a) where the brake begins, then dn(gap_lo - up(P + POSITION_SLACK)) > sg_d for "
     "the brake's evaluated final position P, since P <= s + D + POSITION_SLACK (D bounds the "
     "exact brake, the evaluated end is within the slack of the exact one) and every rounding of "
-    "the quick bound errs by at most 2 ulps of a value below 2^20 m",
+    "the quick bound errs by at most 2 ulps of a value below 2^20 m; where no segment moves (the "
+    "ego stands throughout), the check's value is its first node dn(front_position(0) - up(0 + "
+    "POSITION_SLACK)), with front_position(0) within 2 ulps below gap_lo: above sg_d too",
     assumptions="E2: |evaluated position - exact position| <= POSITION_SLACK; D >= the exact "
     "distance of the brake from (v, a) (stop.* obligations: the stop check's margin rests on "
-    "it); gap_lo <= 1e6 m (types.LIMITS, validated) and sg_d >= 0, so where the bound holds "
+    "it) and D >= 0; gap_lo <= 1e6 m (types.LIMITS, validated) and sg_d >= 0, so where the bound holds "
     "every value is below 2^20 m and each rounded operation errs by at most 2 ulps <= 2^-32 m "
     "in the stated direction; 4 POSITION_SLACK rounded by at most a relative 2^-52",
     variants={
@@ -247,4 +249,12 @@ def brake_end(variant: str | None) -> Outcome:
     hyps += [p <= s + d + slack]  # E2 with D >= the exact brake's distance
     hyps += [end >= s + d + spare * slack, new <= g - end, new > sgd]  # the skip's bound, rounded up / down
     hyps += [inner <= p + slack + u, old >= g - inner - u]  # the quick bound on the segments, rounded
-    return prove(hyps, old > sgd)
+    f0, node0 = z3.Reals("front_position_0 node0")
+    # the first node at position 0, rounded; the brake's start s an evaluated position (E2), D >= 0
+    standing = [f0 >= g - u, node0 >= f0 - (slack + u) - u, s >= -slack, d >= 0]
+    return prove_all(
+        {
+            "the quick bound on the brake's segments": lambda: prove(hyps, old > sgd),
+            "the first node where nothing moves": lambda: prove([*hyps, *standing], node0 > sgd),
+        }
+    )

@@ -832,7 +832,8 @@ def _brake_clear_of_front(prep: _Prepared, s: float, v: float, a: float) -> bool
     where it does, the quick bound on the brake's own segments holds too (their evaluated end
     is within ``POSITION_SLACK`` of the exact one, and as ``gap_lo <= 1e6`` m, the validated
     limit, every value is then below 2^20 m, where each rounding errs by under 2^-32 m, far
-    below the 2 POSITION_SLACK to spare), so the verdict is the same without them."""
+    below the 2 POSITION_SLACK to spare), and so does the first node, which decides when no
+    segment moves, so the verdict is the same without them."""
     assert prep.front is not None
     cfg = prep.config
     end = _nx(_nx(s + stopping_distance(v, a, cfg), INF) + 4.0 * POSITION_SLACK, INF)
@@ -1067,7 +1068,7 @@ def emergency_candidates(config: Config) -> tuple[float, ...]:
 
 def _front_within_sg_d(prep: _Prepared) -> bool:
     """Whether the worst-case front vehicle is no more than ``sg_d`` ahead now (``gap_lo <=
-    sg_d``): then no jerk is PSA (``proofs``: ``monotone.front_now``). Every check of the front
+    sg_d``): then no jerk is PSA (``proofs``: ``front.within_sg_d_now``). Every check of the front
     gap starts where every trajectory does, at position 0 at time 0: its quick bounds
     (``gap_lo`` less a final position, which is ``>= -POSITION_SLACK``, less the slack) and
     its first node (the front's position at 0, ``<= gap_lo``, less the slack) are all at

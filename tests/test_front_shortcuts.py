@@ -66,6 +66,36 @@ def test_where_the_bound_holds_the_quick_bound_on_the_brakes_segments_holds(stat
         assert _quick_on_segments(prep, s, v, a), (s, v, a, gap_lo)
 
 
+plans = st.tuples(
+    st.one_of(st.floats(0.0, CFG.v_max), st.just(0.0)),
+    st.one_of(st.floats(CFG.a_min, CFG.a_max), st.just(0.0)),
+    st.sampled_from(CFG.actions),
+    st.integers(0, 3),
+    st.integers(-3, 8),
+    st.floats(-1.0, 1.0),
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(plans)
+def test_where_the_bound_holds_the_leave_plans_fast_front_verdict_holds(case) -> None:
+    """The whole plan as the leave check builds it (the step, whole steps of +j_emg, the brake;
+    a standing ego included, whose check is decided by its first node): where the bound holds
+    at the brake's start, the fast front verdict on the built segments holds."""
+    v, a, jerk, steps, k, frac = case
+    segs: list = []
+    s1, v1, a1 = run(v, a, jerk, CFG.dt, CFG, segs)
+    s, vb, ab, t = s1, v1, a1, CFG.dt
+    if steps:
+        s, vb, ab = run(v1, a1, CFG.j_emg, steps * CFG.dt, CFG, segs, CFG.dt, s1)
+        t += steps * CFG.dt
+    run(vb, ab, -CFG.j_emg, math.inf, CFG, segs, t, s)
+    end = s + stopping_distance(vb, ab, CFG)
+    prep = _prep(CFG.sg_d + end + (k + frac) * SLACK)
+    if verifier._brake_clear_of_front(prep, s, vb, ab):
+        assert verifier._front_gap(segs, prep.front, CFG, CFG.sg_d, False)[0] > CFG.sg_d, case
+
+
 def test_the_bound_decides_most_states_it_is_asked_about() -> None:
     """Not vacuous: with the front 5 slacks beyond the brake's end the bound holds (below the
     range), and 2 slacks short of it it does not."""
