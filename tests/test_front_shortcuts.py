@@ -66,6 +66,20 @@ def test_where_the_bound_holds_the_quick_bound_on_the_brakes_segments_holds(stat
         assert _quick_on_segments(prep, s, v, a), (s, v, a, gap_lo)
 
 
+def _plan(v: float, a: float, jerk: float, leave_steps: int, cfg: Config) -> tuple[list, tuple[float, ...]]:
+    """The segments of the step of ``jerk``, then the stop (``leave_steps = 0``) or that many
+    whole steps of +j_emg and the brake, as the checks build them, and the state ``(s, v, a)``
+    where the brake begins."""
+    segs: list = []
+    s, v, a = run(v, a, jerk, cfg.dt, cfg, segs)
+    t = cfg.dt
+    if leave_steps:
+        s, v, a = run(v, a, cfg.j_emg, leave_steps * cfg.dt, cfg, segs, t, s)
+        t += leave_steps * cfg.dt
+    run(v, a, -cfg.j_emg, math.inf, cfg, segs, t, s)
+    return segs, (s, v, a)
+
+
 plans = st.tuples(
     st.one_of(st.floats(0.0, CFG.v_max), st.just(0.0)),
     st.one_of(st.floats(CFG.a_min, CFG.a_max), st.just(0.0)),
@@ -83,13 +97,7 @@ def test_where_the_bound_holds_the_leave_plans_fast_front_verdict_holds(case) ->
     a standing ego included, whose check is decided by its first node): where the bound holds
     at the brake's start, the fast front verdict on the built segments holds."""
     v, a, jerk, steps, k, frac = case
-    segs: list = []
-    s1, v1, a1 = run(v, a, jerk, CFG.dt, CFG, segs)
-    s, vb, ab, t = s1, v1, a1, CFG.dt
-    if steps:
-        s, vb, ab = run(v1, a1, CFG.j_emg, steps * CFG.dt, CFG, segs, CFG.dt, s1)
-        t += steps * CFG.dt
-    run(vb, ab, -CFG.j_emg, math.inf, CFG, segs, t, s)
+    segs, (s, vb, ab) = _plan(v, a, jerk, steps, CFG)
     end = s + stopping_distance(vb, ab, CFG)
     prep = _prep(CFG.sg_d + end + (k + frac) * SLACK)
     if verifier._brake_clear_of_front(prep, s, vb, ab):
@@ -126,16 +134,6 @@ def test_a_bound_without_its_slacks_is_caught(monkeypatch: pytest.MonkeyPatch) -
 
 
 # ---------------------------------------------------------------- 2. the standstill node first
-def _maneuver_segments(v: float, a: float, jerk: float, leave_steps: int, cfg: Config) -> list:
-    """The step of ``jerk``, then the stop (``leave_steps = 0``) or that many whole steps of
-    +j_emg and the brake, as the checks build them."""
-    segs: list = []
-    s1, v1, a1 = run(v, a, jerk, cfg.dt, cfg, segs)
-    brake = (-cfg.j_emg, math.inf)
-    plan = (brake,) if leave_steps == 0 else ((cfg.j_emg, leave_steps * cfg.dt), brake)
-    return segs + verifier._maneuver(v1, a1, plan, cfg, cfg.dt, s1)
-
-
 fronts = st.tuples(
     st.floats(0.0, CFG.v_max),
     st.floats(CFG.a_min, CFG.a_max),
@@ -157,7 +155,7 @@ def _front_for(segs: list, v_front: float, offset: float, cfg: Config) -> tuple[
 def test_the_standstill_node_first_keeps_the_verdict(case) -> None:
     v, a, jerk, steps, v_front, offset = case
     cfg = Config(front_b_max=2.0) if steps % 2 else CFG  # a front braking less hard than the ego too
-    segs = _maneuver_segments(v, a, jerk, steps, cfg)
+    segs = _plan(v, a, jerk, steps, cfg)[0]
     front = _front_for(segs, v_front, offset, cfg)
     full = verifier._front_gap(segs, front, cfg, cfg.sg_d, False)[0] > cfg.sg_d
     first = verifier._front_gap(segs, front, cfg, cfg.sg_d, False, verdict_only=True)[0] > cfg.sg_d
@@ -172,7 +170,7 @@ def test_a_pass_on_the_standstill_node_alone_is_caught() -> None:
     wrong = 0
     for i in range(300):
         v, a, jerk = 2.0 + (i % 12), -1.0 + (i % 5) * 0.5, CFG.actions[i % 3]
-        segs = _maneuver_segments(v, a, jerk, 0, cfg)
+        segs = _plan(v, a, jerk, 0, cfg)[0]
         front = _front_for(segs, v, -0.05, cfg)  # smallest gap 5 cm inside sg_d, before the stop
         moving = [g for g in segs if g.t1 > g.t0 and g.t1 < math.inf]
         last = moving[-1]
